@@ -176,3 +176,39 @@ def paper_bridge() -> Structure:
         deck_elements=deck_elements,
         sections=sections,
     )
+
+
+# --- published results: the paper's Tables 4 and 5, as printed
+# Keys are response keys ``quantity:location`` of the monitored sections and cables above
+# (``S_tower`` is the paper's Section S of Tower C). Each value is (impact factor as printed, speed
+# in km/h of that maximum); the factor stays text because the paper prints some as "< 0.01".
+
+#: Table 4, effect of damping (locomotive + 7 carriages): maximum impact factor and its speed for
+#: damping cases 1 (full), 2 (half) and 3 (none), in that order.
+TABLE4_MAX_IMPACT: dict[str, tuple[tuple[str, float], ...]] = {
+    "moment:B": (("0.39", 100), ("0.55", 100), ("0.72", 100)),
+    "moment:G": (("0.67", 100), ("0.93", 100), ("1.40", 100)),
+    "moment:H": (("0.83", 100), ("1.10", 100), ("1.26", 100)),
+    "moment:M": (("0.06", 100), ("0.09", 100), ("0.12", 100)),
+    "moment:S": (("0.03", 100), ("0.05", 100), ("0.13", 100)),
+    "moment:R": (("0.08", 100), ("0.12", 100), ("0.32", 90)),
+    "moment:S_tower": (("0.04", 100), ("0.06", 100), ("0.18", 90)),
+    "tension:cable1": (("< 0.01", 75), ("0.01", 100), ("0.06", 90)),
+    "tension:cable7": (("< 0.01", 90), ("0.04", 100), ("0.07", 100)),
+    "tension:cable22": (("0.09", 100), ("0.22", 100), ("0.64", 100)),
+    "tension:cable23": (("0.05", 100), ("0.09", 100), ("0.21", 100)),
+    "tension:cable33": (("0.01", 100), ("0.03", 100), ("0.07", 90)),
+    "tension:cable44": (("0.02", 90), ("0.02", 90), ("0.07", 90)),
+}
+
+#: Table 5, effect of length of train (damping case 2): maximum impact factor and its speed for
+#: the locomotive + 7 carriages, then for the solitary locomotive.
+TABLE5_MAX_IMPACT: dict[str, tuple[tuple[str, float], ...]] = {
+    "moment:H": (("1.10", 100), ("1.03", 100)),
+    "moment:M": (("0.09", 100), ("1.15", 100)),
+    "moment:S": (("0.05", 100), ("0.25", 100)),
+    "moment:R": (("0.12", 100), ("0.69", 100)),
+    "tension:cable23": (("0.09", 100), ("0.52", 100)),
+    "tension:cable33": (("0.03", 100), ("0.22", 100)),
+    "tension:cable44": (("0.02", 90), ("0.08", 90)),
+}
