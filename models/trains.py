@@ -16,23 +16,13 @@ from typing import Any, Union
 
 import numpy as np
 
-from .vehicles import (
-    CAR_MODELS,
-    CarParameters,
-    Vehicle,
-    carriage,
-    contact_force,
-    locomotive,
-    table3_rayleigh,
-)
+from .vehicles import CAR_MODELS, CarParameters, Vehicle, build_vehicle, contact_force
 
 __all__ = [
     "Train",
     "TrainMatrices",
     "train_from_vehicles",
     "degenerate",
-    "paper_train",
-    "solitary_locomotive",
     "axle_positions",
     "axle_speeds",
     "train_matrices",
@@ -224,44 +214,9 @@ def degenerate(
         except (TypeError, ValueError):
             raise ValueError(f"rayleigh = {rayleigh!r}: expected a pair (alpha, beta) or None") from None
         params["rayleigh_alpha"], params["rayleigh_beta"] = alpha, beta
-    if callable(model):
-        factory = model
-    elif isinstance(model, str) and model in CAR_MODELS:
-        factory = CAR_MODELS[model]
-    else:
+    if not callable(model) and not (isinstance(model, str) and model in CAR_MODELS):
         raise ValueError(f"model = {model!r}: expected one of {sorted(CAR_MODELS)} or a callable")
-    vehicle = factory(CarParameters.from_mapping(params))
-    if not isinstance(vehicle, Vehicle):
-        raise ValueError(f"model {model!r} returned {type(vehicle).__name__}, expected a Vehicle")
-    return vehicle
-
-
-def paper_train(
-    model: Union[str, Callable[..., Vehicle]] = "car_10dof",
-    damping_case: int = 1,
-    n_carriages: int = PAPER_N_CARRIAGES,
-) -> Train:
-    """The paper's train: a locomotive and seven carriages (Table 2), spaced by ``l3``.
-
-    Parameters
-    ----------
-    model : str or callable, default "car_10dof"
-        Vehicle model for every car (see :func:`degenerate`).
-    damping_case : {1, 2, 3}
-        Table 3 Rayleigh constants, half of them, or zero.
-    n_carriages : int, default 7
-        Number of carriages behind the locomotive.
-    """
-    if isinstance(n_carriages, bool) or not isinstance(n_carriages, (int, np.integer)) or n_carriages < 0:
-        raise ValueError(f"n_carriages = {n_carriages!r}: expected an integer >= 0")
-    loco = degenerate(locomotive(), model, table3_rayleigh("locomotive", damping_case))
-    car = degenerate(carriage(), model, table3_rayleigh("carriage", damping_case))
-    return train_from_vehicles((loco,) + (car,) * int(n_carriages))
-
-
-def solitary_locomotive(model: Union[str, Callable[..., Vehicle]] = "car_10dof", damping_case: int = 1) -> Train:
-    """The paper's locomotive alone (section 5.2)."""
-    return paper_train(model=model, damping_case=damping_case, n_carriages=0)
+    return build_vehicle(model, CarParameters.from_mapping(params))
 
 
 def _kinematics_inputs(t: Any, speed: Any, accel: Any) -> tuple[np.ndarray, float, float]:

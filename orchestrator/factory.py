@@ -89,39 +89,25 @@ def monitored_responses(scenario: dict[str, Any], bridge: LinearBridge) -> list[
 
 def make_vehicle(spec: dict[str, Any], g: float, path: str = "train.vehicles"):
     """One vehicle from a resolved vehicle table."""
-    from trainbridge.models import vehicles as V
-    from trainbridge.models.trains import degenerate
+    from trainbridge.models.vehicle_specs import VehicleSpec, vehicle_from_spec
 
-    model = spec["model"]
     try:
-        if model in ("sprung_mass", "moving_mass", "moving_force"):
-            kw = {k: v for k, v in spec.items() if k != "model"}
-            return {"sprung_mass": V.sprung_mass, "moving_mass": V.moving_mass, "moving_force": V.moving_force}[model](g=g, **kw)
-        if "preset" in spec:
-            params = (V.locomotive if spec["preset"] == "locomotive" else V.carriage)(spec["damping_case"], g=g)
-        else:
-            params = {k: spec[k] for k in spec if k != "model"}
-            params["g"] = g
-            if "rayleigh_alpha" not in params:
-                params["rayleigh_alpha"] = params["rayleigh_beta"] = None
-        return degenerate(params, model)
+        return vehicle_from_spec(VehicleSpec.from_table(spec, g))
     except ValueError as exc:
-        raise ScenarioError(path, model, f"a valid vehicle ({exc})") from None
+        raise ScenarioError(path, spec["model"], f"a valid vehicle ({exc})") from None
 
 
 def make_train(scenario: dict[str, Any]):
     """The train of a resolved ``[train]`` table."""
-    from trainbridge.models import vehicles as V
-    from trainbridge.models.trains import degenerate, train_from_vehicles
+    from trainbridge.models.trains import PAPER_N_CARRIAGES, train_from_vehicles
+    from trainbridge.models.vehicle_specs import paper_train_specs, train_from_specs
 
     t = scenario["train"]
     g = scenario["gravity"]
     if "vehicles" in t:
         return train_from_vehicles([make_vehicle(v, g, f"train.vehicles[{k}]") for k, v in enumerate(t["vehicles"])])
-    case, model = t["damping_case"], t["model"]
-    loco = degenerate(V.locomotive(case, g=g), model)
-    cars = [loco] if t["preset"] == "locomotive" else [loco] + [degenerate(V.carriage(case, g=g), model)] * 7
-    return train_from_vehicles(cars)
+    n_carriages = 0 if t["preset"] == "locomotive" else PAPER_N_CARRIAGES
+    return train_from_specs(paper_train_specs(t["model"], t["damping_case"], n_carriages=n_carriages, g=g))
 
 
 def make_track(scenario: dict[str, Any], bridge: LinearBridge):

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from trainbridge.models import trains, vehicles
+from trainbridge.models.vehicle_specs import VehicleSpec, paper_train_specs, train_from_specs, vehicle_from_spec
 from trainbridge.models.vehicles import (
     CarParameters,
     Vehicle,
@@ -352,7 +353,7 @@ def test_registry():
 
 
 def test_paper_train_geometry():
-    tr = trains.paper_train()
+    tr = train_from_specs(paper_train_specs())
     lo, ca = locomotive(), carriage()
     assert tr.n_vehicles == 8 and tr.n_axles == 32 and tr.n_upper == 48
     assert tr.length == pytest.approx(23.1 + 7 * 26.575)
@@ -380,7 +381,7 @@ def test_paper_train_geometry():
 
 
 def test_axle_positions_and_models():
-    tr = trains.paper_train("sprung_2axle", damping_case=2)
+    tr = train_from_specs(paper_train_specs("sprung_2axle", damping_case=2))
     assert tr.n_axles == 16 and tr.n_upper == 16
     x = trains.axle_positions(tr, [0.0, 2.0], speed=10.0, accel=0.5)
     assert x.shape == (2, 16)
@@ -394,7 +395,7 @@ def test_axle_positions_and_models():
     loco = tr.vehicles[0]
     alpha, beta = 0.00025, 0.00125
     np.testing.assert_allclose(loco.C, alpha * loco.mass_matrix() + beta * loco.K, rtol=1e-12)
-    solo = trains.solitary_locomotive("moving_force_4axle")
+    solo = train_from_specs(paper_train_specs("moving_force_4axle", n_carriages=0))
     assert solo.n_axles == 4 and solo.n_upper == 0 and solo.length == pytest.approx(23.1)
     assert solo.total_weight == pytest.approx((90958 + 2 * 10175 + 4 * 4522) * G)
     for model in ("car_10dof", "sprung_4axle", "moving_mass_4axle", "moving_force_4axle"):
@@ -402,11 +403,40 @@ def test_axle_positions_and_models():
     with pytest.raises(ValueError, match="model"):
         trains.degenerate(carriage(), "tram")
     with pytest.raises(ValueError, match="damping_case"):
-        trains.paper_train(damping_case=0)
+        train_from_specs(paper_train_specs(damping_case=0))
+
+
+def test_vehicle_specs_build_through_the_registry():
+    # a preset, explicit car data and a single-axle model give the registry's vehicles exactly
+    loco = vehicle_from_spec(VehicleSpec("sprung_4axle", preset="locomotive", damping_case=2, g=9.8))
+    ref = vehicles.build_vehicle("sprung_4axle", locomotive(2, g=9.8))
+    np.testing.assert_array_equal(loco.C, ref.C)
+    np.testing.assert_array_equal(loco.static_loads, ref.static_loads)
+    data = {k: v for k, v in carriage().items() if k not in ("g", "name")}
+    car = vehicle_from_spec(VehicleSpec.from_table({"model": "car_10dof", **data}))
+    np.testing.assert_array_equal(car.K, vehicles.car_10dof(**data).K)
+    spec = VehicleSpec.from_table({"model": "sprung_mass", "mass": 100.0, "wheel_mass": 10.0, "stiffness": 1e4}, g=9.0)
+    assert vehicle_from_spec(spec).static_loads[0] == 110.0 * 9.0
+    assert hash(spec) == hash(VehicleSpec.from_table({"model": "sprung_mass", "mass": 100.0, "wheel_mass": 10.0,
+                                                      "stiffness": 1e4}, g=9.0))
+    # equal specs share one vehicle; the solitary locomotive is the train without carriages
+    tr = train_from_specs(paper_train_specs("moving_mass_4axle"))
+    assert tr.vehicles[1] is tr.vehicles[7] and tr.vehicles[0] is not tr.vehicles[1]
+    assert len(paper_train_specs(n_carriages=0)) == 1
+    with pytest.raises(ValueError, match="model"):
+        VehicleSpec("tram")
+    with pytest.raises(ValueError, match="car model"):
+        VehicleSpec("sprung_mass", preset="locomotive")
+    with pytest.raises(ValueError, match="preset"):
+        VehicleSpec("car_10dof", preset="tender")
+    with pytest.raises(ValueError, match="n_carriages"):
+        paper_train_specs(n_carriages=-1)
+    with pytest.raises(ValueError, match="params"):
+        vehicle_from_spec(VehicleSpec("moving_mass", params={"weight": 1.0}))
 
 
 def test_train_contact_force_and_matrices():
-    tr = trains.paper_train()
+    tr = train_from_specs(paper_train_specs())
     n_u, n_a = tr.n_upper, tr.n_axles
     f = trains.train_contact_force(tr, np.zeros(n_u), np.zeros(n_u), np.zeros(n_a), np.zeros(n_a), np.zeros(n_a))
     np.testing.assert_allclose(f, tr.static_loads)
