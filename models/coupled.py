@@ -26,7 +26,7 @@ from scipy.linalg.lapack import dgesv as _dgesv
 from .bridge import LinearBridge
 from .integrators import make_integrator
 from .partitioned import BridgeOperator, VehicleBlocks, VehicleStepper, wheel_kinematics
-from .responses import Response, correction_shape, response_matrix
+from .responses import PointLoadCorrection, Response, response_matrix
 from .trains import Train, train_matrices
 
 log = logging.getLogger(__name__)
@@ -122,28 +122,13 @@ class ResponseRecorder:
     """Responses as ``R d + correction(x) F`` (point-load correction of nodal section forces)."""
 
     def __init__(self, bridge: LinearBridge, responses: list[Response]):
-        self.bridge = bridge
-        self.responses = responses
         self.R = response_matrix(bridge, responses).tocsr()
-        corr = [(i, correction_shape(bridge, r)) for i, r in enumerate(responses)]
-        corr = [(i, c) for i, c in corr if c is not None]
-        self.c_rows = np.array([i for i, _ in corr], dtype=int)
-        self.c_elem = np.array([c[0] for _, c in corr], dtype=int)
-        self.c_col = np.array([c[1] for _, c in corr], dtype=int)
-        self.c_sign = np.array([c[2] for _, c in corr])
-        self.ends = bridge.deck_ends
+        self.correction = PointLoadCorrection.of(bridge, responses)
 
-    def __call__(self, d: np.ndarray, ch: "_Chunk", x: np.ndarray, F: np.ndarray) -> np.ndarray:
-        """Responses of a chunk of steps: ``d`` (m, n), positions and forces (m, n_axles)."""
+    def __call__(self, d: np.ndarray, x: np.ndarray, F: np.ndarray) -> np.ndarray:
+        """Responses of a block of steps: ``d`` (m, n), positions and forces (m, n_axles)."""
         out = np.asarray(self.R @ d.T).T
-        if len(self.c_rows):
-            xa = self.ends[ch.element, 0]
-            xb = self.ends[ch.element, 1]
-            inside = ch.on & (x > xa) & (x < xb)  # (m, na)
-            for j, (row, el, col, sg) in enumerate(zip(self.c_rows, self.c_elem, self.c_col, self.c_sign)):
-                mask = inside & (ch.element == el)
-                if mask.any():
-                    out[:, row] += sg * np.sum(np.where(mask, ch.Nraw[..., col] * F, 0.0), axis=1)
+        self.correction.add_to(out, x, F)
         return out
 
 
@@ -263,7 +248,7 @@ def solve_coupled(
     out_F = np.empty((n_steps + 1, na))
     out_x = np.empty((n_steps + 1, na))
     x0 = passage.positions(train, 0.0)
-    out_r[0] = rec(bstate[0][None, :], _Chunk.of(bridge, op, x0[None, :], irregularity), x0[None, :], train.static_loads[None, :])[0]
+    out_r[0] = rec(bstate[0][None, :], x0[None, :], train.static_loads[None, :])[0]
     out_F[0] = train.static_loads
     out_x[0] = x0
     eye = np.eye(na)
@@ -340,9 +325,7 @@ def solve_coupled(
         if not np.all(np.abs(d_buf[:n_c]) < options.divergence_bound):
             bad = k0 + int(np.flatnonzero(~np.all(np.abs(d_buf[:n_c]) < options.divergence_bound, axis=1))[0]) + 1
             raise SolverDivergedError(bad, bad * h, f"bridge displacement beyond {options.divergence_bound} m or non-finite")
-        xe = out_x[k0 + 1 : k1 + 1]
-        che = ch if tau == 1.0 else _Chunk.of(bridge, op, xe, irregularity)
-        out_r[k0 + 1 : k1 + 1] = rec(d_buf[:n_c], che, xe, out_F[k0 + 1 : k1 + 1])
+        out_r[k0 + 1 : k1 + 1] = rec(d_buf[:n_c], out_x[k0 + 1 : k1 + 1], out_F[k0 + 1 : k1 + 1])
         if progress is not None:
             progress(k1, n_steps)
     if not np.all(np.isfinite(out_r)) or np.abs(bstate[0]).max() > options.divergence_bound:

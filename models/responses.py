@@ -142,6 +142,76 @@ def correction_shape(bridge: LinearBridge, response: Response) -> tuple[int, int
     return (int(deck[0]), *_CORRECTION[key])
 
 
+@dataclass(frozen=True)
+class PointLoadCorrection:
+    """The point-load correction of every corrected response of a list (one implementation).
+
+    For each response that takes one (a moment or a shear at an end of a deck element, see
+    :func:`correction_shape`), a downward force ``F`` at ``x`` strictly inside that element adds
+    ``sign * N[column]((x - xa) / L) * F``. The coupled solver's recorder, the bridge FMU and the
+    influence lines all go through this class.
+
+    Attributes
+    ----------
+    rows : ndarray of int, (n_c,)
+        Index of each corrected response in the response list.
+    span : ndarray, (n_c, 2)
+        Ends ``xa, xb`` of the response's deck element, m.
+    column : ndarray of int, (n_c,)
+        Hermite column of the correction.
+    sign : ndarray, (n_c,)
+        Its sign.
+    """
+
+    rows: np.ndarray
+    span: np.ndarray
+    column: np.ndarray
+    sign: np.ndarray
+
+    @classmethod
+    def of(cls, bridge: LinearBridge, responses: list[Response]) -> PointLoadCorrection:
+        shapes = [(i, correction_shape(bridge, r)) for i, r in enumerate(responses)]
+        shapes = [(i, c) for i, c in shapes if c is not None]
+        return cls(rows=np.array([i for i, _ in shapes], dtype=np.intp),
+                   span=np.array([bridge.deck_ends[c[0]] for _, c in shapes], dtype=float).reshape(-1, 2),
+                   column=np.array([c[1] for _, c in shapes], dtype=np.intp),
+                   sign=np.array([c[2] for _, c in shapes], dtype=float))
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def _shape(self, j: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(inside, N[column](x))`` of corrected response ``j`` at ``x``; None if no x is inside."""
+        xa, xb = self.span[j]
+        inside = (x > xa) & (x < xb)
+        if not inside.any():
+            return None
+        L = xb - xa
+        return inside, hermite((x - xa) / L, L)[0][..., self.column[j]]
+
+    def add_to(self, out: np.ndarray, x: np.ndarray, F: np.ndarray) -> None:
+        """Add the correction of forces ``F`` (N, downward positive) at ``x`` (m) to ``out`` in place.
+
+        ``x`` and ``F`` have shape ``(..., n_wheels)`` and ``out`` ``(..., n_responses)``: one
+        step, or a block of steps.
+        """
+        for j, row in enumerate(self.rows):
+            hit = self._shape(j, x)
+            if hit is not None:
+                inside, N = hit
+                out[..., row] += self.sign[j] * np.sum(np.where(inside, N * F, 0.0), axis=-1)
+
+    def per_newton(self, x: np.ndarray, n_responses: int) -> np.ndarray:
+        """Correction per newton of downward force at each position ``x`` (m), ``(n_responses, m)``."""
+        out = np.zeros((n_responses, len(x)))
+        for j, row in enumerate(self.rows):
+            hit = self._shape(j, x)
+            if hit is not None:
+                inside, N = hit
+                out[row, inside] = self.sign[j] * N[inside]
+        return out
+
+
 def point_load_correction(bridge: LinearBridge, responses: list[Response], x: np.ndarray) -> np.ndarray:
     """Part of each response due to unit downward forces at ``x`` acting on the section's own element.
 
@@ -156,18 +226,7 @@ def point_load_correction(bridge: LinearBridge, responses: list[Response], x: np
         Correction per newton of downward force at each position.
     """
     x = np.atleast_1d(np.asarray(x, dtype=float))
-    out = np.zeros((len(responses), len(x)))
-    for r_i, r in enumerate(responses):
-        shape = correction_shape(bridge, r)
-        if shape is None:
-            continue
-        k, col, sign = shape
-        xa, xb = bridge.deck_ends[k]
-        inside = (x > xa) & (x < xb)
-        if np.any(inside):
-            L = xb - xa
-            out[r_i, inside] = sign * hermite((x[inside] - xa) / L, L)[0][:, col]
-    return out
+    return PointLoadCorrection.of(bridge, responses).per_newton(x, len(responses))
 
 
 def influence_lines(bridge: LinearBridge, responses: list[Response], x: np.ndarray) -> np.ndarray:
