@@ -10,10 +10,10 @@ from trainbridge.models.bridge import Damping, LinearBridge, build_bridge
 from trainbridge.models.presets.beams import continuous_beam, simple_beam
 from trainbridge.models.presets.paper import MONITORED_CABLES, paper_bridge
 from trainbridge.models.responses import Response, cable_response, section_responses
-from trainbridge.models.statics import DeadLoadState, StaticsOptions
+from trainbridge.models.statics import DeadLoadState, StaticsError, StaticsOptions
 from trainbridge.models.structure import MonitorPoint, Structure
 
-from .scenario import ScenarioError
+from .errors import RunFailed, ScenarioError
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +49,8 @@ def make_bridge(scenario: dict[str, Any], n_modes: int = 20) -> tuple[LinearBrid
         return build_bridge(structure, make_damping(scenario["bridge"]), options=options, n_modes=n_modes)
     except ValueError as exc:  # a model that cannot be analysed (mechanism, inconsistent damping)
         raise ScenarioError("bridge", scenario["bridge"]["preset"], f"an analysable bridge ({exc})") from None
+    except StaticsError as exc:  # the dead-load analysis failed: a failed computation, not bad input
+        raise RunFailed(str(exc)) from None
 
 
 def monitored_responses(scenario: dict[str, Any], bridge: LinearBridge) -> list[Response]:

@@ -32,7 +32,7 @@ import numpy as np
 
 from .coupling import CouplingConfig, CouplingEngine, extrapolate
 from .errors import RunFailed
-from .scenario import ScenarioError
+from .errors import ScenarioError
 
 log = logging.getLogger(__name__)
 

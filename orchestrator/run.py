@@ -21,7 +21,7 @@ from trainbridge.models.coupled import CoupledOptions, History, SolverDivergedEr
 from .errors import RunFailed, classify
 from .factory import make_bridge, make_passage, make_track, make_train, monitored_responses
 from .io import atomic_write_text
-from .scenario import ScenarioError
+from .errors import ScenarioError
 
 log = logging.getLogger(__name__)
 

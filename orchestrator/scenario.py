@@ -13,6 +13,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from .errors import ScenarioError
+
 BRIDGE_PRESETS = ("paper", "simple_beam", "continuous_beam")
 TRAIN_PRESETS = ("paper", "locomotive")
 TRAIN_MODELS = ("car_10dof", "sprung_4axle", "sprung_2axle", "moving_mass_4axle", "moving_force_4axle")
@@ -26,17 +28,6 @@ INTEGRATORS = ("newmark", "wilson")
 SCHEMES = ("gauss-seidel", "jacobi")
 ACCELERATIONS = ("none", "constant", "aitken", "iqn-ils")
 MAX_SPEED_KMH = 500.0
-
-
-class ScenarioError(ValueError):
-    """A scenario is invalid. ``str(err)`` is the one message shown to the user."""
-
-    def __init__(self, path: str, value: Any, expected: str):
-        self.path, self.value, self.expected = path, value, expected
-        shown = repr(value)
-        if len(shown) > 80:
-            shown = shown[:77] + "..."
-        super().__init__(f"scenario key '{path}': got {shown}, expected {expected}")
 
 
 # ----------------------------------------------------------------------------- primitives
