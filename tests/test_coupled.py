@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 from trainbridge.models.bridge import linearise
 from trainbridge.models.coupled import CoupledOptions, Passage, SolverDivergedError, solve_coupled
 from trainbridge.models.presets.beams import simple_beam
-from trainbridge.models.responses import section_responses
+from trainbridge.models.responses import Response, point_load_correction, section_responses
 from trainbridge.models.track import make_irregularity
 from trainbridge.models.trains import train_from_vehicles
 from trainbridge.models.vehicles import moving_force, moving_mass, sprung_mass
@@ -83,8 +83,27 @@ def test_sprung_mass_against_modal_solution(beam):
     assert h.responses[on, 0].min() == pytest.approx(mid_ref.min(), rel=5e-3)
     assert h.contact[on, 0].max() == pytest.approx(F_ref.max(), rel=1e-2)
     assert h.contact[on, 0].min() == pytest.approx(F_ref.min(), rel=1e-2)
-    # the published static deflection of this bridge under the vehicle weight: 2.206 mm
-    assert Mv * G * L**3 / (48 * E * I) == pytest.approx(2.206e-3, rel=2e-3)
+
+
+def damped_beam(ratio=0.05):
+    from trainbridge.models.bridge import Damping
+
+    s = simple_beam(L, 20, E, I, 1.0e3, m)
+    return s, linearise(s, None, Damping(ratios=(ratio, ratio)))
+
+
+def test_slow_sprung_mass_gives_the_published_static_deflection():
+    """At walking pace (speed parameter ~0.004) on a damped beam the passage is quasi-static.
+
+    The midspan deflection peak is the published static deflection of this bridge under the
+    vehicle weight, 2.206 mm (Yang & Yau 1997), the moment peak P L / 4, the contact force the weight.
+    """
+    s, b = damped_beam()
+    h = solve_coupled(b, train_from_vehicles([sprung_mass(Mv, 0.0, kv, 0.0)]), make_irregularity({"kind": "none"}, 0, L),
+                      Passage(1.0), section_responses(s.section("mid"), ("deflection", "moment")), CoupledOptions(dt=0.01))
+    assert h.responses[:, 0].min() == pytest.approx(-2.206e-3, rel=1e-3)
+    assert h.responses[:, 1].max() == pytest.approx(Mv * G * L / 4, rel=1e-3)
+    np.testing.assert_allclose(h.contact[:, 0], Mv * G, rtol=1e-3)
 
 
 def test_newmark_is_second_order_on_a_moving_mass():
@@ -140,3 +159,62 @@ def test_divergence_is_caught(beam):
     with pytest.raises(SolverDivergedError, match="diverged at step"):
         solve_coupled(bad, train_from_vehicles([moving_force(1e5)]), make_irregularity({"kind": "none"}, 0, L),
                       Passage(V, tail=5.0), section_responses(s.section("mid"), ("deflection",)), CoupledOptions(dt=1e-3))
+
+
+# Sections at a node, seen from both elements that meet there: the recorder corrects the end of
+# the element carrying the wheel (the other end is exact: its element is unloaded).
+LE = L / 20
+
+
+def node_sections(node):
+    return [Response("moment", "left", node - 1, 1.0), Response("moment", "right", node, 0.0),
+            Response("shear", "left", node - 1, 1.0), Response("shear", "right", node, 0.0)]
+
+
+def on_adjacent_elements(x, xs):
+    """Wheel strictly inside one of the two elements at the node at ``xs`` (not at a node)."""
+    return (np.abs(x - xs) < LE) & (np.abs(x - xs) > 1e-6)
+
+
+@pytest.mark.parametrize("node", [10, 6])
+def test_nodal_section_forces_of_a_slow_moving_force_are_the_static_closed_form(node):
+    """Quasi-static passage: moment and shear at a node against the simple beam's closed form.
+
+    With the wheel on an element next to the section the uncorrected nodal values are off by the
+    fixed-end forces of that element (~3 % of P L / 4 for the moment, up to P for the shear).
+    """
+    s, b = damped_beam()
+    P = Mv * G
+    xs = node * LE
+    h = solve_coupled(b, train_from_vehicles([moving_force(P)]), make_irregularity({"kind": "none"}, 0, L),
+                      Passage(1.0), node_sections(node), CoupledOptions(dt=0.01))
+    a = h.axle_x[:, 0]
+    near = on_adjacent_elements(a, xs)
+    assert near.sum() > 200
+    M_static = np.where(a < xs, P * a * (L - xs) / L, P * xs * (L - a) / L)
+    V_static = np.where(a < xs, -P * a / L, P * (L - a) / L)  # V = dM/dx at the section
+    for col in (0, 1):
+        np.testing.assert_allclose(h.responses[near, col], M_static[near], atol=1e-3 * P * L / 4)
+        np.testing.assert_allclose(h.responses[near, 2 + col], V_static[near], atol=5e-3 * P)
+
+
+@pytest.mark.parametrize("vehicle", [moving_force(Mv * G), moving_mass(Mv)], ids=["force", "mass"])
+def test_nodal_section_forces_at_speed_are_continuous_and_corrected(beam, vehicle):
+    """At 100 km/h the two sides of a node agree (no load acts at the node itself; the elements'
+    own inertia is a small remainder), and each side differs from the plain interpolated
+    value just inside its element by the point-load correction times the contact force."""
+    s, b = beam
+    node, P = 10, Mv * G
+    xs = node * LE
+    inner = [Response("moment", "in_left", node - 1, 1.0 - 1e-9), Response("moment", "in_right", node, 1e-9)]
+    h = solve_coupled(b, train_from_vehicles([vehicle]), make_irregularity({"kind": "none"}, 0, L), Passage(V),
+                      node_sections(node) + inner, CoupledOptions(dt=5e-4))
+    a, F = h.axle_x[:, 0], h.contact[:, 0]
+    near = on_adjacent_elements(a, xs)
+    r = h.responses[near]
+    np.testing.assert_allclose(r[:, 0], r[:, 1], atol=2e-3 * P * L / 4)
+    np.testing.assert_allclose(r[:, 2], r[:, 3], atol=3e-2 * P)
+    corr = point_load_correction(b, node_sections(node)[:2], a[near])
+    assert np.abs(corr[0]).max() > 0.1 * LE  # the check is not vacuous: the correction is large here
+    np.testing.assert_allclose(r[:, 0], r[:, 4] + corr[0] * F[near], atol=1e-6 * P * L / 4)
+    np.testing.assert_allclose(r[:, 1], r[:, 5] + corr[1] * F[near], atol=1e-6 * P * L / 4)
