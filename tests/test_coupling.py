@@ -436,6 +436,45 @@ def test_registries_accept_a_class(contracting):
         CouplingConfig(acceleration=int)
 
 
+@pytest.mark.parametrize("name", sorted(SCHEMES))
+def test_config_iterates_and_names_from_a_registered_scheme(name):
+    by_name = CouplingConfig(scheme=name, acceleration="none")
+    by_class = CouplingConfig(scheme=SCHEMES[name], acceleration=ACCELERATIONS["none"])
+    expected = name != "explicit"
+    assert SCHEMES[name].implicit is expected
+    for config in (by_name, by_class):
+        assert config.iterates is expected
+        assert config.scheme_name == name
+        assert config.acceleration_name == "none"
+
+
+@pytest.mark.parametrize("name", sorted(ACCELERATIONS))
+def test_config_acceleration_name_is_the_registry_key(name):
+    assert CouplingConfig(acceleration=name).acceleration_name == name
+    assert CouplingConfig(acceleration=ACCELERATIONS[name]).acceleration_name == name
+
+
+def test_config_names_of_unregistered_classes_are_their_class_names():
+    class SinglePass(GaussSeidelScheme):
+        implicit = False
+
+    class HeavyRelaxation(ConstantRelaxation):
+        pass
+
+    config = CouplingConfig(scheme=SinglePass, acceleration=HeavyRelaxation)
+    assert config.iterates is False
+    assert config.scheme_name == "SinglePass"
+    assert config.acceleration_name == "HeavyRelaxation"
+    assert CouplingConfig(scheme=type("Sweep", (GaussSeidelScheme,), {})).iterates is True
+
+
+def test_config_properties_are_read_only():
+    config = CouplingConfig()
+    for attribute in ("iterates", "scheme_name", "acceleration_name"):
+        with pytest.raises(AttributeError):
+            setattr(config, attribute, None)
+
+
 # --------------------------------------------------------------------------- convergence measures
 
 

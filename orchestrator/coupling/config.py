@@ -18,7 +18,7 @@ from .convergence import (
     RelativeConvergence,
 )
 from .schemes import SCHEMES, CouplingScheme
-from .validation import _require_choice, _require_int, _require_real, _resolve
+from .validation import _registry_name, _require_choice, _require_int, _require_real, _resolve
 
 __all__ = ["CouplingConfig"]
 
@@ -132,6 +132,21 @@ class CouplingConfig:
                 f"{', '.join(sorted(known))}"
             )
         return cls(**options)
+
+    @property
+    def iterates(self) -> bool:
+        """Whether the scheme iterates within a step (False for ``"explicit"``)."""
+        return _resolve(SCHEMES, self.scheme, CouplingScheme, "scheme").implicit
+
+    @property
+    def scheme_name(self) -> str:
+        """Registry key of the scheme (a name or a registered class), else its class name."""
+        return _registry_name(SCHEMES, self.scheme)
+
+    @property
+    def acceleration_name(self) -> str:
+        """Registry key of the acceleration (a name or a registered class), else its class name."""
+        return _registry_name(ACCELERATIONS, self.acceleration)
 
     def build_scheme(self) -> CouplingScheme:
         """A new instance of the configured scheme."""

@@ -50,7 +50,8 @@ class CouplingScheme(ABC):
 
     #: Registry name, for messages.
     name: ClassVar[str] = "scheme"
-    #: False for schemes that do a single pass per step.
+    #: Whether the scheme iterates within a step; False for a single pass per
+    #: step (explicit). :attr:`CouplingConfig.iterates` reads it.
     implicit: ClassVar[bool] = True
     #: True if ``y`` is part of the iterate, so that a vanishing ``x`` residual
     #: alone does not mean convergence (Jacobi).
@@ -70,6 +71,7 @@ class GaussSeidelScheme(CouplingScheme):
     """``y = first(x_k)``, ``x~ = second(y)``; accelerated vector ``x``."""
 
     name = "gauss-seidel"
+    implicit = True
 
     def __init__(self) -> None:
         self._values: np.ndarray | None = None
@@ -125,6 +127,7 @@ class JacobiScheme(CouplingScheme):
     """
 
     name = "jacobi"
+    implicit = True
     iterates_y = True
 
     def __init__(self) -> None:

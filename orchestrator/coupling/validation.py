@@ -59,3 +59,12 @@ def _resolve(registry: Mapping[str, type], value: Any, base: type, key: str) -> 
         f"{', '.join(map(repr, registry))} or a subclass of {base.__name__}"
     )
 
+
+def _registry_name(registry: Mapping[str, type], value: str | type) -> str:
+    """The registry key of ``value`` (a key or a registered class), else the class name."""
+    if isinstance(value, str):
+        return value
+    for key, cls in registry.items():
+        if cls is value:
+            return key
+    return value.__name__
