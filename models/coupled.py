@@ -25,7 +25,8 @@ from scipy.linalg.lapack import dgesv as _dgesv
 
 from .bridge import LinearBridge
 from .integrators import make_integrator
-from .partitioned import BridgeOperator, VehicleBlocks, VehicleStepper, wheel_kinematics
+from .kinematics import Passage, wheel_kinematics
+from .partitioned import BridgeOperator, VehicleBlocks, VehicleStepper
 from .responses import PointLoadCorrection, Response, response_matrix
 from .trains import Train, train_matrices
 
@@ -38,41 +39,6 @@ class SolverDivergedError(RuntimeError):
     def __init__(self, step: int, time_s: float, what: str):
         self.step, self.time_s = step, time_s
         super().__init__(f"integration diverged at step {step} (t = {time_s:.4f} s): {what}")
-
-
-@dataclass(frozen=True)
-class Passage:
-    """Kinematics of one train passage: constant speed (optionally constant acceleration).
-
-    Attributes
-    ----------
-    speed : float
-        Train speed at t = 0, m/s.
-    start_x : float
-        Position of the leading axle at t = 0, m (0: entering the bridge).
-    accel : float
-        Train acceleration, m/s^2.
-    tail : float
-        Free-vibration time after the last axle leaves the bridge, s.
-    """
-
-    speed: float
-    start_x: float = 0.0
-    accel: float = 0.0
-    tail: float = 0.0
-
-    def __post_init__(self) -> None:
-        if not (np.isfinite(self.speed) and self.speed > 0):
-            raise ValueError(f"speed must be positive, got {self.speed!r} m/s")
-        if self.accel != 0.0:
-            raise ValueError("only constant-speed passages are supported (accel = 0)")
-
-    def duration(self, train: Train, bridge_end: float) -> float:
-        """Time until the last axle leaves the deck plus the tail, s."""
-        return (bridge_end + train.wheelbase - self.start_x) / self.speed + self.tail
-
-    def positions(self, train: Train, t: float) -> np.ndarray:
-        return self.start_x + self.speed * t + 0.5 * self.accel * t * t - train.axle_offsets
 
 
 @dataclass(frozen=True)
@@ -237,7 +203,7 @@ def solve_coupled(
     T = passage.duration(train, x_end)
     n_steps = int(np.floor(T / h + 1e-9)) + 1  # the last axle ends strictly past the deck end
     na = train.n_axles
-    V, Acc = passage.speed, passage.accel
+    V, Acc = passage.speed, 0.0
     ca, cv = op.ca, op.cv
     tau = scheme.tau
     m_w = veh.b.m_w
@@ -308,7 +274,7 @@ def solve_coupled(
                 x = passage.positions(train, t1)
                 pts1 = bridge.deck_interpolation(x)
                 on = pts1.on
-                F = veh.contact_force(vstate, *wheel_kinematics(pts1, *bstate, V, Acc, irregularity.evaluate(x)))
+                F = veh.contact_force(vstate, *wheel_kinematics(pts1, *bstate, V, irregularity.evaluate(x)))
             out_F[k + 1] = F
             out_x[k + 1] = x
             d_buf[c] = bstate[0]

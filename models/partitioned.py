@@ -18,7 +18,9 @@ import scipy.sparse.linalg as spla
 
 from .bridge import DeckPoints, LinearBridge
 from .integrators import make_integrator
+from .kinematics import deck_window, rail_motion
 from .trains import TrainMatrices
+from .vehicles import wheel_force
 
 
 #: The blocks of eq. (8) for one vehicle or a whole train (block-diagonal), SI units.
@@ -85,8 +87,7 @@ class VehicleStepper:
     def contact_force(self, state, z, zd, zdd) -> np.ndarray:
         """Contact force (N) of a state with the given wheel motion (eq. 9)."""
         q, qd, _ = state
-        b = self.b
-        return b.static_loads + b.m_w * zdd + b.C_ll @ zd + b.K_ll @ z + b.C_lu @ qd + b.K_lu @ q
+        return wheel_force(self.b, q, qd, z, zd, zdd)
 
 
 class BridgeOperator:
@@ -135,44 +136,6 @@ class BridgeOperator:
         return z, z.copy(), z.copy()
 
 
-def wheel_kinematics(pts: DeckPoints, d, v, a, speed: float, accel: float, irr) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rail motion under each wheel, eqs. (17)-(19): deck displacement plus irregularity.
-
-    Parameters
-    ----------
-    pts : DeckPoints
-        Deck interpolation at the wheel positions.
-    d, v, a : ndarray (n,)
-        Bridge displacement (m), velocity, acceleration (reduced DOFs).
-    speed, accel : float
-        Train speed (m/s) and acceleration (m/s^2).
-    irr : tuple of ndarray
-        ``(r, r', r'')`` at the wheel positions.
-    """
-    de, ve, ae = (np.append(x, 0.0)[pts.index] for x in (d, v, a))
-    return rail_motion(pts.N, pts.dN, pts.d2N, de, ve, ae, speed, accel, irr)
-
-
-def rail_motion(N, dN, d2N, de, ve, ae, speed: float, accel: float, irr) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Eqs. (17)-(19) from the shape functions and the gathered element DOFs (arrays (m, 4)).
-
-    ``de, ve, ae`` are the bridge displacement, velocity and acceleration at each wheel's four
-    element DOFs; ``irr`` is ``(r, r', r'')`` at the wheels.
-    """
-    r, r1, r2 = irr
-    z = np.einsum("ak,ak->a", N, de) + r
-    zd = np.einsum("ak,ak->a", N, ve) + speed * np.einsum("ak,ak->a", dN, de) + speed * r1
-    zdd = (
-        np.einsum("ak,ak->a", N, ae)
-        + 2 * speed * np.einsum("ak,ak->a", dN, ve)
-        + speed**2 * np.einsum("ak,ak->a", d2N, de)
-        + accel * np.einsum("ak,ak->a", dN, de)
-        + accel * r1
-        + speed**2 * r2
-    )
-    return z, zd, zdd
-
-
 class BridgeStepper:
     """Step the bridge under given contact forces; return the rail motion under the wheels.
 
@@ -206,17 +169,16 @@ class BridgeStepper:
             w = tuple(np.where(valid, a, 0.0) for a in (pts.N, pts.dN, pts.d2N))
             dd = op.dmap[pts.index]
             # the window of deck DOFs under the train: the loads touch only those columns of Zcore
-            lo = int(dd[valid].min()) if valid.any() else 0
-            hi = int(dd[valid].max()) + 1 if valid.any() else 1
+            lo, hi = (int(i) for i in deck_window(dd, valid))
             local = np.where(valid, dd - lo, 0)
             self._pts = (pts, np.where(valid, pts.index, 0), local, (lo, hi), w, self.irr.evaluate(x))
             self._key = key
         return self._pts
 
-    def step(self, state, history, x, speed, accel, F):
+    def step(self, state, history, x, speed, F):
         """One step with contact forces ``F`` (N) at positions ``x`` (m) at the evaluation point.
 
-        ``history`` is :meth:`BridgeOperator.history` of ``state`` (computed once per step and
+        ``speed`` is the train speed (m/s); ``history`` is :meth:`BridgeOperator.history` of ``state`` (computed once per step and
         reused by every iteration of a partitioned master).
 
         Returns
@@ -233,6 +195,6 @@ class BridgeStepper:
         d_t = d_star - self._Zcore[:, lo:hi] @ u  # the wheels push the deck down: load -N^T F
         v_t = op.cv * d_t + hv
         a_t = op.ca * d_t + ha
-        kin = rail_motion(N, dN, d2N, d_t[idx], v_t[idx], a_t[idx], speed, accel, (r, r1, r2))
+        kin = rail_motion(N, dN, d2N, d_t[idx], v_t[idx], a_t[idx], speed, (r, r1, r2))
         new = op.scheme.finish(*state, d_t, v_t, a_t, op.h)
         return new, kin

@@ -3,8 +3,8 @@
 Every irregularity evaluates ``(r, dr/dx, d2r/dx2)`` (m, -, 1/m), vectorised over any array
 shape, and is exactly zero outside its active range (the bridge ``[x_start, x_end]``, or the part
 of it covered by a measured file): off the bridge the rail is rigid and smooth (DESIGN.md s. 3).
-The wheel sees ``z = y_b + r`` and the total derivatives ``v r'`` and ``a r' + v^2 r''``
-(eqs. 17-19 of Au, Wang & Cheung 2001); :func:`irregularity_motion` returns that part.
+The wheel sees ``z = y_b + r`` and the total derivatives ``v r'`` and ``v^2 r''`` (eqs. 17-19 of
+Au, Wang & Cheung 2001; :func:`trainbridge.models.kinematics.rail_motion`).
 
 Kinds (registry :data:`IRREGULARITIES`, factory :func:`make_irregularity`):
 
@@ -44,7 +44,6 @@ __all__ = [
     "SPECTRA",
     "IRREGULARITIES",
     "make_irregularity",
-    "irregularity_motion",
     "read_profile",
 ]
 
@@ -715,26 +714,3 @@ def make_irregularity(spec: Mapping[str, Any] | None, x_start: float, x_end: flo
     if missing:
         raise ValueError(f"irregularity {kind!r}: missing parameters {missing}")
     return IRREGULARITIES[kind](x_start=x_start, x_end=x_end, **params)
-
-
-def irregularity_motion(irregularity: Irregularity, x: Any, speed: float, accel: float = 0.0) -> Triple:
-    """Irregularity part of the wheel motion (eqs. 17-19): ``r``, ``v r'``, ``a r' + v^2 r''``.
-
-    Parameters
-    ----------
-    irregularity : Irregularity
-    x : array_like
-        Wheel positions, m.
-    speed : float
-        Horizontal speed v, m/s.
-    accel : float, default 0
-        Horizontal acceleration a, m/s^2.
-
-    Returns
-    -------
-    r, rd, rdd : ndarray
-        m, m/s, m/s^2.
-    """
-    v, a = _real("speed", speed), _real("accel", accel)
-    r, r1, r2 = irregularity.evaluate(x)
-    return r, v * r1, a * r1 + v * v * r2

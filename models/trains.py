@@ -1,7 +1,8 @@
-"""Trains: ordered sequences of vehicles and the kinematics of their axles.
+"""Trains: ordered sequences of vehicles, their axle layout and their assembled matrices.
 
 Convention (DESIGN.md section 3): the train moves in +x; at t = 0 its **leading axle** is at
-``x_front0`` (0 by default, the bridge entrance). Axle positions are therefore expressed by
+``x_front0`` (0 by default, the bridge entrance; see :mod:`~trainbridge.models.kinematics`).
+Axle positions are therefore expressed by
 :attr:`Train.axle_offsets`, the distance of every axle behind the leading axle
 (``axle_offsets[0] == 0``). The distance of the leading axle behind the train's front end is
 :attr:`Train.front_axle_offset`.
@@ -23,8 +24,6 @@ __all__ = [
     "TrainMatrices",
     "train_from_vehicles",
     "degenerate",
-    "axle_positions",
-    "axle_speeds",
     "train_matrices",
     "train_contact_force",
     "PAPER_N_CARRIAGES",
@@ -217,63 +216,6 @@ def degenerate(
     if not callable(model) and not (isinstance(model, str) and model in CAR_MODELS):
         raise ValueError(f"model = {model!r}: expected one of {sorted(CAR_MODELS)} or a callable")
     return build_vehicle(model, CarParameters.from_mapping(params))
-
-
-def _kinematics_inputs(t: Any, speed: Any, accel: Any) -> tuple[np.ndarray, float, float]:
-    t = np.asarray(t, dtype=float)
-    if not np.all(np.isfinite(t)):
-        raise ValueError(f"t = {t!r}: expected finite times in s")
-    try:
-        v = float(speed)
-        a = float(accel)
-    except (TypeError, ValueError):
-        raise ValueError(f"speed = {speed!r}, accel = {accel!r}: expected real numbers (m/s, m/s^2)") from None
-    if not np.isfinite(v) or v < 0.0:
-        raise ValueError(f"speed = {speed!r}: expected a finite speed >= 0 m/s (the train moves in +x)")
-    if not np.isfinite(a):
-        raise ValueError(f"accel = {accel!r}: expected a finite acceleration in m/s^2")
-    return t, v, a
-
-
-def axle_positions(train: Train, t: Any, speed: float, x_front0: float = 0.0, accel: float = 0.0) -> np.ndarray:
-    """Position x of every axle at time(s) t.
-
-    The leading axle is at ``x_front0 + v t + a t^2/2`` and every other axle
-    ``axle_offsets[i]`` behind it (project convention: ``x_front0 = 0``, the leading axle at
-    the bridge entrance at t = 0). The train's front end is ``front_axle_offset`` ahead of it.
-
-    Parameters
-    ----------
-    train : Train
-    t : float or array_like
-        Time(s), s.
-    speed : float
-        Speed v at t = 0, m/s (>= 0).
-    x_front0 : float, default 0
-        Position of the leading axle at t = 0, m.
-    accel : float, default 0
-        Constant acceleration a, m/s^2.
-
-    Returns
-    -------
-    ndarray, shape ``np.shape(t) + (n_axles,)``
-        Axle positions, m.
-    """
-    t, v, a = _kinematics_inputs(t, speed, accel)
-    try:
-        x0 = float(x_front0)
-    except (TypeError, ValueError):
-        raise ValueError(f"x_front0 = {x_front0!r}: expected a real position in m") from None
-    if not np.isfinite(x0):
-        raise ValueError(f"x_front0 = {x_front0!r}: expected a finite position in m")
-    lead = x0 + v * t + 0.5 * a * t * t
-    return lead[..., None] - train.axle_offsets
-
-
-def axle_speeds(train: Train, t: Any, speed: float, accel: float = 0.0) -> np.ndarray:
-    """Horizontal speed of every axle at time(s) t, ``v + a t``, m/s (rigid train)."""
-    t, v, a = _kinematics_inputs(t, speed, accel)
-    return np.broadcast_to((v + a * t)[..., None], t.shape + (train.n_axles,)).copy()
 
 
 @dataclass(frozen=True, eq=False)

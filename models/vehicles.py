@@ -45,6 +45,7 @@ __all__ = [
     "Vehicle",
     "CarParameters",
     "contact_force",
+    "wheel_force",
     "upper_load",
     "natural_frequencies",
     "car_10dof",
@@ -281,10 +282,40 @@ def upper_load(vehicle: Vehicle, z: Any, zd: Any) -> np.ndarray:
     return -(zd @ vehicle.C_ul.T + z @ vehicle.K_ul.T)
 
 
-def contact_force(vehicle: Vehicle, q: Any, qd: Any, z: Any, zd: Any, zdd: Any) -> np.ndarray:
-    """Total wheel-rail contact force per axle (eq. 9 with A26-A29), compression positive.
+def _times(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    # a @ x for one state, x @ a.T for a batch (..., n): same products, one per state
+    return a @ x if x.ndim == 1 else x @ a.T
 
-    ``F = static_loads + m_w zdd + C_lu qd + C_ll zd + K_lu q + K_ll z``
+
+def wheel_force(blocks: Any, q: np.ndarray, qd: np.ndarray, z: np.ndarray, zd: np.ndarray,
+                zdd: np.ndarray) -> np.ndarray:
+    """Eq. (9) with A26-A29: ``F = R_w + m_w zdd + C_ll zd + K_ll z + C_lu qd + K_lu q``.
+
+    The one statement of the contact force, unchecked (used in stepping loops).
+
+    Parameters
+    ----------
+    blocks : Vehicle or TrainMatrices
+        Anything with the blocks ``static_loads, m_w, C_ll, K_ll, C_lu, K_lu`` of eq. (8).
+    q, qd : ndarray, shape (nu,) or (..., nu)
+        Upper DOF displacements (m, rad) and velocities (m/s, rad/s) from static equilibrium.
+    z, zd, zdd : ndarray, shape (na,) or (..., na)
+        Rail elevation under each wheel (m) and its total time derivatives (m/s, m/s^2).
+
+    Returns
+    -------
+    ndarray, shape (na,) or (..., na)
+        Contact force per axle, N, compression positive.
+    """
+    b = blocks
+    return (b.static_loads + b.m_w * zdd + _times(b.C_ll, zd) + _times(b.K_ll, z)
+            + _times(b.C_lu, qd) + _times(b.K_lu, q))
+
+
+def contact_force(vehicle: Vehicle, q: Any, qd: Any, z: Any, zd: Any, zdd: Any) -> np.ndarray:
+    """Total wheel-rail contact force per axle (eq. 9), compression positive, checked inputs.
+
+    ``F = static_loads + m_w zdd + C_lu qd + C_ll zd + K_lu q + K_ll z`` (see :func:`wheel_force`).
 
     Parameters
     ----------
@@ -299,19 +330,14 @@ def contact_force(vehicle: Vehicle, q: Any, qd: Any, z: Any, zd: Any, zdd: Any) 
     ndarray, shape (..., na)
         Contact force per axle, N. A negative value means the wheel would lift off.
     """
-    q = np.asarray(q, dtype=float)
-    qd = np.asarray(qd, dtype=float)
-    z = np.asarray(z, dtype=float)
-    zd = np.asarray(zd, dtype=float)
-    zdd = np.asarray(zdd, dtype=float)
+    q, qd, z, zd, zdd = (np.asarray(a, dtype=float) for a in (q, qd, z, zd, zdd))
     if q.shape[-1:] != (vehicle.n_upper,) and vehicle.n_upper:
         raise ValueError(f"q: expected last dimension {vehicle.n_upper}, got shape {q.shape}")
     if z.shape[-1:] != (vehicle.n_axles,):
         raise ValueError(f"z: expected last dimension {vehicle.n_axles}, got shape {z.shape}")
-    force = vehicle.static_loads + vehicle.m_w * zdd + zd @ vehicle.C_ll.T + z @ vehicle.K_ll.T
-    if vehicle.n_upper:
-        force = force + qd @ vehicle.C_lu.T + q @ vehicle.K_lu.T
-    return force
+    if not vehicle.n_upper:  # no upper DOFs: empty state of the batch's shape
+        q = qd = np.zeros(z.shape[:-1] + (0,))
+    return wheel_force(vehicle, q, qd, z, zd, zdd)
 
 
 def natural_frequencies(vehicle: Vehicle, on_rigid_track: bool = True) -> np.ndarray:

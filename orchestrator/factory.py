@@ -125,7 +125,7 @@ def make_track(scenario: dict[str, Any], bridge: LinearBridge):
 
 
 def make_passage(scenario: dict[str, Any]):
-    from trainbridge.models.coupled import Passage
+    from trainbridge.models.kinematics import Passage
 
     t = scenario["train"]
     return Passage(speed=t["speed_kmh"] / 3.6, start_x=t["start_x"], tail=scenario["solver"]["tail"])

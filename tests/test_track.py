@@ -10,6 +10,7 @@ import pytest
 from scipy.integrate import quad
 
 from trainbridge.models import track
+from trainbridge.models.kinematics import rail_motion
 from trainbridge.models.track import SPECTRA, make_irregularity
 
 X0, X1 = 0.0, 750.0
@@ -236,10 +237,13 @@ def test_file_missing(tmp_path):
         make_irregularity({"kind": "file", "path": str(tmp_path / "nothere.csv")}, X0, X1)
 
 
-def test_irregularity_motion():
+def test_irregularity_part_of_the_rail_motion():
+    # on a motionless deck the wheel sees r, v r' and v^2 r'' (eqs. 17-19)
     irr = make_irregularity({"kind": "sine", "amplitude": 0.005, "wavelength": 11.5}, X0, X1)
-    x, v, a = np.array([3.0, 40.0]), 27.8, 0.4
-    r, rd, rdd = track.irregularity_motion(irr, x, v, a)
+    x, v = np.array([3.0, 40.0]), 27.8
+    still = np.zeros((2, 4))
+    r, rd, rdd = rail_motion(still, still, still, still, still, still, v, irr.evaluate(x))
     k = 2 * math.pi / 11.5
+    np.testing.assert_allclose(r, 0.005 * np.sin(k * x))
     np.testing.assert_allclose(rd, v * 0.005 * k * np.cos(k * x))
-    np.testing.assert_allclose(rdd, a * 0.005 * k * np.cos(k * x) - v * v * 0.005 * k * k * np.sin(k * x))
+    np.testing.assert_allclose(rdd, -v * v * 0.005 * k * k * np.sin(k * x))

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from trainbridge.models import trains, vehicles
+from trainbridge.models import kinematics, trains, vehicles
 from trainbridge.models.vehicle_specs import VehicleSpec, paper_train_specs, train_from_specs, vehicle_from_spec
 from trainbridge.models.vehicles import (
     CarParameters,
@@ -383,14 +383,16 @@ def test_paper_train_geometry():
 def test_axle_positions_and_models():
     tr = train_from_specs(paper_train_specs("sprung_2axle", damping_case=2))
     assert tr.n_axles == 16 and tr.n_upper == 16
-    x = trains.axle_positions(tr, [0.0, 2.0], speed=10.0, accel=0.5)
+    x = kinematics.axle_positions(tr, [0.0, 2.0], speed=10.0)
     assert x.shape == (2, 16)
-    assert x[0, 0] == 0.0 and x[1, 0] == pytest.approx(10.0 * 2 + 0.5 * 0.5 * 4)
+    assert x[0, 0] == 0.0 and x[1, 0] == pytest.approx(10.0 * 2)
     np.testing.assert_allclose(x[1] - x[1, 0], -tr.axle_offsets)
-    assert trains.axle_positions(tr, 1.0, 5.0, x_front0=-3.0).shape == (16,)
-    np.testing.assert_allclose(trains.axle_speeds(tr, 2.0, 10.0, 0.5), 11.0)
+    assert kinematics.axle_positions(tr, 1.0, 5.0, x_front0=-3.0).shape == (16,)
+    passage = kinematics.Passage(5.0, start_x=-3.0)
+    np.testing.assert_array_equal(passage.positions(tr, 1.0), kinematics.axle_positions(tr, 1.0, 5.0, x_front0=-3.0))
+    np.testing.assert_allclose(kinematics.axle_speeds(tr, [1.0, 2.0], 10.0), 10.0)
     with pytest.raises(ValueError, match="speed"):
-        trains.axle_positions(tr, 0.0, -1.0)
+        kinematics.axle_positions(tr, 0.0, -1.0)
     # damping case 2 halves the Table 3 constants
     loco = tr.vehicles[0]
     alpha, beta = 0.00025, 0.00125
