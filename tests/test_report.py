@@ -87,9 +87,9 @@ def findings(out) -> dict[str, str]:
 @pytest.fixture
 def fast_png(monkeypatch):
     """Skip the rasterisation (tests of tables and findings only): figures become PNG stubs."""
-    from trainbridge.orchestrator import report as rep
+    from trainbridge.orchestrator.report import figures
 
-    monkeypatch.setattr(rep, "_png", lambda fig: PNG_SIGNATURE + b"stub")
+    monkeypatch.setattr(figures, "png_bytes", lambda fig: PNG_SIGNATURE + b"stub")
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,274 @@
+"""The report's figures: the paper's Figures 5-17, the along-the-bridge chart and the methods figure.
+
+Every figure is drawn on a matplotlib figure with its own Agg canvas (:func:`agg_figure`), never
+through pyplot, so writing a report changes no process-wide matplotlib state. Speeds in km/h,
+impact factors dimensionless.
+"""
+from __future__ import annotations
+
+import io
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..io import atomic_write_bytes
+from .data import StudyData
+from .layout import (ALONG_FILE, DECK_ORDER, FIGURES, METHOD_MARKERS, METHODS_FILE, REFERENCE_MODEL, SYMBOLS,
+                     TOWER_SECTIONS, TRAIN_LABELS, FigureSpec, Series, describe)
+
+if TYPE_CHECKING:  # matplotlib is imported when a figure is drawn, not with the report
+    from matplotlib.figure import Figure
+
+log = logging.getLogger(__name__)
+
+
+# ----------------------------------------------------------------------------- canvas
+def agg_figure(figsize: tuple[float, float] = (6.0, 4.2)) -> Figure:
+    """A matplotlib figure on its own Agg canvas.
+
+    Drawing on it needs neither pyplot nor ``matplotlib.use``, so plotting leaves the process-wide
+    backend and pyplot's figure registry alone (no figure to close afterwards).
+
+    Parameters
+    ----------
+    figsize : (float, float)
+        Width and height, inches.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def png_bytes(fig: Figure, dpi: float = 120) -> bytes:
+    """The PNG file of a figure.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        A figure with a canvas, e.g. from :func:`agg_figure`.
+    dpi : float
+        Resolution, dots per inch.
+
+    Returns
+    -------
+    bytes
+    """
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()
+
+
+# ----------------------------------------------------------------------------- paper figures
+def _style_axes(ax, title: str) -> None:
+    """Axis labels, title, inward ticks on all sides and a light grid, as in the paper's figures."""
+    ax.set_xlabel("Speed (km/h)")
+    ax.set_ylabel("Impact factor")
+    ax.set_title(title, fontsize=9)
+    ax.tick_params(direction="in", top=True, right=True)
+    ax.grid(alpha=0.2)
+
+
+def plot_curves(curves: Sequence[tuple[str, str, np.ndarray, np.ndarray]], title: str) -> bytes:
+    """PNG of impact factor against speed, black lines with the paper's markers.
+
+    Parameters
+    ----------
+    curves : sequence of (label, marker, speeds, impact factors)
+        Non-finite points are left out (the line joins its neighbours).
+    title : str
+
+    Returns
+    -------
+    bytes
+        The PNG file.
+    """
+    fig = agg_figure()
+    ax = fig.add_subplot()
+    for label, marker, v, i in curves:
+        ok = np.isfinite(i)
+        ax.plot(v[ok], i[ok], color="black", lw=0.9, marker=marker, ms=5, mfc="white", mec="black",
+                label=f"{label}")
+    _style_axes(ax, title)
+    if all(np.nanmin(v) >= 0 for _, _, v, _ in curves if len(v)):
+        ax.set_xlim(left=0)
+    ax.legend(frameon=False, fontsize=8)
+    fig.tight_layout()
+    return png_bytes(fig)
+
+
+@dataclass
+class FigureOut:
+    """A figure written (file) or skipped (file None) and its caption."""
+
+    file: str | None
+    caption: str
+    skipped: str = ""
+
+
+def figure_caption(spec: FigureSpec, method: str | None, quick: bool) -> str:
+    """The paper's caption of a figure, then what our curves are."""
+    legend = "; ".join(f"—{SYMBOLS[s.marker]}—, {s.label}" for s in spec.series)
+    text = f"Figure {spec.number}. {spec.prefix}Impact factors based on {describe(spec.response)}: {legend}."
+    text += f" Ours: {spec.setting}; method: {method}."
+    return text + (" Quick run: coarse speed grid." if quick else "")
+
+
+def write_paper_figure(spec: FigureSpec, data: StudyData, method: str | None, quick: bool, out: Path) -> FigureOut:
+    """One of Figures 5-17, or a skip (logged) when none of its curves has data."""
+    caption = figure_caption(spec, method, quick)
+    curves = []
+    for s in spec.series:
+        v, i = data.curve(spec.response, s, method)
+        if np.isfinite(i).any():
+            curves.append((s.label, s.marker, v, i))
+    if not curves:
+        log.info("report: figure %d skipped: no data for %s", spec.number, spec.response)
+        remove_stale(out / spec.file)
+        return FigureOut(None, caption, f"no data for {spec.response} ({spec.setting})")
+    missing = [s.label for s in spec.series if s.label not in {c[0] for c in curves}]
+    if missing:
+        log.info("report: figure %d: no data for %s", spec.number, ", ".join(missing))
+        caption += f" No data for: {', '.join(missing)}."
+    title = f"Figure {spec.number}: {describe(spec.response)}"
+    atomic_write_bytes(out / spec.file, plot_curves(curves, title))
+    return FigureOut(spec.file, caption)
+
+
+def remove_stale(path: Path) -> None:
+    """Delete a figure or table of an earlier report that this report does not produce.
+
+    Parameters
+    ----------
+    path : Path
+        File of the output folder; nothing happens when it does not exist.
+    """
+    if path.exists():
+        log.info("report: removing stale %s", path.name)
+        path.unlink()
+
+
+def _along_config(data: StudyData, method: str | None) -> Series | None:
+    """Configuration of the along-the-bridge chart: case 2, train, 10-DOF model preferred."""
+    cands = [c for c in data.configs if c[3] == method]
+    if not cands:
+        return None
+    case, train, model, _ = min(cands, key=lambda c: (c[0] != 2, c[1] != "paper", c[2] != REFERENCE_MODEL, c[:3]))
+    return Series(f"damping case {case}, {TRAIN_LABELS.get(train, train)}, {model}", "o", case, train, model)
+
+
+def _along_group(key: str) -> tuple[int, str, tuple]:
+    """Group (rank, label) and in-group order of a response for the along-the-bridge chart."""
+    q, _, loc = key.partition(":")
+    if q == "tension":
+        n = loc[len("cable"):]
+        return 3, "cable tension", (int(n) if n.isdigit() else 10**6, loc)
+    if loc in TOWER_SECTIONS:
+        return 2, "tower C bending moment", (list(TOWER_SECTIONS).index(loc), loc)
+    order = (DECK_ORDER.index(loc) if loc in DECK_ORDER else len(DECK_ORDER), loc)
+    return (0, "deck bending moment", order) if q == "moment" else (1, f"deck {q}", order)
+
+
+def _along_label(key: str) -> str:
+    """Tick label of a response in the along-the-bridge chart, e.g. ``cable 22`` or ``R (tower)``."""
+    q, _, loc = key.partition(":")
+    if q == "tension":
+        return loc.replace("cable", "cable ")
+    if loc in TOWER_SECTIONS:
+        return f"{TOWER_SECTIONS[loc]} (tower)"
+    return loc if q == "moment" else f"{loc} ({q[:5]}.)"
+
+
+def along_values(data: StudyData, s: Series, method: str | None) -> list[tuple[str, str, float]]:
+    """(response, group label, max I) of every response with data, in order along the bridge."""
+    keys = sorted(data.responses, key=lambda k: (_along_group(k)[0], _along_group(k)[2]))
+    out = []
+    for k in keys:
+        p = data.peak(k, s, method)
+        if p.ok:
+            out.append((k, _along_group(k)[1], p.I))
+    return out
+
+
+def plot_along(values: Sequence[tuple[str, str, float]], title: str) -> bytes:
+    """PNG bar chart of max impact factor per section and cable, grouped and shaded by kind."""
+    from matplotlib.patches import Patch
+
+    shades = ["0.15", "0.55", "0.35", "1.0", "0.8", "0.7"]
+    groups = list(dict.fromkeys(g for _, g, _ in values))
+    fig = agg_figure((max(6.0, 0.45 * len(values) + 2.0), 4.2))
+    ax = fig.add_subplot()
+    x = np.arange(len(values))
+    colors = [shades[groups.index(g) % len(shades)] for _, g, _ in values]
+    heights = [i for _, _, i in values]
+    ax.bar(x, heights, color=colors, edgecolor="black", lw=0.6)
+    for xi, h in zip(x, heights):
+        ax.annotate(f"{h:.2f}", (xi, h), ha="center", va="bottom" if h >= 0 else "top", fontsize=7,
+                    xytext=(0, 2 if h >= 0 else -2), textcoords="offset points")
+    ax.set_xticks(x, [_along_label(k) for k, _, _ in values], rotation=45, ha="right", fontsize=8)
+    ax.set_ylabel("Maximum impact factor")
+    ax.set_title(title, fontsize=9)
+    ax.axhline(0, color="black", lw=0.6)
+    ax.legend(handles=[Patch(facecolor=shades[j % len(shades)], edgecolor="black", label=g) for j, g in enumerate(groups)],
+              frameon=False, fontsize=8)
+    fig.tight_layout()
+    return png_bytes(fig)
+
+
+def write_along(data: StudyData, method: str | None, quick: bool, out: Path) -> FigureOut:
+    """``impact_along_deck.png``: where impact is high or low along deck, towers and cables."""
+    s = _along_config(data, method)
+    values = along_values(data, s, method) if s else []
+    caption = ("Maximum impact factor over the speeds run for every monitored section and cable"
+               + (f" ({s.label}; method: {method})" if s else "") + "." + (" Quick run: coarse speed grid." if quick else ""))
+    if not values:
+        log.info("report: %s skipped: no data", ALONG_FILE)
+        remove_stale(out / ALONG_FILE)
+        return FigureOut(None, caption, "no data")
+    atomic_write_bytes(out / ALONG_FILE, plot_along(values, f"Maximum impact factor along the bridge ({s.label})"))
+    return FigureOut(ALONG_FILE, caption)
+
+
+def write_methods_figure(data: StudyData, quick: bool, out: Path, response: str = "moment:G") -> FigureOut | None:
+    """``fig_methods.png``: I against speed per method for one response (None with a single method)."""
+    if len(data.methods) < 2:
+        remove_stale(out / METHODS_FILE)
+        return None
+    cfgs = {c[:3] for c in data.configs if c[3] != data.primary}
+    cfgs &= {c[:3] for c in data.configs if c[3] == data.primary}
+    caption = f"Impact factors based on {describe(response)} computed by each solution method"
+    if not cfgs:
+        remove_stale(out / METHODS_FILE)
+        return FigureOut(None, caption + ".", "no configuration run with several methods")
+    case, train, model = min(cfgs, key=lambda c: (c[0] != 2, c[1] != "paper", c[2] != REFERENCE_MODEL, c))
+    curves = []
+    for m in data.methods:
+        v, i = data.curve(response, Series(m, "o", case, train, model), m)
+        if np.isfinite(i).any():
+            curves.append((m, METHOD_MARKERS.get(m, "o"), v, i))
+    caption += f" (damping case {case}, {train}, {model})." + (" Quick run: coarse speed grid." if quick else "")
+    if len(curves) < 2:
+        remove_stale(out / METHODS_FILE)
+        return FigureOut(None, caption, f"{response} not computed by several methods")
+    atomic_write_bytes(out / METHODS_FILE, plot_curves(curves, f"Solution methods: {describe(response)}"))
+    return FigureOut(METHODS_FILE, caption)
+
+
+def write_figures(data: StudyData, quick: bool, out: Path) -> list[FigureOut]:
+    """Figures 5-17, the along-the-bridge chart and (several methods) the methods figure."""
+    m = data.primary
+    figs = [write_paper_figure(spec, data, m, quick, out) for spec in FIGURES]
+    figs.append(write_along(data, m, quick, out))
+    fm = write_methods_figure(data, quick, out)
+    return figs + ([fm] if fm is not None else [])
+

@@ -1,0 +1,205 @@
+"""The report's tables: the paper's Tables 4 and 5 beside ours, the train-model and methods tables.
+
+Each :class:`Table` renders as a Markdown file and as an HTML fragment and keeps its content as
+records for ``findings.json``. Impact factors are dimensionless, speeds in km/h.
+"""
+from __future__ import annotations
+
+import html
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .data import Peak, StudyData, peak_ratio
+from .layout import (CASE_SERIES, CASES, METHODS_TABLE, MISSING, MODEL_RESPONSES, MODEL_SERIES, SEPARATION_MARK,
+                     TABLE4_PAPER, TABLE5_PAPER, TRAIN_SERIES, Series, describe)
+
+
+# ----------------------------------------------------------------------------- formatting
+def fmt_I(p: Peak) -> str:
+    """Impact factor of a peak, 3 decimals, † when that run separated."""
+    return f"{p.I:.3f}{SEPARATION_MARK if p.separation else ''}" if p.ok else MISSING
+
+
+def fmt_v(p: Peak) -> str:
+    """Speed of a peak (km/h)."""
+    return f"{p.speed:g}" if p.ok else MISSING
+
+
+def describe_speeds(speeds: Sequence[float]) -> str:
+    """Short description of a speed grid, e.g. "0-200 km/h in steps of 5 km/h (41 speeds)"."""
+    if not speeds:
+        return "none"
+    d = np.diff(speeds)
+    if len(speeds) >= 3 and np.allclose(d, d[0], rtol=0, atol=1e-9):
+        return f"{speeds[0]:g}-{speeds[-1]:g} km/h in steps of {d[0]:g} km/h ({len(speeds)} speeds)"
+    return f"{', '.join(f'{v:g}' for v in speeds)} km/h ({len(speeds)} speeds)"
+
+
+def quick_note(speeds: Sequence[float]) -> str:
+    """The caveat of a ``--quick`` study."""
+    return (f"Quick run (--quick): coarse speed grid, {describe_speeds(speeds)}. Maxima and their speeds are "
+            f"only resolved to this grid and may miss the peaks of the full study.")
+
+
+def method_note(method: str | None) -> str:
+    """The footnote naming the solution method of a table."""
+    return f"Method: {method}." if method else "No results."
+
+
+# ----------------------------------------------------------------------------- tables
+@dataclass
+class Table:
+    """A table rendered both as Markdown (``<name>.md``) and as HTML.
+
+    Attributes
+    ----------
+    name : str
+        File stem.
+    title : str
+    header : list of str
+    rows : list of list of str
+    notes : list of str
+        Footnotes (method, quick grid, separation).
+    records : list of dict
+        The same content as data, for ``findings.json``.
+    """
+
+    name: str
+    title: str
+    header: list[str]
+    rows: list[list[str]] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    records: list[dict] = field(default_factory=list)
+
+    def markdown(self) -> str:
+        """The table as a Markdown document."""
+        def line(cells):
+            return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+
+        out = [f"# {self.title}", "", line(self.header), "|" + "---|" * len(self.header)]
+        out += [line(r) for r in self.rows]
+        if self.notes:
+            out += [""] + [f"- {n}" for n in self.notes]
+        return "\n".join(out) + "\n"
+
+    def html(self) -> str:
+        """The table as an HTML fragment (caption, table, notes)."""
+        e = html.escape
+        head = "".join(f"<th>{e(c)}</th>" for c in self.header)
+        body = "".join("<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>" for r in self.rows)
+        notes = "".join(f"<li>{e(n)}</li>" for n in self.notes)
+        return (f'<table id="{e(self.name)}"><caption>{e(self.title)} '
+                f'(<a href="{e(self.name)}.md">{e(self.name)}.md</a>)</caption>'
+                f"<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+                + (f'<ul class="notes">{notes}</ul>' if notes else ""))
+
+
+def separation_notes(data: StudyData, series: Sequence[Series], method: str | None) -> list[str]:
+    """Footnotes on wheel-rail separation in the runs of a table's configurations."""
+    notes, total = [], 0
+    for s in series:
+        n, runs, speeds = data.separation(s, method)
+        total += runs
+        if n:
+            notes.append(f"Wheel-rail separation in {n} of {runs} runs of {s.label} "
+                         f"(speeds {', '.join(f'{v:g}' for v in speeds)} km/h).")
+    if notes:
+        notes.append(f"{SEPARATION_MARK} the maximum occurs in a run with wheel-rail separation.")
+    elif total:
+        notes.append("No wheel-rail separation in any run of this table.")
+    return notes
+
+
+def _common_notes(data: StudyData, method: str | None, quick: bool) -> list[str]:
+    """Footnotes of every paper table: the method, what "ours" is and (quick run) the coarse grid."""
+    notes = [f"{method_note(method)} Ours: maximum over the speeds run; {MISSING}: no data."]
+    return notes + ([quick_note(data.speeds)] if quick else [])
+
+
+def _paper_table(data: StudyData, method: str | None, quick: bool, name: str, title: str, series, labels,
+                 paper_values, extra_notes=()) -> Table:
+    """A table of our maximum I and its speed per series, beside the paper's values."""
+    header = ["Load effect"]
+    for label in labels:
+        header += [f"{label}: I", f"{label}: speed (km/h)", f"{label}: paper I", f"{label}: paper speed (km/h)"]
+    t = Table(name, title, header)
+    for key, paper in paper_values.items():
+        row = [describe(key, capital=True)]
+        for s, (pI, pv) in zip(series, paper):
+            p = data.peak(key, s, method)
+            row += [fmt_I(p), fmt_v(p), pI, f"{pv:g}"]
+            t.records.append(_record(key, p, damping_case=s.case, train=s.train, paper_I=pI, paper_speed_kmh=pv))
+        t.rows.append(row)
+    t.notes = _common_notes(data, method, quick) + list(extra_notes) + separation_notes(data, series, method)
+    return t
+
+
+def table4(data: StudyData, method: str | None, quick: bool) -> Table:
+    """Table 4: effect of damping (train, 10-DOF car model, damping cases 1-3)."""
+    return _paper_table(data, method, quick, "table4", "Effect of damping: maximum impact factors and associated speed",
+                        CASE_SERIES, [f"Case {c}" for c in CASES], TABLE4_PAPER)
+
+
+def table5(data: StudyData, method: str | None, quick: bool) -> Table:
+    """Table 5: effect of length of train (damping case 2, train vs solitary locomotive)."""
+    return _paper_table(data, method, quick, "table5", "Effect of length of train: maximum impact factors and associated speed",
+                        TRAIN_SERIES, [s.label.capitalize() for s in TRAIN_SERIES], TABLE5_PAPER,
+                        ["Damping case 2, 10-DOF car model."])
+
+
+def table_models(data: StudyData, method: str | None, quick: bool) -> Table:
+    """Effect of train model (damping case 2, locomotive + 7 carriages), Figures 14-17 responses."""
+    t = Table("table_models", "Effect of train model: maximum impact factors and associated speed",
+              ["Load effect", "Model", "I", "Speed (km/h)", "ratio to car_10dof"])
+    for key in MODEL_RESPONSES:
+        ref = data.peak(key, MODEL_SERIES[0], method)
+        for s in MODEL_SERIES:
+            p = data.peak(key, s, method)
+            r = peak_ratio(p, ref)
+            t.rows.append([describe(key, capital=True), f"{s.label} ({s.model})", fmt_I(p), fmt_v(p),
+                           f"{r:.2f}" if math.isfinite(r) else MISSING])
+            t.records.append(_record(key, p, model=s.model, ratio_to_car_10dof=r))
+    t.notes = (_common_notes(data, method, quick) + ["Damping case 2, locomotive + 7 carriages; "
+               "the paper gives these results as Figures 14-17 only (no table)."]
+               + separation_notes(data, MODEL_SERIES, method))
+    return t
+
+
+def table_methods(data: StudyData, quick: bool) -> Table | None:
+    """Largest |I_primary - I_other| per response over matched runs (None with a single method)."""
+    if len(data.methods) < 2:
+        return None
+    m1 = data.primary
+    t = Table(METHODS_TABLE, f"Solution methods: largest difference of impact factor from the {m1} method",
+              ["Load effect", "Methods", "max |ΔI|", "where", "matched runs"])
+    for key in data.responses:
+        for m2 in data.methods[1:]:
+            d = [(abs(a - b), cfg, v) for cfg, v, a, b in data.pairs(key, m1, m2) if math.isfinite(a - b)]
+            if not d:
+                continue
+            dm, (case, train, model), v = max(d, key=lambda x: x[0])
+            t.rows.append([describe(key, capital=True), f"{m1} vs {m2}", f"{dm:.3g}",
+                           f"{v:g} km/h, case {case}, {train}, {model}", str(len(d))])
+            t.records.append({"response": key, "methods": [m1, m2], "max_abs_dI": dm, "speed_kmh": v,
+                              "damping_case": case, "train": train, "model": model, "matched_runs": len(d)})
+    t.notes = ["Matched runs: same speed, damping case, train and model."] + ([quick_note(data.speeds)] if quick else [])
+    return t
+
+
+def _record(key: str, p: Peak, **extra: Any) -> dict:
+    """A table cell group as data for ``findings.json``: response, its wording, max I, speed, separation."""
+    return {"response": key, "load_effect": describe(key, capital=True), "I": p.I, "speed_kmh": p.speed,
+            "separation": p.separation, **extra}
+
+
+def build_tables(data: StudyData, quick: bool) -> list[Table]:
+    """Tables 4, 5, the train-model table and (several methods) the methods table."""
+    m = data.primary
+    tables = [table4(data, m, quick), table5(data, m, quick), table_models(data, m, quick)]
+    t = table_methods(data, quick)
+    return tables + ([t] if t is not None and t.rows else [])
+

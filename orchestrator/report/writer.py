@@ -1,0 +1,56 @@
+"""Entry point of the report: :func:`write_report` writes tables, figures, findings and the page."""
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+from ..io import atomic_write_text
+from .data import StudyData
+from .figures import remove_stale, write_figures
+from .findings import compute_findings, findings_document
+from .layout import METHODS_TABLE
+from .page import render_html
+from .tables import build_tables
+
+log = logging.getLogger(__name__)
+
+
+def write_report(rows: list[dict], out: Path, *, scenario: dict, quick: bool, failures: list[dict],
+                 wall_time_s: float) -> None:
+    """Write the tables, figures, findings and ``report.html`` of a study into ``out``.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Long-format rows of :func:`study.rows_of` (one per run and response).
+    out : Path
+        Output folder (created if needed).
+    scenario : dict
+        The resolved study scenario.
+    quick : bool
+        The study ran on the coarse ``--quick`` speed grid (said in the page and tables).
+    failures : list of dict
+        Failed runs (their spec and ``message``).
+    wall_time_s : float
+        Wall time of the study, s.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = StudyData(rows)
+    log.info("report: %d rows, %d runs, methods %s", len(rows), data.n_runs, data.methods)
+    tables = build_tables(data, quick)
+    for t in tables:
+        atomic_write_text(out / f"{t.name}.md", t.markdown())
+    if METHODS_TABLE not in {t.name for t in tables}:
+        remove_stale(out / f"{METHODS_TABLE}.md")
+    figures = write_figures(data, quick, out)
+    findings = compute_findings(data, data.primary)
+    doc = findings_document(findings, tables, data, quick=quick, failures=failures)
+    atomic_write_text(out / "findings.json", json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    extra = [f for f in ("impact_factors.csv",) if (out / f).is_file()]
+    page = render_html(data=data, scenario=scenario, quick=quick, failures=failures, wall_time_s=wall_time_s,
+                       tables=tables, figures=figures, findings=findings, extra_files=extra)
+    atomic_write_text(out / "report.html", page)
+    log.info("report: wrote %s (%d figures, %d findings: %s)", out / "report.html",
+             sum(f.file is not None for f in figures), len(findings), doc["summary"])
