@@ -15,6 +15,7 @@ import scipy.sparse as sp
 from .assembly import assemble_mass, constraint_map, reduce
 from .elements import hermite
 from .modal import natural_modes, rayleigh_from_modes
+from .presets.paper import DAMPING_FACTOR, TABLE3_BRIDGE_RAYLEIGH
 from .statics import DeadLoadState, StaticsOptions, solve_dead_load, tangent_stiffness
 from .structure import Structure
 
@@ -23,8 +24,6 @@ log = logging.getLogger(__name__)
 #: Distance (m) within which a point beyond a deck end still counts as on the deck.
 DECK_END_TOLERANCE = 1e-7
 
-#: Table 3 of the paper: Rayleigh constants of the cable-stayed bridge (alpha 1/s, beta s).
-PAPER_BRIDGE_RAYLEIGH = (0.0040, 0.0200)
 
 
 @dataclass(frozen=True)
@@ -40,11 +39,10 @@ class Damping:
     @staticmethod
     def paper_case(case: int) -> "Damping":
         """Damping case of section 5.1: 1 = Table 3, 2 = half of it, 3 = none."""
-        factor = {1: 1.0, 2: 0.5, 3: 0.0}
-        if case not in factor:
+        if case not in DAMPING_FACTOR:
             raise ValueError(f"damping_case must be 1, 2 or 3, got {case!r}")
-        a, b = PAPER_BRIDGE_RAYLEIGH
-        return Damping(rayleigh=(a * factor[case], b * factor[case]))
+        a, b = TABLE3_BRIDGE_RAYLEIGH
+        return Damping(rayleigh=(a * DAMPING_FACTOR[case], b * DAMPING_FACTOR[case]))
 
     def constants(self, freq_hz: np.ndarray) -> tuple[float, float]:
         """Rayleigh ``(alpha, beta)``, resolving ratios against the two lowest frequencies (Hz)."""

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from .trains import PAPER_N_CARRIAGES, Train, train_from_vehicles
-from .vehicles import CAR_MODELS, G_DEFAULT, VEHICLE_MODELS, Vehicle, build_vehicle, carriage, locomotive
+from .presets.paper import G_DEFAULT, carriage, locomotive
+from .vehicles import CAR_MODELS, VEHICLE_MODELS, Vehicle, build_vehicle
 
 __all__ = ["VehicleSpec", "PAPER_CARS", "vehicle_from_spec", "train_from_specs", "paper_train_specs"]
 

@@ -40,6 +40,7 @@ from typing import Any, Union
 import numpy as np
 import scipy.linalg
 from .checks import real as _real, positive as _positive, nonnegative as _nonnegative
+from .presets.paper import G_DEFAULT, carriage, locomotive, table3_rayleigh
 
 __all__ = [
     "Vehicle",
@@ -68,8 +69,6 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-#: Gravitational acceleration used unless a scenario sets another value, m/s^2.
-G_DEFAULT = 9.81
 
 # Relative tolerance for the symmetry check of C and K (round-off of assembled products).
 _SYM_RTOL = 1e-10
@@ -630,73 +629,6 @@ def _car_10dof_from(p: CarParameters, name: str | None = None) -> Vehicle:
         length=p.l_3,
         upper_names=("y_v", "th_v", "y_f1", "th_f1", "y_f2", "th_f2"),
     )
-
-
-# ---------------------------------------------------------------------------------------------
-# Presets: Table 2 (data) and Table 3 (Rayleigh constants)
-# ---------------------------------------------------------------------------------------------
-
-# Table 3 of the paper: (alpha 1/s, beta s) for damping case 1.
-_TABLE3 = {"locomotive": (0.0005, 0.0025), "carriage": (0.0015, 0.0075)}
-_DAMPING_FACTOR = {1: 1.0, 2: 0.5, 3: 0.0}
-
-
-def table3_rayleigh(kind: str, damping_case: int = 1) -> tuple[float, float]:
-    """Rayleigh constants ``(alpha, beta)`` of a train vehicle (Table 3 of the paper).
-
-    Parameters
-    ----------
-    kind : {"locomotive", "carriage"}
-    damping_case : {1, 2, 3}
-        1: the Table 3 values; 2: half of them; 3: zero (no damping).
-
-    Returns
-    -------
-    (float, float)
-        ``alpha`` (1/s) and ``beta`` (s).
-    """
-    if kind not in _TABLE3:
-        raise ValueError(f"kind = {kind!r}: expected one of {sorted(_TABLE3)}")
-    if damping_case not in _DAMPING_FACTOR or isinstance(damping_case, bool):
-        raise ValueError(f"damping_case = {damping_case!r}: expected 1 (Table 3), 2 (half) or 3 (zero)")
-    factor = _DAMPING_FACTOR[damping_case]
-    alpha, beta = _TABLE3[kind]
-    return (alpha * factor, beta * factor)
-
-
-def locomotive(damping_case: int = 1, g: float = G_DEFAULT) -> dict[str, Any]:
-    """Parameters of the paper's locomotive (Table 2) in SI, with Table 3 Rayleigh damping.
-
-    Table 2 units converted: t -> kg (x 1000), t m^2 -> kg m^2 (x 1000), kN/m -> N/m (x 1000).
-    The paper gives no suspension damping coefficients, so ``c_1 = c_2 = 0`` and the damping is
-    Rayleigh damping scaled by ``damping_case`` (see :func:`table3_rayleigh`).
-
-    Returns
-    -------
-    dict
-        Keyword arguments of :func:`car_10dof` (also accepted by the simplified models).
-    """
-    alpha, beta = table3_rayleigh("locomotive", damping_case)
-    return {
-        "m_v": 90.958e3, "I_v": 2880.0e3, "m_f": 10.175e3, "I_f": 226.3e3, "m_w": 4.522e3,
-        "k_1": 55000.0e3, "c_1": 0.0, "k_2": 10710.0e3, "c_2": 0.0,
-        "l_1": 12.0, "l_2": 3.6, "l_3": 23.1,
-        "rayleigh_alpha": alpha, "rayleigh_beta": beta, "g": _positive("g", g), "name": "locomotive",
-    }
-
-
-def carriage(damping_case: int = 1, g: float = G_DEFAULT) -> dict[str, Any]:
-    """Parameters of the paper's carriage (Table 2) in SI, with Table 3 Rayleigh damping.
-
-    See :func:`locomotive` for the unit conversion and the damping convention.
-    """
-    alpha, beta = table3_rayleigh("carriage", damping_case)
-    return {
-        "m_v": 34.0e3, "I_v": 2086.0e3, "m_f": 3.0e3, "I_f": 3.47e3, "m_w": 1.4e3,
-        "k_1": 550.0e3, "c_1": 0.0, "k_2": 1000.0e3, "c_2": 0.0,
-        "l_1": 9.0, "l_2": 2.4, "l_3": 26.575,
-        "rayleigh_alpha": alpha, "rayleigh_beta": beta, "g": _positive("g", g), "name": "carriage",
-    }
 
 
 # ---------------------------------------------------------------------------------------------

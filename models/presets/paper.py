@@ -4,12 +4,17 @@ The paper's dimension figure (Figure 4) is not in the text. The geometry is reco
 bridge it describes (Kap Shui Mun Bridge, Hong Kong: spans 80 + 80 + 430 + 80 + 80 m, semi-fan
 stays, deck hinged at one tower and sliding at the other) and from the paper's own element counts.
 Every dimension that had to be chosen is a module constant below, with the reason.
-Section properties, masses and moduli are Table 1 and section 5 exactly.
+Section properties, masses and moduli are Table 1 and section 5 exactly. The train (Table 2), the
+Rayleigh constants (Table 3) and the published results (Tables 4 and 5) are here too.
 """
 from __future__ import annotations
 
+from types import MappingProxyType
+from typing import Any
+
 import numpy as np
 
+from ..checks import positive
 from ..structure import MonitorPoint, Structure, Support, Tie
 
 # --- piers and towers along the deck (m), public span arrangement of Kap Shui Mun Bridge
@@ -176,6 +181,88 @@ def paper_bridge() -> Structure:
         deck_elements=deck_elements,
         sections=sections,
     )
+
+
+# --- the train and the damping: Tables 2 and 3
+
+#: Gravitational acceleration, m/s^2: the project default unless a scenario sets another value.
+G_DEFAULT = 9.81
+
+#: Table 2, the locomotive in SI: t -> kg, t m^2 -> kg m^2, kN/m -> N/m (x 1000). The paper gives
+#: no suspension damping coefficients (``c_1 = c_2 = 0``): the cars have Rayleigh damping (Table 3).
+TABLE2_LOCOMOTIVE = MappingProxyType({
+    "m_v": 90.958e3, "I_v": 2880.0e3, "m_f": 10.175e3, "I_f": 226.3e3, "m_w": 4.522e3,
+    "k_1": 55000.0e3, "c_1": 0.0, "k_2": 10710.0e3, "c_2": 0.0,
+    "l_1": 12.0, "l_2": 3.6, "l_3": 23.1,
+})
+#: Table 2, the carriage in SI (units as :data:`TABLE2_LOCOMOTIVE`).
+TABLE2_CARRIAGE = MappingProxyType({
+    "m_v": 34.0e3, "I_v": 2086.0e3, "m_f": 3.0e3, "I_f": 3.47e3, "m_w": 1.4e3,
+    "k_1": 550.0e3, "c_1": 0.0, "k_2": 1000.0e3, "c_2": 0.0,
+    "l_1": 9.0, "l_2": 2.4, "l_3": 26.575,
+})
+#: Table 3: Rayleigh constants (alpha 1/s, beta s) of the train vehicles, damping case 1.
+TABLE3_VEHICLE_RAYLEIGH = MappingProxyType({"locomotive": (0.0005, 0.0025), "carriage": (0.0015, 0.0075)})
+#: Table 3: Rayleigh constants (alpha 1/s, beta s) of the cable-stayed bridge, damping case 1.
+TABLE3_BRIDGE_RAYLEIGH = (0.0040, 0.0200)
+#: Damping cases of section 5.1, the factor on the Table 3 constants: 1 as printed, 2 half, 3 none.
+DAMPING_FACTOR = MappingProxyType({1: 1.0, 2: 0.5, 3: 0.0})
+_TABLE2 = {"locomotive": TABLE2_LOCOMOTIVE, "carriage": TABLE2_CARRIAGE}
+
+
+def table3_rayleigh(kind: str, damping_case: int = 1) -> tuple[float, float]:
+    """Rayleigh constants ``(alpha, beta)`` of a train vehicle (Table 3 of the paper).
+
+    Parameters
+    ----------
+    kind : {"locomotive", "carriage"}
+    damping_case : {1, 2, 3}
+        1: the Table 3 values; 2: half of them; 3: zero (no damping).
+
+    Returns
+    -------
+    (float, float)
+        ``alpha`` (1/s) and ``beta`` (s).
+    """
+    if kind not in TABLE3_VEHICLE_RAYLEIGH:
+        raise ValueError(f"kind = {kind!r}: expected one of {sorted(TABLE3_VEHICLE_RAYLEIGH)}")
+    if damping_case not in DAMPING_FACTOR or isinstance(damping_case, bool):
+        raise ValueError(f"damping_case = {damping_case!r}: expected 1 (Table 3), 2 (half) or 3 (zero)")
+    factor = DAMPING_FACTOR[damping_case]
+    alpha, beta = TABLE3_VEHICLE_RAYLEIGH[kind]
+    return (alpha * factor, beta * factor)
+
+
+def _paper_car(kind: str, damping_case: int, g: float) -> dict[str, Any]:
+    alpha, beta = table3_rayleigh(kind, damping_case)
+    return {**_TABLE2[kind], "rayleigh_alpha": alpha, "rayleigh_beta": beta, "g": positive("g", g), "name": kind}
+
+
+def locomotive(damping_case: int = 1, g: float = G_DEFAULT) -> dict[str, Any]:
+    """Parameters of the paper's locomotive (Table 2) in SI, with Table 3 Rayleigh damping.
+
+    Parameters
+    ----------
+    damping_case : {1, 2, 3}
+        Scales the Rayleigh constants (see :func:`table3_rayleigh`).
+    g : float, default 9.81
+        Gravitational acceleration, m/s^2.
+
+    Returns
+    -------
+    dict
+        Keyword arguments of :func:`~trainbridge.models.vehicles.car_10dof` (also accepted by the
+        simplified models).
+    """
+    return _paper_car("locomotive", damping_case, g)
+
+
+def carriage(damping_case: int = 1, g: float = G_DEFAULT) -> dict[str, Any]:
+    """Parameters of the paper's carriage (Table 2) in SI, with Table 3 Rayleigh damping.
+
+    See :func:`locomotive`.
+    """
+    return _paper_car("carriage", damping_case, g)
 
 
 # --- published results: the paper's Tables 4 and 5, as printed
