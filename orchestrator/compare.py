@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import copy
-import io
 import json
 import logging
 import sys
@@ -12,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from .io import atomic_write_bytes, atomic_write_text
+from .report.figures import agg_figure, png_bytes
 from .run import history_csv, simulate
 
 log = logging.getLogger(__name__)
@@ -73,14 +73,11 @@ def _markdown(r: dict[str, Any]) -> str:
 
 
 def _plot(runs, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """PNG of the first deflection, first moment and axle-1 contact force of every method against time."""
     ref, _ = runs["coupled"]
     keys = [k for k in ref.response_keys if k.startswith("deflection:")][:1] + [k for k in ref.response_keys if k.startswith("moment:")][:1]
-    fig, axes = plt.subplots(len(keys) + 1, 1, figsize=(9, 2.6 * (len(keys) + 1)), sharex=True)
+    fig = agg_figure((9, 2.6 * (len(keys) + 1)))
+    axes = fig.subplots(len(keys) + 1, 1, sharex=True)
     styles = {"coupled": dict(color="k", lw=1.6), "iterative": dict(color="tab:red", lw=0.9, ls="--"),
               "explicit": dict(color="tab:blue", lw=0.8, ls=":")}
     for ax, key in zip(axes, keys):
@@ -96,7 +93,4 @@ def _plot(runs, path: Path) -> None:
     axes[-1].set_xlabel("time (s)")
     axes[-1].grid(alpha=0.3)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    atomic_write_bytes(path, png_bytes(fig, dpi=110))

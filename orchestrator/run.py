@@ -126,16 +126,14 @@ def history_csv(history: History, every: int = 1, extra_columns: dict[str, np.nd
 
 def plot_history(history: History, path: Path, title: str) -> None:
     """A PNG of the main time histories: deflections, moments, cable tensions, contact forces."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .io import atomic_write_bytes
+    from .report.figures import agg_figure, png_bytes
 
     groups = [("deflection", 1e3, "deflection (mm)"), ("moment", 1e-6, "bending moment (MN m)"),
               ("tension", 1e-6, "cable tension increment (MN)")]
     panels = [(q, s, lab) for q, s, lab in groups if any(k.startswith(q + ":") for k in history.response_keys)]
-    fig, axes = plt.subplots(len(panels) + 1, 1, figsize=(9, 2.4 * (len(panels) + 1)), sharex=True)
-    axes = np.atleast_1d(axes)
+    fig = agg_figure((9, 2.4 * (len(panels) + 1)))
+    axes = np.atleast_1d(fig.subplots(len(panels) + 1, 1, sharex=True))
     for ax, (q, scale, label) in zip(axes, panels):
         for j, k in enumerate(history.response_keys):
             if k.startswith(q + ":"):
@@ -153,12 +151,7 @@ def plot_history(history: History, path: Path, title: str) -> None:
     ax.grid(alpha=0.3)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    from .io import atomic_write_bytes
-
-    atomic_write_bytes(path, buf.getvalue())
+    atomic_write_bytes(path, png_bytes(fig, dpi=110))
 
 
 def run_scenario(scenario: dict[str, Any], out: Path, method: str | None = None) -> RunResult:
