@@ -23,6 +23,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parser() -> argparse.ArgumentParser:
+    from .scenario import METHODS
+
     p = _Parser(prog="trainbridge", description="Train-bridge dynamics and impact factors (Au, Wang & Cheung 2001).")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -39,7 +41,7 @@ def _parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="one train passage: histories, extremes, plots")
     r.add_argument("scenario")
-    r.add_argument("--method", choices=("coupled", "iterative", "explicit"), help="override [solver].method")
+    r.add_argument("--method", choices=METHODS, help="override [solver].method")
     r.add_argument("--out", required=True, type=Path, help="output folder")
 
     c = sub.add_parser("compare", help="coupled solver vs iterative and explicit masters")

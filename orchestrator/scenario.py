@@ -13,20 +13,26 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from trainbridge.models import integrators, track, vehicle_specs, vehicles
+
+from . import coupling
 from .errors import ScenarioError
 
+# Names that the registries building the objects define are taken from them, in registry order
+# (the order of the messages), so that the schema accepts exactly what can be built.
 BRIDGE_PRESETS = ("paper", "simple_beam", "continuous_beam")
 TRAIN_PRESETS = ("paper", "locomotive")
-TRAIN_MODELS = ("car_10dof", "sprung_4axle", "sprung_2axle", "moving_mass_4axle", "moving_force_4axle")
-VEHICLE_MODELS = TRAIN_MODELS + ("sprung_mass", "moving_mass", "moving_force")
-CAR_PRESETS = ("locomotive", "carriage")
+TRAIN_MODELS = tuple(vehicles.CAR_MODELS)
+VEHICLE_MODELS = tuple(vehicles.VEHICLE_MODELS)
+CAR_PRESETS = tuple(vehicle_specs.PAPER_CARS)
 CAR_KEYS = ("m_v", "I_v", "m_f", "I_f", "m_w", "k_1", "c_1", "k_2", "c_2", "l_1", "l_2", "l_3")
-IRREGULARITY_KINDS = ("none", "sine", "psd", "file")
-PSD_SPECTRA = ("fra1", "fra2", "fra3", "fra4", "fra5", "fra6", "german_low", "german_high")
+IRREGULARITY_KINDS = tuple(track.IRREGULARITIES)
+PSD_SPECTRA = tuple(track.SPECTRA)
 METHODS = ("coupled", "iterative", "explicit")
-INTEGRATORS = ("newmark", "wilson")
-SCHEMES = ("gauss-seidel", "jacobi")
-ACCELERATIONS = ("none", "constant", "aitken", "iqn-ils")
+INTEGRATORS = tuple(integrators.INTEGRATORS)
+# Only the iterating schemes: the explicit pass is chosen by method = "explicit".
+SCHEMES = tuple(name for name, cls in coupling.SCHEMES.items() if cls.implicit)
+ACCELERATIONS = tuple(coupling.ACCELERATIONS)
 MAX_SPEED_KMH = 500.0
 
 
