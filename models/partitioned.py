@@ -11,16 +11,14 @@ States are plain tuples of arrays, passed in and returned: nothing is stored bet
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from .bridge import DeckPoints, LinearBridge
+from .bridge import LinearBridge
 from .integrators import make_integrator
 from .kinematics import deck_window, rail_motion
 from .trains import TrainMatrices
-from .vehicles import wheel_force
+from .vehicle_base import wheel_force
 
 
 #: The blocks of eq. (8) for one vehicle or a whole train (block-diagonal), SI units.
