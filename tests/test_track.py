@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from trainbridge.models import track
 from trainbridge.models.kinematics import rail_motion
 from trainbridge.models.track import SPECTRA, make_irregularity
 
@@ -46,22 +45,6 @@ def test_sine_exact_values_and_derivatives():
     assert np.shape(irr.evaluate(lam / 4)[0]) == ()
 
 
-def test_sine_taper_is_smooth_at_the_ends():
-    irr = make_irregularity({"kind": "sine", "amplitude": 0.005, "wavelength": 11.5, "phase": 1.0, "taper": 5.0}, 10.0, 100.0)
-    for x in (10.0, 100.0):
-        r, r1, r2 = irr.evaluate(np.array([x]))
-        assert abs(r[0]) < 1e-15 and abs(r1[0]) < 1e-15 and abs(r2[0]) < 1e-12
-    # mid-bridge unaffected
-    r = irr.evaluate(50.0)[0]
-    assert r == pytest.approx(0.005 * math.sin(2 * math.pi * 50 / 11.5 + 1.0))
-    # derivatives of the tapered profile still consistent (finite differences in the ramp)
-    x, h = np.linspace(10.5, 14.5, 9), 1e-4
-    r, r1, r2 = irr.evaluate(x)
-    rp, rm = irr.evaluate(x + h)[0], irr.evaluate(x - h)[0]
-    np.testing.assert_allclose((rp - rm) / (2 * h), r1, rtol=1e-6, atol=1e-10)
-    np.testing.assert_allclose((rp - 2 * r + rm) / h**2, r2, rtol=1e-4, atol=1e-7)
-
-
 def test_bad_specs():
     with pytest.raises(ValueError, match="kind"):
         make_irregularity({"kind": "bumpy"}, X0, X1)
@@ -77,8 +60,8 @@ def test_bad_specs():
         make_irregularity({"kind": "psd", "spectrum": "fra9", "seed": 1}, X0, X1)
     with pytest.raises(ValueError, match="seed"):
         make_irregularity({"kind": "psd", "spectrum": "fra6", "seed": -2}, X0, X1)
-    with pytest.raises(ValueError, match="taper"):
-        make_irregularity({"kind": "none", "taper": 400.0}, X0, X1)
+    with pytest.raises(ValueError, match="unknown parameters"):
+        make_irregularity({"kind": "none", "taper": 40.0}, X0, X1)
 
 
 # ---------------------------------------------------------------------------------------------
