@@ -292,6 +292,17 @@ def _with_defaults(params: Sequence[Variable], defaults: Mapping[str, object] | 
     return out
 
 
+#: What a wheel tells the bridge: vehicle outputs and bridge inputs, per axle / slot, in block order.
+WHEEL_SIGNALS = ("x", "v", "F")
+#: What the bridge tells a wheel (eqs. 17-19): bridge outputs and vehicle inputs, in block order.
+RAIL_SIGNALS = ("z", "zd", "zdd")
+
+
+def signal_names(signals: Sequence[str], count: int) -> list[str]:
+    """Structured names of ``count`` axles or slots, block after block: ``x[1] .. x[n], v[1] ..``."""
+    return [f"{s}[{i}]" for s in signals for i in range(1, count + 1)]
+
+
 def _signals(base: str, count: int, causality: str, start: float, unit: str, what: str) -> list[Variable]:
     return [Variable(f"{base}[{i}]", "Real", causality, start, unit, what.format(i=i)) for i in range(1, count + 1)]
 

@@ -1,44 +1,60 @@
 """The coupled (monolithic) train-bridge solver: eqs. (20)-(30) by direct time integration.
 
-Bridge DOFs and the vehicles' upper DOFs are solved together each step. The moving contacts
-are handled without refactoring anything:
+Bridge DOFs and the vehicles' upper DOFs are solved together each step. With the integrator's
+``d_dot = cv d + hv`` and ``d_ddot = ca d + ha`` at the evaluation point, the step is solved
+without refactoring anything:
 
-* the effective bridge matrix ``Keff = K + ca M + cv C`` is factorised once, and its inverse
+* the effective bridge matrix ``Keff = k_b + ca m_b + cv c_b`` is factorised once, and its inverse
   restricted to the deck's vertical and rotational DOFs is precomputed (:class:`BridgeOperator`);
-* the vehicles' upper DOFs are condensed into an affine contact law ``F = F0 + A w`` with ``w`` the
-  rail motion under the wheels (:class:`VehicleStepper`);
-* per step the only system solved is the small Schur complement on the contact forces,
-  ``(I + B Keff^-1 N^T) F = rhs`` (n_axles x n_axles), plus one solve with the prefactored ``Keff``
-  for the history terms.
+* the vehicles' upper DOFs are condensed into an affine contact law (eq. 9 with A26-A29)
+  ``F = F0 + A_z z + A_zd zd + m_w zdd`` of the rail motion under the wheels (:class:`VehicleStepper`);
+  ``A_z`` and ``A_zd`` are the condensed ``k_II`` and ``c_II`` of eqs. (22)-(30);
+* the rail motion is eqs. (17)-(19) of the bridge displacement ``d = d* - Keff^-1 N_b^T F``,
+  where ``d*`` is the displacement under the history terms alone;
+* substituting gives one small system on the contact forces, ``S F = rhs`` (n_axles x n_axles),
+  solved on the window of deck DOFs under the train, plus one solve with the prefactored
+  ``Keff`` for ``d*``.
 
-This is algebraically the same as assembling eqs. (21)-(30) with their time-varying ``N_b`` terms
-and solving the whole system; the test suite checks it against independent solutions.
+Where the paper's terms are: the moving-mass, -damper and -spring terms that eqs. (22), (25) and
+(28) add to ``m_bb``, ``c_bb`` and ``k_bb`` are the three blocks of :class:`ContactCoefficients`
+(applied to the ``N_b``, ``N_b'`` and ``N_b''`` rows of ``Keff^-1 N_b^T``); the coupling blocks
+``c_tb, c_bt, k_tb, k_bt`` of eqs. (23), (24), (26), (27) are the condensation of the upper DOFs
+(``F0`` and the recovery of ``q``); the loads ``p_u``, ``p_b`` of eqs. (29), (30) are ``R_w`` in
+``F0`` and the irregularity load of :func:`_irregularity_load`. The test suite checks the
+solution against independent ones.
 """
 from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg.lapack import dgesv as _dgesv
 
 from .bridge import LinearBridge
 from .integrators import make_integrator
-from .kinematics import Passage, wheel_kinematics
+from .kinematics import Passage, deck_window, wheel_kinematics
 from .partitioned import BridgeOperator, VehicleBlocks, VehicleStepper
 from .responses import PointLoadCorrection, Response, response_matrix
+from .results import PassageResult
 from .trains import Train, train_matrices
 
 log = logging.getLogger(__name__)
+
+#: Steps per block of precomputed kinematics and buffered responses.
+BLOCK_STEPS = 256
 
 
 class SolverDivergedError(RuntimeError):
     """The integration produced non-finite or unbounded values."""
 
     def __init__(self, step: int, time_s: float, what: str):
-        self.step, self.time_s = step, time_s
+        self.step, self.time_s, self.what = step, time_s, what
         super().__init__(f"integration diverged at step {step} (t = {time_s:.4f} s): {what}")
+
+    def __reduce__(self):  # picklable, so a failure in a study worker reaches the parent intact
+        return (type(self), (self.step, self.time_s, self.what))
 
 
 @dataclass(frozen=True)
@@ -63,21 +79,6 @@ class CoupledOptions:
     divergence_bound: float = 100.0
 
 
-@dataclass
-class History:
-    """Time histories of one passage (results; kept apart from the models)."""
-
-    t: np.ndarray
-    responses: np.ndarray  # (n_steps + 1, n_responses)
-    contact: np.ndarray  # (n_steps + 1, n_axles)
-    axle_x: np.ndarray  # (n_steps + 1, n_axles)
-    response_keys: list[str]
-    response_units: list[str]
-    separation: dict = field(default_factory=dict)
-    wall_time_s: float = 0.0
-    extra: dict = field(default_factory=dict)  # e.g. x_range: the deck extent, m
-
-
 def integrator_for(options: CoupledOptions):
     """The integrator named by the options, from the registry (theta for Wilson's method)."""
     extra = {"theta": options.wilson_theta} if options.integrator == "wilson" else {}
@@ -98,75 +99,105 @@ class ResponseRecorder:
         return out
 
 
-@dataclass
-class _Chunk:
-    """Deck interpolation and irregularity precomputed for a block of steps (arrays (m, na, ...)).
+@dataclass(frozen=True)
+class ContactCoefficients:
+    """Wheel-side coefficients of the contact system, constant at constant speed and step.
 
-    Weights of restrained DOFs are zeroed and their indices sent to DOF 0, so gathers need no
-    padding; ``Nraw`` keeps the plain Hermite values for the section-force correction.
+    With the rail motion ``z = N_b d + r``, ``zd = N_b d' + v N_b' d + v r'`` and
+    ``zdd = N_b d'' + 2v N_b' d' + v^2 N_b'' d + v^2 r''`` (eqs. 17-19) and the integrator's
+    ``d' = cv d + hv``, ``d'' = ca d + ha``, the contact law's dependence on ``d`` is
+    ``on_N N_b d + on_dN N_b' d + on_d2N N_b'' d``.
+
+    Attributes
+    ----------
+    on_N : ndarray (na, na)
+        ``A_z + cv A_zd + ca m_w``: the ``N_b^T k_II N_b`` of eq. (28), ``N_b^T c_II N_b`` of
+        eq. (25) and ``N_b^T m_II N_b`` of eq. (22), N/m.
+    on_dN : ndarray (na, na)
+        ``v A_zd + 2 v cv m_w``: the ``v N_b^T c_II N_b'`` of eq. (28) and ``2v N_b^T m_II N_b'``
+        of eq. (25), N.
+    on_d2N : ndarray (na, na)
+        ``v^2 m_w``: the ``v^2 N_b^T m_II N_b''`` of eq. (28), N m.
     """
 
-    index: np.ndarray
-    ddi: np.ndarray
-    N: np.ndarray
-    dN: np.ndarray
-    d2N: np.ndarray
-    Nraw: np.ndarray
-    on: np.ndarray
-    element: np.ndarray
-    r: np.ndarray
-    r1: np.ndarray
-    r2: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
-    ok: np.ndarray
-
-    def scatter_weights(self, na: int) -> None:
-        """``W[m, (N, N', N''), axle, window + 1]``: interpolation weights on each step's window."""
-        m = self.N.shape[0]
-        self.width = self.hi - self.lo
-        wmax = int(self.width.max())
-        W = np.zeros((m, 3, na, wmax + 1))
-        loc = np.where(self.ok, self.ddi - self.lo[:, None, None], wmax)  # restrained: spare column
-        ci = np.broadcast_to(np.arange(m)[:, None, None], loc.shape)
-        ai = np.broadcast_to(np.arange(na)[None, :, None], loc.shape)
-        for q, arr in enumerate((self.N, self.dN, self.d2N)):
-            W[ci, q, ai, loc] = arr
-        self.W = W
+    on_N: np.ndarray
+    on_dN: np.ndarray
+    on_d2N: np.ndarray
 
     @classmethod
-    def of(cls, bridge: LinearBridge, op: BridgeOperator, x: np.ndarray, irregularity) -> "_Chunk":
-        m, na = x.shape
-        pts = bridge.deck_interpolation(x.ravel())
-        valid = pts.index < bridge.n
-        index = np.where(valid, pts.index, 0)
-        shp = (m, na, 4)
-        dd = op.dmap[pts.index].reshape(shp)
-        ok = valid.reshape(shp)
-        big = np.iinfo(dd.dtype).max
-        lo = np.where(ok, dd, big).min(axis=(1, 2))
-        hi = np.where(ok, dd, -1).max(axis=(1, 2)) + 1
-        empty = hi <= 0
-        lo[empty], hi[empty] = 0, 1
-        ddi = np.where(ok, dd, lo[:, None, None])  # restrained/off-deck: any DOF of the window, weight 0
-        N, dN, d2N = (np.where(valid, w, 0.0) for w in (pts.N, pts.dN, pts.d2N))
-        r, r1, r2 = irregularity.evaluate(x)
-        return cls(index.reshape(shp), ddi, N.reshape(shp), dN.reshape(shp), d2N.reshape(shp),
-                   pts.N.reshape(shp), pts.on.reshape(m, na), pts.element.reshape(m, na),
-                   np.asarray(r).reshape(m, na), np.asarray(r1).reshape(m, na), np.asarray(r2).reshape(m, na),
-                   lo, hi, ok)
+    def of(cls, veh: VehicleStepper, speed: float, ca: float, cv: float) -> ContactCoefficients:
+        Mw = np.diag(veh.b.m_w)
+        return cls(veh.A_z + cv * veh.A_zd + ca * Mw, speed * veh.A_zd + (2 * speed * cv) * Mw, speed * speed * Mw)
+
+    @property
+    def stacked(self) -> np.ndarray:
+        """``[on_N, on_dN, on_d2N]`` side by side, (na, 3 na)."""
+        return np.hstack([self.on_N, self.on_dN, self.on_d2N])
 
 
-def solve_coupled(
-    bridge: LinearBridge,
-    train: Train,
-    irregularity,
-    passage: Passage,
-    responses: list[Response],
-    options: CoupledOptions = CoupledOptions(),
-    progress=None,
-) -> History:
-    """Integrate the coupled train-bridge system over one passage.
+def _irregularity_load(veh: VehicleStepper, speed: float, r, r1, r2) -> np.ndarray:
+    """The irregularity's part of the contact force, ``A_z r + A_zd v r' + m_w v^2 r''`` (N).
+
+    It is the ``k_II r``, ``v c_II r'`` and ``v^2 m_II r''`` of eqs. (29)-(30); arrays (..., na).
+    """
+    return r @ veh.A_z.T + (speed * r1) @ veh.A_zd.T + veh.b.m_w * (speed * speed * r2)
+
+
+@dataclass(frozen=True)
+class StepBlock:
+    """Deck interpolation and irregularity of a block of steps at their evaluation points.
+
+    Attributes
+    ----------
+    x : ndarray (m, na)
+        Axle positions, m.
+    on : ndarray of bool (m, na)
+        Whether each axle is on the deck.
+    lo, width : ndarray of int (m,)
+        Window of deck-space DOFs under the train at each step.
+    W : ndarray (m, 3, na, w_max + 1)
+        ``N_b``, ``N_b'``, ``N_b''`` of each axle on its step's window (restrained DOFs and
+        off-deck wheels in a spare zero column).
+    r, r1 : ndarray (m, na)
+        Irregularity and its slope under each axle (m, -).
+    load : ndarray (m, na)
+        Irregularity load of the contact law (:func:`_irregularity_load`), N.
+    """
+
+    x: np.ndarray
+    on: np.ndarray
+    lo: np.ndarray
+    width: np.ndarray
+    W: np.ndarray
+    r: np.ndarray
+    r1: np.ndarray
+    load: np.ndarray
+
+
+def step_block(bridge: LinearBridge, op: BridgeOperator, veh: VehicleStepper, speed: float,
+               x: np.ndarray, irregularity) -> StepBlock:
+    """Precompute the deck interpolation of a block of steps with axle positions ``x`` (m, na)."""
+    m, na = x.shape
+    pts = bridge.deck_interpolation(x.ravel())
+    shp = (m, na, 4)
+    dd = op.dmap[pts.index].reshape(shp)
+    ok = (pts.index < bridge.n).reshape(shp)
+    lo, hi = deck_window(dd, ok)
+    width = hi - lo
+    w_max = int(width.max())
+    W = np.zeros((m, 3, na, w_max + 1))
+    loc = np.where(ok, dd - lo[:, None, None], w_max)  # restrained: spare column
+    ci = np.broadcast_to(np.arange(m)[:, None, None], loc.shape)
+    ai = np.broadcast_to(np.arange(na)[None, :, None], loc.shape)
+    valid = ok.reshape(-1, 4)
+    for q, arr in enumerate((pts.N, pts.dN, pts.d2N)):
+        W[ci, q, ai, loc] = np.where(valid, arr, 0.0).reshape(shp)
+    r, r1, r2 = (np.asarray(a).reshape(m, na) for a in irregularity.evaluate(x))
+    return StepBlock(x, pts.on.reshape(m, na), lo, width, W, r, r1, _irregularity_load(veh, speed, r, r1, r2))
+
+
+class CoupledSolver:
+    """The monolithic solver of one passage: set up once, then :meth:`run`.
 
     Parameters
     ----------
@@ -179,129 +210,133 @@ def solve_coupled(
     responses : list of Response
         Monitored responses.
     options : CoupledOptions
-    progress : callable, optional
-        Called as ``progress(step, n_steps)`` every few hundred steps.
+    """
+
+    def __init__(self, bridge: LinearBridge, train: Train, irregularity, passage: Passage,
+                 responses: list[Response], options: CoupledOptions = CoupledOptions()):
+        self.bridge, self.train, self.irregularity = bridge, train, irregularity
+        self.passage, self.responses, self.options = passage, responses, options
+        self.h = h = float(options.dt)
+        self.scheme = integrator_for(options)
+        self.op = BridgeOperator(bridge, h, self.scheme)
+        self.veh = VehicleStepper(VehicleBlocks.of(train_matrices(train)), h, self.scheme)
+        self.coef = ContactCoefficients.of(self.veh, passage.speed, self.op.ca, self.op.cv)
+        self._B = self.coef.stacked
+        self.recorder = ResponseRecorder(bridge, responses)
+        duration = passage.duration(train, bridge.x_range[1])
+        self.n_steps = int(np.floor(duration / h + 1e-9)) + 1  # the last axle ends strictly past the deck end
+        self._eye = np.eye(train.n_axles)
+        self._H = np.empty((self.op.n_dd + 1, 3))  # d*, hv, ha on the window (reused buffer)
+
+    def step(self, bstate, vstate, blk: StepBlock, c: int, k: int):
+        """Advance bridge and vehicles over step ``k`` (row ``c`` of ``blk``); return ``(bstate, vstate, F)``.
+
+        ``F`` is the contact force at the evaluation point, N.
+        """
+        op, veh, V, cv, ca = self.op, self.veh, self.passage.speed, self.op.cv, self.op.ca
+        hv_b, ha_b, d_star = op.history(bstate)  # d*: the bridge under no contact force
+        F0, hu, hv_q, ha_q = veh.affine(vstate)  # contact law F = F0 + A_z z + A_zd zd + m_w zdd
+        lo, w = blk.lo[c], blk.width[c]
+        W = blk.W[c, :, :, :w]  # N_b, N_b', N_b'' on the window of deck DOFs under the train
+        flex = op.Zdd[lo : lo + w, lo : lo + w] @ W[0].T  # Keff^-1 N_b^T on the window
+        Q = W @ flex  # (3, na, na): N_b, N_b', N_b'' rows of Keff^-1 N_b^T
+        H = self._H
+        full = op.deck_dofs[lo : lo + w]
+        H[:w, 0] = d_star[full]
+        H[:w, 1] = hv_b[full]
+        H[:w, 2] = ha_b[full]
+        P3 = W @ H[:w]  # (3, na, 3): N_b, N_b', N_b'' rows applied to d*, hv, ha
+        # eqs. 17-19 with d = d* - Keff^-1 N_b^T F in the contact law give S F = rhs
+        S = self._eye + self._B @ Q.reshape(3 * len(F0), len(F0))
+        z_star = P3[0, :, 0] + blk.r[c]
+        zd_star = cv * P3[0, :, 0] + V * P3[1, :, 0] + P3[0, :, 1] + V * blk.r1[c]
+        rhs = (F0 + self._B @ P3[:, :, 0].ravel() + veh.A_zd @ P3[0, :, 1]
+               + veh.b.m_w * (P3[0, :, 2] + 2 * V * P3[1, :, 1]) + blk.load[c])
+        _, _, F, info = _dgesv(S, rhs)
+        if info != 0:
+            raise SolverDivergedError(k + 1, (k + 1) * self.h, "singular contact system")
+        d_t = d_star - op.Zfull[:, lo : lo + w] @ (W[0].T @ F)
+        z = z_star - Q[0] @ F
+        zd = zd_star - (cv * Q[0] + V * Q[1]) @ F
+        q_t = veh.Ku_inv @ (hu - veh.b.C_ul @ zd - veh.b.K_ul @ z)  # upper DOFs recovered (eqs. 23, 26)
+        bstate = self.scheme.finish(*bstate, d_t, cv * d_t + hv_b, ca * d_t + ha_b, self.h)
+        vstate = self.scheme.finish(*vstate, q_t, cv * q_t + hv_q, ca * q_t + ha_q, self.h)
+        return bstate, vstate, F
+
+    def _end_of_step_force(self, vstate, bstate, t1: float) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and contact forces at the end of a step whose evaluation point lies beyond it (Wilson)."""
+        x = self.passage.positions(self.train, t1)
+        pts = self.bridge.deck_interpolation(x)
+        kin = wheel_kinematics(pts, *bstate, self.passage.speed, self.irregularity.evaluate(x))
+        return x, self.veh.contact_force(vstate, *kin)
+
+    def _check_block(self, k0: int, F: np.ndarray, d: np.ndarray) -> None:
+        """Stop on non-finite forces or unbounded displacements in the block starting at step ``k0``."""
+        h, bound = self.h, self.options.divergence_bound
+        if not np.all(np.isfinite(F)):
+            bad = k0 + 1 + int(np.flatnonzero(~np.all(np.isfinite(F), axis=1))[0])
+            raise SolverDivergedError(bad, bad * h, "non-finite contact forces")
+        if not np.all(np.abs(d) < bound):
+            bad = k0 + int(np.flatnonzero(~np.all(np.abs(d) < bound, axis=1))[0]) + 1
+            raise SolverDivergedError(bad, bad * h, f"bridge displacement beyond {bound} m or non-finite")
+
+    def run(self, progress=None) -> PassageResult:
+        """Integrate over the passage.
+
+        Parameters
+        ----------
+        progress : callable, optional
+            Called as ``progress(step, n_steps)`` after every block of steps.
+
+        Raises
+        ------
+        SolverDivergedError
+            If the state becomes non-finite or exceeds ``options.divergence_bound``.
+        """
+        t_wall = time.perf_counter()
+        h, n_steps, tau, train = self.h, self.n_steps, self.scheme.tau, self.train
+        bstate, vstate = self.op.initial_state(), self.veh.initial_state()
+        out_r = np.empty((n_steps + 1, len(self.responses)))
+        out_F = np.empty((n_steps + 1, train.n_axles))
+        out_x = np.empty((n_steps + 1, train.n_axles))
+        out_x[0] = self.passage.positions(train, 0.0)
+        out_F[0] = train.static_loads
+        out_r[0] = self.recorder(bstate[0][None, :], out_x[:1], out_F[:1])[0]
+        d_buf = np.empty((BLOCK_STEPS, self.bridge.n))
+        for k0 in range(0, n_steps, BLOCK_STEPS):
+            k1 = min(n_steps, k0 + BLOCK_STEPS)
+            xs = np.stack([self.passage.positions(train, k * h + tau * h) for k in range(k0, k1)])
+            blk = step_block(self.bridge, self.op, self.veh, self.passage.speed, xs, self.irregularity)
+            for c, k in enumerate(range(k0, k1)):
+                bstate, vstate, F = self.step(bstate, vstate, blk, c, k)
+                x = xs[c]
+                if tau != 1.0:  # Wilson: forces at the end of the step, not at t + theta h
+                    x, F = self._end_of_step_force(vstate, bstate, (k + 1) * h)
+                out_F[k + 1], out_x[k + 1], d_buf[c] = F, x, bstate[0]
+            self._check_block(k0, out_F[k0 + 1 : k1 + 1], d_buf[: k1 - k0])
+            out_r[k0 + 1 : k1 + 1] = self.recorder(d_buf[: k1 - k0], out_x[k0 + 1 : k1 + 1], out_F[k0 + 1 : k1 + 1])
+            if progress is not None:
+                progress(k1, n_steps)
+        if not np.all(np.isfinite(out_r)) or np.abs(bstate[0]).max() > self.options.divergence_bound:
+            raise SolverDivergedError(n_steps, n_steps * h, "non-finite or unbounded bridge response")
+        wall = time.perf_counter() - t_wall
+        log.info("coupled solve: %d steps of %.4g s in %.2f s (%.1f us/step)", n_steps, h, wall,
+                 1e6 * wall / max(n_steps, 1))
+        return PassageResult(t=np.arange(n_steps + 1) * h, responses=out_r, contact=out_F, axle_x=out_x,
+                             response_keys=tuple(r.key for r in self.responses),
+                             response_units=tuple(r.unit for r in self.responses),
+                             x_range=self.bridge.x_range, method="coupled", wall_time_s=wall)
+
+
+def solve_coupled(bridge: LinearBridge, train: Train, irregularity, passage: Passage, responses: list[Response],
+                  options: CoupledOptions = CoupledOptions(), progress=None) -> PassageResult:
+    """Integrate the coupled train-bridge system over one passage (:class:`CoupledSolver`).
 
     Returns
     -------
-    History
+    PassageResult
         Contact forces are total (static part included), N, compression positive. Separation
-        (a contact force <= 0 on the bridge) is recorded, the run going on with bilateral contact.
-
-    Raises
-    ------
-    SolverDivergedError
-        If the state becomes non-finite or exceeds ``options.divergence_bound``.
+        (a contact force <= 0 on the bridge) is derived by the result; the run goes on with
+        bilateral contact, as in the paper.
     """
-    t_wall = time.perf_counter()
-    h = float(options.dt)
-    scheme = integrator_for(options)
-    op = BridgeOperator(bridge, h, scheme)
-    veh = VehicleStepper(VehicleBlocks.of(train_matrices(train)), h, scheme)
-    rec = ResponseRecorder(bridge, responses)
-    x_end = bridge.x_range[1]
-    T = passage.duration(train, x_end)
-    n_steps = int(np.floor(T / h + 1e-9)) + 1  # the last axle ends strictly past the deck end
-    na = train.n_axles
-    V, Acc = passage.speed, 0.0
-    ca, cv = op.ca, op.cv
-    tau = scheme.tau
-    m_w = veh.b.m_w
-
-    bstate = op.initial_state()
-    vstate = veh.initial_state()
-    out_r = np.empty((n_steps + 1, len(responses)))
-    out_F = np.empty((n_steps + 1, na))
-    out_x = np.empty((n_steps + 1, na))
-    x0 = passage.positions(train, 0.0)
-    out_r[0] = rec(bstate[0][None, :], x0[None, :], train.static_loads[None, :])[0]
-    out_F[0] = train.static_loads
-    out_x[0] = x0
-    eye = np.eye(na)
-    # constant blocks of the contact system (constant speed): S = I + [B0 B1 B2] [Q0; Q1; Q2]
-    Mw = np.diag(m_w)
-    Bst = np.hstack([veh.A_z + cv * veh.A_zd + ca * Mw, V * veh.A_zd + (2 * V * cv + Acc) * Mw, V * V * Mw])
-    H = np.empty((op.n_dd + 1, 3))
-    sep_first = None
-    CH = 256  # steps per chunk of precomputed kinematics and buffered responses
-    d_buf = np.empty((CH, bridge.n))
-    for k0 in range(0, n_steps, CH):
-        k1 = min(n_steps, k0 + CH)
-        ks = np.arange(k0, k1)
-        xs = passage.speed * 0 + np.stack([passage.positions(train, kk * h + tau * h) for kk in ks])
-        ch = _Chunk.of(bridge, op, xs, irregularity)
-        ch.scatter_weights(na)
-        # irregularity part of the contact-law right-hand side, for the whole chunk
-        ch.g = ch.r @ veh.A_z.T + (V * ch.r1) @ veh.A_zd.T + m_w * (Acc * ch.r1 + V * V * ch.r2)
-        for c, k in enumerate(ks):
-            idx, ddi = ch.index[c], ch.ddi[c]
-            N, dN, d2N = ch.N[c], ch.dN[c], ch.d2N[c]
-            r, r1, r2 = ch.r[c], ch.r1[c], ch.r2[c]
-            hv_b, ha_b, d_star = op.history(bstate)
-            F0, hu, hv_q, ha_q = veh.affine(vstate)
-            # Work on the window of deck DOFs under the train (deck space is ordered along x);
-            # W[(N, N', N''), axle, window] was scattered for the whole chunk
-            lo, w = ch.lo[c], ch.width[c]
-            W = ch.W[c, :, :, :w]
-            Tz = op.Zdd[lo : lo + w, lo : lo + w] @ W[0].T  # Keff^-1 N^T on the window
-            Q = W @ Tz  # (3, na, na): N, N', N'' rows applied to Keff^-1 N^T
-            full = op.deck_dofs[lo : lo + w]
-            H[:w, 0] = d_star[full]
-            H[:w, 1] = hv_b[full]
-            H[:w, 2] = ha_b[full]
-            P3 = W @ H[:w]  # (3, na, 3): rows applied to d*, hv, ha
-            # rail motion w = (z, zd, zdd) = G d + g with d = d* - Keff^-1 N^T F; the contact law
-            # F = F0 + A_z z + A_zd zd + m_w zdd then gives (I + Bst Q) F = rhs
-            S = eye + Bst @ Q.reshape(3 * na, na)
-            z0 = P3[0, :, 0] + r
-            zd0 = cv * P3[0, :, 0] + V * P3[1, :, 0] + P3[0, :, 1] + V * r1
-            rhs = F0 + Bst @ P3[:, :, 0].ravel() + veh.A_zd @ P3[0, :, 1] + m_w * (P3[0, :, 2] + 2 * V * P3[1, :, 1]) + ch.g[c]
-            _, _, F, info = _dgesv(S, rhs)
-            if info != 0:
-                raise SolverDivergedError(k + 1, (k + 1) * h, "singular contact system")
-            d_t = d_star - op.Zfull[:, lo : lo + w] @ (W[0].T @ F)
-            z = z0 - Q[0] @ F
-            zd = zd0 - (cv * Q[0] + V * Q[1]) @ F
-            q_t = veh.Ku_inv @ (hu - veh.b.C_ul @ zd - veh.b.K_ul @ z)
-            v_t = cv * d_t + hv_b
-            a_t = ca * d_t + ha_b
-            bstate = scheme.finish(*bstate, d_t, v_t, a_t, h)
-            vstate = scheme.finish(*vstate, q_t, cv * q_t + hv_q, ca * q_t + ha_q, h)
-            t1 = (k + 1) * h
-            x = xs[c]
-            on = ch.on[c]
-            if tau != 1.0:  # Wilson: forces at the end of the step, not at t + theta h
-                x = passage.positions(train, t1)
-                pts1 = bridge.deck_interpolation(x)
-                on = pts1.on
-                F = veh.contact_force(vstate, *wheel_kinematics(pts1, *bstate, V, irregularity.evaluate(x)))
-            out_F[k + 1] = F
-            out_x[k + 1] = x
-            d_buf[c] = bstate[0]
-            if sep_first is None:
-                lost = on & (F <= 0.0)
-                if lost.any():
-                    sep_first = (t1, int(np.flatnonzero(lost)[0]) + 1)
-                    log.info("wheel-rail separation at t = %.4f s, axle %d (run continues with bilateral contact)",
-                                *sep_first)
-        n_c = k1 - k0
-        if not np.all(np.isfinite(out_F[k0 + 1 : k1 + 1])):
-            bad = k0 + 1 + int(np.flatnonzero(~np.all(np.isfinite(out_F[k0 + 1 : k1 + 1]), axis=1))[0])
-            raise SolverDivergedError(bad, bad * h, "non-finite contact forces")
-        if not np.all(np.abs(d_buf[:n_c]) < options.divergence_bound):
-            bad = k0 + int(np.flatnonzero(~np.all(np.abs(d_buf[:n_c]) < options.divergence_bound, axis=1))[0]) + 1
-            raise SolverDivergedError(bad, bad * h, f"bridge displacement beyond {options.divergence_bound} m or non-finite")
-        out_r[k0 + 1 : k1 + 1] = rec(d_buf[:n_c], out_x[k0 + 1 : k1 + 1], out_F[k0 + 1 : k1 + 1])
-        if progress is not None:
-            progress(k1, n_steps)
-    if not np.all(np.isfinite(out_r)) or np.abs(bstate[0]).max() > options.divergence_bound:
-        raise SolverDivergedError(n_steps, n_steps * h, "non-finite or unbounded bridge response")
-    wall = time.perf_counter() - t_wall
-    log.info("coupled solve: %d steps of %.4g s in %.2f s (%.1f us/step)", n_steps, h, wall, 1e6 * wall / max(n_steps, 1))
-    return History(
-        t=np.arange(n_steps + 1) * h, responses=out_r, contact=out_F, axle_x=out_x,
-        response_keys=[r.key for r in responses], response_units=[r.unit for r in responses],
-        separation={"occurred": sep_first is not None, "first_time_s": None if sep_first is None else sep_first[0],
-                    "axle": None if sep_first is None else sep_first[1]},
-        wall_time_s=wall, extra={"x_range": bridge.x_range},
-    )
+    return CoupledSolver(bridge, train, irregularity, passage, responses, options).run(progress)

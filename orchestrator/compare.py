@@ -23,33 +23,37 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a - b))) / scale if scale > 0 else float(np.max(np.abs(a - b)))
 
 
-def compare_methods(scenario: dict[str, Any], out: Path, methods=("coupled", "iterative", "explicit")) -> dict[str, Any]:
-    """Run ``scenario`` by each method; write ``comparison.json``, ``comparison.md`` and ``comparison.png``."""
+def compare_methods(scenario: dict[str, Any], out: Path, methods=("coupled", "iterative", "explicit"),
+                    fmu_dir: Path | None = None) -> dict[str, Any]:
+    """Run ``scenario`` by each method; write ``comparison.json``, ``comparison.md`` and ``comparison.png``.
+
+    ``fmu_dir`` is the FMU build cache of the co-simulation methods.
+    """
     out = Path(out)
     runs = {}
     for m in methods:
         s = copy.deepcopy(scenario)
         s["solver"]["method"] = m
         log.info("compare: running %s", m)
-        runs[m] = simulate(s, m)
-    ref_h, _ = runs["coupled"]
+        runs[m] = simulate(s, m, fmu_dir=fmu_dir)
+    ref_h = runs["coupled"]
     report: dict[str, Any] = {"scenario": scenario["name"], "reference": "coupled", "methods": {}}
-    for m, (h, extra) in runs.items():
+    for m, h in runs.items():
         entry: dict[str, Any] = {"wall_time_s": h.wall_time_s,
                                  "wall_time_ratio_to_coupled": h.wall_time_s / ref_h.wall_time_s}
         if m != "coupled":
             n = min(len(h.t), len(ref_h.t))
             entry["max_rel_diff"] = {k: _rel(h.responses[:n, j], ref_h.responses[:n, j]) for j, k in enumerate(h.response_keys)}
             entry["max_rel_diff"]["contact_force"] = _rel(h.contact[:n], ref_h.contact[:n])
-        if "coupling" in extra:
-            entry["coupling"] = extra["coupling"]
+        if h.coupling is not None:
+            entry["coupling"] = h.coupling.as_dict()
         report["methods"][m] = entry
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "comparison.json", json.dumps(report, indent=1, default=float))
     atomic_write_text(out / "comparison.md", _markdown(report))
     _plot(runs, out / "comparison.png")
-    for m, (h, extra) in runs.items():
-        atomic_write_text(out / f"history_{m}.csv", history_csv(h, 1, extra.get("_columns")))
+    for m, h in runs.items():
+        atomic_write_text(out / f"history_{m}.csv", history_csv(h, 1))
     sys.stdout.write(_markdown(report))
     return report
 
@@ -74,20 +78,20 @@ def _markdown(r: dict[str, Any]) -> str:
 
 def _plot(runs, path: Path) -> None:
     """PNG of the first deflection, first moment and axle-1 contact force of every method against time."""
-    ref, _ = runs["coupled"]
+    ref = runs["coupled"]
     keys = [k for k in ref.response_keys if k.startswith("deflection:")][:1] + [k for k in ref.response_keys if k.startswith("moment:")][:1]
     fig = agg_figure((9, 2.6 * (len(keys) + 1)))
     axes = fig.subplots(len(keys) + 1, 1, sharex=True)
     styles = {"coupled": dict(color="k", lw=1.6), "iterative": dict(color="tab:red", lw=0.9, ls="--"),
               "explicit": dict(color="tab:blue", lw=0.8, ls=":")}
     for ax, key in zip(axes, keys):
-        for m, (h, _) in runs.items():
+        for m, h in runs.items():
             j = h.response_keys.index(key)
             ax.plot(h.t, h.responses[:, j], label=m, **styles.get(m, {}))
         ax.set_ylabel(key)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    for m, (h, _) in runs.items():
+    for m, h in runs.items():
         axes[-1].plot(h.t, h.contact[:, 0] / 1e3, label=m, **styles.get(m, {}))
     axes[-1].set_ylabel("F axle 1 (kN)")
     axes[-1].set_xlabel("time (s)")

@@ -48,6 +48,25 @@ class RunFailed(RuntimeError):
         self.partial = partial
 
 
+_FMI_STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal", 5: "fmi2Pending"}
+
+
+class FMUError(RunFailed):
+    """An FMU call failed; the message names the instance, the call, the step, the time and the status."""
+
+    def __init__(self, instance: str, call: str, status: int | str, step: int | None = None,
+                 time_s: float | None = None, detail: str = ""):
+        self.instance, self.call, self.status, self.step, self.time_s = instance, call, status, step, time_s
+        self.detail = detail
+        where = f" at step {step} (t = {time_s:.4f} s)" if step is not None else ""
+        st = _FMI_STATUS.get(status, status) if isinstance(status, int) else status
+        super().__init__(f"FMU instance '{instance}': {call} failed{where} with status {st}"
+                         + (f": {detail}" if detail else ""))
+
+    def __reduce__(self):  # picklable, so a failure in a study worker reaches the parent intact
+        return (type(self), (self.instance, self.call, self.status, self.step, self.time_s, self.detail))
+
+
 def classify(exc: BaseException) -> tuple[int, str]:
     """Exit code (2 bad input, 1 failed computation) and the message for an exception."""
     if isinstance(exc, ScenarioError):

@@ -1,53 +1,70 @@
-"""The co-simulation master: FMI 2.0 FMUs on fmpy, iterative coupling with rollback.
+"""The co-simulation master: FMI 2.0 slaves, iterative (or explicit) coupling with rollback.
 
-The master knows FMUs, their roles (one bridge, several vehicles) and the connections between
+The master knows slaves, their roles (one bridge, several vehicles) and the connections between
 vehicle axles and bridge contact slots; it never sees a bridge or vehicle class. Per
 communication step ``k`` (time ``t = k h``, integer counter):
 
-1. save the state of every FMU once;
+1. save the state of every slave once (iterating schemes only);
 2. wheel positions at ``t + h`` from the vehicles' outputs at ``t`` (``x + v h``); predict the
    contact forces by extrapolation from past steps;
-3. iterate with :class:`~trainbridge.orchestrator.coupling.CouplingEngine`:
-   restore -> set inputs -> doStep -> get outputs, for the bridge (forces -> rail motion) and the
-   vehicles (rail motion -> forces), until the convergence measure holds;
-4. free the states, record the responses and the iteration count.
+3. iterate with :class:`~trainbridge.orchestrator.coupling.CouplingEngine`: restore -> set inputs
+   -> doStep -> get outputs, for the bridge (forces -> rail motion) and the vehicles (rail motion
+   -> forces), until the convergence measure holds;
+4. record the responses, the contact forces and the iteration count.
 
-Value references are resolved once by name; each FMU gets one set and one get call per direction
-and iteration through preallocated buffers (their ctypes pointers are made once). A slave that
-has not been changed since its state was saved or restored (no ``setReal``, no ``doStep``) is
-not restored again: the first iteration of a step skips the ``fmi2SetFMUstate`` calls.
+Slaves are anything that implements :class:`Slave`: the fmpy adapter
+(:class:`~trainbridge.orchestrator.fmpy_slave.FmpySlave`) and the in-process test subsystems.
+Variable names are those of :mod:`trainbridge.fmus.interface`.
 """
 from __future__ import annotations
 
-import ctypes
 import logging
 import shutil
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from trainbridge.fmus.interface import RAIL_SIGNALS, WHEEL_SIGNALS, signal_names
+
 from .coupling import CouplingConfig, CouplingEngine, extrapolate
-from .errors import RunFailed
-from .errors import ScenarioError
+from .errors import FMUError, RunFailed
+from .fmpy_slave import FmpySlave
 
 log = logging.getLogger(__name__)
 
-_STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal", 5: "fmi2Pending"}
 
+@runtime_checkable
+class Slave(Protocol):
+    """What the master needs of a co-simulation slave (an FMU instance or a test subsystem).
 
-class FMUError(RunFailed):
-    """An FMU call failed; the message names the instance, the call, the step, the time and the status."""
+    Times are in s, ``step`` is the 1-based step being computed (for messages). ``set_real`` and
+    ``get_real`` take value references from :meth:`vr` and arrays of float64. ``can_roll_back``
+    says whether :meth:`save` and :meth:`restore` work (an iterating master needs them).
+    """
 
-    def __init__(self, instance: str, call: str, status: int | str, step: int | None = None, time_s: float | None = None,
-                 detail: str = ""):
-        self.instance, self.call, self.status, self.step, self.time_s = instance, call, status, step, time_s
-        where = f" at step {step} (t = {time_s:.4f} s)" if step is not None else ""
-        st = _STATUS.get(status, status) if isinstance(status, int) else status
-        super().__init__(f"FMU instance '{instance}': {call} failed{where} with status {st}" + (f": {detail}" if detail else ""))
+    name: str
+    can_roll_back: bool
+
+    def vr(self, names: list[str]) -> Any: ...
+
+    def start(self, t0: float) -> None: ...
+
+    def set_real(self, vr: Any, values: np.ndarray, step: int | None = None, t: float | None = None) -> None: ...
+
+    def get_real(self, vr: Any, out: np.ndarray, step: int | None = None, t: float | None = None) -> np.ndarray: ...
+
+    def do_step(self, t: float, h: float, step: int) -> None: ...
+
+    def save(self, step: int | None = None, t: float | None = None) -> None: ...
+
+    def restore(self, step: int | None = None, t: float | None = None) -> None: ...
+
+    def close(self) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -85,400 +102,219 @@ class System:
         return int(sum(self.axles))
 
 
-class Slave:
-    """An fmpy co-simulation instance with fast vectorised access to its real variables."""
-
-    def __init__(self, inst: Instance, workdir: Path):
-        from fmpy import read_model_description
-
-        from .archive import safe_extract
-        from fmpy.fmi2 import FMU2Slave
-
-        self.name = inst.name
-        if not Path(inst.fmu).is_file():
-            raise FMUError(inst.name, "load", "missing", detail=f"no FMU file at {inst.fmu}")
-        try:
-            self.unzip = str(safe_extract(Path(inst.fmu), workdir / inst.name))
-            self.md = read_model_description(self.unzip)
-            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip,
-                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=inst.name)
-        except FMUError:
-            raise
-        except RunFailed as exc:
-            raise FMUError(inst.name, "load", "rejected", detail=str(exc)) from None
-        except Exception as exc:
-            raise FMUError(inst.name, "load", "error", detail=str(exc)) from None
-        self.vars = {v.name: v for v in self.md.modelVariables}
-        self._raw = getattr(self.fmu, "_functions", {})
-        self.params = inst.parameters
-        self._state = None
-        self._dirty = True  # changed since its state was last saved or restored
-        self._ptrs: dict[int, tuple[np.ndarray, Any]] = {}  # id(buffer) -> (buffer, ctypes pointer)
-
-    def _ptr(self, a: np.ndarray):
-        """ctypes ``double*`` of a float64 C-contiguous array (made once per preallocated buffer)."""
-        hit = self._ptrs.get(id(a))
-        if hit is not None and hit[0] is a:
-            return hit[1]
-        ptr = a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-        if len(self._ptrs) > 64:
-            self._ptrs.clear()
-        self._ptrs[id(a)] = (a, ptr)  # keeps the buffer alive, so its id is not reused
-        return ptr
-
-    def vr(self, names: list[str]) -> ctypes.Array:
-        missing = [n for n in names if n not in self.vars]
-        if missing:
-            raise FMUError(self.name, "connect", "error", detail=f"no variable {missing[0]!r} in its modelDescription")
-        refs = [self.vars[n].valueReference for n in names]
-        return (ctypes.c_uint * len(refs))(*refs)
-
-    def _check(self, call: str, status, step=None, t=None):
-        if isinstance(status, int) and status > 1:
-            raise FMUError(self.name, call, status, step, t)
-
-    def start(self, t0: float) -> None:
-        """Instantiate, set parameters, initialise at ``t0``."""
-        try:
-            self.fmu.instantiate(loggingOn=False)
-            self.fmu.setupExperiment(startTime=t0)
-            for name, value in self.params.items():
-                if name not in self.vars:
-                    raise FMUError(self.name, "set parameter", "error", detail=f"no parameter {name!r}")
-                v = self.vars[name]
-                ref = [v.valueReference]
-                if v.type == "Real":
-                    self.fmu.setReal(ref, [float(value)])
-                elif v.type in ("Integer", "Enumeration"):
-                    self.fmu.setInteger(ref, [int(value)])
-                elif v.type == "Boolean":
-                    self.fmu.setBoolean(ref, [bool(value)])
-                else:
-                    self.fmu.setString(ref, [str(value)])
-            self.fmu.enterInitializationMode()
-            self.fmu.exitInitializationMode()
-        except FMUError:
-            raise
-        except Exception as exc:
-            raise FMUError(self.name, "initialisation", "error", detail=str(exc)) from None
-
-    # --- hot path: raw FMI calls with preallocated buffers
-    def set_real(self, vr: ctypes.Array, values: np.ndarray, step=None, t=None) -> None:
-        self._dirty = True
-        f = self._raw.get("fmi2SetReal")
-        if f is None:
-            self.fmu.setReal(list(vr), np.asarray(values, dtype=np.float64).tolist())
-            return
-        if type(values) is np.ndarray and values.dtype == np.float64 and values.flags.c_contiguous:
-            ptr = self._ptr(values)  # a preallocated buffer: pointer made once
-        else:
-            values = np.ascontiguousarray(values, dtype=np.float64)
-            ptr = values.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-        self._check("fmi2SetReal", f(self.fmu.component, vr, len(vr), ptr), step, t)
-
-    def get_real(self, vr: ctypes.Array, out: np.ndarray, step=None, t=None) -> np.ndarray:
-        f = self._raw.get("fmi2GetReal")
-        if f is None or not (out.dtype == np.float64 and out.flags.c_contiguous):
-            out[:] = self.fmu.getReal(list(vr))
-            return out
-        self._check("fmi2GetReal", f(self.fmu.component, vr, len(vr), self._ptr(out)), step, t)
-        return out
-
-    def do_step(self, t: float, h: float, step: int) -> None:
-        self._dirty = True
-        f = self._raw.get("fmi2DoStep")
-        try:
-            status = f(self.fmu.component, t, h, 0) if f is not None else self.fmu.doStep(t, h, noSetFMUStatePriorToCurrentPoint=False)
-        except Exception as exc:
-            raise FMUError(self.name, "fmi2DoStep", "error", step, t, str(exc)) from None
-        self._check("fmi2DoStep", status, step, t)
-
-    def require_rollback(self) -> None:
-        """Refuse an FMU that cannot save and restore its state (an iterating master needs both)."""
-        cs = self.md.coSimulation
-        if not getattr(cs, "canGetAndSetFMUstate", False):
-            raise FMUError(self.name, "fmi2GetFMUstate", "unsupported",
-                           detail="the FMU does not declare canGetAndSetFMUstate; an iterating master must roll back "
-                                  "(use method = 'explicit' for such FMUs)")
-
-    def save(self, step=None, t=None) -> None:
-        try:
-            if self._state is None:
-                self._state = self.fmu.getFMUstate()
-            else:  # reuse the state object: FMI allows updating a saved state in place
-                from ctypes import byref
-
-                f = self._raw.get("fmi2GetFMUstate")
-                self._check("fmi2GetFMUstate", f(self.fmu.component, byref(self._state)), step, t)
-        except FMUError:
-            raise
-        except Exception as exc:
-            raise FMUError(self.name, "fmi2GetFMUstate", "error", step, t, str(exc)) from None
-        self._dirty = False
-
-    def restore(self, step=None, t=None) -> None:
-        """Set the saved state, unless nothing was set or stepped since it was saved or set."""
-        if not self._dirty or self._state is None:  # nothing to undo, or nothing saved (explicit)
-            return
-        f = self._raw.get("fmi2SetFMUstate")
-        try:
-            status = f(self.fmu.component, self._state) if f is not None else self.fmu.setFMUstate(self._state)
-        except Exception as exc:
-            raise FMUError(self.name, "fmi2SetFMUstate", "error", step, t, str(exc)) from None
-        self._check("fmi2SetFMUstate", status, step, t)
-        self._dirty = False
-
-    def close(self) -> None:
-        if getattr(self.fmu, "component", None) is None:  # never instantiated: nothing to free
-            return
-        try:
-            if self._state is not None:
-                self.fmu.freeFMUstate(self._state)
-                self._state = None
-            self.fmu.terminate()
-            self.fmu.freeInstance()
-            self.fmu.component = None
-        except Exception:  # closing after a failure must not hide the failure
-            log.debug("closing %s failed", self.name, exc_info=True)
-
-
-@dataclass
+@dataclass(frozen=True)
 class MasterOptions:
-    """Options of the master (the coupling parts are in :class:`CouplingConfig`)."""
+    """Options of the master (the coupling parts are in :class:`CouplingConfig`).
+
+    Attributes
+    ----------
+    dt : float
+        Communication step, s.
+    t_end : float
+        End time, s (rounded up to whole steps).
+    predictor_order : int
+        Order of the extrapolation of the contact forces from past steps (0, 1 or 2).
+    """
 
     dt: float
     t_end: float
     predictor_order: int = 1
-    iterate: bool = True
+
+
+@dataclass(frozen=True)
+class MasterResult:
+    """What the master recorded: per step (row 0: t = 0) the responses and the slot values.
+
+    Attributes
+    ----------
+    t : ndarray (n,)
+        s.
+    responses : ndarray (n, n_responses)
+        The bridge outputs named in :attr:`System.responses`.
+    contact, axle_x : ndarray (n, K)
+        Contact force (N) and position (m) of every slot.
+    iterations : ndarray of int (n,)
+    converged : ndarray of bool (n,)
+    wall_time_s : float
+    """
+
+    t: np.ndarray
+    responses: np.ndarray
+    contact: np.ndarray
+    axle_x: np.ndarray
+    iterations: np.ndarray
+    converged: np.ndarray
+    wall_time_s: float = 0.0
+
+    def head(self, n_steps: int) -> MasterResult:
+        """The first ``n_steps`` steps."""
+        n = n_steps + 1
+        return MasterResult(self.t[:n], self.responses[:n], self.contact[:n], self.axle_x[:n],
+                            self.iterations[:n], self.converged[:n], self.wall_time_s)
+
+
+class _Exchange:
+    """The slaves of one run with their value references and buffers: the two coupling halves.
+
+    :meth:`bridge_half` maps contact forces at ``t + h`` to the rail motion under the wheels;
+    :meth:`vehicle_half` maps rail motion to contact forces. Both restore their slaves first, so
+    the coupling engine may call them repeatedly within one step.
+    """
+
+    def __init__(self, system: System, bridge: Slave, vehicles: list[Slave]):
+        self.bridge, self.vehicles, K = bridge, vehicles, system.n_slots
+        self.K = K
+        self.offs = np.concatenate([[0], np.cumsum(system.axles)]).astype(int)
+        self.b_in = bridge.vr(signal_names(WHEEL_SIGNALS, K))
+        self.b_out = bridge.vr(signal_names(RAIL_SIGNALS, K))
+        self.b_resp = bridge.vr(list(system.responses))
+        self.v_in = [s.vr(signal_names(RAIL_SIGNALS, na)) for s, na in zip(vehicles, system.axles)]
+        self.v_F = [s.vr(signal_names(("F",), na)) for s, na in zip(vehicles, system.axles)]
+        self.v_xv = [s.vr(signal_names(("x", "v"), na)) for s, na in zip(vehicles, system.axles)]
+        self.bin_buf, self.y_buf, self.F_buf = np.zeros(3 * K), np.zeros(3 * K), np.zeros(K)
+        self.xv = np.zeros(2 * K)  # positions and speeds of every slot, from the vehicles
+        self.tmp_xv = [np.zeros(2 * na) for na in system.axles]
+        self.tmp_F = [np.zeros(na) for na in system.axles]
+        self.tmp_w = [np.zeros(3 * na) for na in system.axles]  # z, zd, zdd of each vehicle
+        self.resp = np.zeros(len(system.responses))
+        self.x_end, self.v_end = np.zeros(K), np.zeros(K)
+        self.k, self.t, self.h = 0, 0.0, 0.0  # the step being computed, its start time and size
+
+    def read_positions(self, step: int, t: float) -> None:
+        K = self.K
+        for j, s in enumerate(self.vehicles):
+            buf, a, b = self.tmp_xv[j], self.offs[j], self.offs[j + 1]
+            s.get_real(self.v_xv[j], buf, step, t)
+            self.xv[a:b], self.xv[K + a:K + b] = buf[: b - a], buf[b - a:]
+
+    def read_forces(self, step: int, t: float) -> np.ndarray:
+        for j, s in enumerate(self.vehicles):
+            s.get_real(self.v_F[j], self.tmp_F[j], step, t)
+            if not np.isfinite(self.tmp_F[j]).all():
+                raise FMUError(s.name, "fmi2GetReal F", "non-finite output", step, t)
+            self.F_buf[self.offs[j]:self.offs[j + 1]] = self.tmp_F[j]
+        return self.F_buf.copy()
+
+    def read_responses(self, step: int, t: float) -> np.ndarray:
+        return self.bridge.get_real(self.b_resp, self.resp, step, t)
+
+    def begin_step(self, k: int, t: float, h: float) -> None:
+        """Step ``k`` (1-based) from ``t``: wheels at ``t + h`` predicted as ``x + v h`` (exact at constant speed)."""
+        K = self.K
+        self.k, self.t, self.h = k, t, h
+        self.x_end[:] = self.xv[:K] + self.xv[K:] * h
+        self.v_end[:] = self.xv[K:]
+
+    def bridge_half(self, F: np.ndarray) -> np.ndarray:
+        """Contact forces at ``t + h`` -> rail motion under the wheels ``[z; zd; zdd]``."""
+        k, t, K, b = self.k, self.t, self.K, self.bridge
+        b.restore(k, t)
+        self.bin_buf[:K], self.bin_buf[K:2 * K], self.bin_buf[2 * K:] = self.x_end, self.v_end, F
+        b.set_real(self.b_in, self.bin_buf, k, t)
+        b.do_step(t, self.h, k)
+        b.get_real(self.b_out, self.y_buf, k, t)
+        if not np.isfinite(self.y_buf).all():
+            raise FMUError(b.name, "fmi2GetReal z", "non-finite output", k, t)
+        return self.y_buf
+
+    def vehicle_half(self, y: np.ndarray) -> np.ndarray:
+        """Rail motion at ``t + h`` -> contact forces of every slot."""
+        k, t, K = self.k, self.t, self.K
+        for j, s in enumerate(self.vehicles):
+            a, b = self.offs[j], self.offs[j + 1]
+            na, w = b - a, self.tmp_w[j]
+            w[:na], w[na:2 * na], w[2 * na:] = y[a:b], y[K + a:K + b], y[2 * K + a:2 * K + b]
+            s.restore(k, t)
+            s.set_real(self.v_in[j], w, k, t)
+            s.do_step(t, self.h, k)
+        return self.read_forces(k, t)
 
 
 class Master:
-    """Steps a :class:`System` with iterative (or explicit) coupling."""
+    """Steps a :class:`System` with iterative (or explicit) coupling.
 
-    def __init__(self, system: System, coupling: CouplingConfig, options: MasterOptions, slave_factory=None):
+    Parameters
+    ----------
+    system : System
+    coupling : CouplingConfig
+    options : MasterOptions
+    slave_factory : callable, optional
+        ``factory(instance, workdir) -> Slave``; default :meth:`FmpySlave.of`.
+    """
+
+    def __init__(self, system: System, coupling: CouplingConfig, options: MasterOptions,
+                 slave_factory: Callable[[Instance, Path], Slave] | None = None):
         self.system, self.coupling, self.options = system, coupling, options
-        # anything with Slave's methods can stand in for an FMU (in-process test subsystems)
-        self.slave_factory = slave_factory or Slave
+        self.slave_factory = slave_factory or FmpySlave.of
 
-    def run(self, progress=None) -> dict[str, Any]:
-        sysm, opt = self.system, self.options
-        h = float(opt.dt)
-        n_steps = int(np.ceil(opt.t_end / h - 1e-9))
-        K = sysm.n_slots
+    def _start(self, work: Path, slaves: list[Slave]) -> _Exchange:
+        """Make, check and initialise the slaves (appended to ``slaves`` so they are always closed)."""
+        bridge = self.slave_factory(self.system.bridge, work)
+        slaves.append(bridge)
+        for inst in self.system.vehicles:
+            slaves.append(self.slave_factory(inst, work))
+        for s in slaves:
+            if self.coupling.iterates and not s.can_roll_back:
+                raise FMUError(s.name, "fmi2GetFMUstate", "unsupported",
+                               detail="the FMU does not declare canGetAndSetFMUstate; an iterating master must "
+                                      "roll back (use method = 'explicit' for such FMUs)")
+            s.start(0.0)
+        return _Exchange(self.system, bridge, slaves[1:])
+
+    def run(self, progress=None) -> MasterResult:
+        """Run to ``options.t_end``; ``progress(step, n_steps)`` is called every 500 steps.
+
+        Raises
+        ------
+        RunFailed
+            An FMU fault, divergence or non-convergence; ``partial`` holds the steps done.
+        """
         work = Path(tempfile.mkdtemp(prefix="trainbridge-master-"))
         slaves: list[Slave] = []
-        t_wall = time.perf_counter()
         try:
-            bridge = self.slave_factory(sysm.bridge, work)
-            slaves.append(bridge)
-            vehicles = []
-            for inst in sysm.vehicles:
-                vehicles.append(self.slave_factory(inst, work))
-                slaves.append(vehicles[-1])
-            iterate = self.coupling.scheme != "explicit"
-            for s in slaves:
-                if iterate and hasattr(s, "require_rollback"):
-                    s.require_rollback()
-                s.start(0.0)
-            idx = lambda pre, n: [f"{pre}[{i}]" for i in range(1, n + 1)]  # noqa: E731
-            b_in = bridge.vr(idx("x", K) + idx("v", K) + idx("F", K))
-            b_out = bridge.vr(idx("z", K) + idx("zd", K) + idx("zdd", K))
-            b_resp = bridge.vr(list(sysm.responses))
-            v_in, v_F, v_xv = [], [], []
-            for s, na in zip(vehicles, sysm.axles):
-                v_in.append(s.vr(idx("z", na) + idx("zd", na) + idx("zdd", na)))
-                v_F.append(s.vr(idx("F", na)))
-                v_xv.append(s.vr(idx("x", na) + idx("v", na)))
-            offs = np.concatenate([[0], np.cumsum(sysm.axles)]).astype(int)
-            # buffers
-            bin_buf = np.zeros(3 * K)
-            y_buf = np.zeros(3 * K)
-            F_buf = np.zeros(K)
-            xv = np.zeros(2 * K)
-            tmp = [np.zeros(2 * na) for na in sysm.axles]
-            tmpF = [np.zeros(na) for na in sysm.axles]
-            tmpW = [np.zeros(3 * na) for na in sysm.axles]  # z, zd, zdd of each vehicle
-            resp = np.zeros(len(sysm.responses))
-            out_r = np.empty((n_steps + 1, len(sysm.responses)))
-            out_F = np.empty((n_steps + 1, K))
-            out_x = np.empty((n_steps + 1, K))
-            iters = np.zeros(n_steps + 1, dtype=int)
-            conv = np.ones(n_steps + 1, dtype=bool)
-
-            def read_xv(step, t):
-                for j, s in enumerate(vehicles):
-                    s.get_real(v_xv[j], tmp[j], step, t)
-                    na = sysm.axles[j]
-                    xv[offs[j]:offs[j + 1]] = tmp[j][:na]
-                    xv[K + offs[j]:K + offs[j + 1]] = tmp[j][na:]
-
-            def read_F(step, t):
-                for j, s in enumerate(vehicles):
-                    s.get_real(v_F[j], tmpF[j], step, t)
-                    if not np.isfinite(tmpF[j]).all():
-                        raise FMUError(s.name, "fmi2GetReal F", "non-finite output", step, t)
-                    F_buf[offs[j]:offs[j + 1]] = tmpF[j]
-                return F_buf.copy()
-
-            read_xv(0, 0.0)
-            F0 = read_F(0, 0.0)
-            bridge.get_real(b_resp, resp, 0, 0.0)
-            out_r[0], out_F[0], out_x[0] = resp, F0, xv[:K]
-            engine = CouplingEngine(self.coupling)
-            history = [F0.copy()]
-            x_end = np.zeros(K)
-            v_end = np.zeros(K)
-            state = {"k": 0, "t": 0.0}
-
-            def first(F):  # bridge: forces at t + h -> rail motion under the wheels
-                k, t = state["k"], state["t"]
-                bridge.restore(k, t)
-                bin_buf[:K], bin_buf[K:2 * K], bin_buf[2 * K:] = x_end, v_end, F
-                bridge.set_real(b_in, bin_buf, k, t)
-                bridge.do_step(t, h, k)
-                bridge.get_real(b_out, y_buf, k, t)
-                if not np.isfinite(y_buf).all():
-                    raise FMUError(bridge.name, "fmi2GetReal z", "non-finite output", k, t)
-                return y_buf
-
-            def second(y):  # vehicles: rail motion at t + h -> forces
-                k, t = state["k"], state["t"]
-                for j, s in enumerate(vehicles):
-                    a, b = offs[j], offs[j + 1]
-                    na, w = b - a, tmpW[j]
-                    w[:na], w[na:2 * na], w[2 * na:] = y[a:b], y[K + a:K + b], y[2 * K + a:2 * K + b]
-                    s.restore(k, t)
-                    s.set_real(v_in[j], w, k, t)
-                    s.do_step(t, h, k)
-                return read_F(k, t)
-
-            done = 0  # steps completed
-            try:
-                for k in range(n_steps):
-                    t = k * h
-                    state["k"], state["t"] = k + 1, t  # messages name the step being computed (1-based)
-                    x_end[:] = xv[:K] + xv[K:] * h
-                    v_end[:] = xv[K:]
-                    if iterate:  # an explicit pass never rolls back: no states to save
-                        for s in slaves:
-                            s.save(k, t)
-                    x0 = extrapolate(history[-3:], order=opt.predictor_order)
-                    res = engine.step(first, second, x0, step_index=k + 1, time=t + h)
-                    iters[k + 1] = res.iterations
-                    conv[k + 1] = res.converged
-                    # the FMUs hold the last iteration; read what the step ends with
-                    Fk = np.asarray(res.x, dtype=float)
-                    history.append(Fk.copy())
-                    if len(history) > 3:
-                        history.pop(0)
-                    read_xv(k + 1, t + h)
-                    bridge.get_real(b_resp, resp, k + 1, t + h)
-                    if not (np.all(np.isfinite(resp)) and np.all(np.isfinite(Fk))):
-                        raise RunFailed(f"co-simulation diverged at step {k + 1} (t = {t + h:.4f} s): non-finite outputs")
-                    out_r[k + 1], out_F[k + 1], out_x[k + 1] = resp, Fk, xv[:K]
-                    if progress is not None and k % 500 == 0:
-                        progress(k, n_steps)
-                    done = k + 1
-            except Exception as exc:  # keep what was computed for the run's output folder
-                n = done + 1
-                exc.partial = {"t": np.arange(n) * h, "responses": out_r[:n], "contact": out_F[:n], "axle_x": out_x[:n]}
-                raise
-            wall = time.perf_counter() - t_wall
+            return self._loop(self._start(work, slaves), slaves, progress)
         finally:
             for s in slaves:
                 s.close()
             shutil.rmtree(work, ignore_errors=True)
-        log.info("co-simulation: %d steps in %.2f s, %.2f iterations per step", n_steps, wall, iters[1:].mean())
-        return {"t": np.arange(n_steps + 1) * h, "responses": out_r, "contact": out_F, "axle_x": out_x,
-                "iterations": iters, "converged": conv, "wall_time_s": wall}
 
-
-def fmu_cache_dir() -> Path:
-    """Where built FMUs are kept between runs (``TRAINBRIDGE_FMU_CACHE`` or ``~/.cache/trainbridge/fmus``)."""
-    import os
-
-    root = os.environ.get("TRAINBRIDGE_FMU_CACHE")
-    return Path(root) if root else Path.home() / ".cache" / "trainbridge" / "fmus"
-
-
-def coupling_config(solver: dict[str, Any], method: str, n_slots: int) -> CouplingConfig:
-    """The coupling parts from a resolved ``[solver]`` table."""
-    if method == "explicit":
-        return CouplingConfig(scheme="explicit", acceleration="none", max_iterations=1)
-    acc = solver["acceleration"]
-    opts: dict[str, Any] = {}
-    if acc == "constant":
-        opts = {"omega": solver["relaxation"]}
-    elif acc == "aitken":
-        opts = {"initial_omega": solver["relaxation"]}
-    elif acc == "iqn-ils":
-        opts = {"initial_omega": solver["relaxation"], "reuse": solver["iqn_reuse"]}
-    if solver["scheme"] == "jacobi" and acc in ("aitken", "iqn-ils", "constant"):
-        # forces ~1e5 N and rail motion ~1e-3 m share one vector: scale them for the least squares
-        opts["scale"] = np.r_[np.full(n_slots, 1e5), np.full(3 * n_slots, 1e-3)]
-    return CouplingConfig(scheme=solver["scheme"], acceleration=acc, acceleration_options=opts,
-                          relative_tolerance=solver["tolerance"], absolute_tolerance=solver["abs_tolerance"] or None,
-                          max_iterations=solver["max_iterations"], on_nonconvergence=solver["on_nonconvergence"])
-
-
-def run_cosimulation(scenario: dict[str, Any], method: str = "iterative", progress=None, fmu_dir: Path | None = None):
-    """Run a scenario through the FMUs: build (or reuse) them, couple them, return ``(History, extra)``."""
-    from trainbridge.fmus.build import build_fmus
-    from trainbridge.fmus.interface import response_output_name
-    from trainbridge.models.coupled import History
-
-    from .factory import make_bridge, make_passage, make_train, monitored_responses
-
-    if method not in ("iterative", "explicit"):
-        raise ValueError(f"method {method!r}: expected 'iterative' or 'explicit' for the FMI master")
-    fmu_dir = Path(fmu_dir) if fmu_dir else fmu_cache_dir()
-    slots = (scenario.get("fmus") or {}).get("slots")
-    train = make_train(scenario)
-    if slots is not None and slots < train.n_axles:
-        raise ScenarioError("fmus.slots", slots, f"at least the train's {train.n_axles} axles (one contact slot per axle)")
-    fmus = build_fmus(scenario, fmu_dir, n_slots=slots)
-    bridge, _ = make_bridge(scenario)
-    responses = monitored_responses(scenario, bridge)
-    t_end = make_passage(scenario).duration(train, bridge.x_range[1])
-    h = scenario["solver"]["dt"]
-    n_steps = int(np.floor(t_end / h + 1e-9)) + 1  # as the coupled solver: the last axle ends past the deck
-    user = scenario.get("fmus") or {"vehicles": {}, "parameters": {}}
-    names = {v.name for v in fmus.instances}
-    for inst in user.get("parameters", {}):
-        if inst not in names:
-            raise ScenarioError(f"fmus.parameters.{inst}", inst, f"an instance name of this train {sorted(names)}")
-    system = System(
-        bridge=Instance("bridge", fmus.bridge, {"dt": h}),
-        # a user FMU replaces the shipped one of its model type; extra parameters go to named instances
-        vehicles=[Instance(v.name, Path(user["vehicles"].get(v.model, fmus.fmu(v))),
-                           {**v.parameters, **user.get("parameters", {}).get(v.name, {})}) for v in fmus.instances],
-        axles=[len(v.slots) for v in fmus.instances],
-        responses=[response_output_name(r.quantity, r.name) for r in responses],
-    )
-    cfg = coupling_config(scenario["solver"], method, fmus.n_slots)
-    keys, units = [r.key for r in responses], [r.unit for r in responses]
-    try:
-        out = Master(system, cfg, MasterOptions(dt=h, t_end=n_steps * h)).run(progress)
-    except RunFailed as exc:
-        part = getattr(exc, "partial", None)
-        if part is not None:  # what was computed before the failure, for the run's output folder
-            exc.partial = History(t=part["t"], responses=part["responses"], contact=part["contact"][:, : train.n_axles],
-                                  axle_x=part["axle_x"][:, : train.n_axles], response_keys=keys, response_units=units)
-        raise
-    F = out["contact"][:, : train.n_axles]
-    on = (out["axle_x"] >= bridge.x_range[0]) & (out["axle_x"] <= bridge.x_range[1])
-    lost = on & (F <= 0)
-    sep = {"occurred": bool(lost.any()), "first_time_s": None, "axle": None}
-    if lost.any():
-        k, a = np.argwhere(lost)[0]
-        sep.update(first_time_s=float(out["t"][k]), axle=int(a) + 1)
-    hist = History(t=out["t"], responses=out["responses"], contact=F, axle_x=out["axle_x"][:, : train.n_axles],
-                   response_keys=[r.key for r in responses], response_units=[r.unit for r in responses],
-                   separation=sep, wall_time_s=out["wall_time_s"], extra={"x_range": bridge.x_range})
-    it = out["iterations"][1:]
-    extra = {"coupling": {"scheme": cfg.scheme if isinstance(cfg.scheme, str) else cfg.scheme.__name__,
-                          "acceleration": cfg.acceleration if isinstance(cfg.acceleration, str) else cfg.acceleration.__name__,
-                          "tolerance": cfg.relative_tolerance, "iterations_mean": float(it.mean()),
-                          "iterations_max": int(it.max()), "nonconverged_steps": int((~out["converged"][1:]).sum())},
-             "_columns": {"iterations": out["iterations"]}}
-    return hist, extra
+    def _loop(self, ex: _Exchange, slaves: list[Slave], progress) -> MasterResult:
+        h = float(self.options.dt)
+        n_steps = int(np.ceil(self.options.t_end / h - 1e-9))
+        K, n_resp = ex.K, len(self.system.responses)
+        rec = MasterResult(np.arange(n_steps + 1) * h, np.empty((n_steps + 1, n_resp)), np.empty((n_steps + 1, K)),
+                           np.empty((n_steps + 1, K)), np.zeros(n_steps + 1, dtype=int), np.ones(n_steps + 1, dtype=bool))
+        t_wall = time.perf_counter()
+        ex.read_positions(0, 0.0)
+        F0 = ex.read_forces(0, 0.0)
+        rec.responses[0], rec.contact[0], rec.axle_x[0] = ex.read_responses(0, 0.0), F0, ex.xv[:K]
+        engine = CouplingEngine(self.coupling)
+        history = [F0.copy()]
+        done = 0  # steps completed
+        try:
+            for k in range(n_steps):
+                t = k * h
+                ex.begin_step(k + 1, t, h)  # messages name the step being computed (1-based)
+                if self.coupling.iterates:  # an explicit pass never rolls back: no states to save
+                    for s in slaves:
+                        s.save(k, t)
+                guess = extrapolate(history[-3:], order=self.options.predictor_order)
+                res = engine.step(ex.bridge_half, ex.vehicle_half, guess, step_index=k + 1, time=t + h)
+                rec.iterations[k + 1], rec.converged[k + 1] = res.iterations, res.converged
+                Fk = np.asarray(res.x, dtype=float)  # the slaves hold the last iteration
+                history = (history + [Fk.copy()])[-3:]
+                ex.read_positions(k + 1, t + h)
+                resp = ex.read_responses(k + 1, t + h)
+                if not (np.all(np.isfinite(resp)) and np.all(np.isfinite(Fk))):
+                    raise RunFailed(f"co-simulation diverged at step {k + 1} (t = {t + h:.4f} s): non-finite outputs")
+                rec.responses[k + 1], rec.contact[k + 1], rec.axle_x[k + 1] = resp, Fk, ex.xv[:K]
+                if progress is not None and k % 500 == 0:
+                    progress(k, n_steps)
+                done = k + 1
+        except RunFailed as exc:  # keep what was computed, for the run's output folder
+            exc.partial = rec.head(done)
+            raise
+        wall = time.perf_counter() - t_wall
+        log.info("co-simulation: %d steps in %.2f s, %.2f iterations per step", n_steps, wall,
+                 rec.iterations[1:].mean())
+        return MasterResult(rec.t, rec.responses, rec.contact, rec.axle_x, rec.iterations, rec.converged, wall)

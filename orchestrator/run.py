@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from trainbridge.models.coupled import CoupledOptions, History, SolverDivergedError, solve_coupled
+from trainbridge.models.coupled import CoupledOptions, SolverDivergedError, solve_coupled
+from trainbridge.models.results import PassageResult
 
 from .errors import RunFailed, classify
 from .factory import make_bridge, make_passage, make_track, make_train, monitored_responses
@@ -32,7 +33,7 @@ class RunResult:
 
     success: bool
     message: str
-    history: History | None = None
+    history: PassageResult | None = None
     summary: dict[str, Any] = field(default_factory=dict)
 
 
@@ -49,11 +50,12 @@ def _progress(name: str):
 
 
 def simulate(scenario: dict[str, Any], method: str | None = None, progress=None,
-             bridge=None) -> tuple[History, dict[str, Any]]:
-    """Solve one passage; returns the histories and extra info (e.g. coupling statistics).
+             bridge=None, fmu_dir: Path | None = None) -> PassageResult:
+    """Solve one passage by the scenario's (or the given) method.
 
     ``bridge`` (coupled method only) is the scenario's linear bridge when the caller already
-    built it (a study reuses it for every speed).
+    built it (a study reuses it for every speed); ``fmu_dir`` is the FMU build cache of the
+    co-simulation methods.
 
     Raises
     ------
@@ -66,9 +68,9 @@ def simulate(scenario: dict[str, Any], method: str | None = None, progress=None,
         raise ScenarioError("train", "<missing>", "a [train] table for a run")
     method = method or scenario["solver"]["method"]
     if method != "coupled":
-        from .master import run_cosimulation  # the FMI master (iterative / explicit) builds its own models
+        from .cosim import run_cosimulation  # the FMI master (iterative / explicit)
 
-        return run_cosimulation(scenario, method=method, progress=progress)
+        return _logged(run_cosimulation(scenario, method=method, progress=progress, fmu_dir=fmu_dir))
     if bridge is None:
         bridge, _ = make_bridge(scenario)
     train = make_train(scenario)
@@ -78,43 +80,52 @@ def simulate(scenario: dict[str, Any], method: str | None = None, progress=None,
     sv = scenario["solver"]
     opts = CoupledOptions(dt=sv["dt"], integrator=sv["integrator"], wilson_theta=sv["wilson_theta"])
     try:
-        return solve_coupled(bridge, train, irr, passage, responses, opts, progress=progress), {}
+        return _logged(solve_coupled(bridge, train, irr, passage, responses, opts, progress=progress))
     except SolverDivergedError as exc:
         raise RunFailed(str(exc)) from None
 
 
-def summarise(history: History, scenario: dict[str, Any], method: str, extra: dict[str, Any]) -> dict[str, Any]:
+def _logged(result: PassageResult) -> PassageResult:
+    sep = result.separation
+    if sep.occurred:  # info, not warning: a parallel study keeps a clean progress line
+        log.info("wheel-rail separation at t = %.4f s, axle %d (run continues with bilateral contact)",
+                 sep.first_time_s, sep.axle)
+    return result
+
+
+def summarise(history: PassageResult, scenario: dict[str, Any]) -> dict[str, Any]:
     """The ``summary.json`` content of a finished run."""
     responses = {}
     for j, (key, unit) in enumerate(zip(history.response_keys, history.response_units)):
         col = history.responses[:, j]
         responses[key] = {"min": float(col.min()), "max": float(col.max()), "unit": unit}
-    x0, x1 = history.extra["x_range"]
+    x0, x1 = history.x_range
     on = (history.axle_x >= x0) & (history.axle_x <= x1)
     Fon = np.where(on, history.contact, np.nan)
     out = {
         "status": "complete",
-        "method": method,
+        "method": history.method,
         "responses": responses,
         "contact_force": {"min": float(np.nanmin(Fon)) if np.isfinite(Fon).any() else None,
                           "max": float(np.nanmax(Fon)) if np.isfinite(Fon).any() else None, "unit": "N",
                           "note": "total wheel-rail force while on the bridge, compression positive"},
-        "separation": history.separation,
+        "separation": history.separation.as_dict(),
         "steps": int(len(history.t) - 1),
         "dt_s": float(scenario["solver"]["dt"]),
         "wall_time_s": float(history.wall_time_s),
         "scenario": scenario,
     }
-    out.update(extra)
+    if history.coupling is not None:
+        out["coupling"] = history.coupling.as_dict()
     return out
 
 
-def history_csv(history: History, every: int = 1, extra_columns: dict[str, np.ndarray] | None = None) -> str:
+def history_csv(history: PassageResult, every: int = 1) -> str:
     """The ``history.csv`` text: ``t`` and one column per response and per axle contact force."""
     names = ["t_s"] + [f"{k}[{u}]" for k, u in zip(history.response_keys, history.response_units)]
     names += [f"F{a + 1}[N]" for a in range(history.contact.shape[1])]
     cols = [history.t[:, None], history.responses, history.contact]
-    for name, arr in (extra_columns or {}).items():
+    for name, arr in history.columns.items():
         names.append(name)
         cols.append(np.asarray(arr, dtype=float)[:, None])
     data = np.hstack(cols)[::every]
@@ -124,7 +135,7 @@ def history_csv(history: History, every: int = 1, extra_columns: dict[str, np.nd
     return buf.getvalue()
 
 
-def plot_history(history: History, path: Path, title: str) -> None:
+def plot_history(history: PassageResult, path: Path, title: str) -> None:
     """A PNG of the main time histories: deflections, moments, cable tensions, contact forces."""
     from .io import atomic_write_bytes
     from .report.figures import agg_figure, png_bytes
@@ -154,7 +165,8 @@ def plot_history(history: History, path: Path, title: str) -> None:
     atomic_write_bytes(path, png_bytes(fig, dpi=110))
 
 
-def run_scenario(scenario: dict[str, Any], out: Path, method: str | None = None) -> RunResult:
+def run_scenario(scenario: dict[str, Any], out: Path, method: str | None = None,
+                 fmu_dir: Path | None = None) -> RunResult:
     """Run a scenario and write its output folder (see module docstring).
 
     Bad input raises :class:`ScenarioError` before anything is written; a failed computation
@@ -164,7 +176,7 @@ def run_scenario(scenario: dict[str, Any], out: Path, method: str | None = None)
     out = Path(out)
     t0 = time.perf_counter()
     try:
-        history, extra = simulate(scenario, method, progress=_progress(f"{scenario['name']} ({method})"))
+        history = simulate(scenario, method, progress=_progress(f"{scenario['name']} ({method})"), fmu_dir=fmu_dir)
     except ScenarioError:
         raise
     except Exception as exc:  # the failure is recorded, then reported by the CLI
@@ -172,20 +184,19 @@ def run_scenario(scenario: dict[str, Any], out: Path, method: str | None = None)
         if code == 2:
             raise
         out.mkdir(parents=True, exist_ok=True)
-        partial = getattr(exc, "partial", None)
+        partial = exc.partial if isinstance(exc, RunFailed) else None
         summary = {"status": "failed", "method": method, "message": message, "wall_time_s": time.perf_counter() - t0,
                    "scenario": scenario, "computed_until_s": getattr(exc, "time_s", getattr(exc, "time", None))}
         atomic_write_text(out / "summary.json", json.dumps(summary, indent=1, default=float))
         if partial is not None:
             atomic_write_text(out / "history.partial.csv", history_csv(partial))
         raise RunFailed(message) from None
-    summary = summarise(history, scenario, method, extra)
+    summary = summarise(history, scenario)
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "history.csv", history_csv(history, scenario["output"]["history_every"], extra.pop("_columns", None)))
+    atomic_write_text(out / "history.csv", history_csv(history, scenario["output"]["history_every"]))
     if scenario["output"]["plot"]:
         plot_history(history, out / "history.png", f"{scenario['name']}: {method}, "
                      f"{scenario['train']['speed_kmh']:g} km/h, dt = {scenario['solver']['dt']:g} s")
-    summary.pop("_columns", None)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1, default=float))
     sep = summary["separation"]
     log.info("run complete: %d steps in %.2f s; separation: %s", summary["steps"], summary["wall_time_s"],

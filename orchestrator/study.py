@@ -9,6 +9,7 @@ final files are the same as those of an uninterrupted one.
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import json
 import logging
@@ -160,27 +161,31 @@ def run_scenario_of(scenario: dict, spec: dict) -> dict:
     return s
 
 
-_CACHE: dict[str, Any] = {}
+def _static_key(scenario: dict, spec: dict) -> str:
+    """What the static part of a run depends on (everything but the speed and the method)."""
+    return json.dumps([scenario["bridge"], scenario["gravity"], spec["train"], spec["model"], spec["damping_case"],
+                       scenario["output"], scenario["study"]["static_step"]], sort_keys=True)
 
 
-def _static(scenario: dict, spec: dict):
-    """Linear bridge, responses and static envelope (cached per process: identical for every speed)."""
+@functools.lru_cache(maxsize=1)  # a worker runs many speeds of one configuration in a row
+def _static_of(key: str, scenario_json: str, spec_json: str):
+    """Linear bridge, responses and static envelope of a configuration (identical for every speed)."""
     from .factory import make_bridge, make_train, monitored_responses
     from .impact import static_envelope
 
-    key = json.dumps([scenario["bridge"], scenario["gravity"], spec["train"], spec["model"], spec["damping_case"],
-                      scenario["output"], scenario["study"]["static_step"]], sort_keys=True)
-    if key not in _CACHE:
-        s = run_scenario_of(scenario, {**spec, "speed_kmh": 100.0})
-        bridge, _ = make_bridge(s)
-        responses = monitored_responses(s, bridge)
-        env = static_envelope(bridge, make_train(s), responses, ds=scenario["study"]["static_step"])
-        _CACHE.clear()  # keep one entry: a worker runs many speeds of the same configuration in a row
-        _CACHE[key] = (bridge, responses, env)
-    return _CACHE[key]
+    scenario, spec = json.loads(scenario_json), json.loads(spec_json)
+    s = run_scenario_of(scenario, {**spec, "speed_kmh": 100.0})
+    bridge, _ = make_bridge(s)
+    responses = monitored_responses(s, bridge)
+    env = static_envelope(bridge, make_train(s), responses, ds=scenario["study"]["static_step"])
+    return bridge, responses, env
 
 
-def run_one(scenario: dict, spec: dict) -> dict:
+def _static(scenario: dict, spec: dict):
+    return _static_of(_static_key(scenario, spec), json.dumps(scenario, sort_keys=True), json.dumps(spec, sort_keys=True))
+
+
+def run_one(scenario: dict, spec: dict, fmu_dir: str | None = None) -> dict:
     """Compute one study run (in a worker process): impact factors of every monitored response."""
     from .impact import impact_factors
     from .run import simulate
@@ -195,9 +200,10 @@ def run_one(scenario: dict, spec: dict) -> dict:
             rows[key] = {"R_s": float(env.magnitude[j]), "R_d": float(env.magnitude[j]), "I": 0.0}
     else:
         run = run_scenario_of(scenario, spec)
-        history, _ = simulate(run, bridge=bridge if run["solver"]["method"] == "coupled" else None)
-        rows = impact_factors(env, history.responses, history.response_keys)
-        separation = bool(history.separation["occurred"])
+        history = simulate(run, bridge=bridge if run["solver"]["method"] == "coupled" else None,
+                           fmu_dir=Path(fmu_dir) if fmu_dir else None)
+        rows = impact_factors(env, history.responses, list(history.response_keys))
+        separation = bool(history.separation.occurred)
     units = {r.key: r.unit for r in responses}
     return {**spec, "results": rows, "units": units, "separation": separation,
             "wall_time_s": time.perf_counter() - t0}
@@ -210,10 +216,12 @@ class _Local:
     def __init__(self, workers: int):
         import multiprocessing as mp
 
-        # one BLAS thread per worker: no oversubscription, and bitwise-reproducible results
-        for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-            os.environ.setdefault(var, "1")
-        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+        from .workers import one_blas_thread
+
+        # one BLAS thread per worker, set in the worker before numpy loads: no oversubscription,
+        # bitwise-reproducible results, and the parent's environment untouched
+        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                        initializer=one_blas_thread)
 
     def submit(self, fn, *args):
         return self.pool.submit(fn, *args)
@@ -288,7 +296,8 @@ def _hms(s: float) -> str:
     return f"{s // 3600}h{s % 3600 // 60:02d}m{s % 60:02d}s" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
 
 
-def execute(scenario: dict, runs: list[dict], out: Path, workers: int | None = None, scheduler: str | None = None) -> tuple[list[dict], list[dict]]:
+def execute(scenario: dict, runs: list[dict], out: Path, workers: int | None = None, scheduler: str | None = None,
+            fmu_dir: Path | None = None) -> tuple[list[dict], list[dict]]:
     """Compute the runs not yet stored under ``out/runs``; returns (results, failures) in run order."""
     store = out / "runs"
     store.mkdir(parents=True, exist_ok=True)
@@ -301,7 +310,8 @@ def execute(scenario: dict, runs: list[dict], out: Path, workers: int | None = N
         try:
             # longest runs (low speeds) first so that the tail of the study stays short
             order = sorted(todo, key=lambda r: -1.0 / max(r["speed_kmh"], 1.0))
-            pending = {ex.submit(run_one, scenario, spec): spec for spec in order}
+            cache = str(fmu_dir) if fmu_dir else None
+            pending = {ex.submit(run_one, scenario, spec, cache): spec for spec in order}
             while pending:
                 for fut in ex.wait(pending.keys()):
                     spec = pending.pop(fut)
@@ -369,8 +379,12 @@ def resolve_study(source: str) -> dict:
     return scenario
 
 
-def run_study(source: str, out: Path, *, quick: bool = False, workers: int | None = None, scheduler: str | None = None) -> int:
-    """``trainbridge study``: compute (or resume) the study and write its tables, figures and report."""
+def run_study(source: str, out: Path, *, quick: bool = False, workers: int | None = None, scheduler: str | None = None,
+              fmu_dir: Path | None = None) -> int:
+    """``trainbridge study``: compute (or resume) the study and write its tables, figures and report.
+
+    ``fmu_dir`` is the FMU build cache of co-simulation runs.
+    """
     from .report import write_report
 
     if workers is not None and not (1 <= workers <= 256):
@@ -379,7 +393,7 @@ def run_study(source: str, out: Path, *, quick: bool = False, workers: int | Non
     out = Path(out)
     runs = expand(scenario, quick=quick)
     t0 = time.perf_counter()
-    results, failures = execute(scenario, runs, out, workers=workers, scheduler=scheduler)
+    results, failures = execute(scenario, runs, out, workers=workers, scheduler=scheduler, fmu_dir=fmu_dir)
     rows = rows_of(results)
     write_csv(rows, out / "impact_factors.csv")
     write_report(rows, out, scenario=scenario, quick=quick, failures=failures, wall_time_s=time.perf_counter() - t0)

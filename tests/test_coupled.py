@@ -145,8 +145,8 @@ def test_wilson_theta_agrees_with_newmark(beam):
 def test_separation_is_detected_and_run_continues(beam):
     irr = make_irregularity({"kind": "sine", "amplitude": 0.03, "wavelength": 2.0}, 0, L)
     h = run(beam, sprung_mass(Mv, 500.0, kv, 0.0), 5e-4, irr=irr)
-    assert h.separation["occurred"] and h.separation["axle"] == 1
-    assert 0 < h.separation["first_time_s"] < L / V
+    assert h.separation.occurred and h.separation.axle == 1
+    assert 0 < h.separation.first_time_s < L / V
     assert h.t[-1] >= L / V
 
 

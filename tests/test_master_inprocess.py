@@ -23,6 +23,8 @@ from trainbridge.orchestrator.master import Instance, Master, MasterOptions, Sys
 class _Mock:
     """Slave interface over a dict of named real variables; subclasses implement ``_step``."""
 
+    can_roll_back = True
+
     def __init__(self, name, names):
         self.name = name
         self.index = {n: i for i, n in enumerate(names)}
@@ -66,7 +68,7 @@ class MockBridge(_Mock):
     def do_step(self, t, h, step):
         K = self.K
         x, v, F = self.values[:K], self.values[K : 2 * K], self.values[2 * K : 3 * K]
-        self.state, kin = self.stepper.step(self.state, self.op.history(self.state), x, v[0], 0.0, F)
+        self.state, kin = self.stepper.step(self.state, self.op.history(self.state), x, v[0], F)
         self.values[3 * K : 6 * K] = np.concatenate(kin)
 
 
@@ -120,8 +122,8 @@ def test_iterative_fixed_point_is_the_coupled_solution():
     cfg = CouplingConfig(scheme="gauss-seidel", acceleration="aitken", relative_tolerance=1e-12, max_iterations=100)
     ref, out = run_both(sprung_mass(5750.0, 500.0, 1595e3, 2000.0), cfg)
     scale = np.abs(ref.contact).max()
-    assert np.abs(out["contact"] - ref.contact).max() / scale < 1e-6
-    assert out["iterations"][1:].mean() > 1
+    assert np.abs(out.contact - ref.contact).max() / scale < 1e-6
+    assert out.iterations[1:].mean() > 1
 
 
 def test_strong_coupling_plain_gauss_seidel_diverges_accelerations_converge():
@@ -134,12 +136,12 @@ def test_strong_coupling_plain_gauss_seidel_diverges_accelerations_converge():
         cfg = CouplingConfig(scheme="gauss-seidel", acceleration=acc, acceleration_options=opts,
                              relative_tolerance=1e-10, max_iterations=100)
         ref, out = run_both(heavy, cfg, n_el=40, mass=500.0)
-        assert np.abs(out["contact"] - ref.contact).max() / np.abs(ref.contact).max() < 1e-6
+        assert np.abs(out.contact - ref.contact).max() / np.abs(ref.contact).max() < 1e-6
 
 
 def test_explicit_master_lags_but_stays_close():
     cfg = CouplingConfig(scheme="explicit", acceleration="none")
     ref, out = run_both(sprung_mass(5750.0, 0.0, 1595e3, 0.0), cfg)
-    err = np.abs(out["contact"] - ref.contact).max() / np.abs(ref.contact).max()
+    err = np.abs(out.contact - ref.contact).max() / np.abs(ref.contact).max()
     assert 1e-6 < err < 0.05
-    assert np.all(out["iterations"][1:] == 1)
+    assert np.all(out.iterations[1:] == 1)

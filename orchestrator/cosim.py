@@ -1,0 +1,133 @@
+"""A scenario through the FMUs: build (or reuse) them, couple them with the master, return the result.
+
+The models are built once per run: one dead-load analysis, one train, handed to the FMU builder
+(:func:`~trainbridge.orchestrator.fmu_system.fmu_inputs`) and to the result.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from trainbridge.fmus.build import build_fmus
+from trainbridge.fmus.interface import response_output_name
+from trainbridge.models.results import CouplingStats, PassageResult
+
+from .coupling import CouplingConfig
+from .errors import RunFailed, ScenarioError
+from .factory import make_bridge, make_passage, make_train, monitored_responses
+from .fmu_system import fmu_inputs
+from .master import Instance, Master, MasterOptions, MasterResult, System
+
+#: Where built FMUs are kept between runs unless the caller names a folder (the CLI reads
+#: ``TRAINBRIDGE_FMU_CACHE``).
+DEFAULT_FMU_CACHE = Path.home() / ".cache" / "trainbridge" / "fmus"
+
+#: Methods that run on the FMUs.
+COSIM_METHODS = ("iterative", "explicit")
+
+
+def coupling_config(solver: dict[str, Any], method: str, static_loads: np.ndarray,
+                    motion_scale: float) -> CouplingConfig:
+    """The coupling parts from a resolved ``[solver]`` table.
+
+    ``static_loads`` (N, per slot) and ``motion_scale`` (m) set the scales of the forces and of
+    the rail motion where one least-squares vector holds both (the Jacobi scheme).
+    """
+    if method == "explicit":
+        return CouplingConfig(scheme="explicit", acceleration="none", max_iterations=1)
+    acc = solver["acceleration"]
+    opts: dict[str, Any] = {}
+    if acc == "constant":
+        opts = {"omega": solver["relaxation"]}
+    elif acc == "aitken":
+        opts = {"initial_omega": solver["relaxation"]}
+    elif acc == "iqn-ils":
+        opts = {"initial_omega": solver["relaxation"], "reuse": solver["iqn_reuse"]}
+    if solver["scheme"] == "jacobi" and acc in ("aitken", "iqn-ils", "constant"):
+        K = len(static_loads)
+        opts["scale"] = np.r_[np.full(K, float(np.max(np.abs(static_loads)))), np.full(3 * K, motion_scale)]
+    return CouplingConfig(scheme=solver["scheme"], acceleration=acc, acceleration_options=opts,
+                          relative_tolerance=solver["tolerance"], absolute_tolerance=solver["abs_tolerance"] or None,
+                          max_iterations=solver["max_iterations"], on_nonconvergence=solver["on_nonconvergence"])
+
+
+def run_cosimulation(scenario: dict[str, Any], method: str = "iterative", progress=None,
+                     fmu_dir: Path | None = None) -> PassageResult:
+    """Run a scenario through the FMUs with the FMI master.
+
+    Parameters
+    ----------
+    scenario : dict
+        A resolved scenario with a ``[train]``.
+    method : {"iterative", "explicit"}
+    progress : callable, optional
+        ``progress(step, n_steps)``.
+    fmu_dir : Path, optional
+        Build cache of the FMUs (default :data:`DEFAULT_FMU_CACHE`).
+
+    Raises
+    ------
+    RunFailed
+        With ``partial`` the :class:`PassageResult` of the steps computed before the failure.
+    """
+    if method not in COSIM_METHODS:
+        raise ValueError(f"method {method!r}: expected one of {COSIM_METHODS} for the FMI master")
+    train = make_train(scenario)
+    user = scenario.get("fmus") or {"vehicles": {}, "parameters": {}}
+    slots = user.get("slots")
+    if slots is not None and slots < train.n_axles:
+        raise ScenarioError("fmus.slots", slots, f"at least the train's {train.n_axles} axles (one contact slot per axle)")
+    bridge, _ = make_bridge(scenario)
+    responses = monitored_responses(scenario, bridge)
+    fmus = build_fmus(fmu_inputs(scenario, bridge, responses, train), Path(fmu_dir or DEFAULT_FMU_CACHE), n_slots=slots)
+    names = {v.name for v in fmus.instances}
+    for inst in user.get("parameters", {}):
+        if inst not in names:
+            raise ScenarioError(f"fmus.parameters.{inst}", inst, f"an instance name of this train {sorted(names)}")
+    system = System(
+        bridge=Instance("bridge", fmus.bridge, {"dt": scenario["solver"]["dt"]}),
+        # a user FMU replaces the shipped one of its model type; extra parameters go to named instances
+        vehicles=[Instance(v.name, Path(user["vehicles"].get(v.model, fmus.fmu(v))),
+                           {**v.parameters, **user.get("parameters", {}).get(v.name, {})}) for v in fmus.instances],
+        axles=[len(v.slots) for v in fmus.instances],
+        responses=[response_output_name(r.quantity, r.name) for r in responses])
+    h = scenario["solver"]["dt"]
+    n_steps = int(np.floor(make_passage(scenario).duration(train, bridge.x_range[1]) / h + 1e-9)) + 1  # as coupled
+    loads = np.r_[train.static_loads, np.zeros(fmus.n_slots - train.n_axles)]
+    # rail motion scale: the static deflection of the deck under the heaviest axle's share of the train
+    cfg = coupling_config(scenario["solver"], method, loads, _motion_scale(bridge, train))
+    meta = {"keys": tuple(r.key for r in responses), "units": tuple(r.unit for r in responses),
+            "x_range": bridge.x_range, "n_axles": train.n_axles, "method": method, "config": cfg}
+    try:
+        out = Master(system, cfg, MasterOptions(dt=h, t_end=n_steps * h)).run(progress)
+    except RunFailed as exc:
+        if isinstance(exc.partial, MasterResult):  # what was computed, for the run's output folder
+            exc.partial = _passage_result(exc.partial, meta, status="partial", message=str(exc))
+        raise
+    return _passage_result(out, meta)
+
+
+def _motion_scale(bridge, train) -> float:
+    """A representative rail-motion magnitude (m): the largest static midspan-type deflection scale.
+
+    The weight of the train on the deck's flexibility, taken from the diagonal of the bridge's
+    stiffness on the deck's vertical DOFs; it only weights the forces against the motion in the
+    least squares of an accelerated Jacobi iteration.
+    """
+    idx = bridge.deck_index[:, [0, 2]].ravel()
+    idx = idx[idx < bridge.n]
+    k_min = float(bridge.K.diagonal()[idx].min())
+    return float(np.max(np.abs(train.static_loads))) / k_min
+
+
+def _passage_result(out: MasterResult, meta: dict[str, Any], status: str = "complete",
+                    message: str = "") -> PassageResult:
+    na, cfg = meta["n_axles"], meta["config"]
+    stats = CouplingStats(scheme=cfg.scheme_name, acceleration=cfg.acceleration_name, tolerance=cfg.relative_tolerance,
+                          iterations=out.iterations, converged=out.converged)
+    return PassageResult(t=out.t, responses=out.responses, contact=out.contact[:, :na], axle_x=out.axle_x[:, :na],
+                         response_keys=meta["keys"], response_units=meta["units"], x_range=meta["x_range"],
+                         method=meta["method"], status=status, message=message, wall_time_s=out.wall_time_s,
+                         coupling=None if status == "partial" else stats)

@@ -1,0 +1,203 @@
+"""The fmpy adapter of the master's slave protocol: one FMI 2.0 co-simulation instance.
+
+Value references are resolved once by name; real values travel through preallocated buffers
+whose ctypes pointers are made once. A slave that has not changed since its state was saved or
+restored (no ``setReal``, no ``doStep``) is not restored again.
+"""
+from __future__ import annotations
+
+import ctypes
+import logging
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .archive import safe_extract
+from .errors import FMUError, RunFailed
+
+log = logging.getLogger(__name__)
+
+
+def raw_function(fmu: Any, name: str) -> Callable | None:
+    """The C function ``name`` (e.g. ``"fmi2SetReal"``) of an fmpy instance, or None.
+
+    fmpy's Python wrappers convert every value list on each call, which costs more than the
+    model's own work on the master's hot path. fmpy keeps the loaded C functions in the private
+    mapping ``_functions``; this is the one place that reads it. Without it (another fmpy
+    version) the adapter falls back to the public wrappers.
+    """
+    return getattr(fmu, "_functions", {}).get(name)
+
+
+class FmpySlave:
+    """An fmpy co-simulation instance with vectorised access to its real variables.
+
+    Parameters
+    ----------
+    name : str
+        Instance name.
+    fmu : Path
+        The FMU file.
+    parameters : dict
+        Start values of parameters, set before initialisation.
+    workdir : Path
+        Where the FMU is unpacked (``workdir / name``).
+    """
+
+    def __init__(self, name: str, fmu: Path, parameters: dict[str, Any], workdir: Path):
+        from fmpy import read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        self.name = name
+        if not Path(fmu).is_file():
+            raise FMUError(name, "load", "missing", detail=f"no FMU file at {fmu}")
+        try:
+            self.unzip = str(safe_extract(Path(fmu), workdir / name))
+            self.md = read_model_description(self.unzip)
+            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip,
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        except FMUError:
+            raise
+        except RunFailed as exc:
+            raise FMUError(name, "load", "rejected", detail=str(exc)) from None
+        except Exception as exc:
+            raise FMUError(name, "load", "error", detail=str(exc)) from None
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.params = parameters
+        self._state = None
+        self._dirty = True  # changed since its state was last saved or restored
+        self._ptrs: dict[int, tuple[np.ndarray, Any]] = {}  # id(buffer) -> (buffer, ctypes pointer)
+        self._set = raw_function(self.fmu, "fmi2SetReal")
+        self._get = raw_function(self.fmu, "fmi2GetReal")
+        self._step = raw_function(self.fmu, "fmi2DoStep")
+        self._get_state = raw_function(self.fmu, "fmi2GetFMUstate")
+        self._set_state = raw_function(self.fmu, "fmi2SetFMUstate")
+
+    @classmethod
+    def of(cls, instance, workdir: Path) -> FmpySlave:
+        """The slave of an :class:`~trainbridge.orchestrator.master.Instance`."""
+        return cls(instance.name, instance.fmu, instance.parameters, workdir)
+
+    @property
+    def can_roll_back(self) -> bool:
+        """Whether the FMU declares ``canGetAndSetFMUstate`` (an iterating master needs it)."""
+        return bool(getattr(self.md.coSimulation, "canGetAndSetFMUstate", False))
+
+    def _ptr(self, a: np.ndarray):
+        """ctypes ``double*`` of a float64 C-contiguous array (made once per preallocated buffer)."""
+        hit = self._ptrs.get(id(a))
+        if hit is not None and hit[0] is a:
+            return hit[1]
+        ptr = a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        if len(self._ptrs) > 64:
+            self._ptrs.clear()
+        self._ptrs[id(a)] = (a, ptr)  # keeps the buffer alive, so its id is not reused
+        return ptr
+
+    def vr(self, names: list[str]) -> ctypes.Array:
+        """Value references of ``names`` as a C array (resolved once, reused every call)."""
+        missing = [n for n in names if n not in self.vars]
+        if missing:
+            raise FMUError(self.name, "connect", "error", detail=f"no variable {missing[0]!r} in its modelDescription")
+        refs = [self.vars[n].valueReference for n in names]
+        return (ctypes.c_uint * len(refs))(*refs)
+
+    def _check(self, call: str, status, step=None, t=None):
+        if isinstance(status, int) and status > 1:
+            raise FMUError(self.name, call, status, step, t)
+
+    def _set_parameter(self, name: str, value: Any) -> None:
+        if name not in self.vars:
+            raise FMUError(self.name, "set parameter", "error", detail=f"no parameter {name!r}")
+        v = self.vars[name]
+        ref = [v.valueReference]
+        if v.type == "Real":
+            self.fmu.setReal(ref, [float(value)])
+        elif v.type in ("Integer", "Enumeration"):
+            self.fmu.setInteger(ref, [int(value)])
+        elif v.type == "Boolean":
+            self.fmu.setBoolean(ref, [bool(value)])
+        else:
+            self.fmu.setString(ref, [str(value)])
+
+    def start(self, t0: float) -> None:
+        """Instantiate, set parameters, initialise at ``t0`` (s)."""
+        try:
+            self.fmu.instantiate(loggingOn=False)
+            self.fmu.setupExperiment(startTime=t0)
+            for name, value in self.params.items():
+                self._set_parameter(name, value)
+            self.fmu.enterInitializationMode()
+            self.fmu.exitInitializationMode()
+        except FMUError:
+            raise
+        except Exception as exc:
+            raise FMUError(self.name, "initialisation", "error", detail=str(exc)) from None
+
+    # --- hot path: raw FMI calls with preallocated buffers
+    def set_real(self, vr: ctypes.Array, values: np.ndarray, step=None, t=None) -> None:
+        self._dirty = True
+        if self._set is None:
+            self.fmu.setReal(list(vr), np.asarray(values, dtype=np.float64).tolist())
+            return
+        if type(values) is np.ndarray and values.dtype == np.float64 and values.flags.c_contiguous:
+            ptr = self._ptr(values)  # a preallocated buffer: pointer made once
+        else:
+            values = np.ascontiguousarray(values, dtype=np.float64)
+            ptr = values.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        self._check("fmi2SetReal", self._set(self.fmu.component, vr, len(vr), ptr), step, t)
+
+    def get_real(self, vr: ctypes.Array, out: np.ndarray, step=None, t=None) -> np.ndarray:
+        if self._get is None or not (out.dtype == np.float64 and out.flags.c_contiguous):
+            out[:] = self.fmu.getReal(list(vr))
+            return out
+        self._check("fmi2GetReal", self._get(self.fmu.component, vr, len(vr), self._ptr(out)), step, t)
+        return out
+
+    def do_step(self, t: float, h: float, step: int) -> None:
+        self._dirty = True
+        try:
+            status = (self._step(self.fmu.component, t, h, 0) if self._step is not None
+                      else self.fmu.doStep(t, h, noSetFMUStatePriorToCurrentPoint=False))
+        except Exception as exc:
+            raise FMUError(self.name, "fmi2DoStep", "error", step, t, str(exc)) from None
+        self._check("fmi2DoStep", status, step, t)
+
+    def save(self, step=None, t=None) -> None:
+        try:
+            if self._state is None or self._get_state is None:
+                self._state = self.fmu.getFMUstate()
+            else:  # reuse the state object: FMI allows updating a saved state in place
+                self._check("fmi2GetFMUstate", self._get_state(self.fmu.component, ctypes.byref(self._state)), step, t)
+        except FMUError:
+            raise
+        except Exception as exc:
+            raise FMUError(self.name, "fmi2GetFMUstate", "error", step, t, str(exc)) from None
+        self._dirty = False
+
+    def restore(self, step=None, t=None) -> None:
+        """Set the saved state, unless nothing was set or stepped since it was saved or set."""
+        if not self._dirty or self._state is None:  # nothing to undo, or nothing saved (explicit)
+            return
+        try:
+            status = (self._set_state(self.fmu.component, self._state) if self._set_state is not None
+                      else self.fmu.setFMUstate(self._state))
+        except Exception as exc:
+            raise FMUError(self.name, "fmi2SetFMUstate", "error", step, t, str(exc)) from None
+        self._check("fmi2SetFMUstate", status, step, t)
+        self._dirty = False
+
+    def close(self) -> None:
+        if getattr(self.fmu, "component", None) is None:  # never instantiated: nothing to free
+            return
+        try:
+            if self._state is not None:
+                self.fmu.freeFMUstate(self._state)
+                self._state = None
+            self.fmu.terminate()
+            self.fmu.freeInstance()
+            self.fmu.component = None
+        except Exception:  # closing after a failure must not hide the failure
+            log.debug("closing %s failed", self.name, exc_info=True)
