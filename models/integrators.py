@@ -92,7 +92,8 @@ def make_integrator(spec, **options):
 def integrate_linear(M, C, K, p_of_t, d0, v0, h, n_steps, integrator="newmark"):
     """Integrate ``M a + C v + K d = p(t)`` (dense, small systems) and return ``(t, d)``.
 
-    A reference stepper used by tests and by the vehicle models; ``p_of_t(t)`` gives the load.
+    A reference stepper of the schemes on their own (their accuracy and exactness are checked
+    through it); ``p_of_t(t)`` gives the load.
     """
     scheme = make_integrator(integrator)
     M, C, K = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (M, C, K))

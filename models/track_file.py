@@ -101,8 +101,6 @@ class FileIrregularity(_OnBridge):
     path: Any
     x_start: float
     x_end: float
-    x_data: np.ndarray = field(init=False, repr=False)
-    r_data: np.ndarray = field(init=False, repr=False)
     _poly: _Piecewise = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -119,10 +117,6 @@ class FileIrregularity(_OnBridge):
             )
         set_(self, "_lo", lo)
         set_(self, "_hi", hi)
-        for arr in (x, r):
-            arr.setflags(write=False)
-        set_(self, "x_data", x)
-        set_(self, "r_data", r)
         spline = CubicSpline(x, r)
         # CubicSpline stores descending powers in (x - x_i): flip to ascending per interval.
         set_(self, "_poly", _Piecewise(spline.x, np.ascontiguousarray(spline.c[::-1].T), uniform=False))

@@ -17,7 +17,7 @@ from typing import Any, Union
 
 import numpy as np
 
-from .vehicles import CAR_MODELS, CarParameters, Vehicle, build_vehicle, contact_force
+from .vehicles import CAR_MODELS, CarParameters, Vehicle, build_vehicle
 
 __all__ = [
     "Train",
@@ -25,7 +25,6 @@ __all__ = [
     "train_from_vehicles",
     "degenerate",
     "train_matrices",
-    "train_contact_force",
     "PAPER_N_CARRIAGES",
 ]
 
@@ -103,11 +102,6 @@ class Train:
     def n_upper(self) -> int:
         """Total number of upper DOFs."""
         return int(sum(v.n_upper for v in self.vehicles))
-
-    @property
-    def axle_offsets_from_front(self) -> np.ndarray:
-        """Distance of every axle behind the train's front end, m."""
-        return self._behind_front  # type: ignore[attr-defined]
 
     @property
     def front_axle_offset(self) -> float:
@@ -274,21 +268,3 @@ def train_matrices(train: Train) -> TrainMatrices:
         K_ll=_block_diag([v.K_ll for v in vs]),
         static_loads=train.static_loads,
     )
-
-
-def train_contact_force(train: Train, q: Any, qd: Any, z: Any, zd: Any, zdd: Any) -> np.ndarray:
-    """Contact force of every axle (eq. 9), N, from the global upper state and wheel motion.
-
-    ``q, qd`` have shape (n_upper,), ``z, zd, zdd`` shape (n_axles,).
-    """
-    q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
-    z, zd, zdd = (np.asarray(a, dtype=float) for a in (z, zd, zdd))
-    if q.shape != (train.n_upper,) or qd.shape != (train.n_upper,):
-        raise ValueError(f"q, qd: expected shape ({train.n_upper},), got {q.shape} and {qd.shape}")
-    if z.shape != (train.n_axles,) or zd.shape != z.shape or zdd.shape != z.shape:
-        raise ValueError(f"z, zd, zdd: expected shape ({train.n_axles},), got {z.shape}, {zd.shape}, {zdd.shape}")
-    out = np.empty(train.n_axles)
-    for v, su, sa in zip(train.vehicles, train.upper_slices, train.axle_slices):
-        out[sa] = contact_force(v, q[su], qd[su], z[sa], zd[sa], zdd[sa])
-    return out
-

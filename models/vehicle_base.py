@@ -30,7 +30,7 @@ import scipy.linalg
 
 from .checks import nonnegative as _nonnegative
 
-__all__ = ["Vehicle", "upper_load", "wheel_force", "contact_force", "natural_frequencies"]
+__all__ = ["Vehicle", "wheel_force", "contact_force", "natural_frequencies"]
 
 # Relative tolerance for the symmetry check of C and K (round-off of assembled products).
 _SYM_RTOL = 1e-10
@@ -152,11 +152,6 @@ class Vehicle:
         """Number of axles (wheel DOFs) ``na``."""
         return self.m_w.shape[0]
 
-    @property
-    def n_dof(self) -> int:
-        """Total number of DOFs ``nu + na``."""
-        return self.n_upper + self.n_axles
-
     # -- blocks of eq. (8) -----------------------------------------------------------------
     @property
     def C_uu(self) -> np.ndarray:
@@ -206,25 +201,6 @@ class Vehicle:
     def mass_matrix(self) -> np.ndarray:
         """Full mass matrix ``diag(M_uu, diag(m_w))``, shape (nu + na, nu + na), kg / kg m^2."""
         return scipy.linalg.block_diag(self.M_uu, np.diag(self.m_w))
-
-
-def upper_load(vehicle: Vehicle, z: Any, zd: Any) -> np.ndarray:
-    """Right-hand side of the upper equations, ``-(C_ul zd + K_ul z)``.
-
-    Parameters
-    ----------
-    vehicle : Vehicle
-    z, zd : array_like, shape (..., na)
-        Rail elevation under each wheel (m) and its total time derivative (m/s).
-
-    Returns
-    -------
-    ndarray, shape (..., nu)
-        Generalised force on the upper DOFs, N (N m for rotations).
-    """
-    z = np.asarray(z, dtype=float)
-    zd = np.asarray(zd, dtype=float)
-    return -(zd @ vehicle.C_ul.T + z @ vehicle.K_ul.T)
 
 
 def _times(a: np.ndarray, x: np.ndarray) -> np.ndarray:

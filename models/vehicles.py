@@ -30,14 +30,13 @@ from .simple_vehicles import (
     sprung_4axle,
     sprung_mass,
 )
-from .vehicle_base import Vehicle, contact_force, natural_frequencies, upper_load, wheel_force
+from .vehicle_base import Vehicle, contact_force, natural_frequencies, wheel_force
 
 __all__ = [
     "Vehicle",
     "CarParameters",
     "contact_force",
     "wheel_force",
-    "upper_load",
     "natural_frequencies",
     "car_10dof",
     "locomotive",

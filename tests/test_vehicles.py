@@ -29,7 +29,6 @@ from trainbridge.models.vehicles import (
     sprung_4axle,
     sprung_mass,
     table3_rayleigh,
-    upper_load,
 )
 
 G = 9.81
@@ -171,8 +170,6 @@ def test_contact_force_eq9(params):
     full_d, full_v = np.concatenate([q, z]), np.concatenate([qd, zd])
     f_c = params["m_w"] * zdd + (C @ full_v)[6:] + (K @ full_d)[6:]
     np.testing.assert_allclose(contact_force(car, q, qd, z, zd, zdd), r_w + f_c, rtol=1e-12)
-    # upper rows: M_uu q'' = -(C_uu qd + K_uu q) - (C_ul zd + K_ul z)
-    np.testing.assert_allclose(upper_load(car, z, zd), -(C[:6, 6:] @ zd + K[:6, 6:] @ z), rtol=1e-12)
     # at rest on rigid smooth track the contact force is the static load
     np.testing.assert_allclose(contact_force(car, np.zeros(6), np.zeros(6), np.zeros(4), np.zeros(4), np.zeros(4)), r_w)
     # batched evaluation over leading dimensions
@@ -440,16 +437,16 @@ def test_vehicle_specs_build_through_the_registry():
 def test_train_contact_force_and_matrices():
     tr = train_from_specs(paper_train_specs())
     n_u, n_a = tr.n_upper, tr.n_axles
-    f = trains.train_contact_force(tr, np.zeros(n_u), np.zeros(n_u), np.zeros(n_a), np.zeros(n_a), np.zeros(n_a))
-    np.testing.assert_allclose(f, tr.static_loads)
     mats = trains.train_matrices(tr)
+    f = vehicles.wheel_force(mats, np.zeros(n_u), np.zeros(n_u), np.zeros(n_a), np.zeros(n_a), np.zeros(n_a))
+    np.testing.assert_allclose(f, tr.static_loads)
     assert mats.K_uu.shape == (48, 48) and mats.K_ul.shape == (48, 32)
     np.testing.assert_allclose(mats.K_ul[6:12, 4:8], tr.vehicles[1].K_ul)
     assert np.all(mats.K_ul[:6, 4:] == 0.0)
     # a uniform rail lift moves every car rigidly: with q following it, forces stay static
     lift = 0.003
     q = np.concatenate([np.array([lift, 0, lift, 0, lift, 0]) for _ in tr.vehicles])
-    f = trains.train_contact_force(tr, q, np.zeros(n_u), np.full(n_a, lift), np.zeros(n_a), np.zeros(n_a))
+    f = vehicles.wheel_force(mats, q, np.zeros(n_u), np.full(n_a, lift), np.zeros(n_a), np.zeros(n_a))
     np.testing.assert_allclose(f, tr.static_loads, rtol=1e-12)
 
 

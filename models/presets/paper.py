@@ -71,61 +71,44 @@ def cable_section(number: int) -> tuple[float, float]:
     raise AssertionError("unreachable: Table 1 covers cables 1..44")
 
 
-def paper_bridge() -> Structure:
-    """The reconstructed Kap Shui Mun cable-stayed bridge as a planar model.
+#: One element row: (node i, node j, kind, E Pa, A m^2, I m^4, mass kg/m, group, cable number).
+_Row = tuple
 
-    Node layout: the 95 deck nodes first (x ascending, y = 0), then tower C (base to top), then
-    tower D. Elements: 94 deck beams, 26 beams per tower, then cables 1..88 in number order.
-    """
-    # ---- deck
-    xs = np.concatenate([
-        np.linspace(X_PIER_A, X_TOWER_C, N_SIDE + 1),
-        np.linspace(X_TOWER_C, X_TOWER_D, N_MAIN + 1)[1:],
-        np.linspace(X_TOWER_D, X_PIER_F, N_SIDE + 1)[1:],
-    ])
-    coords = [np.column_stack([xs, np.zeros_like(xs)])]
-    n_deck = len(xs)
-    conn, kind, E, A, I, m, group, cno = [], [], [], [], [], [], [], []
 
-    def add(i, j, k, e, a, inertia, mass, g, c=0):
-        conn.append((i, j)); kind.append(k); E.append(e); A.append(a)
-        I.append(inertia); m.append(mass); group.append(g); cno.append(c)
-
-    for k in range(n_deck - 1):
+def _deck(xs: np.ndarray) -> list[_Row]:
+    """The 94 deck beams, left to right: concrete side spans, steel main span (Table 1)."""
+    rows = []
+    for k in range(len(xs) - 1):
         side = xs[k] < X_TOWER_C - 1e-9 or xs[k] >= X_TOWER_D - 1e-9
         a, inertia, mass = DECK_SIDE if side else DECK_MAIN
-        add(k, k + 1, "beam", E_CONCRETE if side else E_STEEL, a, inertia, mass * 1000.0,
-            "deck_side" if side else "deck_main")
-    # ---- towers
-    y_anchor0 = TOWER_ABOVE_DECK - ANCHOR_PITCH * (N_ANCHOR_LEVELS - 1)
-    ys = np.concatenate([
-        np.linspace(-TOWER_BELOW_DECK, 0.0, N_TOWER_BELOW + 1),
-        np.linspace(0.0, y_anchor0, N_TOWER_FREE + 1)[1:],
-        np.linspace(y_anchor0, TOWER_ABOVE_DECK, N_TOWER_ANCHOR + 1)[1:],
-    ])
-    tower_nodes = {}
-    next_node = n_deck
-    for label, xt in (("C", X_TOWER_C), ("D", X_TOWER_D)):
-        ids = np.arange(next_node, next_node + len(ys))
-        coords.append(np.column_stack([np.full(len(ys), xt), ys]))
-        next_node += len(ys)
-        tower_nodes[label] = ids
-        for k in range(len(ys) - 1):
-            if k < N_TOWER_BELOW:
-                props, g = TOWER_BELOW, "tower_below_deck"
-            elif k < N_TOWER_BELOW + N_TOWER_FREE:
-                props, g = TOWER_FREE, "tower_below_anchors"
-            else:
-                props, g = TOWER_ANCHOR, "tower_anchorage"
-            add(ids[k], ids[k + 1], "beam", E_CONCRETE, props[0], props[1], props[2] * 1000.0, f"{g}_{label}")
-    coords = np.vstack(coords)
+        rows.append((k, k + 1, "beam", E_CONCRETE if side else E_STEEL, a, inertia, mass * 1000.0,
+                     "deck_side" if side else "deck_main", 0))
+    return rows
+
+
+def _tower(ids: np.ndarray, label: str) -> list[_Row]:
+    """The 26 beams of one tower, base to top: below the deck, free, anchorage zone (Table 1)."""
+    rows = []
+    for k in range(len(ids) - 1):
+        if k < N_TOWER_BELOW:
+            props, g = TOWER_BELOW, "tower_below_deck"
+        elif k < N_TOWER_BELOW + N_TOWER_FREE:
+            props, g = TOWER_FREE, "tower_below_anchors"
+        else:
+            props, g = TOWER_ANCHOR, "tower_anchorage"
+        rows.append((ids[k], ids[k + 1], "beam", E_CONCRETE, props[0], props[1], props[2] * 1000.0, f"{g}_{label}", 0))
+    return rows
+
+
+def _cable_ends(n_deck: int, tower_nodes: dict[str, np.ndarray]) -> dict[int, tuple[int, int]]:
+    """Deck node and tower anchor node of cables 1..88 (semi-fan, numbered from the left)."""
     # anchor level L (1 = lowest) of a tower is its node at index N_TOWER_BELOW + N_TOWER_FREE + L - 1
     first_anchor = N_TOWER_BELOW + N_TOWER_FREE
 
     def anchor(label, level):
         return int(tower_nodes[label][first_anchor + level - 1])
 
-    iB, iC = N_SIDE // 2, N_SIDE
+    iB = N_SIDE // 2
     side_nodes = [k for k in range(1, N_SIDE) if k != iB]  # 22 interior side-span nodes but pier B
     mid = N_SIDE + N_MAIN // 2
     main_nodes = [k for k in range(N_SIDE + 1, mid)]  # 22 nodes between tower C and midspan
@@ -139,11 +122,13 @@ def paper_bridge() -> Structure:
         dk, _ = ends[89 - j]
         level = N_ANCHOR_LEVELS + 1 - (j - 44) if j <= 66 else j - 66
         ends[j] = (n_deck - 1 - dk, anchor("D", level))
-    for j in range(1, 89):
-        a, mass = cable_section(j)
-        add(ends[j][0], ends[j][1], "cable", E_STEEL, a, 0.0, mass, "cable", j)
-    # ---- supports and ties
-    deck_C, deck_D = iC, N_SIDE + N_MAIN
+    return ends
+
+
+def _supports_and_ties(n_deck: int, tower_nodes: dict[str, np.ndarray]) -> tuple[list[Support], tuple[Tie, ...]]:
+    """Fixed tower bases, vertical bearings at piers A, B, E, F, the deck hinged to C, sliding at D."""
+    iB = N_SIDE // 2
+    deck_C, deck_D = N_SIDE, N_SIDE + N_MAIN
     tower_deck = N_TOWER_BELOW  # index of the deck-level node in each tower
     supports = [
         Support(int(tower_nodes["C"][0]), (True, True, True)),
@@ -155,10 +140,14 @@ def paper_bridge() -> Structure:
         Tie(int(tower_nodes["C"][tower_deck]), deck_C, (0, 1)),  # hinge: translations tied
         Tie(int(tower_nodes["D"][tower_deck]), deck_D, (1,)),  # sliding bearing: vertical only
     )
-    n_el = len(conn)
-    deck_elements = np.arange(n_deck - 1)
+    return supports, ties
+
+
+def _sections(xs: np.ndarray, n_deck: int) -> tuple[MonitorPoint, ...]:
+    """The monitored sections G, H, B, S, M of the deck and R, S of tower C (section 5)."""
+    iB, iC, mid = N_SIDE // 2, N_SIDE, N_SIDE + N_MAIN // 2
     tower_C_first = n_deck - 1
-    sections = (
+    return (
         MonitorPoint("G", int(np.argmin(np.abs(xs - 40.0))) - 1, 1.0),
         MonitorPoint("H", iB - 1, 1.0),
         MonitorPoint("B", int(np.argmin(np.abs(xs - 120.0))) - 1, 1.0),
@@ -167,10 +156,43 @@ def paper_bridge() -> Structure:
         MonitorPoint("R", tower_C_first, 0.0),
         MonitorPoint("S_tower", tower_C_first + N_TOWER_BELOW - 1, 1.0),
     )
+
+
+def paper_bridge() -> Structure:
+    """The reconstructed Kap Shui Mun cable-stayed bridge as a planar model.
+
+    Node layout: the 95 deck nodes first (x ascending, y = 0), then tower C (base to top), then
+    tower D. Elements: 94 deck beams, 26 beams per tower, then cables 1..88 in number order.
+    """
+    xs = np.concatenate([
+        np.linspace(X_PIER_A, X_TOWER_C, N_SIDE + 1),
+        np.linspace(X_TOWER_C, X_TOWER_D, N_MAIN + 1)[1:],
+        np.linspace(X_TOWER_D, X_PIER_F, N_SIDE + 1)[1:],
+    ])
+    n_deck = len(xs)
+    y_anchor0 = TOWER_ABOVE_DECK - ANCHOR_PITCH * (N_ANCHOR_LEVELS - 1)
+    ys = np.concatenate([
+        np.linspace(-TOWER_BELOW_DECK, 0.0, N_TOWER_BELOW + 1),
+        np.linspace(0.0, y_anchor0, N_TOWER_FREE + 1)[1:],
+        np.linspace(y_anchor0, TOWER_ABOVE_DECK, N_TOWER_ANCHOR + 1)[1:],
+    ])
+    coords = [np.column_stack([xs, np.zeros_like(xs)])]
+    rows = _deck(xs)
+    tower_nodes = {}
+    for k, (label, xt) in enumerate((("C", X_TOWER_C), ("D", X_TOWER_D))):
+        tower_nodes[label] = np.arange(n_deck + k * len(ys), n_deck + (k + 1) * len(ys))
+        coords.append(np.column_stack([np.full(len(ys), xt), ys]))
+        rows += _tower(tower_nodes[label], label)
+    ends = _cable_ends(n_deck, tower_nodes)
+    for j in range(1, 89):
+        a, mass = cable_section(j)
+        rows.append((ends[j][0], ends[j][1], "cable", E_STEEL, a, 0.0, mass, "cable", j))
+    supports, ties = _supports_and_ties(n_deck, tower_nodes)
+    node_i, node_j, kind, E, A, I, m, group, cno = zip(*rows)
     return Structure(
         name="paper",
-        coords=coords,
-        conn=np.array(conn, dtype=int),
+        coords=np.vstack(coords),
+        conn=np.array(list(zip(node_i, node_j)), dtype=int),
         kind=tuple(kind),
         E=np.array(E), A=np.array(A), I=np.array(I),
         mass_per_length=np.array(m),
@@ -178,8 +200,8 @@ def paper_bridge() -> Structure:
         cable_no=np.array(cno, dtype=int),
         supports=tuple(supports),
         ties=ties,
-        deck_elements=deck_elements,
-        sections=sections,
+        deck_elements=np.arange(n_deck - 1),
+        sections=_sections(xs, n_deck),
     )
 
 
