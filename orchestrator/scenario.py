@@ -8,158 +8,35 @@ from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from trainbridge.models import integrators, track, vehicle_specs, vehicles
-
-from . import coupling
 from .errors import ScenarioError
+from .schema import (
+    ACCELERATIONS,
+    BRIDGE_PRESETS,
+    CAR_KEYS,
+    CAR_PRESETS,
+    INTEGRATORS,
+    IRREGULARITY_KINDS,
+    MAX_SPEED_KMH,
+    METHODS,
+    PSD_SPECTRA,
+    SCHEMES,
+    TRAIN_MODELS,
+    TRAIN_PRESETS,
+    VEHICLE_MODELS,
+    Table,
+)
+from .study_schema import validate_study
 
-# Names that the registries building the objects define are taken from them, in registry order
-# (the order of the messages), so that the schema accepts exactly what can be built.
-BRIDGE_PRESETS = ("paper", "simple_beam", "continuous_beam")
-TRAIN_PRESETS = ("paper", "locomotive")
-TRAIN_MODELS = tuple(vehicles.CAR_MODELS)
-VEHICLE_MODELS = tuple(vehicles.VEHICLE_MODELS)
-CAR_PRESETS = tuple(vehicle_specs.PAPER_CARS)
-CAR_KEYS = ("m_v", "I_v", "m_f", "I_f", "m_w", "k_1", "c_1", "k_2", "c_2", "l_1", "l_2", "l_3")
-IRREGULARITY_KINDS = tuple(track.IRREGULARITIES)
-PSD_SPECTRA = tuple(track.SPECTRA)
-METHODS = ("coupled", "iterative", "explicit")
-INTEGRATORS = tuple(integrators.INTEGRATORS)
-# Only the iterating schemes: the explicit pass is chosen by method = "explicit".
-SCHEMES = tuple(name for name, cls in coupling.SCHEMES.items() if cls.implicit)
-ACCELERATIONS = tuple(coupling.ACCELERATIONS)
-MAX_SPEED_KMH = 500.0
-
-
-# ----------------------------------------------------------------------------- primitives
-class _Table:
-    """A TOML table being validated: tracks which keys were read so unknown keys are errors."""
-
-    def __init__(self, data: Any, path: str):
-        if not isinstance(data, Mapping):
-            raise ScenarioError(path or "<root>", data, "a table")
-        self.data, self.path, self.seen = dict(data), path, set()
-
-    def _p(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path else key
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def raw(self, key: str, default: Any = None) -> Any:
-        self.seen.add(key)
-        return self.data.get(key, default)
-
-    def number(self, key: str, default: Any = ..., *, low: float | None = None, high: float | None = None,
-               low_open: bool = False, unit: str = "") -> float | None:
-        self.seen.add(key)
-        if key not in self.data:
-            if default is ...:
-                raise ScenarioError(self._p(key), "<missing>", f"a number{_u(unit)} (required)")
-            return default
-        v = self.data[key]
-        return _check_number(self._p(key), v, low, high, low_open, unit)
-
-    def integer(self, key: str, default: Any = ..., *, low: int | None = None, high: int | None = None) -> int | None:
-        self.seen.add(key)
-        if key not in self.data:
-            if default is ...:
-                raise ScenarioError(self._p(key), "<missing>", "an integer (required)")
-            return default
-        v = self.data[key]
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise ScenarioError(self._p(key), v, "an integer")
-        if (low is not None and v < low) or (high is not None and v > high):
-            raise ScenarioError(self._p(key), v, f"an integer in {_range(low, high)}")
-        return v
-
-    def choice(self, key: str, options: tuple[Any, ...], default: Any = ...) -> Any:
-        self.seen.add(key)
-        if key not in self.data:
-            if default is ...:
-                raise ScenarioError(self._p(key), "<missing>", f"one of {list(options)} (required)")
-            return default
-        v = self.data[key]
-        if isinstance(v, bool) or v not in options or type(v) is not type(options[0]):
-            raise ScenarioError(self._p(key), v, f"one of {list(options)}")
-        return v
-
-    def string(self, key: str, default: Any = ...) -> str | None:
-        self.seen.add(key)
-        if key not in self.data:
-            if default is ...:
-                raise ScenarioError(self._p(key), "<missing>", "a string (required)")
-            return default
-        v = self.data[key]
-        if not isinstance(v, str) or not v.strip():
-            raise ScenarioError(self._p(key), v, "a non-empty string")
-        return v
-
-    def boolean(self, key: str, default: bool) -> bool:
-        self.seen.add(key)
-        v = self.data.get(key, default)
-        if not isinstance(v, bool):
-            raise ScenarioError(self._p(key), v, "true or false")
-        return v
-
-    def table(self, key: str, required: bool = False) -> "_Table":
-        self.seen.add(key)
-        if key not in self.data:
-            if required:
-                raise ScenarioError(self._p(key), "<missing>", "a table (required)")
-            return _Table({}, self._p(key))
-        return _Table(self.data[key], self._p(key))
-
-    def number_list(self, key: str, default: Any = ..., *, length: int | None = None, low: float | None = None,
-                    high: float | None = None, low_open: bool = False, unit: str = "", min_length: int = 1) -> list[float] | None:
-        self.seen.add(key)
-        if key not in self.data:
-            if default is ...:
-                raise ScenarioError(self._p(key), "<missing>", f"a list of numbers{_u(unit)} (required)")
-            return default
-        v = self.data[key]
-        if not isinstance(v, list) or (length is not None and len(v) != length) or len(v) < min_length:
-            n = f"{length}" if length is not None else f"at least {min_length}"
-            raise ScenarioError(self._p(key), v, f"a list of {n} numbers{_u(unit)}")
-        return [_check_number(f"{self._p(key)}[{k}]", x, low, high, low_open, unit) for k, x in enumerate(v)]
-
-    def done(self) -> None:
-        unknown = sorted(set(self.data) - self.seen)
-        if unknown:
-            raise ScenarioError(self._p(unknown[0]), self.data[unknown[0]], f"no such key here (known keys: {sorted(self.seen)})")
-
-
-def _u(unit: str) -> str:
-    return f" ({unit})" if unit else ""
-
-
-def _range(low, high, low_open=False) -> str:
-    lo = "-inf" if low is None else f"{low:g}"
-    hi = "inf" if high is None else f"{high:g}"
-    return f"{'(' if low_open or low is None else '['}{lo}, {hi}{')' if high is None else ']'}"
-
-
-def _check_number(path: str, v: Any, low, high, low_open, unit) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ScenarioError(path, v, f"a number{_u(unit)}")
-    v = float(v)
-    if not math.isfinite(v):
-        raise ScenarioError(path, v, f"a finite number{_u(unit)}")
-    bad_low = low is not None and (v <= low if low_open else v < low)
-    bad_high = high is not None and v > high
-    if bad_low or bad_high:
-        what = "a positive number" if (low == 0 and low_open and high is None) else f"a number in {_range(low, high, low_open)}"
-        raise ScenarioError(path, v, f"{what}{_u(unit)}")
-    return v
+__all__ = ["ScenarioError", "METHODS", "validate", "load", "shipped_scenarios"]
 
 
 # ----------------------------------------------------------------------------- sections
-def _bridge(t: _Table) -> dict:
+def _bridge(t: Table) -> dict:
     preset = t.choice("preset", BRIDGE_PRESETS)
     out: dict[str, Any] = {"preset": preset}
     if preset == "simple_beam":
@@ -200,7 +77,7 @@ def _bridge(t: _Table) -> dict:
     return out
 
 
-def _vehicle(t: _Table, default_damping_case: int) -> dict:
+def _vehicle(t: Table, default_damping_case: int) -> dict:
     model = t.choice("model", VEHICLE_MODELS)
     out: dict[str, Any] = {"model": model}
     if model in TRAIN_MODELS:
@@ -234,7 +111,7 @@ def _vehicle(t: _Table, default_damping_case: int) -> dict:
     return out
 
 
-def _train(t: _Table, bridge: dict) -> dict:
+def _train(t: Table, bridge: dict) -> dict:
     out: dict[str, Any] = {"speed_kmh": t.number("speed_kmh", low=0, high=MAX_SPEED_KMH, low_open=True, unit="km/h")}
     bridge_case = bridge["damping"].get("damping_case", 1)
     out["damping_case"] = t.integer("damping_case", bridge_case, low=1, high=3)
@@ -248,7 +125,7 @@ def _train(t: _Table, bridge: dict) -> dict:
             raise ScenarioError(f"{t.path}.vehicles", v, "a non-empty list of vehicle tables")
         if len(v) > 200:
             raise ScenarioError(f"{t.path}.vehicles", f"<{len(v)} vehicles>", "at most 200 vehicles")
-        out["vehicles"] = [_vehicle(_Table(x, f"{t.path}.vehicles[{k}]"), out["damping_case"]) for k, x in enumerate(v)]
+        out["vehicles"] = [_vehicle(Table(x, f"{t.path}.vehicles[{k}]"), out["damping_case"]) for k, x in enumerate(v)]
     else:
         out["preset"] = t.choice("preset", TRAIN_PRESETS, "paper")
         out["model"] = t.choice("model", TRAIN_MODELS, "car_10dof")
@@ -256,7 +133,7 @@ def _train(t: _Table, bridge: dict) -> dict:
     return out
 
 
-def _track(t: _Table) -> dict:
+def _track(t: Table) -> dict:
     irr = t.table("irregularity")
     kind = irr.choice("kind", IRREGULARITY_KINDS, "none")
     out: dict[str, Any] = {"kind": kind}
@@ -277,7 +154,7 @@ def _track(t: _Table) -> dict:
     return {"irregularity": out}
 
 
-def _solver(t: _Table) -> dict:
+def _solver(t: Table) -> dict:
     out = {
         "method": t.choice("method", METHODS, "coupled"),
         "integrator": t.choice("integrator", INTEGRATORS, "newmark"),
@@ -300,14 +177,14 @@ def _solver(t: _Table) -> dict:
     return out
 
 
-def _output(t: _Table, bridge: dict) -> dict:
+def _output(t: Table, bridge: dict) -> dict:
     pts = t.raw("points", [])
     if not isinstance(pts, list):
         raise ScenarioError(f"{t.path}.points", pts, "a list of {name, x} tables ([[output.points]])")
     points = []
     names = set()
     for k, p in enumerate(pts):
-        pt = _Table(p, f"{t.path}.points[{k}]")
+        pt = Table(p, f"{t.path}.points[{k}]")
         name = pt.string("name")
         if name in names:
             raise ScenarioError(f"{pt.path}.name", name, "a name not used by another point")
@@ -324,7 +201,7 @@ def _output(t: _Table, bridge: dict) -> dict:
     return out
 
 
-def _fmus(t: _Table, base_dir: Path | None) -> dict:
+def _fmus(t: Table, base_dir: Path | None) -> dict:
     """``[fmus]``: FMU files replacing the shipped vehicle FMUs, extra parameters, slot count K."""
     v = t.raw("vehicles", {})
     if not isinstance(v, Mapping):
@@ -364,7 +241,7 @@ def validate(data: Mapping[str, Any], base_dir: Path | None = None) -> dict:
     ScenarioError
         The first problem found, naming its key path.
     """
-    root = _Table(data, "")
+    root = Table(data, "")
     out: dict[str, Any] = {"name": root.string("name", "scenario")}
     out["gravity"] = root.number("gravity", 9.81, low=0, high=100, low_open=True, unit="m/s^2")
     out["bridge"] = _bridge(root.table("bridge", required=True))
@@ -383,8 +260,6 @@ def validate(data: Mapping[str, Any], base_dir: Path | None = None) -> dict:
     out["output"] = _output(root.table("output"), out["bridge"])
     out["fmus"] = _fmus(root.table("fmus"), base_dir)
     if root.has("study"):
-        from .study import validate_study  # the study schema lives with the study
-
         out["study"] = validate_study(root.table("study"))
     root.done()
     return out
@@ -427,20 +302,3 @@ def load(source: str | Path) -> dict:
     if not data:
         raise ScenarioError("<file>", str(source), "a scenario with at least a [bridge] table")
     return validate(data, base_dir=path.parent)
-
-
-def override(scenario: Mapping[str, Any], changes: Mapping[str, Any]) -> dict:
-    """A copy of a raw scenario with dotted-path keys replaced (``{"train.speed_kmh": 90}``)."""
-    import copy
-
-    out = copy.deepcopy(dict(scenario))
-    for dotted, value in changes.items():
-        node = out
-        parts = dotted.split(".")
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        node[parts[-1]] = value
-    return out
-
-
-Validator = Callable[[_Table], dict]

@@ -23,94 +23,13 @@ from typing import Any
 
 from .errors import RunFailed, classify
 from .io import atomic_write_text
-from .scenario import (
-    METHODS,
-    TRAIN_MODELS,
-    TRAIN_PRESETS,
-    ScenarioError,
-    _Table,
-    load,
-)
+from .errors import ScenarioError
+from .scenario import load
 
 log = logging.getLogger(__name__)
 
 CSV_COLUMNS = ("run_id", "groups", "speed_kmh", "damping_case", "train", "model", "method", "dt_s", "response",
                "quantity", "location", "unit", "R_d", "R_s", "I", "separation", "wall_time_s")
-
-
-# ----------------------------------------------------------------------------- schema
-def _speeds(t: _Table, key: str, default: Any = ...) -> list[float] | None:
-    v = t.raw(key, None)
-    path = f"{t.path}.{key}"
-    if v is None:
-        if default is ...:
-            raise ScenarioError(path, "<missing>", "a list of speeds in km/h or a table {start, stop, step}")
-        return default
-    if isinstance(v, dict):
-        r = _Table(v, path)
-        start = r.number("start", 0.0, low=0, high=500, unit="km/h")
-        stop = r.number("stop", low=0, high=500, unit="km/h")
-        step = r.number("step", low=0, low_open=True, high=500, unit="km/h")
-        r.done()
-        if stop < start:
-            raise ScenarioError(f"{path}.stop", stop, f"at least start = {start}")
-        n = int(round((stop - start) / step))
-        if n > 2000:
-            raise ScenarioError(f"{path}.step", step, "a step giving at most 2000 speeds")
-        return [round(start + k * step, 9) for k in range(n + 1) if start + k * step <= stop + 1e-9]
-    if not isinstance(v, list) or not v:
-        raise ScenarioError(path, v, "a non-empty list of speeds (km/h) or a table {start, stop, step}")
-    out = []
-    for k, s in enumerate(v):
-        if isinstance(s, bool) or not isinstance(s, (int, float)) or not (0 <= s <= 500):
-            raise ScenarioError(f"{path}[{k}]", s, "a speed in [0, 500] km/h")
-        out.append(float(s))
-    return out
-
-
-def _str_list(t: _Table, key: str, options: tuple[str, ...], default: list[str]) -> list[str]:
-    v = t.raw(key, default)
-    if not isinstance(v, list) or not v or any(x not in options for x in v):
-        raise ScenarioError(f"{t.path}.{key}", v, f"a non-empty list from {list(options)}")
-    return list(v)
-
-
-def validate_study(t: _Table) -> dict:
-    """Validate a ``[study]`` table (called by :func:`scenario.validate`)."""
-    out: dict[str, Any] = {
-        "dt": t.number("dt", None, low=0, high=1.0, low_open=True, unit="s"),
-        "static_step": t.number("static_step", 0.05, low=0, high=10.0, low_open=True, unit="m"),
-        "quick_speeds_kmh": _speeds(t, "quick_speeds_kmh", [20.0 * k for k in range(1, 11)]),
-    }
-    groups = t.raw("groups", None)
-    if not isinstance(groups, list) or not groups:
-        raise ScenarioError(f"{t.path}.groups", groups, "a non-empty list of [[study.groups]] tables")
-    out["groups"] = []
-    names = set()
-    for k, g in enumerate(groups):
-        gt = _Table(g, f"{t.path}.groups[{k}]")
-        name = gt.string("name")
-        if name in names:
-            raise ScenarioError(f"{gt.path}.name", name, "a name not used by another group")
-        names.add(name)
-        cases = gt.raw("damping_cases", [2])
-        if not isinstance(cases, list) or not cases or any(isinstance(c, bool) or c not in (1, 2, 3) for c in cases):
-            raise ScenarioError(f"{gt.path}.damping_cases", cases, "a non-empty list from [1, 2, 3]")
-        out["groups"].append({
-            "name": name,
-            "speeds_kmh": _speeds(gt, "speeds_kmh"),
-            "damping_cases": list(cases),
-            "trains": _str_list(gt, "trains", TRAIN_PRESETS, ["paper"]),
-            "models": _str_list(gt, "models", TRAIN_MODELS, ["car_10dof"]),
-            "methods": _str_list(gt, "methods", METHODS, ["coupled"]),
-            "responses": gt.raw("responses", None),
-        })
-        r = out["groups"][-1]["responses"]
-        if r is not None and (not isinstance(r, list) or not all(isinstance(x, str) for x in r)):
-            raise ScenarioError(f"{gt.path}.responses", r, "a list of response keys such as 'moment:G'")
-        gt.done()
-    t.done()
-    return out
 
 
 # ----------------------------------------------------------------------------- runs

@@ -1,0 +1,155 @@
+"""The scenario schema's vocabulary and primitives: name lists and a validating table reader.
+
+Every problem is one :class:`~trainbridge.orchestrator.errors.ScenarioError` naming the key
+path, the value and what was expected. :mod:`.scenario` validates a whole scenario with these,
+:mod:`.study_schema` its ``[study]`` table.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+from trainbridge.models import integrators, track, vehicle_specs, vehicles
+
+from . import coupling
+from .errors import ScenarioError
+
+# Names that the registries building the objects define are taken from them, in registry order
+# (the order of the messages), so that the schema accepts exactly what can be built.
+BRIDGE_PRESETS = ("paper", "simple_beam", "continuous_beam")
+TRAIN_PRESETS = ("paper", "locomotive")
+TRAIN_MODELS = tuple(vehicles.CAR_MODELS)
+VEHICLE_MODELS = tuple(vehicles.VEHICLE_MODELS)
+CAR_PRESETS = tuple(vehicle_specs.PAPER_CARS)
+CAR_KEYS = ("m_v", "I_v", "m_f", "I_f", "m_w", "k_1", "c_1", "k_2", "c_2", "l_1", "l_2", "l_3")
+IRREGULARITY_KINDS = tuple(track.IRREGULARITIES)
+PSD_SPECTRA = tuple(track.SPECTRA)
+METHODS = ("coupled", "iterative", "explicit")
+INTEGRATORS = tuple(integrators.INTEGRATORS)
+# Only the iterating schemes: the explicit pass is chosen by method = "explicit".
+SCHEMES = tuple(name for name, cls in coupling.SCHEMES.items() if cls.implicit)
+ACCELERATIONS = tuple(coupling.ACCELERATIONS)
+MAX_SPEED_KMH = 500.0
+
+
+# ----------------------------------------------------------------------------- primitives
+class Table:
+    """A TOML table being validated: tracks which keys were read so unknown keys are errors."""
+
+    def __init__(self, data: Any, path: str):
+        if not isinstance(data, Mapping):
+            raise ScenarioError(path or "<root>", data, "a table")
+        self.data, self.path, self.seen = dict(data), path, set()
+
+    def _p(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def raw(self, key: str, default: Any = None) -> Any:
+        self.seen.add(key)
+        return self.data.get(key, default)
+
+    def number(self, key: str, default: Any = ..., *, low: float | None = None, high: float | None = None,
+               low_open: bool = False, unit: str = "") -> float | None:
+        self.seen.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise ScenarioError(self._p(key), "<missing>", f"a number{_u(unit)} (required)")
+            return default
+        v = self.data[key]
+        return _check_number(self._p(key), v, low, high, low_open, unit)
+
+    def integer(self, key: str, default: Any = ..., *, low: int | None = None, high: int | None = None) -> int | None:
+        self.seen.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise ScenarioError(self._p(key), "<missing>", "an integer (required)")
+            return default
+        v = self.data[key]
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ScenarioError(self._p(key), v, "an integer")
+        if (low is not None and v < low) or (high is not None and v > high):
+            raise ScenarioError(self._p(key), v, f"an integer in {_range(low, high)}")
+        return v
+
+    def choice(self, key: str, options: tuple[Any, ...], default: Any = ...) -> Any:
+        self.seen.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise ScenarioError(self._p(key), "<missing>", f"one of {list(options)} (required)")
+            return default
+        v = self.data[key]
+        if isinstance(v, bool) or v not in options or type(v) is not type(options[0]):
+            raise ScenarioError(self._p(key), v, f"one of {list(options)}")
+        return v
+
+    def string(self, key: str, default: Any = ...) -> str | None:
+        self.seen.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise ScenarioError(self._p(key), "<missing>", "a string (required)")
+            return default
+        v = self.data[key]
+        if not isinstance(v, str) or not v.strip():
+            raise ScenarioError(self._p(key), v, "a non-empty string")
+        return v
+
+    def boolean(self, key: str, default: bool) -> bool:
+        self.seen.add(key)
+        v = self.data.get(key, default)
+        if not isinstance(v, bool):
+            raise ScenarioError(self._p(key), v, "true or false")
+        return v
+
+    def table(self, key: str, required: bool = False) -> "Table":
+        self.seen.add(key)
+        if key not in self.data:
+            if required:
+                raise ScenarioError(self._p(key), "<missing>", "a table (required)")
+            return Table({}, self._p(key))
+        return Table(self.data[key], self._p(key))
+
+    def number_list(self, key: str, default: Any = ..., *, length: int | None = None, low: float | None = None,
+                    high: float | None = None, low_open: bool = False, unit: str = "", min_length: int = 1) -> list[float] | None:
+        self.seen.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise ScenarioError(self._p(key), "<missing>", f"a list of numbers{_u(unit)} (required)")
+            return default
+        v = self.data[key]
+        if not isinstance(v, list) or (length is not None and len(v) != length) or len(v) < min_length:
+            n = f"{length}" if length is not None else f"at least {min_length}"
+            raise ScenarioError(self._p(key), v, f"a list of {n} numbers{_u(unit)}")
+        return [_check_number(f"{self._p(key)}[{k}]", x, low, high, low_open, unit) for k, x in enumerate(v)]
+
+    def done(self) -> None:
+        unknown = sorted(set(self.data) - self.seen)
+        if unknown:
+            raise ScenarioError(self._p(unknown[0]), self.data[unknown[0]], f"no such key here (known keys: {sorted(self.seen)})")
+
+
+def _u(unit: str) -> str:
+    return f" ({unit})" if unit else ""
+
+
+def _range(low, high, low_open=False) -> str:
+    lo = "-inf" if low is None else f"{low:g}"
+    hi = "inf" if high is None else f"{high:g}"
+    return f"{'(' if low_open or low is None else '['}{lo}, {hi}{')' if high is None else ']'}"
+
+
+def _check_number(path: str, v: Any, low, high, low_open, unit) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ScenarioError(path, v, f"a number{_u(unit)}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise ScenarioError(path, v, f"a finite number{_u(unit)}")
+    bad_low = low is not None and (v <= low if low_open else v < low)
+    bad_high = high is not None and v > high
+    if bad_low or bad_high:
+        what = "a positive number" if (low == 0 and low_open and high is None) else f"a number in {_range(low, high, low_open)}"
+        raise ScenarioError(path, v, f"{what}{_u(unit)}")
+    return v

@@ -1,0 +1,45 @@
+"""The package's layers as a checked contract (import-linter, configured in pyproject.toml).
+
+``models`` imports nothing from ``fmus`` or ``orchestrator``, ``fmus`` nothing from
+``orchestrator``, and no module imports another that imports it back, function-local imports
+included.
+"""
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _lint_imports() -> subprocess.CompletedProcess:
+    exe = shutil.which("lint-imports") or str(Path(sys.executable).with_name("lint-imports"))
+    return subprocess.run([exe, "--config", str(ROOT / "pyproject.toml"), "--no-cache"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_import_contracts_hold():
+    if not (ROOT / "pyproject.toml").is_file():
+        pytest.skip("not run from a source checkout")
+    result = _lint_imports()
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "0 broken" in result.stdout
+
+
+def test_contracts_catch_an_upward_import(tmp_path):
+    """The checker itself: an extra contract that forbids an import we know exists must break."""
+    config = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
+    config += ('\n[[tool.importlinter.contracts]]\nname = "probe"\ntype = "forbidden"\n'
+               'source_modules = ["trainbridge.orchestrator.run"]\n'
+               'forbidden_modules = ["trainbridge.models"]\n')
+    probe = tmp_path / "pyproject.toml"
+    probe.write_text(config, encoding="utf-8")
+    exe = shutil.which("lint-imports") or str(Path(sys.executable).with_name("lint-imports"))
+    result = subprocess.run([exe, "--config", str(probe), "--no-cache"], cwd=ROOT, capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode != 0
+    assert "probe BROKEN" in result.stdout
