@@ -90,7 +90,7 @@ def _static_key(scenario: dict, spec: dict) -> str:
 def _static_of(key: str, scenario_json: str, spec_json: str):
     """Linear bridge, responses and static envelope of a configuration (identical for every speed)."""
     from .factory import make_bridge, make_train, monitored_responses
-    from .impact import static_envelope
+    from trainbridge.models.impact import static_envelope
 
     scenario, spec = json.loads(scenario_json), json.loads(spec_json)
     s = run_scenario_of(scenario, {**spec, "speed_kmh": 100.0})
@@ -106,7 +106,7 @@ def _static(scenario: dict, spec: dict):
 
 def run_one(scenario: dict, spec: dict, fmu_dir: str | None = None) -> dict:
     """Compute one study run (in a worker process): impact factors of every monitored response."""
-    from .impact import impact_factors
+    from trainbridge.models.impact import impact_factors
     from .run import simulate
 
     bridge, responses, env = _static(scenario, spec)

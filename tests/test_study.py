@@ -31,7 +31,7 @@ def test_static_envelope_of_a_moving_force_is_the_closed_form():
     from trainbridge.models.responses import section_responses
     from trainbridge.models.trains import train_from_vehicles
     from trainbridge.models.vehicles import moving_force
-    from trainbridge.orchestrator.impact import impact_factors, static_envelope
+    from trainbridge.models.impact import impact_factors, static_envelope
 
     L, E, I, P = 30.0, 3.5e10, 3.0, 2.0e5
     s = simple_beam(L, 12, E, I, 5.0, 1.5e4)

@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trainbridge.models.bridge import LinearBridge
-from trainbridge.models.responses import Response, influence_lines
-from trainbridge.models.trains import Train
+from .bridge import LinearBridge
+from .responses import Response, influence_lines
+from .trains import Train
 
 
 @dataclass(frozen=True)
