@@ -43,3 +43,13 @@ def test_contracts_catch_an_upward_import(tmp_path):
                             text=True, timeout=300)
     assert result.returncode != 0
     assert "probe BROKEN" in result.stdout
+
+
+def test_no_dead_code():
+    """vulture finds no unused code at 80 % confidence or more in the three packages."""
+    if not (ROOT / "pyproject.toml").is_file():
+        pytest.skip("not run from a source checkout")
+    exe = shutil.which("vulture") or str(Path(sys.executable).with_name("vulture"))
+    result = subprocess.run([exe, "models", "fmus", "orchestrator", "--min-confidence", "80"], cwd=ROOT,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0 and not result.stdout.strip(), result.stdout + result.stderr
