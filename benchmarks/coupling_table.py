@@ -12,7 +12,7 @@ from pathlib import Path
 
 from trainbridge.orchestrator import scenario
 from trainbridge.orchestrator.coupling import CouplingError
-from trainbridge.orchestrator.master import run_cosimulation
+from trainbridge.orchestrator.cosim import run_cosimulation
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "master"
 CASES = {"sprung mass": DATA / "sprung.toml", "heavy moving mass": DATA / "heavy_mass.toml",
@@ -34,8 +34,8 @@ def main() -> None:
                     s["train"]["speed_kmh"] = 200.0
                 s["solver"].update(acceleration=acc, tolerance=1e-8, max_iterations=60, **opts)
                 try:
-                    _, extra = run_cosimulation(s, "iterative", fmu_dir=d)
-                    row.append(f"{extra['coupling']['iterations_mean']:.2f}")
+                    c = run_cosimulation(s, "iterative", fmu_dir=d).coupling.as_dict()
+                    row.append(f"{c['iterations_mean']:.2f}")
                 except CouplingError:
                     row.append("diverges")
             print("| " + " | ".join(row) + " |", flush=True)

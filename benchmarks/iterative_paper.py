@@ -12,7 +12,7 @@ import tempfile
 import numpy as np
 
 from trainbridge.orchestrator import scenario
-from trainbridge.orchestrator.master import run_cosimulation
+from trainbridge.orchestrator.cosim import run_cosimulation
 from trainbridge.orchestrator.run import simulate
 
 
@@ -26,11 +26,11 @@ def main() -> None:
     sc = scenario.load("paper")
     sc["train"]["speed_kmh"] = args.speed
     sc["solver"].update(acceleration=args.acceleration, scheme=args.scheme, tolerance=args.tolerance)
-    coupled, _ = simulate(sc, "coupled")
+    coupled = simulate(sc, "coupled")
     with tempfile.TemporaryDirectory() as d:
         run_cosimulation(sc, "explicit", fmu_dir=d)  # builds the FMUs (not timed)
-        it, extra = run_cosimulation(sc, "iterative", fmu_dir=d)
-    c = extra["coupling"]
+        it = run_cosimulation(sc, "iterative", fmu_dir=d)
+    c = it.coupling.as_dict()
     dF = np.abs(it.contact - coupled.contact).max() / np.abs(coupled.contact).max()
     dR = max(np.abs(it.responses[:, j] - coupled.responses[:, j]).max() / np.abs(coupled.responses[:, j]).max()
              for j in range(coupled.responses.shape[1]))

@@ -8,7 +8,7 @@ import pytest
 
 from trainbridge.orchestrator import scenario as sc
 from trainbridge.orchestrator.coupling import CouplingError
-from trainbridge.orchestrator.master import run_cosimulation
+from trainbridge.orchestrator.cosim import run_cosimulation
 from trainbridge.orchestrator.run import simulate
 
 DATA = Path(__file__).parent / "data" / "master"
@@ -25,13 +25,15 @@ def rel_diff(a, b):
 
 
 def check_same(s, fmu_dir, tol=1e-6):
-    ref, _ = simulate(s, "coupled")
-    it, extra = run_cosimulation(s, "iterative", fmu_dir=fmu_dir)
+    ref = simulate(s, "coupled")
+    it = run_cosimulation(s, "iterative", fmu_dir=fmu_dir)
+    coupling = it.coupling.as_dict()
     assert rel_diff(it.contact, ref.contact) < tol
     for j, key in enumerate(ref.response_keys):
         assert rel_diff(it.responses[:, j], ref.responses[:, j]) < tol, key
-    assert extra["coupling"]["nonconverged_steps"] == 0
-    return extra["coupling"]
+    assert coupling["nonconverged_steps"] == 0
+    assert it.separation == ref.separation
+    return coupling
 
 
 @pytest.mark.parametrize("name", ["sprung", "heavy_mass", "locomotive_beam"])
@@ -69,9 +71,9 @@ def test_jacobi_reaches_the_same_fixed_point(fmu_dir):
 def test_nonconvergence_policy_accept_records_steps(fmu_dir):
     s = sc.load(DATA / "sprung.toml")
     s["solver"].update(acceleration="constant", relaxation=0.3, max_iterations=2, on_nonconvergence="accept")
-    _, extra = run_cosimulation(s, "iterative", fmu_dir=fmu_dir)
-    assert extra["coupling"]["nonconverged_steps"] > 0
-    assert extra["coupling"]["iterations_max"] == 2
+    coupling = run_cosimulation(s, "iterative", fmu_dir=fmu_dir).coupling.as_dict()
+    assert coupling["nonconverged_steps"] > 0
+    assert coupling["iterations_max"] == 2
 
 
 def test_run_and_compare_commands(tmp_path, monkeypatch, fmu_dir):
