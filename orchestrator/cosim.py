@@ -96,7 +96,6 @@ def run_cosimulation(scenario: dict[str, Any], method: str = "iterative", progre
     h = scenario["solver"]["dt"]
     n_steps = int(np.floor(make_passage(scenario).duration(train, bridge.x_range[1]) / h + 1e-9)) + 1  # as coupled
     loads = np.r_[train.static_loads, np.zeros(fmus.n_slots - train.n_axles)]
-    # rail motion scale: the static deflection of the deck under the heaviest axle's share of the train
     cfg = coupling_config(scenario["solver"], method, loads, _motion_scale(bridge, train))
     meta = {"keys": tuple(r.key for r in responses), "units": tuple(r.unit for r in responses),
             "x_range": bridge.x_range, "n_axles": train.n_axles, "method": method, "config": cfg}
@@ -110,11 +109,11 @@ def run_cosimulation(scenario: dict[str, Any], method: str = "iterative", progre
 
 
 def _motion_scale(bridge, train) -> float:
-    """A representative rail-motion magnitude (m): the largest static midspan-type deflection scale.
+    """A representative rail-motion magnitude, m: the largest wheel load over the smallest
+    diagonal stiffness of the deck's vertical DOFs.
 
-    The weight of the train on the deck's flexibility, taken from the diagonal of the bridge's
-    stiffness on the deck's vertical DOFs; it only weights the forces against the motion in the
-    least squares of an accelerated Jacobi iteration.
+    It only weights the forces against the rail motion in the least squares of an accelerated
+    Jacobi iteration (one vector holds both), so an order of magnitude is all it must get right.
     """
     idx = bridge.deck_index[:, [0, 2]].ravel()
     idx = idx[idx < bridge.n]
