@@ -1,146 +1,48 @@
-"""Build the trainbridge FMUs and the SSP system of a scenario (PythonFMU).
+"""Build the trainbridge FMUs and the SSP system of a train on a bridge (PythonFMU).
 
-Every FMU is self-contained: its resources hold the slave script, the shared slave base, the
-interface module and a copy of ``trainbridge.models``, all under names that carry a hash of their
-content and of the FMU type (``tb_vehicle_car_10dof_<h>``, ``_tb_slavebase_<h>``,
-``_tb_interface_<h>``, ``_tb_models_<h>``), so FMUs of different types or versions never share
-entries of ``sys.modules`` when they run in one process. Running an FMU needs only numpy, scipy
-and an FMI importer (the PythonFMU runtime is embedded by PythonFMU itself).
+The builder takes model objects, never a scenario: a :class:`~trainbridge.models.bridge.LinearBridge`
+with its monitored responses and rail irregularity for the bridge FMU, the train's
+:class:`~trainbridge.models.vehicle_specs.VehicleSpec` list and :class:`~trainbridge.models.trains.Train`
+for the vehicle instances, all in one :class:`SystemInputs` for a whole system. (The orchestrator
+translates a scenario into these, ``trainbridge.orchestrator.fmu_inputs``.)
 
-Builds are cached: an FMU whose stored build key (a hash of the code, the configuration and the
-embedded data) matches is not rebuilt. Vehicle FMUs do not depend on the scenario (one file per
-vehicle model type and consist size, instances differ by parameters); the bridge FMU embeds one
-bridge. A train's consecutive identical cars share one vehicle FMU instance, a consist
-(``TrainbridgeCar10dof_x7.fmu``): per-instance overhead dominates the iterative master's cost, and
-the consist steps all its cars in one vectorised product (``consist=False`` gives one instance per
-vehicle, with the single-car FMUs).
+Vehicle FMUs do not depend on the system (one file per vehicle model type and consist size,
+instances differ by parameters); the bridge FMU embeds one bridge. Staging, hashing and the
+build cache are in :mod:`trainbridge.fmus.vendor`, the grouping of vehicles into instances in
+:mod:`trainbridge.fmus.instances`, the data formats in :mod:`trainbridge.fmus.resources`.
 
-Public functions: :func:`build_vehicle_fmu`, :func:`build_bridge_fmu`, :func:`vehicle_instances`,
+Public functions: :func:`build_vehicle_fmu`, :func:`build_vehicle_fmus`, :func:`build_bridge_fmu`,
 :func:`build_fmus` and :func:`build_system` (the ``trainbridge fmus build`` command).
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
-import os
 import re
-import shutil
-import sys
 import tempfile
 import zipfile
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from trainbridge import models as _models_pkg
+from trainbridge.models.bridge import LinearBridge
+from trainbridge.models.responses import Response
+from trainbridge.models.trains import Train
+from trainbridge.models.vehicle_specs import VehicleSpec
 
 from . import interface as I
+from . import resources as R
+from .instances import VehicleInstance, vehicle_instances
 from .ssp import Component, Connector, Parameter, System, connect_slots, write_ssp
+from .vendor import SLAVES, build_fmu, code_hash
+
+__all__ = ["SLAVES", "SystemInputs", "SystemFMUs", "VehicleInstance", "build_vehicle_fmu", "build_vehicle_fmus",
+           "build_bridge_fmu", "build_fmus", "build_system", "code_hash", "vehicle_instances"]
 
 log = logging.getLogger(__name__)
-
-SLAVES = Path(__file__).parent / "slaves"
-BASE_MODULE = "tb_slavebase"
-MANIFEST = "tb_vendor.json"
-_MODELS_DIR = Path(_models_pkg.__file__).parent
-_INTERFACE_FILE = Path(I.__file__)
-_CAR_KEYS = ("m_v", "I_v", "m_f", "I_f", "m_w", "k_1", "c_1", "k_2", "c_2", "l_1", "l_2", "l_3")
-
-
-def _version() -> str:
-    try:
-        return metadata.version("trainbridge")
-    except metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
-        return "0"
-
-
-# ------------------------------------------------------------------------------- code and hashes
-def _code_files(module: str) -> list[tuple[str, Path]]:
-    """(label, path) of every source file that goes into the FMU of slave ``module``."""
-    files = [(f"slave/{module}.py", SLAVES / f"{module}.py"), (f"slave/{BASE_MODULE}.py", SLAVES / f"{BASE_MODULE}.py"),
-             ("interface.py", _INTERFACE_FILE)]
-    for p in sorted(_MODELS_DIR.rglob("*")):
-        if p.is_file() and "__pycache__" not in p.parts and p.suffix in (".py", ".toml", ".json", ".txt"):
-            files.append((f"models/{p.relative_to(_MODELS_DIR).as_posix()}", p))
-    missing = [str(p) for _, p in files if not p.is_file()]
-    if missing:
-        raise FileNotFoundError(f"FMU sources missing: {missing}")
-    return files
-
-
-def code_hash(module: str) -> str:
-    """Hash (12 hex digits) of the code of slave ``module`` and everything vendored with it."""
-    h = hashlib.sha256(module.encode())
-    for label, path in _code_files(module):
-        h.update(label.encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()[:12]
-
-
-def _stored_key(fmu: Path) -> str | None:
-    try:
-        with zipfile.ZipFile(fmu) as zf:
-            return json.loads(zf.read(f"resources/{MANIFEST}")).get("build_key")
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
-        return None
-
-
-def _build(module: str, class_name: str, out: Path, stem: str, config: dict[str, Any], data: Mapping[str, bytes],
-           force: bool, keyed: bool = False) -> Path:
-    """Stage the sources and data of one FMU and run PythonFMU's builder (cached by build key).
-
-    The FMU is ``out / f"{stem}.fmu"``, or ``out / f"{stem}_{key}.fmu"`` if ``keyed`` (FMUs that
-    embed scenario data: different data never share, or overwrite, one file).
-    """
-    h = code_hash(module)
-    names = {"module": f"{module}_{h}", "base": f"_tb_slavebase_{h}", "interface": f"_tb_interface_{h}",
-             "models": f"_tb_models_{h}"}
-    manifest = {"code_hash": h, "version": _version(), "class": class_name, **names, **config}
-    key = hashlib.sha256(json.dumps(manifest, sort_keys=True).encode())
-    for name in sorted(data):
-        key.update(name.encode())
-        key.update(data[name])
-    manifest["build_key"] = key.hexdigest()
-    target = Path(out) / (f"{stem}_{manifest['build_key'][:10]}.fmu" if keyed else f"{stem}.fmu")
-    if not force and target.is_file() and _stored_key(target) == manifest["build_key"]:
-        log.info("%s is up to date", target)
-        return target
-    from pythonfmu import FmuBuilder
-
-    target.parent.mkdir(parents=True, exist_ok=True)
-    source = (SLAVES / f"{module}.py").read_text(encoding="utf-8")
-    pattern = re.compile(rf"\b{BASE_MODULE}\b")
-    if not pattern.search(source):
-        raise RuntimeError(f"slave {module}.py does not import {BASE_MODULE}")
-    saved_path, saved_modules = list(sys.path), set(sys.modules)
-    with tempfile.TemporaryDirectory(prefix="tb_fmu_", dir=target.parent) as tmp:
-        stage = Path(tmp) / "stage"
-        stage.mkdir()
-        script = stage / f"{names['module']}.py"
-        script.write_text(pattern.sub(names["base"], source), encoding="utf-8")
-        shutil.copy2(SLAVES / f"{BASE_MODULE}.py", stage / f"{names['base']}.py")
-        shutil.copy2(_INTERFACE_FILE, stage / f"{names['interface']}.py")
-        shutil.copytree(_MODELS_DIR, stage / names["models"], ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-        (stage / MANIFEST).write_text(json.dumps(manifest, indent=1), encoding="utf-8")
-        for name, blob in data.items():
-            (stage / name).write_bytes(blob)
-        project = [p for p in stage.iterdir() if p != script]
-        built = Path(tmp) / target.name
-        try:
-            FmuBuilder.build_FMU(script, dest=built, project_files=project,
-                                 canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-        finally:
-            sys.path[:] = saved_path
-            for mod in [m for m in set(sys.modules) - saved_modules if h in m]:
-                del sys.modules[mod]  # imported by the builder from the staging folder
-        os.replace(built, target)
-    log.info("built %s (%s, code %s)", target, class_name, h)
-    return target
 
 
 # ----------------------------------------------------------------------------------- vehicles
@@ -164,7 +66,7 @@ def build_vehicle_fmu(model: str, out: Path, *, n_cars: int = 1, force: bool = F
     kind = I.VEHICLE_KINDS[model]
     stem = I.vehicle_fmu_stem(model, n_cars)
     config = {"kind": "vehicle", "model": model, "n_cars": int(n_cars)}
-    return _build(kind.module, kind.class_name, Path(out), stem, config, {}, force)
+    return build_fmu(kind.module, kind.class_name, Path(out), stem, config, {}, force)
 
 
 def build_vehicle_fmus(out: Path, models: Iterable[str] | None = None, *, force: bool = False) -> dict[str, Path]:
@@ -173,7 +75,7 @@ def build_vehicle_fmus(out: Path, models: Iterable[str] | None = None, *, force:
 
 
 # ------------------------------------------------------------------------------------- bridge
-def _response_config(responses) -> list[dict[str, Any]]:
+def _response_config(responses: Sequence[Response]) -> list[dict[str, Any]]:
     out = []
     for r in responses:
         ro = I.response_output(r.quantity, r.name)
@@ -185,64 +87,41 @@ def _response_config(responses) -> list[dict[str, Any]]:
     return out
 
 
-def _bridge_payload(bridge) -> bytes:
-    base = _load_base()
+def _bridge_payload(bridge: LinearBridge) -> bytes:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bridge.npz"
-        base.write_bridge(bridge, path)
+        R.write_bridge(bridge, path)
         return path.read_bytes()
 
 
-def _load_base():
-    """The slave base module (it owns the bridge resource format), imported under a private name."""
-    import importlib.util
-
-    name = "_tb_slavebase_builder"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, SLAVES / f"{BASE_MODULE}.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-def n_axles(scenario: Mapping[str, Any]) -> int:
-    """Number of axles of the scenario's train (0 without a train)."""
-    if "train" not in scenario:
-        return 0
-    from trainbridge.orchestrator.factory import make_train
-
-    return make_train(dict(scenario)).n_axles
-
-
-def build_bridge_fmu(scenario: Mapping[str, Any], out: Path, *, n_slots: int | None = None,
-                     force: bool = False) -> Path:
-    """Build the bridge FMU of a resolved scenario into ``out``.
+def build_bridge_fmu(bridge: LinearBridge, responses: Sequence[Response], irregularity: Mapping[str, Any], *,
+                     n_slots: int, dt: float, name: str, out: Path, force: bool = False) -> Path:
+    """Build the bridge FMU of a linearised bridge into ``out``.
 
     Parameters
     ----------
-    scenario : mapping
-        A resolved scenario (:func:`trainbridge.orchestrator.scenario.load` / ``validate``).
+    bridge : LinearBridge
+        The bridge about its dead-load state.
+    responses : sequence of Response
+        Monitored responses (outputs of the FMU, in this order).
+    irregularity : mapping
+        Resolved rail irregularity specification (``kind`` and its parameters, as
+        ``models.track.make_irregularity`` takes it); a ``"file"`` profile is embedded.
+    n_slots : int
+        Number of contact slots K (at least the number of axles of the train).
+    dt : float
+        Expected communication step, s (the default of the ``dt`` parameter).
+    name : str
+        System name; the FMU is ``out / "TrainbridgeBridge_<name>_<build key>.fmu"`` (the key,
+        10 hex digits, changes with the bridge, responses, irregularity, K and ``dt``).
     out : Path
-        Output folder; the FMU is ``out / "TrainbridgeBridge_<scenario name>_<build key>.fmu"`` (the
-        key, 10 hex digits, changes with the bridge, responses, irregularity, K and ``dt``).
-    n_slots : int, optional
-        Number of contact slots K (default: the number of axles of the scenario's train).
+        Output folder.
     force : bool
         Rebuild even if an up-to-date FMU exists.
     """
-    from trainbridge.orchestrator.factory import make_bridge, monitored_responses
-
-    scenario = dict(scenario)
-    if n_slots is None:
-        n_slots = n_axles(scenario)
-        if n_slots < 1:
-            raise ValueError("the scenario has no train: give n_slots (number of contact slots) explicitly")
     if isinstance(n_slots, bool) or not isinstance(n_slots, (int, np.integer)) or n_slots < 1:
         raise ValueError(f"n_slots = {n_slots!r}: expected an integer >= 1")
-    bridge, _ = make_bridge(scenario)
-    responses = monitored_responses(scenario, bridge)
-    irregularity = dict(scenario["track"]["irregularity"])
+    irregularity = dict(irregularity)
     data = {"bridge.npz": _bridge_payload(bridge)}
     if irregularity.get("kind") == "file":
         src = Path(irregularity["path"])
@@ -250,140 +129,64 @@ def build_bridge_fmu(scenario: Mapping[str, Any], out: Path, *, n_slots: int | N
         irregularity["path"] = "irregularity" + src.suffix
     config = {"kind": "bridge", "bridge": {
         "name": bridge.structure.name, "file": "bridge.npz", "n_slots": int(n_slots),
-        "dt": float(scenario["solver"]["dt"]), "responses": _response_config(responses),
+        "dt": float(dt), "responses": _response_config(responses),
         "irregularity": irregularity, "x_range": list(bridge.x_range)}}
-    slug = re.sub(r"[^A-Za-z0-9_-]", "_", str(scenario.get("name", "scenario")))
-    return _build(I.BRIDGE_MODULE, I.BRIDGE_CLASS, Path(out), f"{I.BRIDGE_CLASS}_{slug}", config, data, force,
-                  keyed=True)
+    slug = re.sub(r"[^A-Za-z0-9_-]", "_", str(name))
+    return build_fmu(I.BRIDGE_MODULE, I.BRIDGE_CLASS, Path(out), f"{I.BRIDGE_CLASS}_{slug}", config, data, force,
+                     keyed=True)
 
 
 # ----------------------------------------------------------------------------- system of a train
 @dataclass(frozen=True)
-class VehicleInstance:
-    """One vehicle of a scenario's train as an FMU instance.
+class SystemInputs:
+    """The models of one train-bridge system, as the FMU builder takes them.
 
     Attributes
     ----------
     name : str
-        Instance (component) name.
-    model : str
-        Vehicle model type (selects the FMU).
-    parameters : dict
-        FMU parameter values by name (``x0`` in m, ``speed`` in m/s, ``dt`` in s, ...).
-    slots : tuple of int
-        Bridge slot (1-based) of each of its axles, axle 1 first.
-    n_cars : int
-        Number of identical cars of the instance (1, or the size of a consist).
+        System name (the SSP system; part of the bridge FMU's file name).
+    bridge : LinearBridge
+        The linearised bridge.
+    responses : tuple of Response
+        Its monitored responses.
+    irregularity : mapping
+        Resolved rail irregularity specification (see :func:`build_bridge_fmu`).
+    vehicles : tuple of VehicleSpec
+        The train's vehicles, front to back.
+    train : Train
+        The train built from ``vehicles``.
+    speed : float
+        Train speed, m/s.
+    start_x : float
+        Position of the leading axle at t = 0, m.
+    dt : float
+        Communication step, s.
+    duration : float
+        Passage time (until the last axle leaves the deck, plus the tail), s: the SSP's stop time.
+    external_models : frozenset of str
+        Vehicle models served by user-supplied FMUs (one vehicle per instance).
+    pinned_names : frozenset of str
+        Instance names addressed by user parameters (one vehicle per instance).
     """
 
     name: str
-    model: str
-    parameters: dict[str, Any]
-    slots: tuple[int, ...]
-    n_cars: int = 1
+    bridge: LinearBridge
+    responses: tuple[Response, ...]
+    irregularity: Mapping[str, Any]
+    vehicles: tuple[VehicleSpec, ...]
+    train: Train
+    speed: float
+    start_x: float
+    dt: float
+    duration: float
+    external_models: frozenset[str] = frozenset()
+    pinned_names: frozenset[str] = frozenset()
 
-    @property
-    def fmu_key(self) -> str:
-        """Key of its FMU in :attr:`SystemFMUs.vehicles`: the model, plus ``_x<n>`` for a consist."""
-        return self.model if self.n_cars == 1 else f"{self.model}_x{self.n_cars}"
-
-
-def _vehicle_parameters(spec: Mapping[str, Any]) -> dict[str, Any]:
-    model = spec["model"]
-    if model == "sprung_mass":
-        return {k: float(spec[k]) for k in ("mass", "wheel_mass", "stiffness", "damping")}
-    if model == "moving_mass":
-        return {"mass": float(spec["mass"])}
-    if model == "moving_force":
-        return {"force": float(spec["force"])}
-    if "preset" in spec:
-        return {"preset": 1 if spec["preset"] == "locomotive" else 2, "damping_case": int(spec["damping_case"])}
-    p: dict[str, Any] = {"preset": 0, **{k: float(spec[k]) for k in _CAR_KEYS}}
-    if "rayleigh_alpha" in spec:
-        p.update(use_rayleigh=True, rayleigh_alpha=float(spec["rayleigh_alpha"]),
-                 rayleigh_beta=float(spec["rayleigh_beta"]))
-    return p
-
-
-def _consist_of(train, j0: int, m: int) -> bool:
-    """True if vehicles ``j0 .. j0 + m - 1`` of ``train`` sit as a consist FMU would place them."""
-    from trainbridge.models.trains import train_from_vehicles
-
-    first, last = train.axle_slices[j0].start, train.axle_slices[j0 + m - 1].stop
-    expected = train_from_vehicles([train.vehicles[j0]] * m).axle_offsets
-    actual = train.axle_offsets[first:last] - train.axle_offsets[first]
-    return expected.shape == actual.shape and bool(np.allclose(actual, expected, rtol=0.0, atol=1e-9))
-
-
-def vehicle_instances(scenario: Mapping[str, Any], *, consist: bool = True) -> list[VehicleInstance]:
-    """The vehicles of a resolved scenario's train as FMU instances, front to back.
-
-    Slots are assigned in global axle order (slot k carries the train's axle k). ``x0`` is each
-    instance's leading axle at t = 0, from the train layout of
-    :func:`trainbridge.orchestrator.factory.make_train`.
-
-    With ``consist`` (default), consecutive identical car-type vehicles (same model, same
-    parameters apart from the position, coupled at their length ``l_3``) form one instance with
-    ``n_cars > 1``, named after its first and last vehicle (``vehicle02_08``); single vehicles are
-    named ``vehicle01``, ... Point vehicles (``sprung_mass``, ``moving_mass``, ``moving_force``)
-    always get one instance each (their FMUs do not know the vehicle length), and so do the
-    models of user-supplied FMUs (``scenario["fmus"]["vehicles"]``) and the vehicles whose
-    instance names ``scenario["fmus"]["parameters"]`` addresses.
-    """
-    from trainbridge.orchestrator.factory import make_train
-
-    scenario = dict(scenario)
-    if "train" not in scenario:
-        raise ValueError("the scenario has no [train]")
-    t = scenario["train"]
-    train = make_train(scenario)
-    if "vehicles" in t:
-        specs = list(t["vehicles"])
-    else:
-        case, model = t["damping_case"], t["model"]
-        loco = {"model": model, "preset": "locomotive", "damping_case": case}
-        specs = [loco] if t["preset"] == "locomotive" else [loco] + [dict(loco, preset="carriage")] * 7
-    if len(specs) != train.n_vehicles:
-        raise RuntimeError(f"{len(specs)} vehicle specs for a train of {train.n_vehicles} vehicles")
-    speed = float(t["speed_kmh"]) / 3.6
-    width = max(2, len(str(len(specs))))
-    params = []
-    for j, (spec, sl) in enumerate(zip(specs, train.axle_slices)):
-        kind = I.VEHICLE_KINDS[spec["model"]]
-        if sl.stop - sl.start != kind.n_axles:
-            raise RuntimeError(f"vehicle {j + 1}: {sl.stop - sl.start} axles in the train, {kind.n_axles} in the FMU")
-        p = _vehicle_parameters(spec)
-        if spec["model"] != "moving_force":
-            p["g"] = float(scenario["gravity"])
-        p.update(speed=speed, dt=float(scenario["solver"]["dt"]))
-        params.append(p)
-    # models served by user-supplied FMUs ([fmus] vehicles) carry one vehicle per instance, and so
-    # does a vehicle whose instance is addressed by name ([fmus] parameters)
-    user = scenario.get("fmus") or {}
-    external, pinned = set(user.get("vehicles") or {}), set(user.get("parameters") or {})
-    single = lambda j: f"vehicle{j + 1:0{width}d}"  # noqa: E731
-    groups: list[list[int]] = []  # runs of vehicle indices sharing one instance
-    for j, spec in enumerate(specs):
-        model = spec["model"]
-        if (consist and groups and model not in external and "l_3" in _param_names(model)
-                and single(j) not in pinned and single(groups[-1][0]) not in pinned
-                and specs[groups[-1][0]]["model"] == model and params[groups[-1][0]] == params[j]
-                and _consist_of(train, groups[-1][0], len(groups[-1]) + 1)):
-            groups[-1].append(j)
-        else:
-            groups.append([j])
-    out = []
-    for g in groups:
-        j0, j1 = g[0], g[-1]
-        first, last = train.axle_slices[j0].start, train.axle_slices[j1].stop
-        p = dict(params[j0], x0=float(t["start_x"] - train.axle_offsets[first]))
-        name = single(j0) + (f"_{j1 + 1:0{width}d}" if len(g) > 1 else "")
-        out.append(VehicleInstance(name, specs[j0]["model"], p, tuple(range(first + 1, last + 1)), len(g)))
-    return out
-
-
-def _param_names(model: str) -> set[str]:
-    return {v.name for v in I.VEHICLE_KINDS[model].parameters}
+    def instances(self, consist: bool = True) -> list[VehicleInstance]:
+        """The train's vehicles as FMU instances (:func:`instances.vehicle_instances`)."""
+        return vehicle_instances(self.vehicles, self.train, speed=self.speed, start_x=self.start_x, dt=self.dt,
+                                 external_models=self.external_models, pinned_names=self.pinned_names,
+                                 consist=consist)
 
 
 @dataclass(frozen=True)
@@ -404,19 +207,21 @@ class SystemFMUs:
         return self.vehicles[instance.fmu_key]
 
 
-def build_fmus(scenario: Mapping[str, Any], out: Path, *, n_slots: int | None = None, force: bool = False,
+def build_fmus(system: SystemInputs, out: Path, *, n_slots: int | None = None, force: bool = False,
                consist: bool = True) -> SystemFMUs:
-    """Build the bridge FMU and the vehicle FMUs needed by a resolved scenario's train.
+    """Build the bridge FMU and the vehicle FMUs of a system.
 
+    ``n_slots``: contact slots of the bridge FMU (default: one per axle of the train).
     ``consist``: consecutive identical cars share one consist FMU instance (see
-    :func:`vehicle_instances`); False gives one single-car instance per vehicle.
+    :func:`instances.vehicle_instances`); False gives one single-car instance per vehicle.
     """
-    instances = vehicle_instances(scenario, consist=consist)
+    instances = system.instances(consist)
     total = sum(len(v.slots) for v in instances)
     n_slots = total if n_slots is None else n_slots
     if n_slots < total:
         raise ValueError(f"n_slots = {n_slots}: the train has {total} axles, each needs a slot")
-    bridge = build_bridge_fmu(scenario, out, n_slots=n_slots, force=force)
+    bridge = build_bridge_fmu(system.bridge, system.responses, system.irregularity, n_slots=n_slots, dt=system.dt,
+                              name=system.name, out=out, force=force)
     kinds = sorted({(v.fmu_key, v.model, v.n_cars) for v in instances})
     vehicles = {key: build_vehicle_fmu(model, out, n_cars=n, force=force) for key, model, n in kinds}
     return SystemFMUs(bridge, vehicles, instances, n_slots)
@@ -426,32 +231,29 @@ def _types(variables) -> dict[str, str]:
     return {v.name: v.type for v in variables}
 
 
-def build_system(scenario: Mapping[str, Any], out: Path, *, n_slots: int | None = None, force: bool = False,
+def build_system(system: SystemInputs, out: Path, *, n_slots: int | None = None, force: bool = False,
                  consist: bool = True) -> Path:
-    """Build the FMUs of a resolved scenario and ``out / "system.ssp"``; return the SSP path.
+    """Build the FMUs of a system and ``out / "system.ssp"``; return the SSP path.
 
     The system has one bridge instance (``bridge``) and one vehicle instance per vehicle of the
     train (``vehicle01``, ...), or per consist of identical cars (``vehicle02_08``; ``consist``,
-    see :func:`vehicle_instances`), each with its parameter values bound in the SSD. Connections:
-    vehicle ``x[i], v[i], F[i]`` -> bridge ``x[k], v[k], F[k]`` and bridge ``z[k], zd[k], zdd[k]``
-    -> vehicle ``z[i], zd[i], zdd[i]`` (axle i of the vehicle is the train's axle k). The default
-    experiment is the passage (until the last axle leaves the deck, plus the tail) at the
-    scenario's ``dt``. Without iteration a plain FMI master lags the coupling by one step.
+    see :func:`instances.vehicle_instances`), each with its parameter values bound in the SSD.
+    Connections: vehicle ``x[i], v[i], F[i]`` -> bridge ``x[k], v[k], F[k]`` and bridge
+    ``z[k], zd[k], zdd[k]`` -> vehicle ``z[i], zd[i], zdd[i]`` (axle i of the vehicle is the
+    train's axle k). The default experiment is ``system.duration`` at ``system.dt``. Without
+    iteration a plain FMI master lags the coupling by one step.
     """
-    from trainbridge.orchestrator.factory import make_passage, make_train
-
-    scenario = dict(scenario)
     out = Path(out)
-    fmus = build_fmus(scenario, out, n_slots=n_slots, force=force, consist=consist)
+    fmus = build_fmus(system, out, n_slots=n_slots, force=force, consist=consist)
     bridge_src = f"resources/{fmus.bridge.name}"
     files = {bridge_src: fmus.bridge}
     with zipfile.ZipFile(fmus.bridge) as zf:
-        cfg = json.loads(zf.read(f"resources/{MANIFEST}"))["bridge"]
+        cfg = json.loads(zf.read(f"resources/{R.MANIFEST}"))["bridge"]
     bridge_vars = I.bridge_variables(cfg["n_slots"], [I.ResponseOutput(r["output"], r["unit"], r["description"])
                                                       for r in cfg["responses"]], cfg["dt"])
     bridge_connectors = [Connector(v.name, v.causality, v.type) for v in bridge_vars if v.causality != "parameter"]
     components = [Component("bridge", bridge_src, tuple(bridge_connectors),
-                            (Parameter("dt", "Real", float(scenario["solver"]["dt"])),))]
+                            (Parameter("dt", "Real", float(system.dt)),))]
     connections = []
     for inst in fmus.instances:
         src = f"resources/{fmus.fmu(inst).name}"
@@ -462,9 +264,8 @@ def build_system(scenario: Mapping[str, Any], out: Path, *, n_slots: int | None 
         params = tuple(Parameter(k, types[k], v) for k, v in inst.parameters.items())
         components.append(Component(inst.name, src, connectors, params))
         connections += connect_slots(inst.name, "bridge", list(enumerate(inst.slots, start=1)))
-    duration = make_passage(scenario).duration(make_train(scenario), float(cfg["x_range"][1]))
-    system = System(name=str(scenario.get("name", "trainbridge")), components=tuple(components),
-                    connections=tuple(connections), stop_time=duration, step_size=float(scenario["solver"]["dt"]),
-                    description="trainbridge train-bridge system: one bridge FMU, one FMU instance per vehicle or consist",
-                    files=files)
-    return write_ssp(system, out / "system.ssp")
+    structure = System(name=str(system.name), components=tuple(components), connections=tuple(connections),
+                 stop_time=float(system.duration), step_size=float(system.dt),
+                 description="trainbridge train-bridge system: one bridge FMU, one FMU instance per vehicle or consist",
+                 files=files)
+    return write_ssp(structure, out / "system.ssp")

@@ -132,6 +132,10 @@ __all__ = [
     "block",
     "response_output_name",
     "response_output",
+    "CAR_DATA",
+    "POINT_PARAMETERS",
+    "fmu_parameters",
+    "spec_fields",
 ]
 
 #: Start value of the bridge slots' ``x[k]``: far off the deck, so an unused slot carries no load.
@@ -139,6 +143,13 @@ OFF_DECK_X = -1.0e6
 
 #: ``preset`` parameter of the car-type vehicle FMUs.
 PRESETS = {0: "custom", 1: "locomotive", 2: "carriage"}
+
+#: Car data parameters of the car-type vehicle FMUs (used with ``preset = 0``), in order.
+CAR_DATA = ("m_v", "I_v", "m_f", "I_f", "m_w", "k_1", "c_1", "k_2", "c_2", "l_1", "l_2", "l_3")
+
+#: Model parameters of the single-axle vehicle FMUs (``g`` apart), in order.
+POINT_PARAMETERS = {"sprung_mass": ("mass", "wheel_mass", "stiffness", "damping"), "moving_mass": ("mass",),
+                    "moving_force": ("force",)}
 
 #: Units used in the model descriptions: name -> SI base-unit exponents (FMI 2.0 BaseUnit).
 UNITS: dict[str, dict[str, int]] = {
@@ -408,3 +419,66 @@ def response_output(quantity: str, name: str) -> ResponseOutput:
     where = f"cable {name[5:]}" if quantity == "tension" and str(name).startswith("cable") else f"section {name}"
     text = f"{_RESPONSE_WORDS[quantity]} at {where} ({_RESPONSE_SIGNS[quantity]}, from the dead-load state)"
     return ResponseOutput(response_output_name(quantity, name), _RESPONSE_UNITS[quantity], text)
+
+
+# ------------------------------------------------------------- vehicle description <-> parameters
+def fmu_parameters(model: str, preset: str | None, damping_case: int, params: Mapping[str, object],
+                   g: float) -> dict[str, object]:
+    """Model parameter values of a vehicle FMU from the fields of a vehicle specification.
+
+    Parameters
+    ----------
+    model : str
+        A key of :data:`VEHICLE_KINDS`.
+    preset : {"locomotive", "carriage"} or None
+        One of the paper's cars (car models), or None for the explicit ``params``.
+    damping_case : int
+        Damping case of a preset (1..3).
+    params : mapping
+        Explicit parameters: the car data :data:`CAR_DATA` (and optionally ``rayleigh_alpha`` in
+        1/s, ``rayleigh_beta`` in s) or the single-axle parameters :data:`POINT_PARAMETERS`,
+        SI units.
+    g : float
+        Gravitational acceleration, m/s^2 (not a parameter of ``moving_force``).
+
+    Returns
+    -------
+    dict
+        Parameter values by FMU variable name; :func:`spec_fields` is the inverse.
+    """
+    if model in POINT_PARAMETERS:
+        p: dict[str, object] = {k: float(params[k]) for k in POINT_PARAMETERS[model]}
+    elif preset is not None:
+        codes = {name: code for code, name in PRESETS.items()}
+        p = {"preset": codes[preset], "damping_case": int(damping_case)}
+    else:
+        p = {"preset": 0, **{k: float(params[k]) for k in CAR_DATA}}
+        alpha, beta = params.get("rayleigh_alpha"), params.get("rayleigh_beta")
+        if alpha is not None or beta is not None:
+            p.update(use_rayleigh=True, rayleigh_alpha=float(alpha or 0.0), rayleigh_beta=float(beta or 0.0))
+    if model != "moving_force":  # a given force does not depend on g
+        p["g"] = float(g)
+    return p
+
+
+def spec_fields(model: str, p: Mapping[str, object]) -> dict[str, object]:
+    """Fields of the vehicle specification (``model, preset, damping_case, params, g``) of a
+    vehicle FMU's parameter values ``p`` (the inverse of :func:`fmu_parameters`).
+
+    Raises ``ValueError`` for a ``preset`` other than 0, 1 or 2. Without ``g`` (``moving_force``)
+    the specification keeps its default.
+    """
+    out: dict[str, object] = {"model": model}
+    if "g" in p:
+        out["g"] = p["g"]
+    if model in POINT_PARAMETERS:
+        return {**out, "params": tuple((k, p[k]) for k in POINT_PARAMETERS[model])}
+    preset = p["preset"]
+    if preset in (1, 2):
+        return {**out, "preset": PRESETS[preset], "damping_case": p["damping_case"]}
+    if preset != 0:
+        raise ValueError(f"preset = {preset!r}: expected 0 (custom), 1 (locomotive) or 2 (carriage)")
+    params = [(k, p[k]) for k in CAR_DATA]
+    if p["use_rayleigh"]:
+        params += [("rayleigh_alpha", p["rayleigh_alpha"]), ("rayleigh_beta", p["rayleigh_beta"])]
+    return {**out, "params": tuple(params)}

@@ -11,7 +11,9 @@ import math
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
-from tb_slavebase import TrainbridgeSlave, all_finite, frozen, remember, read_bridge
+from tb_resources import read_bridge
+from tb_slavebase import TrainbridgeSlave, all_finite, frozen
+from tb_store import remember
 
 
 class TrainbridgeBridge(TrainbridgeSlave):
@@ -40,12 +42,7 @@ class TrainbridgeBridge(TrainbridgeSlave):
         # ends, non-zero only for wheels on the deck elements of those sections)
         self._responses = responses
         self._R = models.responses.response_matrix(self.bridge, responses).tocsr()
-        shapes = [models.responses.correction_shape(self.bridge, r) for r in responses]
-        corrected = [i for i, c in enumerate(shapes) if c is not None]
-        self._corr_rows = np.array(corrected, dtype=np.intp)
-        self._corr_span = np.array([self.bridge.deck_ends[shapes[i][0]] for i in corrected], dtype=float).reshape(-1, 2)
-        self._corr_cols = np.array([shapes[i][1] for i in corrected], dtype=np.intp)
-        self._corr_signs = np.array([shapes[i][2] for i in corrected], dtype=float)
+        self._correction = models.responses.PointLoadCorrection.of(self.bridge, responses)
         self.lazy_from = self.vr[cfg["responses"][0]["output"]] if responses else len(self.variables)
         self._operators = {}
         dt = self.parameters()["dt"]
@@ -62,27 +59,10 @@ class TrainbridgeBridge(TrainbridgeSlave):
         x, v, F = self.inputs("x", "v", "F")
         self.finite("slot inputs x, v, F", x, v, F)
         pts = self.bridge.deck_interpolation(x)
-        kin = models.partitioned.wheel_kinematics(pts, *u, v, 0.0, self.irregularity.evaluate(x))
+        kin = models.kinematics.wheel_kinematics(pts, *u, v, self.irregularity.evaluate(x))
         frozen(*u, x, F)
         self.state.update(u=u, hist=None, hist_h=dt, resp_x=x, resp_F=F, lazy=True)
         self._outputs(kin)
-
-    def _correction(self, x: np.ndarray, F: np.ndarray) -> np.ndarray:
-        """Point-load correction of the corrected responses (rows ``_corr_rows``) for wheels at x."""
-        span = self._corr_span
-        inside = (x[:, None] > span[:, 0]) & (x[:, None] < span[:, 1])  # (wheel, corrected response)
-        wheels = np.flatnonzero(inside.any(axis=1))
-        if not wheels.size:
-            return np.zeros(len(span))
-        xs, Fs, ins = x[wheels], F[wheels], inside[wheels]
-        cols, signs = self._corr_cols, self._corr_signs
-        k = ins.argmax(axis=1)  # a wheel strictly inside lies in one element; its first response
-        xa, xb = span[k, 0], span[k, 1]
-        L = xb - xa
-        N = self.models().elements.hermite((xs - xa) / L, L)[0]  # (wheel, 4)
-        # response j takes sign_j N[w, col_j] F_w of each wheel w inside its element
-        A = np.where(ins.T, signs[:, None] * N[:, cols].T, 0.0)
-        return A @ Fs
 
     def operator(self, h: float):
         """``(BridgeOperator, BridgeStepper)`` for step ``h`` (factorised once per step size)."""
@@ -120,7 +100,7 @@ class TrainbridgeBridge(TrainbridgeSlave):
         x, v, F = w[:K], w[K : 2 * K], w[2 * K :]
         hist = self.history(h)
         _, stepper = self.operator(h)
-        u, kin = stepper.step(self.state["u"], hist, x, v, 0.0, F)
+        u, kin = stepper.step(self.state["u"], hist, x, v, F)
         frozen(*u)  # shared by saved states: the models return new arrays, never modify them
         st = self.state
         st["u"], st["hist"], st["hist_h"], st["t"] = u, None, h, t + h
@@ -137,14 +117,14 @@ class TrainbridgeBridge(TrainbridgeSlave):
 
         Evaluated on the first ``getReal`` of a response after a step (a master iterating within
         a step reads them once, not per iteration). Only wheels on the deck elements of corrected
-        section forces enter the correction (``models.responses.point_load_correction``).
+        section forces enter the correction (``models.responses.PointLoadCorrection``).
         """
         st = self.state
         n = len(self._responses)
         try:
             values = self._R @ st["u"][0]
-            if len(self._corr_rows):
-                values[self._corr_rows] += self._correction(st["resp_x"], st["resp_F"])
+            if len(self._correction):
+                self._correction.add_to(values, st["resp_x"], st["resp_F"])
         except Exception as exc:  # getReal must not raise (fatal in the wrapper)
             self.log(f"{self.instance_name}: response recovery failed: {exc}", Fmi2Status.error, "logStatusError")
             values = np.full(n, np.nan)

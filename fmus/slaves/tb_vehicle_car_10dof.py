@@ -1,17 +1,15 @@
 """Vehicle FMU ``car_10dof``: the paper's 4-axle 10-DOF car (Figure 1, Appendix A of Au, Wang & Cheung 2001).
 
-Thin wrapper: the vehicle is built by the vendored ``models.trains.degenerate`` from the FMU parameters
-and stepped by ``models.partitioned.VehicleStepper`` (see ``tb_slavebase.TrainbridgeVehicle``).
+Thin wrapper: the vehicle is built from the FMU parameters through the vendored
+``models.vehicle_specs`` and stepped by ``models.partitioned.VehicleStepper`` (see
+``tb_vehiclebase.TrainbridgeVehicle``).
 """
 from __future__ import annotations
 
-from tb_slavebase import TrainbridgeVehicle
+from tb_vehiclebase import TrainbridgeVehicle
 
 
 class TrainbridgeCar10dof(TrainbridgeVehicle):
     """One car: ``preset`` locomotive / carriage (Tables 2, 3) or the custom car data."""
 
     MODEL = "car_10dof"
-
-    def make_vehicle(self, models, p):
-        return self.car_vehicle(models, p)

@@ -1,0 +1,56 @@
+"""Import the code vendored in an FMU's resources under its hashed module names.
+
+Copied into every FMU (as ``_tb_loader_<hash>``). The slave script and its helper modules are
+imported by the FMI wrapper from the resources folder; the interface (one file) and the copy of
+``trainbridge.models`` (a package) are imported from there by these two functions, under the
+names the FMU's manifest gives, so that FMUs of different types or versions never share an entry
+of ``sys.modules``.
+"""
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import sys
+from pathlib import Path
+
+
+def load_module(name: str, path: Path):
+    """Import the single-file module at ``path`` as ``name`` (reused if already imported)."""
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise ImportError(f"cannot import {name!r} from {path}")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        sys.modules.pop(name, None)
+        raise
+    return module
+
+
+def load_package(name: str, folder: Path):
+    """Import the package in ``folder`` as ``name`` with all its top-level modules.
+
+    Every module is imported at once, so nothing is read from ``folder`` later (the folder of an
+    FMU that was freed may be gone while another instance still uses the code).
+    """
+    if name not in sys.modules:
+        init = folder / "__init__.py"
+        spec = importlib.util.spec_from_file_location(name, init, submodule_search_locations=[str(folder)])
+        if spec is None or spec.loader is None:
+            raise ImportError(f"cannot import package {name!r} from {folder}")
+        package = importlib.util.module_from_spec(spec)
+        sys.modules[name] = package
+        try:
+            spec.loader.exec_module(package)
+            for f in sorted(folder.glob("*.py")):
+                if f.stem != "__init__":
+                    importlib.import_module(f"{name}.{f.stem}")
+        except BaseException:
+            for key in [k for k in sys.modules if k == name or k.startswith(name + ".")]:
+                sys.modules.pop(key, None)
+            raise
+    return sys.modules[name]

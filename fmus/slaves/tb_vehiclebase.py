@@ -1,0 +1,166 @@
+"""The vehicle slave base: one car, or a consist of identical cars, stepped by one affine map.
+
+Copied into every FMU (as ``_tb_vehiclebase_<hash>``). A vehicle slave script only names its
+model (:attr:`TrainbridgeVehicle.MODEL`): the car is built from the FMU parameters through the
+vendored ``models.vehicle_specs`` (``interface.spec_fields`` maps the parameters to a
+``VehicleSpec``, the same description the builder derived them from), and stepped with the
+map probed from ``models.partitioned.VehicleStepper``.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from tb_slavebase import TrainbridgeSlave, all_finite
+from tb_store import remember
+
+
+class TrainbridgeVehicle(TrainbridgeSlave):
+    """Vehicles whose wheels follow the rail: one car, or a consist of ``n_cars`` identical cars.
+
+    Subclasses set :attr:`MODEL` (a key of ``interface.VEHICLE_KINDS``); :meth:`make_vehicle`
+    builds one car from the parameters. The consist size is a build option (``n_cars`` in
+    the manifest); the cars are coupled as :func:`models.trains.train_from_vehicles` couples them.
+
+    Stepping: a Newmark (or any linear one-step) step of a car is affine in its state at ``t``
+    and its wheel motion at ``t + h``. The map is probed once per step size from
+    ``models.partitioned.VehicleStepper`` (unit states and inputs, static loads apart) and every
+    ``doStep`` is one matrix product for all cars::
+
+        [F | q, qd, qdd](t + h) = [q, qd, qdd (t) | z, zd, zdd (t + h) | 1] @ T
+
+    one row per car. :attr:`work` holds these rows (the state part is the rollback state, the
+    input part is scratch) with at least two rows (a spare one for a single car), so that the
+    product takes the same BLAS path whatever the number of cars: a consist of ``n`` cars gives
+    bitwise the forces of ``n`` single-car FMUs stepped with the same inputs.
+    """
+
+    MODEL = ""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._bound = False
+        self._n = self._nu = self._na = 0
+        self._maps: dict[float, np.ndarray] = {}
+
+    @property
+    def n_cars(self) -> int:
+        return int(self.manifest.get("n_cars", 1))
+
+    @property
+    def summary(self) -> str:  # type: ignore[override]
+        kind = self.interface.VEHICLE_KINDS[self.MODEL]
+        n = self.n_cars
+        what = f"{self.MODEL} ({kind.n_axles} axle{'s' if kind.n_axles > 1 else ''})"
+        if n > 1:
+            what = f"consist of {n} identical cars {what}, {n * kind.n_axles} axles"
+        return f"trainbridge vehicle FMU: {what}; inputs z, zd, zdd at the end of the step, outputs x, v, F (Newmark)"
+
+    def define_variables(self):
+        return self.interface.vehicle_variables(self.MODEL, self.manifest.get("defaults"), self.n_cars)
+
+    def make_vehicle(self, models, p: dict):
+        """One car from the parameter values ``p``, through ``models.vehicle_specs``."""
+        S = models.vehicle_specs
+        return S.vehicle_from_spec(S.VehicleSpec(**self.interface.spec_fields(self.MODEL, p)))
+
+    # --- the affine step map -----------------------------------------------------------------
+    def step_map(self, h: float) -> np.ndarray:
+        """``T (3 nu + 3 na + 1, na + 3 nu)`` of one car for step ``h`` s (a few step sizes are kept)."""
+        T = self._maps.get(h)
+        if T is None:
+            T = self._probe(h)
+            remember(self._maps, h, T)
+        return T
+
+    def _probe(self, h: float) -> np.ndarray:
+        P = self.models().partitioned
+        b = self._blocks
+        st = P.VehicleStepper(dataclasses.replace(b, static_loads=np.zeros_like(b.static_loads)), h, "newmark")
+        nu, na = self._nu, self._na
+        T = np.zeros((3 * nu + 3 * na + 1, na + 3 * nu))
+        zero_u, zero_a = np.zeros(nu), np.zeros(na)
+        for j in range(3 * nu):  # response to a unit state component
+            e = np.zeros(3 * nu)
+            e[j] = 1.0
+            new, F = st.step((e[:nu], e[nu : 2 * nu], e[2 * nu :]), zero_a, zero_a, zero_a)
+            T[j] = np.concatenate([F, *new])
+        for j in range(3 * na):  # response to a unit wheel motion component
+            e = np.zeros(3 * na)
+            e[j] = 1.0
+            new, F = st.step((zero_u, zero_u.copy(), zero_u.copy()), e[:na], e[na : 2 * na], e[2 * na :])
+            T[3 * nu + j] = np.concatenate([F, *new])
+        T[-1, :na] = b.static_loads  # times the constant 1 of every row
+        if not np.all(np.isfinite(T)):
+            raise ValueError(f"the vehicle's step map for h = {h!r} s is not finite")
+        return T
+
+    # --- set-up ----------------------------------------------------------------------------
+    def initialize(self) -> None:
+        models = self.models()
+        p = self.parameters()
+        car = self.make_vehicle(models, p)
+        na = self.interface.VEHICLE_KINDS[self.MODEL].n_axles
+        if car.n_axles != na:
+            raise ValueError(f"model {self.MODEL!r} built {car.n_axles} axles, the FMU has {na} per car")
+        n = self.n_cars
+        N = n * na
+        if [self.vr[f"{b}[1]"] for b in ("x", "v", "F", "z", "zd", "zdd")] != [k * N for k in range(6)]:
+            raise RuntimeError("variable layout differs from x, v, F, z, zd, zdd blocks")
+        for key in ("x0", "speed", "dt"):
+            self.finite(key, np.array(p[key]))
+        if p["dt"] <= 0:
+            raise ValueError(f"dt = {p['dt']!r}: expected a positive step in s")
+        consist = models.trains.train_from_vehicles([car] * n)  # axle offsets behind the leading axle
+        self._offsets = np.array(consist.axle_offsets, dtype=float)
+        self._blocks = models.partitioned.VehicleBlocks.of(car)
+        self._nu, self._na, self._n = car.n_upper, na, n
+        self._x0, self._speed = p["x0"], p["speed"]
+        self._maps = {}
+        self.step_map(p["dt"])
+        # state at rest in static equilibrium; contact forces of the start inputs (eq. 9)
+        st = models.partitioned.VehicleStepper(self._blocks, p["dt"], "newmark")
+        q0 = st.initial_state()
+        z, zd, zdd = (w.reshape(n, na) for w in self.inputs("z", "zd", "zdd"))
+        F = np.concatenate([st.contact_force(q0, z[c], zd[c], zdd[c]) for c in range(n)])
+        self.work = np.zeros((max(n, 2), 3 * self._nu + 3 * na + 1))
+        self.work[:, -1] = 1.0
+        self.bind_work()
+        self.buf[N : 2 * N] = self._speed
+        self.buf[2 * N : 3 * N] = F
+        np.subtract(self._x0 + self._speed * self.state["t"], self._offsets, out=self._x_out)
+
+    def bind_work(self) -> None:
+        """Views of :attr:`work` and :attr:`buf` used by :meth:`step`."""
+        n, nu, na = self._n, self._nu, self._na
+        self._bound = n > 0 and self.work.shape == (max(n, 2), 3 * nu + 3 * na + 1)
+        if not self._bound:
+            return
+        N = n * na
+        w = self.work
+        self._w_in = self.buf[3 * N : 6 * N]  # z, zd, zdd blocks, train order
+        self._w_src = self._w_in.reshape(3, n, na).transpose(1, 0, 2)  # (car, z/zd/zdd, axle)
+        self._w_dst = w[:n, 3 * nu : 3 * nu + 3 * na].reshape(n, 3, na)
+        self._s_dst = w[:, : 3 * nu]
+        self._Y = np.zeros((w.shape[0], na + 3 * nu))
+        self._F_src, self._F_dst = self._Y[:n, :na], self.buf[2 * N : 3 * N].reshape(n, na)
+        self._s_src = self._Y[:, na:]
+        self._x_out = self.buf[:N]
+
+    # --- stepping ----------------------------------------------------------------------------
+    def step(self, t: float, h: float) -> None:
+        T = self._maps.get(h)
+        if T is None:
+            T = self.step_map(h)
+        if not self._bound:
+            raise ValueError("the FMU state does not fit this instance (set a state saved after initialisation)")
+        if not all_finite(self._w_in):
+            raise ValueError(f"non-finite wheel motion inputs z, zd, zdd: {self._w_in.tolist()}")
+        np.copyto(self._w_dst, self._w_src)
+        np.matmul(self.work, T, out=self._Y)
+        np.copyto(self._F_dst, self._F_src)
+        np.copyto(self._s_dst, self._s_src)
+        t1 = t + h
+        self.state["t"] = t1
+        np.subtract(self._x0 + self._speed * t1, self._offsets, out=self._x_out)

@@ -1,0 +1,173 @@
+"""Stage the code of one FMU under hashed module names and run PythonFMU's builder (cached).
+
+Every FMU is self-contained: its resources hold the slave script, the slave-side helper modules
+(:data:`HELPERS`: loader, variable store, slave bases and :mod:`trainbridge.fmus.resources`),
+the interface module and a copy of ``trainbridge.models``, all under names that carry a hash of
+their content and of the FMU type (``tb_vehicle_car_10dof_<h>``, ``_tb_slavebase_<h>``,
+``_tb_resources_<h>``, ``_tb_interface_<h>``, ``_tb_models_<h>``), so FMUs of different types or
+versions never share entries of ``sys.modules`` when they run in one process. The slave sources
+import the helpers by their plain names (``from tb_slavebase import ...``); staging rewrites
+those names to the hashed ones. The interface and the models are loaded by the slaves under the
+names the manifest (:data:`resources.MANIFEST`) gives.
+
+Builds are cached: an FMU whose stored build key (a hash of the code, the configuration and the
+embedded data) matches is not rebuilt.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import re
+import shutil
+import sys
+import tempfile
+import zipfile
+from collections.abc import Mapping
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from trainbridge import models as _models_pkg
+
+from . import interface as I
+from . import resources as R
+
+log = logging.getLogger(__name__)
+
+SLAVES = Path(__file__).parent / "slaves"
+#: Helper modules copied into every FMU: the plain name the slave sources import -> source file.
+HELPERS = {
+    "tb_loader": SLAVES / "tb_loader.py",
+    "tb_store": SLAVES / "tb_store.py",
+    "tb_slavebase": SLAVES / "tb_slavebase.py",
+    "tb_vehiclebase": SLAVES / "tb_vehiclebase.py",
+    "tb_resources": Path(R.__file__),
+}
+_HELPER_NAMES = re.compile(r"\b(" + "|".join(HELPERS) + r")\b")
+_MODELS_DIR = Path(_models_pkg.__file__).parent
+_INTERFACE_FILE = Path(I.__file__)
+
+
+def _version() -> str:
+    try:
+        return metadata.version("trainbridge")
+    except metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
+        return "0"
+
+
+def _code_files(module: str) -> list[tuple[str, Path]]:
+    """(label, path) of every source file that goes into the FMU of slave ``module``."""
+    files = [(f"slave/{module}.py", SLAVES / f"{module}.py")]
+    files += [(f"helper/{name}.py", path) for name, path in HELPERS.items()]
+    files.append(("interface.py", _INTERFACE_FILE))
+    for p in sorted(_MODELS_DIR.rglob("*")):
+        if p.is_file() and "__pycache__" not in p.parts and p.suffix in (".py", ".toml", ".json", ".txt"):
+            files.append((f"models/{p.relative_to(_MODELS_DIR).as_posix()}", p))
+    missing = [str(p) for _, p in files if not p.is_file()]
+    if missing:
+        raise FileNotFoundError(f"FMU sources missing: {missing}")
+    return files
+
+
+def code_hash(module: str) -> str:
+    """Hash (12 hex digits) of the code of slave ``module`` and everything vendored with it."""
+    h = hashlib.sha256(module.encode())
+    for label, path in _code_files(module):
+        h.update(label.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def vendored_names(module: str, h: str) -> dict[str, Any]:
+    """Module names inside the FMU of slave ``module`` with code hash ``h`` (the manifest's)."""
+    return {"module": f"{module}_{h}", "interface": f"_tb_interface_{h}", "models": f"_tb_models_{h}",
+            "helpers": {name: f"_{name}_{h}" for name in HELPERS}}
+
+
+def stored_key(fmu: Path) -> str | None:
+    """The build key stored in an FMU's manifest (None if unreadable)."""
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            return json.loads(zf.read(f"resources/{R.MANIFEST}")).get("build_key")
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+
+
+def _rename_helpers(source: str, helpers: Mapping[str, str]) -> str:
+    return _HELPER_NAMES.sub(lambda m: helpers[m.group(1)], source)
+
+
+def _stage(stage: Path, module: str, names: Mapping[str, Any], manifest: Mapping[str, Any],
+           data: Mapping[str, bytes]) -> Path:
+    """Write the sources, the manifest and the data of one FMU into ``stage``; the script's path."""
+    source = (SLAVES / f"{module}.py").read_text(encoding="utf-8")
+    if not _HELPER_NAMES.search(source):
+        raise RuntimeError(f"slave {module}.py imports none of the slave helpers {sorted(HELPERS)}")
+    script = stage / f"{names['module']}.py"
+    script.write_text(_rename_helpers(source, names["helpers"]), encoding="utf-8")
+    for name, path in HELPERS.items():
+        text = _rename_helpers(path.read_text(encoding="utf-8"), names["helpers"])
+        (stage / f"{names['helpers'][name]}.py").write_text(text, encoding="utf-8")
+    shutil.copy2(_INTERFACE_FILE, stage / f"{names['interface']}.py")
+    shutil.copytree(_MODELS_DIR, stage / names["models"], ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    (stage / R.MANIFEST).write_text(json.dumps(manifest, indent=1), encoding="utf-8")
+    for name, blob in data.items():
+        (stage / name).write_bytes(blob)
+    return script
+
+
+def build_fmu(module: str, class_name: str, out: Path, stem: str, config: dict[str, Any],
+              data: Mapping[str, bytes], force: bool, keyed: bool = False) -> Path:
+    """Stage the sources and data of one FMU and run PythonFMU's builder (cached by build key).
+
+    Parameters
+    ----------
+    module, class_name : str
+        Slave script (in ``slaves/``) and its slave class (the model identifier).
+    out : Path
+        Output folder.
+    stem : str
+        File stem: the FMU is ``out / f"{stem}.fmu"``, or ``out / f"{stem}_{key}.fmu"`` if
+        ``keyed`` (FMUs that embed scenario data: different data never share, or overwrite, one
+        file).
+    config : dict
+        Build configuration, written into the manifest (JSON).
+    data : mapping
+        Resource files by name (bytes).
+    force : bool
+        Rebuild even if an up-to-date FMU exists.
+    """
+    h = code_hash(module)
+    names = vendored_names(module, h)
+    manifest = {"code_hash": h, "version": _version(), "class": class_name, **names, **config}
+    key = hashlib.sha256(json.dumps(manifest, sort_keys=True).encode())
+    for name in sorted(data):
+        key.update(name.encode())
+        key.update(data[name])
+    manifest["build_key"] = key.hexdigest()
+    target = Path(out) / (f"{stem}_{manifest['build_key'][:10]}.fmu" if keyed else f"{stem}.fmu")
+    if not force and target.is_file() and stored_key(target) == manifest["build_key"]:
+        log.info("%s is up to date", target)
+        return target
+    from pythonfmu import FmuBuilder
+
+    target.parent.mkdir(parents=True, exist_ok=True)
+    saved_path, saved_modules = list(sys.path), set(sys.modules)
+    with tempfile.TemporaryDirectory(prefix="tb_fmu_", dir=target.parent) as tmp:
+        stage = Path(tmp) / "stage"
+        stage.mkdir()
+        script = _stage(stage, module, names, manifest, data)
+        project = [p for p in stage.iterdir() if p != script]
+        built = Path(tmp) / target.name
+        try:
+            FmuBuilder.build_FMU(script, dest=built, project_files=project,
+                                 canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+        finally:
+            sys.path[:] = saved_path
+            for mod in [m for m in set(sys.modules) - saved_modules if h in m]:
+                del sys.modules[mod]  # imported by the builder from the staging folder
+        os.replace(built, target)
+    log.info("built %s (%s, code %s)", target, class_name, h)
+    return target
