@@ -133,7 +133,9 @@ def study(source: str, out: Path, *, quick: bool = False, workers: int | None = 
 def build_fmus(source: str, out: Path) -> int:
     from trainbridge.fmus.build import build_system
 
-    ssp = build_system(sc.load(source), Path(out))
+    from .fmu_system import scenario_system
+
+    ssp = build_system(scenario_system(sc.load(source)), Path(out))
     fmus = sorted(p.name for p in Path(out).glob("*.fmu"))
     sys.stdout.write(f"wrote {ssp} and {len(fmus)} FMUs: {', '.join(fmus)}\n")
     return 0

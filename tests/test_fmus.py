@@ -21,15 +21,21 @@ import numpy as np
 import pytest
 
 from trainbridge.fmus import build as B
+from trainbridge.fmus import instances as IN
 from trainbridge.fmus import interface as I
+from trainbridge.fmus import resources as RS
 from trainbridge.fmus import ssp as S
+from trainbridge.fmus import vendor
 from trainbridge.models import vehicles as V
-from trainbridge.models.coupled import CoupledOptions, ResponseRecorder, _Chunk, solve_coupled
+from trainbridge.models.coupled import CoupledOptions, solve_coupled
 from trainbridge.models.partitioned import BridgeOperator, BridgeStepper, VehicleBlocks, VehicleStepper
+from trainbridge.models.responses import PointLoadCorrection, response_matrix
 from trainbridge.models.trains import degenerate, train_from_vehicles, train_matrices
+from trainbridge.models.vehicle_specs import VehicleSpec, vehicle_from_spec
 from trainbridge.orchestrator import scenario as sc
 from trainbridge.orchestrator.factory import (make_bridge, make_passage, make_track, make_train,
                                               monitored_responses)
+from trainbridge.orchestrator.fmu_system import scenario_system, train_specs
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +50,15 @@ SINE = {"kind": "sine", "amplitude": 0.0005, "wavelength": 6.25}
 def beam_scenario(name: str = "beam", vehicles=(SPRUNG,), irregularity=SINE) -> dict:
     return sc.validate({"name": name, "bridge": BEAM, "train": {"speed_kmh": 100.0, "vehicles": list(vehicles)},
                         "track": {"irregularity": irregularity}, "solver": {"dt": H}})
+
+
+def train_instances(scenario: dict, consist: bool = True) -> list[B.VehicleInstance]:
+    """The vehicle instances of a resolved scenario's train (as ``fmu_inputs`` gives them, no bridge)."""
+    t, user = scenario["train"], scenario.get("fmus") or {}
+    return B.vehicle_instances(train_specs(scenario), make_train(scenario), speed=float(t["speed_kmh"]) / 3.6,
+                               start_x=t["start_x"], dt=scenario["solver"]["dt"],
+                               external_models=set(user.get("vehicles") or {}),
+                               pinned_names=set(user.get("parameters") or {}), consist=consist)
 
 
 def coupled_reference(scenario: dict):
@@ -188,7 +203,7 @@ def test_vehicle_kinds_match_slave_scripts():
     assert len(set(modules)) == len(modules) and len(set(classes)) == len(classes)
     for module, cls in zip(modules, classes):
         text = (B.SLAVES / f"{module}.py").read_text()
-        assert f"class {cls}(" in text and "tb_slavebase" in text
+        assert f"class {cls}(" in text and ("tb_vehiclebase" in text or "tb_slavebase" in text)
     assert set(I.VEHICLE_KINDS) == set(sc.VEHICLE_MODELS)
     assert set(I.VEHICLE_KINDS) == set(V.VEHICLE_MODELS)
 
@@ -229,7 +244,7 @@ def test_bridge_value_reference_layout():
 
 
 def test_state_codec_is_bit_exact():
-    base = B._load_base()
+    base = RS
     state = {"buf": np.array([1.5, -0.0, np.nan, np.inf]), "state": {
         "t": 0.1 + 0.2, "u": (np.arange(3.0), np.eye(2)), "hist": None, "mode": "running", "k": 3, "lazy": True,
         "nested": [np.array([1, 2], dtype=np.int64), (np.float64(2.5),)]}}
@@ -241,6 +256,41 @@ def test_state_codec_is_bit_exact():
     assert b["nested"][0].dtype == np.int64 and b["nested"][1] == (2.5,)
     with pytest.raises(TypeError, match="cannot serialise"):
         base.encode({"f": object()})
+
+
+_CUSTOM_CAR = {"m_v": 40e3, "I_v": 2.0e6, "m_f": 3.0e3, "I_f": 4.0e3, "m_w": 1.8e3, "k_1": 5.3e5, "c_1": 9.0e4,
+               "k_2": 1.2e6, "c_2": 4.0e4, "l_1": 17.5, "l_2": 2.5, "l_3": 25.0}
+
+
+@pytest.mark.parametrize("spec", [
+    VehicleSpec("car_10dof", preset="locomotive", damping_case=2, g=9.8),
+    VehicleSpec("sprung_2axle", preset="carriage", damping_case=3),
+    VehicleSpec("car_10dof", params=_CUSTOM_CAR, g=9.81),
+    VehicleSpec("sprung_4axle", params=dict(_CUSTOM_CAR, rayleigh_alpha=0.1, rayleigh_beta=0.002)),
+    VehicleSpec("sprung_mass", params={"mass": 4e3, "wheel_mass": 500.0, "stiffness": 2e6, "damping": 3e4}, g=9.8),
+    VehicleSpec("moving_mass", params={"mass": 8e3}),
+    VehicleSpec("moving_force", params={"force": 9e4}),
+], ids=lambda s: f"{s.model}-{s.preset or 'params'}")
+def test_fmu_parameters_give_back_the_vehicle(spec):
+    """Builder and slave share one mapping: spec -> FMU parameters -> spec -> the same vehicle."""
+    p = IN.vehicle_parameters(spec)
+    declared = {v.name: v.start for v in I.VEHICLE_KINDS[spec.model].parameters}
+    assert set(p) <= set(declared)
+    back = VehicleSpec(**I.spec_fields(spec.model, {**declared, **p}))  # what the slave reads
+    assert back == spec
+    a, b = vehicle_from_spec(spec), vehicle_from_spec(back)
+    for field in ("M_uu", "m_w", "C", "K", "axle_offsets", "static_loads"):
+        assert getattr(a, field).tobytes() == getattr(b, field).tobytes(), field
+    with pytest.raises(ValueError, match="preset"):
+        I.spec_fields("car_10dof", {**declared, "preset": 5})
+
+
+def test_slave_sources_import_their_helpers_by_plain_names():
+    for name, path in vendor.HELPERS.items():
+        assert path.is_file(), name
+    renamed = vendor._rename_helpers("from tb_slavebase import X\nimport tb_store\n# tb_vehicle_sprung_mass",
+                                     vendor.vendored_names("m", "abc")["helpers"])
+    assert renamed == "from _tb_slavebase_abc import X\nimport _tb_store_abc\n# tb_vehicle_sprung_mass"
 
 
 def test_ssd_validates_against_the_ssp_schema(tmp_path):
@@ -267,15 +317,15 @@ def test_vehicle_instances_of_the_paper_train():
     scenario = sc.load("paper")
     train = make_train(scenario)
     for consist in (False, True):
-        inst = B.vehicle_instances(scenario, consist=consist)
+        inst = train_instances(scenario, consist=consist)
         assert [k for i in inst for k in i.slots] == list(range(1, train.n_axles + 1))
         assert {i.parameters["damping_case"] for i in inst} == {scenario["train"]["damping_case"]}
         first = [i.slots[0] - 1 for i in inst]
         assert np.allclose([i.parameters["x0"] for i in inst], -train.axle_offsets[first])
         assert all(i.model == "car_10dof" for i in inst) and len({i.name for i in inst}) == len(inst)
-    single = B.vehicle_instances(scenario, consist=False)
+    single = train_instances(scenario, consist=False)
     assert [i.parameters["preset"] for i in single] == [1] + [2] * 7 and {i.n_cars for i in single} == {1}
-    loco, cars = B.vehicle_instances(scenario)  # default: the seven carriages are one consist
+    loco, cars = train_instances(scenario)  # default: the seven carriages are one consist
     assert (loco.name, loco.n_cars, loco.parameters["preset"], loco.fmu_key) == ("vehicle01", 1, 1, "car_10dof")
     assert (cars.name, cars.n_cars, cars.parameters["preset"], cars.fmu_key) == ("vehicle02_08", 7, 2, "car_10dof_x7")
     assert cars.slots == tuple(range(5, 33))
@@ -291,19 +341,19 @@ def test_consists_group_only_identical_coupled_cars():
     vehicles = [car, car, dict(car, damping_case=3), car, custom, custom, SPRUNG, SPRUNG, sprung, sprung,
                 dict(car, model="sprung_4axle"), dict(car, model="sprung_4axle")]
     scenario = beam_scenario("mixed", vehicles)
-    inst = B.vehicle_instances(scenario)
+    inst = train_instances(scenario)
     assert [(i.name, i.model, i.n_cars) for i in inst] == [
         ("vehicle01_02", "car_10dof", 2), ("vehicle03", "car_10dof", 1), ("vehicle04", "car_10dof", 1),
         ("vehicle05_06", "car_10dof", 2), ("vehicle07", "sprung_mass", 1), ("vehicle08", "sprung_mass", 1),
         ("vehicle09", "sprung_mass", 1), ("vehicle10", "sprung_mass", 1), ("vehicle11_12", "sprung_4axle", 2)]
     train = make_train(scenario)
     assert [k for i in inst for k in i.slots] == list(range(1, train.n_axles + 1))
-    x0 = {i.name: i.parameters["x0"] for i in B.vehicle_instances(scenario, consist=False)}
+    x0 = {i.name: i.parameters["x0"] for i in train_instances(scenario, consist=False)}
     assert [i.parameters["x0"] for i in inst] == [x0[i.name.split("_")[0]] for i in inst]  # the first car's
     scenario["fmus"] = {"vehicles": {}, "parameters": {"vehicle12": {"g": 9.8}}}  # addressed by name
-    assert [i.name for i in B.vehicle_instances(scenario)][-2:] == ["vehicle11", "vehicle12"]
+    assert [i.name for i in train_instances(scenario)][-2:] == ["vehicle11", "vehicle12"]
     scenario["fmus"] = {"vehicles": {"car_10dof": "their.fmu"}}  # a user FMU carries one vehicle
-    assert {i.n_cars for i in B.vehicle_instances(scenario) if i.model == "car_10dof"} == {1}
+    assert {i.n_cars for i in train_instances(scenario) if i.model == "car_10dof"} == {1}
 
 
 # ------------------------------------------------------------------------------ built FMUs
@@ -311,13 +361,17 @@ def test_consists_group_only_identical_coupled_cars():
 def built(tmp_path_factory):
     out = tmp_path_factory.mktemp("fmus")
     scenario = beam_scenario()
-    ssp = B.build_system(scenario, out)
+    system = scenario_system(scenario)
+    ssp = B.build_system(system, out)
     vehicles = B.build_vehicle_fmus(out)
-    four = B.build_bridge_fmu(scenario, out, n_slots=4)
-    paper = B.build_bridge_fmu(sc.load("paper"), out)
+    four = B.build_bridge_fmu(system.bridge, system.responses, system.irregularity, n_slots=4, dt=system.dt,
+                              name=system.name, out=out)
+    paper = scenario_system(sc.load("paper"))
+    paper_fmu = B.build_bridge_fmu(paper.bridge, paper.responses, paper.irregularity, n_slots=paper.train.n_axles,
+                                   dt=paper.dt, name=paper.name, out=out)
     consist = B.build_vehicle_fmu("car_10dof", out, n_cars=3)
-    return SimpleNamespace(out=out, scenario=scenario, ssp=ssp, bridge=B.build_fmus(scenario, out).bridge,
-                           bridge4=four, paper=paper, vehicles=vehicles, consist=consist)
+    return SimpleNamespace(out=out, scenario=scenario, system=system, ssp=ssp, bridge=B.build_fmus(system, out).bridge,
+                           bridge4=four, paper=paper_fmu, vehicles=vehicles, consist=consist)
 
 
 @pytest.fixture(scope="module")
@@ -352,10 +406,37 @@ def test_every_fmu_validates(built):
 @pytest.mark.integration
 def test_builds_are_cached(built, tmp_path):
     before = {p.name: p.stat().st_mtime_ns for p in built.out.glob("*.fmu")}
-    B.build_system(built.scenario, built.out)
+    B.build_system(built.system, built.out)
     assert {p.name: p.stat().st_mtime_ns for p in built.out.glob("*.fmu")} == before
     again = B.build_vehicle_fmu("moving_force", built.out, force=True)
     assert again.stat().st_mtime_ns != before["TrainbridgeMovingForce.fmu"]
+
+
+@pytest.mark.integration
+def test_an_iterative_run_builds_the_bridge_and_the_train_once(built, monkeypatch):
+    """One linearisation (and dead-load solve, if any) and one vehicle build per run, FMUs cached."""
+    import trainbridge.models.bridge as MB
+    import trainbridge.models.vehicle_specs as MV
+    from trainbridge.orchestrator.cosim import run_cosimulation
+
+    calls = {"solve_dead_load": 0, "linearise": 0, "vehicle_from_spec": 0}
+
+    def counting(module, name):
+        original = getattr(module, name)
+
+        def wrapper(*args, **kwargs):
+            calls[name] += 1
+            return original(*args, **kwargs)
+
+        monkeypatch.setattr(module, name, wrapper)
+
+    counting(MB, "solve_dead_load")
+    counting(MB, "linearise")
+    counting(MV, "vehicle_from_spec")
+    before = {p.name: p.stat().st_mtime_ns for p in built.out.glob("*.fmu")}
+    run_cosimulation(built.scenario, "iterative", fmu_dir=built.out)
+    assert calls == {"solve_dead_load": 0, "linearise": 1, "vehicle_from_spec": 1}  # no cables: no dead-load solve
+    assert {p.name: p.stat().st_mtime_ns for p in built.out.glob("*.fmu")} == before
 
 
 def _rollback(inst: Instance, inputs: dict[str, float], outputs: list[str], n1=3, n2=4):
@@ -415,13 +496,13 @@ def test_bridge_rolls_back_bit_exactly(built, open_fmu):
 def test_nine_instances_keep_independent_state(built, open_fmu):
     scenario = sc.load("paper")
     train = make_train(scenario)
-    instances = B.vehicle_instances(scenario, consist=False)
+    instances = train_instances(scenario, consist=False)
     custom = {"preset": 0, "m_v": 40e3, "I_v": 2.0e6, "m_f": 3.0e3, "I_f": 4.0e3, "m_w": 1.8e3, "k_1": 5.3e5,
               "c_1": 9.0e4, "k_2": 1.2e6, "c_2": 4.0e4, "l_1": 17.5, "l_2": 2.5, "l_3": 25.0, "x0": -300.0,
               "speed": 70.0, "g": 9.81}
     params = [i.parameters for i in instances] + [custom]
     fmus = [open_fmu(built.vehicles["car_10dof"], f"car{j}", p) for j, p in enumerate(params)]
-    vehicles = list(train.vehicles) + [V.car_10dof(**{k: custom[k] for k in B._CAR_KEYS}, g=9.81)]
+    vehicles = list(train.vehicles) + [V.car_10dof(**{k: custom[k] for k in I.CAR_DATA}, g=9.81)]
     steppers = [VehicleStepper(VehicleBlocks.of(v), H) for v in vehicles]
     states = [s.initial_state() for s in steppers]
     for f, v in zip(fmus, vehicles):
@@ -476,32 +557,34 @@ def test_consist_steps_bitwise_like_single_car_fmus(built, open_fmu):
     assert first.tobytes() == second.tobytes() == third.tobytes()
 
 
-def _paper_master(out: Path, consist: bool, n_steps: int):
-    from trainbridge.orchestrator.master import Instance as MInstance, Master, MasterOptions, System, coupling_config
+def _paper_master(scenario: dict, system: B.SystemInputs, out: Path, consist: bool, n_steps: int):
+    from trainbridge.orchestrator.cosim import coupling_config
+    from trainbridge.orchestrator.master import Instance as MInstance, Master, MasterOptions, System
 
-    scenario = sc.load("paper")
-    scenario["train"]["start_x"] = 330.0  # the whole train on the deck from the start
-    fmus = B.build_fmus(scenario, out, consist=consist)
-    system = System(bridge=MInstance("bridge", fmus.bridge, {"dt": H}),
+    fmus = B.build_fmus(system, out, consist=consist)
+    master = System(bridge=MInstance("bridge", fmus.bridge, {"dt": H}),
                     vehicles=[MInstance(v.name, fmus.fmu(v), v.parameters) for v in fmus.instances],
                     axles=[len(v.slots) for v in fmus.instances], responses=["moment_G", "deflection_M"])
-    cfg = coupling_config(scenario["solver"], "iterative", fmus.n_slots)
-    return fmus, Master(system, cfg, MasterOptions(dt=H, t_end=n_steps * H)).run()
+    cfg = coupling_config(scenario["solver"], "iterative", system.train.static_loads, 1e-3)
+    return fmus, Master(master, cfg, MasterOptions(dt=H, t_end=n_steps * H)).run()
 
 
 @pytest.mark.integration
 def test_master_gives_the_same_run_with_consists_and_single_cars(built):
-    fmus_c, consist = _paper_master(built.out, True, 20)
-    fmus_s, single = _paper_master(built.out, False, 20)
+    scenario = sc.load("paper")
+    scenario["train"]["start_x"] = 330.0  # the whole train on the deck from the start
+    system = scenario_system(scenario)
+    fmus_c, consist = _paper_master(scenario, system, built.out, True, 20)
+    fmus_s, single = _paper_master(scenario, system, built.out, False, 20)
     assert [len(v.slots) for v in fmus_c.instances] == [4, 28] and len(fmus_s.instances) == 8
     assert fmus_c.fmu(fmus_c.instances[1]).name == "TrainbridgeCar10dof_x7.fmu"
-    assert consist["iterations"][1:].min() > 1
+    assert consist.iterations[1:].min() > 1
     # the forces of a consist are bitwise those of its cars; the axle positions may differ in the
     # last bit (x0 + v t - offset from the consist's or from each car's leading axle)
-    np.testing.assert_allclose(consist["axle_x"], single["axle_x"], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(consist["contact"], single["contact"], rtol=1e-11)
-    np.testing.assert_allclose(consist["responses"], single["responses"], rtol=1e-9, atol=1e-12)
-    assert np.array_equal(consist["iterations"], single["iterations"])
+    np.testing.assert_allclose(consist.axle_x, single.axle_x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(consist.contact, single.contact, rtol=1e-11)
+    np.testing.assert_allclose(consist.responses, single.responses, rtol=1e-9, atol=1e-12)
+    assert np.array_equal(consist.iterations, single.iterations)
 
 
 @pytest.mark.integration
@@ -512,8 +595,9 @@ def test_ssp_of_the_paper_train_with_a_consist(built):
     out.mkdir()
     for name in (built.paper.name,):  # reuse the bridge built by the fixture
         shutil.copy2(built.out / name, out / name)
+    system = scenario_system(sc.load("paper"))
     for consist, expected in ((True, ["bridge", "vehicle01", "vehicle02_08"]), (False, None)):
-        ssp = B.build_system(sc.load("paper"), out, consist=consist)
+        ssp = B.build_system(system, out, consist=consist)
         with zipfile.ZipFile(ssp) as zf:
             ssd = ET.fromstring(zf.read("SystemStructure.ssd"))
             files = zf.namelist()
@@ -569,7 +653,8 @@ def test_bridge_fmu_matches_bridge_stepper(built, open_fmu):
     irr = make_track(scenario, bridge)
     op = BridgeOperator(bridge, H)
     stepper = BridgeStepper(op, irr)
-    rec = ResponseRecorder(bridge, monitored_responses(scenario, bridge))
+    responses = monitored_responses(scenario, bridge)
+    R, correction = response_matrix(bridge, responses), PointLoadCorrection.of(bridge, responses)
     f = open_fmu(built.bridge4, "bridge")
     u = op.initial_state()
     slots = range(1, 5)
@@ -580,17 +665,18 @@ def test_bridge_fmu_matches_bridge_stepper(built, open_fmu):
         F = np.array([6e4, 4e4, 2e4 * np.sin(20 * t1), 5e4])
         f.set(f.names("x", slots) + f.names("v", slots) + f.names("F", slots), np.concatenate([x, v, F]))
         f.step(k * H)
-        u, kin = stepper.step(u, op.history(u), x, v, 0.0, F)
+        u, kin = stepper.step(u, op.history(u), x, v, F)
         for q, ref in zip(("z", "zd", "zdd"), kin):
             np.testing.assert_allclose(f.get(f.names(q, slots)), ref, rtol=1e-12, atol=1e-15)
             assert f.get([f"{q}[4]"])[0] == 0.0
-    resp = rec(u[0][None, :], _Chunk.of(bridge, op, x[None, :], irr), x[None, :], F[None, :])[0]
+    resp = R @ u[0]
+    correction.add_to(resp, x, F)  # as the coupled solver's recorder
     np.testing.assert_allclose(f.get(["deflection_mid", "moment_mid"]), resp, rtol=1e-12)
 
 
 @pytest.mark.integration
 def test_gauss_seidel_fixed_point_equals_coupled_solution(built, reference, open_fmu):
-    inst = B.vehicle_instances(built.scenario)[0]
+    inst = built.system.instances()[0]
     b = open_fmu(built.bridge, "bridge")
     v = open_fmu(built.vehicles["sprung_mass"], inst.name, inst.parameters)
     n = len(reference.t) - 1
@@ -676,7 +762,7 @@ def test_third_party_vehicle_fmu_in_the_gauss_seidel_loop(built, reference, open
     finally:
         sys.path[:] = saved
         sys.modules.pop("third_party_sprung_mass", None)
-    inst = B.vehicle_instances(built.scenario)[0]
+    inst = built.system.instances()[0]
     b = open_fmu(built.bridge, "bridge")
     v = open_fmu(fmu, "third_party", {"speed": SPEED, "x0": inst.parameters["x0"]})
     F, R, _ = gauss_seidel(b, [(v, list(inst.slots))], len(reference.t) - 1)
@@ -799,7 +885,7 @@ def _lag_gap(F, R, reference):
 @pytest.fixture(scope="module")
 def jacobi(built, reference):
     """A hand-written fixed-step master without iteration: every FMU steps on the others' outputs at t."""
-    inst = B.vehicle_instances(built.scenario)[0]
+    inst = built.system.instances()[0]
     with ExitStack() as stack:
         b = Instance(built.bridge, "bridge")
         stack.callback(b.close)
@@ -879,7 +965,7 @@ def test_paper_bridge_fmu_steps_like_the_bridge_stepper(built, open_fmu):
         f.set(f.names("x", slots) + f.names("v", slots) + f.names("F", slots),
               np.concatenate([x, v, train.static_loads]))
         f.step(k * H)
-        u, (z, _, zdd) = stepper.step(u, op.history(u), x, v, 0.0, train.static_loads)
+        u, (z, _, zdd) = stepper.step(u, op.history(u), x, v, train.static_loads)
         np.testing.assert_allclose(f.get(f.names("z", slots)), z, rtol=1e-10, atol=1e-15)
         np.testing.assert_allclose(f.get(f.names("zdd", slots)), zdd, rtol=1e-10, atol=1e-12)
     assert np.isfinite(f.get(["tension_cable22", "moment_G", "deflection_M"])).all()
