@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -100,13 +101,19 @@ def export_bridge(source: str, out: Path) -> int:
     return 0
 
 
+def fmu_cache() -> Path | None:
+    """The FMU build cache named by ``TRAINBRIDGE_FMU_CACHE``, if set (the one place it is read)."""
+    root = os.environ.get("TRAINBRIDGE_FMU_CACHE")
+    return Path(root) if root else None
+
+
 def run(source: str, out: Path, method: str | None = None) -> int:
     from .run import run_scenario
 
     scenario = sc.load(source)
     if method is not None:
         scenario["solver"]["method"] = method
-    result = run_scenario(scenario, Path(out))
+    result = run_scenario(scenario, Path(out), fmu_dir=fmu_cache())
     s = result.summary
     sep = s["separation"]
     sys.stdout.write(
@@ -120,14 +127,14 @@ def run(source: str, out: Path, method: str | None = None) -> int:
 def compare(source: str, out: Path) -> int:
     from .compare import compare_methods
 
-    compare_methods(sc.load(source), Path(out))
+    compare_methods(sc.load(source), Path(out), fmu_dir=fmu_cache())
     return 0
 
 
 def study(source: str, out: Path, *, quick: bool = False, workers: int | None = None, scheduler: str | None = None) -> int:
     from .study import run_study
 
-    return run_study(source, Path(out), quick=quick, workers=workers, scheduler=scheduler)
+    return run_study(source, Path(out), quick=quick, workers=workers, scheduler=scheduler, fmu_dir=fmu_cache())
 
 
 def build_fmus(source: str, out: Path) -> int:
