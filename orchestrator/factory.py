@@ -99,17 +99,29 @@ def make_vehicle(spec: dict[str, Any], g: float, path: str = "train.vehicles"):
         raise ScenarioError(path, spec["model"], f"a valid vehicle ({exc})") from None
 
 
-def make_train(scenario: dict[str, Any]):
-    """The train of a resolved ``[train]`` table."""
-    from trainbridge.models.trains import PAPER_N_CARRIAGES, train_from_vehicles
-    from trainbridge.models.vehicle_specs import paper_train_specs, train_from_specs
+def train_specs(scenario: dict[str, Any]):
+    """The vehicle specifications (:class:`VehicleSpec`) of a resolved ``[train]``, front to back."""
+    from trainbridge.models.trains import PAPER_N_CARRIAGES
+    from trainbridge.models.vehicle_specs import VehicleSpec, paper_train_specs
 
     t = scenario["train"]
     g = scenario["gravity"]
     if "vehicles" in t:
-        return train_from_vehicles([make_vehicle(v, g, f"train.vehicles[{k}]") for k, v in enumerate(t["vehicles"])])
+        return tuple(VehicleSpec.from_table(v, g) for v in t["vehicles"])
     n_carriages = 0 if t["preset"] == "locomotive" else PAPER_N_CARRIAGES
-    return train_from_specs(paper_train_specs(t["model"], t["damping_case"], n_carriages=n_carriages, g=g))
+    return paper_train_specs(t["model"], t["damping_case"], n_carriages=n_carriages, g=g)
+
+
+def make_train(scenario: dict[str, Any]):
+    """The train of a resolved ``[train]`` table."""
+    from trainbridge.models.trains import train_from_vehicles
+    from trainbridge.models.vehicle_specs import train_from_specs
+
+    t = scenario["train"]
+    if "vehicles" in t:  # one vehicle at a time, so a bad one is named by its index
+        g = scenario["gravity"]
+        return train_from_vehicles([make_vehicle(v, g, f"train.vehicles[{k}]") for k, v in enumerate(t["vehicles"])])
+    return train_from_specs(train_specs(scenario))
 
 
 def make_track(scenario: dict[str, Any], bridge: LinearBridge):

@@ -12,20 +12,9 @@ from typing import Any
 from trainbridge.fmus.build import SystemInputs
 from trainbridge.models.bridge import LinearBridge
 from trainbridge.models.responses import Response
-from trainbridge.models.trains import PAPER_N_CARRIAGES, Train
-from trainbridge.models.vehicle_specs import VehicleSpec, paper_train_specs
+from trainbridge.models.trains import Train
 
-from .factory import make_bridge, make_passage, make_train, monitored_responses
-
-
-def train_specs(scenario: dict[str, Any]) -> tuple[VehicleSpec, ...]:
-    """The vehicle specifications of a resolved scenario's ``[train]``, front to back."""
-    t = scenario["train"]
-    g = scenario["gravity"]
-    if "vehicles" in t:
-        return tuple(VehicleSpec.from_table(v, g) for v in t["vehicles"])
-    n_carriages = 0 if t["preset"] == "locomotive" else PAPER_N_CARRIAGES
-    return paper_train_specs(t["model"], t["damping_case"], n_carriages=n_carriages, g=g)
+from .factory import make_bridge, make_passage, make_train, monitored_responses, train_specs
 
 
 def fmu_inputs(scenario: dict[str, Any], bridge: LinearBridge, responses: list[Response], train: Train) -> SystemInputs:

@@ -35,7 +35,8 @@ from trainbridge.models.vehicle_specs import VehicleSpec, vehicle_from_spec
 from trainbridge.orchestrator import scenario as sc
 from trainbridge.orchestrator.factory import (make_bridge, make_passage, make_track, make_train,
                                               monitored_responses)
-from trainbridge.orchestrator.fmu_system import scenario_system, train_specs
+from trainbridge.orchestrator.factory import train_specs
+from trainbridge.orchestrator.fmu_system import scenario_system
 
 log = logging.getLogger(__name__)
 
