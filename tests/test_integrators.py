@@ -127,7 +127,10 @@ def exactness_error(scheme, coeffs_each_dof, h=0.05, n=40):
 
     d0 = [p(0.0) for p, _, _ in polys]
     v0 = [dp(0.0) for _, dp, _ in polys]
-    t, d = integrate_linear(MM, CC, KK, load, d0, v0, h, n, scheme)
+    if scheme is None:  # the default scheme
+        t, d = integrate_linear(MM, CC, KK, load, d0, v0, h, n)
+    else:
+        t, d = integrate_linear(MM, CC, KK, load, d0, v0, h, n, scheme)
     exact = np.array([[p(tt) for p, _, _ in polys] for tt in t])
     return np.abs(d - exact).max() / np.abs(exact).max()
 
@@ -142,7 +145,9 @@ def test_linear_acceleration_schemes_are_exact_for_cubic_motion(scheme):
 
 
 def test_average_acceleration_is_exact_for_quadratic_motion_only():
+    """The trapezoidal rule (also the default scheme) assumes a constant acceleration over a step."""
     assert exactness_error("newmark", QUADRATIC) < 1e-12
+    assert exactness_error(None, QUADRATIC) < 1e-12
     assert exactness_error("newmark", CUBIC) > 1e-6  # a linear acceleration is not a constant one
 
 

@@ -1,0 +1,80 @@
+#!/usr/bin/env bash
+# Mutation testing of the numerical core with mutmut 3, in a throwaway clone.
+#
+#   benchmarks/mutation.sh                      # the five modules below, one after the other
+#   benchmarks/mutation.sh trainbridge.models.integrators
+#
+# The working tree and its installed package are never touched: the script clones the
+# committed HEAD into a scratch folder, builds a venv there and runs mutmut on one core.
+# mutmut imports the mutated copy from mutants/<package path>, so the clone is laid out as the
+# installed package (trainbridge/models, trainbridge/fmus, trainbridge/orchestrator) and the
+# package is not pip-installed; [tool.mutmut] in pyproject.toml holds the rest.
+# Prints the kill rate per module and lists the survivors.
+#
+# Environment: MUTATION_WORKDIR (scratch folder, default a new temp dir), PYTHON (default python3),
+# MUTATION_CHILDREN (parallel mutants, default 1: the shared machine has two cores).
+set -euo pipefail
+
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+work=${MUTATION_WORKDIR:-$(mktemp -d -t trainbridge-mutation.XXXXXX)}
+python=${PYTHON:-python3}
+children=${MUTATION_CHILDREN:-1}
+if [ "$#" -gt 0 ]; then
+    modules=("$@")
+else
+    modules=(trainbridge.models.integrators trainbridge.models.responses trainbridge.orchestrator.impact
+             trainbridge.models.impact trainbridge.models.vehicles trainbridge.models.coupled)
+fi
+
+echo "scratch clone: $work/repo"
+rm -rf "$work/repo"
+git clone -q "$here" "$work/repo"
+cd "$work/repo"
+mkdir trainbridge
+mv models fmus orchestrator trainbridge/
+
+if [ ! -x "$work/venv/bin/python" ]; then
+    "$python" -m venv "$work/venv"
+    # the runtime dependencies from pyproject.toml, plus the test tools; not the package itself
+    deps=$("$work/venv/bin/python" -c 'import tomllib; print(" ".join(tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]))')
+    # shellcheck disable=SC2086
+    "$work/venv/bin/pip" install -q $deps "pytest>=8" "hypothesis>=6.100" "mutmut>=3.3,<4"
+fi
+
+export PYTHONHASHSEED=0
+for mod in "${modules[@]}"; do
+    path="$(echo "$mod" | tr . /).py"
+    [ -f "$path" ] || { echo "skip $mod: no $path in this commit"; continue; }
+    echo "== $mod"
+    "$work/venv/bin/mutmut" run --max-children "$children" "$mod.*" > "$work/mutmut-$mod.log" 2>&1 || {
+        echo "mutmut failed for $mod, see $work/mutmut-$mod.log"; tail -n 20 "$work/mutmut-$mod.log"; exit 1; }
+done
+
+# kill rate per module from mutmut's result files (mutants/<path>.meta)
+"$work/venv/bin/python" - "${modules[@]}" <<'EOF'
+import json
+import sys
+from pathlib import Path
+
+from mutmut.stats import status_by_exit_code
+
+rows = []
+for mod in sys.argv[1:]:
+    meta = Path("mutants") / (mod.replace(".", "/") + ".py.meta")
+    if not meta.exists():
+        continue
+    codes = json.loads(meta.read_text())["exit_code_by_key"]
+    status = {k: status_by_exit_code[v] for k, v in codes.items()}
+    killed = sum(s in ("killed", "timeout", "caught by type check", "segfault") for s in status.values())
+    left = sorted(k for k, s in status.items() if s not in ("killed", "timeout", "caught by type check", "segfault"))
+    rows.append((mod, len(status), killed, left, status))
+print()
+print("| module | mutants | killed | survived | kill rate |")
+print("| --- | ---: | ---: | ---: | ---: |")
+for mod, n, killed, left, _ in rows:
+    print(f"| {mod} | {n} | {killed} | {len(left)} | {100.0 * killed / max(n, 1):.1f} % |")
+for mod, _, _, left, status in rows:
+    for k in left:
+        print(f"  {status[k]}: {k}")
+EOF
+echo "inspect a survivor: cd $work/repo && $work/venv/bin/mutmut show <name>"
