@@ -252,8 +252,9 @@ def build_system(system: SystemInputs, out: Path, *, n_slots: int | None = None,
     bridge_vars = I.bridge_variables(cfg["n_slots"], [I.ResponseOutput(r["output"], r["unit"], r["description"])
                                                       for r in cfg["responses"]], cfg["dt"])
     bridge_connectors = [Connector(v.name, v.causality, v.type) for v in bridge_vars if v.causality != "parameter"]
-    components = [Component("bridge", bridge_src, tuple(bridge_connectors),
-                            (Parameter("dt", "Real", float(system.dt)),))]
+    values = I.bridge_parameter_values(system.dt, system.train.m_w, fmus.n_slots)  # dt, wheelset masses
+    params = tuple(Parameter(k, "Real", v) for k, v in values.items())
+    components = [Component("bridge", bridge_src, tuple(bridge_connectors), params)]
     connections = []
     for inst in fmus.instances:
         src = f"resources/{fmus.fmu(inst).name}"

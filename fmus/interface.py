@@ -21,12 +21,12 @@ variable        causality  unit     meaning
 ==============  =========  =======  ============================================================
 ``x[i]``        output     m        position of axle ``i`` along the deck at the FMU's time
 ``v[i]``        output     m/s      horizontal speed of axle ``i``
-``F[i]``        output     N        wheel-rail contact force, total (static part included),
-                                    compression positive
+``F[i]``        output     N        force of the car on wheelset ``i`` (static part included,
+                                    compression positive): the contact force without the
+                                    wheelset's own inertia, which the bridge carries
 ``z[i]``        input      m        rail elevation under wheel ``i`` (deck displacement + r(x)),
-                                    upward positive
+                                    upward positive: the wheelset's displacement
 ``zd[i]``       input      m/s      total time derivative of ``z[i]``
-``zdd[i]``      input      m/s2     second total time derivative of ``z[i]``
 ``x0``          parameter  m        position of the leading axle (of the first car) at t = 0
 ``speed``       parameter  m/s      constant train speed (+x)
 ``dt``          parameter  s        expected communication step (the Newmark operators are
@@ -49,10 +49,13 @@ variable            causality  unit      meaning
 ==================  =========  ========  ========================================================
 ``x[k]``            input      m         position of the wheel using slot ``k``
 ``v[k]``            input      m/s       its horizontal speed
-``F[k]``            input      N         its contact force (compression positive)
+``F[k]``            input      N         force of the car on the wheelset in slot ``k``
 ``z[k]``            output     m         deck displacement under the wheel plus r(x) (eq. 17)
 ``zd[k]``           output     m/s       total time derivative (eq. 18)
 ``zdd[k]``          output     m/s2      second total time derivative (eq. 19)
+``Fc[k]``           output     N         wheel-rail contact force ``F[k] + m_w[k] zdd[k]``
+                                         (eq. 9; compression positive)
+``m_w[k]``          parameter  kg        mass of the wheelset in slot ``k`` (0: massless)
 ``<q>_<section>``   output     m, N.m,   monitored responses, e.g. ``deflection_M`` (upward
                                N         positive), ``moment_G`` (sagging positive),
                                          ``tension_cable22`` (tension positive); measured from
@@ -69,10 +72,17 @@ Inputs set before ``doStep(t, h)`` are the values at the **end** of the step, ``
 read after it are at ``t + h``. Both FMUs integrate with Newmark's average-acceleration rule
 (the same scheme and step as :func:`trainbridge.models.coupled.solve_coupled`):
 
-* the vehicle FMU takes the wheel motion ``z, zd, zdd`` at ``t + h`` and returns ``F`` (and
+* the vehicle FMU takes the wheel motion ``z, zd`` at ``t + h`` and returns ``F`` (and
   ``x``, ``v``) at ``t + h``;
-* the bridge FMU takes ``x, v, F`` at ``t + h`` and returns ``z, zd, zdd`` and the responses at
-  ``t + h``.
+* the bridge FMU takes ``x, v, F`` at ``t + h`` and returns ``z, zd, zdd``, the contact forces
+  ``Fc`` and the responses at ``t + h``.
+
+Interface version 2 (:data:`INTERFACE_VERSION`): the wheelsets' (unsprung) masses travel with
+the bridge, as moving masses at the contact points; the vehicles exchange only the forces of
+their suspensions, driven by displacement and velocity. No acceleration feeds a force through
+the interface, so even a master that does not iterate (a plain fixed-step one, one step of lag)
+is stable for vehicles with heavy wheelsets: the explicit coupling runs through the suspension
+springs and dampers only.
 
 A master predicts the wheel positions at ``t + h`` from the vehicle outputs at ``t``
 (``x + v h``, exact at constant speed), then iterates bridge and vehicles within the step (restoring
@@ -86,26 +96,11 @@ returns ``fmi2Discard`` with a logged message (category ``logStatusDiscard``); n
 changed, so a master can restore and retry.
 
 Value references are the positions in the lists returned by :func:`vehicle_variables` and
-:func:`bridge_variables` (vehicle: ``x, v, F, z, zd, zdd`` blocks of ``N`` each, then the
-parameters; bridge: ``x, v, F, z, zd, zdd`` blocks of ``K`` each, then ``dt``, then the
-responses). :func:`value_references` gives them by name for a given FMU.
+:func:`bridge_variables` (vehicle: ``x, v, F, z, zd`` blocks of ``N`` each, then the
+parameters; bridge: ``x, v, F, z, zd, zdd, Fc`` blocks of ``K`` each, then ``dt``, the ``m_w``
+block, then the responses). :func:`value_references` gives them by name for a given FMU.
 
-Example (FMPy; value references resolved once, one call per direction)::
-
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    md = read_model_description("TrainbridgeCar10dof.fmu")
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    car = FMU2Slave(guid=md.guid, unzipDirectory=extract("TrainbridgeCar10dof.fmu"),
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="loco")
-    car.instantiate(); car.setupExperiment(startTime=0.0)
-    car.setInteger([vr["preset"]], [1]); car.setReal([vr["speed"], vr["x0"]], [27.78, 0.0])
-    car.enterInitializationMode(); car.exitInitializationMode()
-    z = [vr[f"{q}[{i}]"] for q in ("z", "zd", "zdd") for i in range(1, 5)]
-    car.setReal(z, w)                       # rail motion at t + h
-    car.doStep(t, h, noSetFMUStatePriorToCurrentPoint=False)
-    F = car.getReal([vr[f"F[{i}]"] for i in range(1, 5)])
+The README ("Using the FMUs in other tools") shows a vehicle FMU driven from FMPy.
 
 This module uses only the standard library: it is copied into every FMU.
 """
@@ -303,10 +298,14 @@ def _with_defaults(params: Sequence[Variable], defaults: Mapping[str, object] | 
     return out
 
 
+#: Version of the coupling interface described above (2: wheelset masses on the bridge's side).
+INTERFACE_VERSION = 2
 #: What a wheel tells the bridge: vehicle outputs and bridge inputs, per axle / slot, in block order.
 WHEEL_SIGNALS = ("x", "v", "F")
-#: What the bridge tells a wheel (eqs. 17-19): bridge outputs and vehicle inputs, in block order.
-RAIL_SIGNALS = ("z", "zd", "zdd")
+#: What the bridge tells a wheel (eqs. 17-18): bridge outputs and vehicle inputs, in block order.
+RAIL_SIGNALS = ("z", "zd")
+#: The bridge's output of the wheel-rail contact force per slot (eq. 9).
+CONTACT_SIGNAL = "Fc"
 
 
 def signal_names(signals: Sequence[str], count: int) -> list[str]:
@@ -355,10 +354,10 @@ def vehicle_variables(model: str, defaults: Mapping[str, object] | None = None, 
     return (
         _signals("x", na, "output", 0.0, "m", "position of axle {i}")
         + _signals("v", na, "output", 0.0, "m/s", "horizontal speed of axle {i}")
-        + _signals("F", na, "output", 0.0, "N", "contact force of axle {i}, total, compression positive")
+        + _signals("F", na, "output", 0.0, "N", "force of the car on wheelset {i} (contact force less the "
+                   "wheelset's inertia), static part included, compression positive")
         + _signals("z", na, "input", 0.0, "m", "rail elevation under wheel {i} at the end of the step")
         + _signals("zd", na, "input", 0.0, "m/s", "total time derivative of z[{i}]")
-        + _signals("zdd", na, "input", 0.0, "m/s2", "second total time derivative of z[{i}]")
         + _with_defaults(kind.parameters, defaults)
     )
 
@@ -374,13 +373,24 @@ def bridge_variables(n_slots: int, responses: Sequence[ResponseOutput], dt: floa
     return (
         _signals("x", K, "input", OFF_DECK_X, "m", "position of the wheel in slot {i}")
         + _signals("v", K, "input", 0.0, "m/s", "horizontal speed of the wheel in slot {i}")
-        + _signals("F", K, "input", 0.0, "N", "contact force of the wheel in slot {i}, compression positive")
+        + _signals("F", K, "input", 0.0, "N", "force of the car on the wheelset in slot {i}, compression positive")
         + _signals("z", K, "output", 0.0, "m", "rail elevation under slot {i}: deck displacement plus r(x)")
         + _signals("zd", K, "output", 0.0, "m/s", "total time derivative of z[{i}]")
         + _signals("zdd", K, "output", 0.0, "m/s2", "second total time derivative of z[{i}]")
+        + _signals("Fc", K, "output", 0.0, "N", "wheel-rail contact force in slot {i}: F plus the wheelset's inertia")
         + [_p("dt", float(dt), "s", "expected communication step size")]
+        + [_p(f"m_w[{i}]", 0.0, "kg", f"mass of the wheelset in slot {i} (moving with it)") for i in range(1, K + 1)]
         + [Variable(r.name, "Real", "output", 0.0, r.unit, r.description) for r in responses]
     )
+
+
+def bridge_parameter_values(dt: float, wheel_masses: Sequence[float], n_slots: int) -> dict[str, float]:
+    """Parameter values of a bridge FMU instance: ``dt`` (s) and each slot's wheelset mass ``m_w[k]`` (kg).
+
+    Slot ``k`` carries the train's axle ``k``; slots beyond the train's axles are massless.
+    """
+    masses = [float(m) for m in wheel_masses] + [0.0] * (n_slots - len(wheel_masses))
+    return {"dt": float(dt), **{f"m_w[{k}]": m for k, m in enumerate(masses[:n_slots], start=1)}}
 
 
 def value_references(variables: Sequence[Variable]) -> dict[str, int]:

@@ -22,6 +22,8 @@ from pathlib import Path
 from xml.dom import minidom
 from xml.etree.ElementTree import Element, SubElement, tostring
 
+from .interface import RAIL_SIGNALS, WHEEL_SIGNALS
+
 log = logging.getLogger(__name__)
 
 NAMESPACES = {
@@ -215,10 +217,11 @@ def _components(system) -> Iterable:
 def connect_slots(vehicle: str, bridge: str, axle_slots: Sequence[tuple[int, int]]) -> list[Connection]:
     """Connections of one vehicle's axles ``i`` to bridge slots ``k`` (pairs ``(i, k)``, 1-based).
 
-    Vehicle ``x, v, F`` feed the bridge slot's inputs; the bridge's ``z, zd, zdd`` feed the axle.
+    Vehicle ``x, v, F`` feed the bridge slot's inputs; the bridge's ``z, zd`` feed the axle
+    (:data:`~trainbridge.fmus.interface.WHEEL_SIGNALS`, :data:`~trainbridge.fmus.interface.RAIL_SIGNALS`).
     """
     out = []
     for i, k in axle_slots:
-        out += [Connection(vehicle, f"{q}[{i}]", bridge, f"{q}[{k}]") for q in ("x", "v", "F")]
-        out += [Connection(bridge, f"{q}[{k}]", vehicle, f"{q}[{i}]") for q in ("z", "zd", "zdd")]
+        out += [Connection(vehicle, f"{q}[{i}]", bridge, f"{q}[{k}]") for q in WHEEL_SIGNALS]
+        out += [Connection(bridge, f"{q}[{k}]", vehicle, f"{q}[{i}]") for q in RAIL_SIGNALS]
     return out

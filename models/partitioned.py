@@ -171,7 +171,22 @@ class BridgeStepper:
             local = np.where(valid, dd - lo, 0)
             self._pts = (pts, np.where(valid, pts.index, 0), local, (lo, hi), w, self.irr.evaluate(x))
             self._key = key
+            self._wheels = None  # the wheel-mass terms of these positions, made when first needed
         return self._pts
+
+    def _wheel_terms(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """``(W, Q)`` of the current positions: ``W[q]`` (na, window) are ``N_b, N_b', N_b''`` on
+        the window, ``Q[q] = W[q] Keff^-1 W[0]^T`` (na, na) the same rows of the contact compliance."""
+        if self._wheels is None:
+            _, _, local, (lo, hi), w, _ = points
+            na = local.shape[0]
+            W = np.zeros((3, na, hi - lo))
+            rows = np.broadcast_to(np.arange(na)[:, None], local.shape)
+            for q in range(3):
+                np.add.at(W[q], (rows, local), w[q])
+            Q = W @ (self.op.Zdd[lo:hi, lo:hi] @ W[0].T)
+            self._wheels = (W, Q)
+        return self._wheels
 
     def step(self, state, history, x, speed, F):
         """One step with contact forces ``F`` (N) at positions ``x`` (m) at the evaluation point.
@@ -196,3 +211,43 @@ class BridgeStepper:
         kin = rail_motion(N, dN, d2N, d_t[idx], v_t[idx], a_t[idx], speed, (r, r1, r2))
         new = op.scheme.finish(*state, d_t, v_t, a_t, op.h)
         return new, kin
+
+    def step_with_wheels(self, state, history, x, speed, F, m_w):
+        """One step with the wheelsets' mass carried by the bridge (moving masses at the contacts).
+
+        ``F`` (N) is what the vehicles put on their wheelsets (their suspension forces, static
+        part included), ``speed`` the train speed or each wheel's (m/s), ``m_w`` the wheelset
+        masses (kg); the wheel-rail contact force adds the wheelsets' inertia,
+        ``F_c = F + m_w z''`` with ``z''`` of eq. (19). It is solved for exactly: with the
+        integrator's ``d' = cv d + hv``, ``d'' = ca d + ha`` and ``d = d* - Keff^-1 N_b^T F_c``,
+
+            (I + m_w (ca Q0 + 2 v cv Q1 + v^2 Q2)) F_c = F + m_w (G d* + N_b ha + 2 v N_b' hv + v^2 r'')
+
+        (``Qq`` the ``N_b, N_b', N_b''`` rows of ``Keff^-1 N_b^T``, ``G = ca N_b + 2 v cv N_b' +
+        v^2 N_b''``): the mass terms of eqs. (22), (25) and (28) on the bridge's side.
+
+        Returns
+        -------
+        new_state, kinematics
+            As :meth:`step`.
+        F_c : ndarray (na,)
+            Contact forces, N, compression positive.
+        """
+        m_w = np.asarray(m_w, dtype=float)
+        if not np.any(m_w):
+            new, kin = self.step(state, history, x, speed, F)
+            return new, kin, np.array(F, dtype=float)
+        op = self.op
+        V = np.broadcast_to(np.asarray(speed, dtype=float), m_w.shape)[:, None]  # each wheel's speed, m/s
+        hv, ha, d_star = history
+        points = self._points(np.asarray(x, dtype=float))
+        lo, hi = points[3]
+        r2 = points[5][2]
+        W, Q = self._wheel_terms(points)
+        dw, hvw, haw = d_star[op.deck_dofs[lo:hi]], hv[op.deck_dofs[lo:hi]], ha[op.deck_dofs[lo:hi]]
+        G = op.ca * W[0] + (2 * V * op.cv) * W[1] + (V * V) * W[2]
+        S = np.eye(len(m_w)) + m_w[:, None] * (op.ca * Q[0] + (2 * V * op.cv) * Q[1] + (V * V) * Q[2])
+        rhs = F + m_w * (G @ dw + W[0] @ haw + (2 * V[:, 0]) * (W[1] @ hvw) + (V[:, 0] ** 2) * r2)
+        F_c = np.linalg.solve(S, rhs)
+        new, kin = self.step(state, history, x, speed, F_c)
+        return new, kin, F_c

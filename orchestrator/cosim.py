@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from trainbridge.fmus.build import build_fmus
-from trainbridge.fmus.interface import response_output_name
+from trainbridge.fmus.interface import RAIL_SIGNALS, bridge_parameter_values, response_output_name
 from trainbridge.models.results import CouplingStats, PassageResult
 
 from .coupling import CouplingConfig
@@ -47,7 +47,8 @@ def coupling_config(solver: dict[str, Any], method: str, static_loads: np.ndarra
         opts = {"initial_omega": solver["relaxation"], "reuse": solver["iqn_reuse"]}
     if solver["scheme"] == "jacobi" and acc in ("aitken", "iqn-ils", "constant"):
         K = len(static_loads)
-        opts["scale"] = np.r_[np.full(K, float(np.max(np.abs(static_loads)))), np.full(3 * K, motion_scale)]
+        opts["scale"] = np.r_[np.full(K, float(np.max(np.abs(static_loads)))),
+                              np.full(len(RAIL_SIGNALS) * K, motion_scale)]
     return CouplingConfig(scheme=solver["scheme"], acceleration=acc, acceleration_options=opts,
                           relative_tolerance=solver["tolerance"], absolute_tolerance=solver["abs_tolerance"] or None,
                           max_iterations=solver["max_iterations"], on_nonconvergence=solver["on_nonconvergence"])
@@ -81,19 +82,20 @@ def run_cosimulation(scenario: dict[str, Any], method: str = "iterative", progre
         raise ScenarioError("fmus.slots", slots, f"at least the train's {train.n_axles} axles (one contact slot per axle)")
     bridge, _ = make_bridge(scenario)
     responses = monitored_responses(scenario, bridge)
-    fmus = build_fmus(fmu_inputs(scenario, bridge, responses, train), Path(fmu_dir or DEFAULT_FMU_CACHE), n_slots=slots)
+    inputs = fmu_inputs(scenario, bridge, responses, train)
+    fmus = build_fmus(inputs, Path(fmu_dir or DEFAULT_FMU_CACHE), n_slots=slots)
     names = {v.name for v in fmus.instances}
     for inst in user.get("parameters", {}):
         if inst not in names:
             raise ScenarioError(f"fmus.parameters.{inst}", inst, f"an instance name of this train {sorted(names)}")
+    h = scenario["solver"]["dt"]
     system = System(
-        bridge=Instance("bridge", fmus.bridge, {"dt": scenario["solver"]["dt"]}),
+        bridge=Instance("bridge", fmus.bridge, bridge_parameter_values(h, train.m_w, fmus.n_slots)),  # dt, wheelset masses
         # a user FMU replaces the shipped one of its model type; extra parameters go to named instances
         vehicles=[Instance(v.name, Path(user["vehicles"].get(v.model, fmus.fmu(v))),
                            {**v.parameters, **user.get("parameters", {}).get(v.name, {})}) for v in fmus.instances],
         axles=[len(v.slots) for v in fmus.instances],
         responses=[response_output_name(r.quantity, r.name) for r in responses])
-    h = scenario["solver"]["dt"]
     n_steps = int(np.floor(make_passage(scenario).duration(train, bridge.x_range[1]) / h + 1e-9)) + 1  # as coupled
     loads = np.r_[train.static_loads, np.zeros(fmus.n_slots - train.n_axles)]
     cfg = coupling_config(scenario["solver"], method, loads, _motion_scale(bridge, train))

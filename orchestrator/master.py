@@ -29,7 +29,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from trainbridge.fmus.interface import RAIL_SIGNALS, WHEEL_SIGNALS, signal_names
+from trainbridge.fmus.interface import CONTACT_SIGNAL, RAIL_SIGNALS, WHEEL_SIGNALS, signal_names
 
 from .coupling import CouplingConfig, CouplingEngine, extrapolate
 from .errors import FMUError, RunFailed
@@ -156,9 +156,10 @@ class MasterResult:
 class _Exchange:
     """The slaves of one run with their value references and buffers: the two coupling halves.
 
-    :meth:`bridge_half` maps contact forces at ``t + h`` to the rail motion under the wheels;
-    :meth:`vehicle_half` maps rail motion to contact forces. Both restore their slaves first, so
-    the coupling engine may call them repeatedly within one step.
+    :meth:`bridge_half` maps the vehicles' wheelset forces at ``t + h`` to the rail motion under
+    the wheels; :meth:`vehicle_half` maps rail motion to wheelset forces. Both restore their slaves
+    first, so the coupling engine may call them repeatedly within one step. The contact forces
+    (wheelset forces plus the wheelsets' inertia, which the bridge carries) are the bridge's.
     """
 
     def __init__(self, system: System, bridge: Slave, vehicles: list[Slave]):
@@ -167,15 +168,18 @@ class _Exchange:
         self.offs = np.concatenate([[0], np.cumsum(system.axles)]).astype(int)
         self.b_in = bridge.vr(signal_names(WHEEL_SIGNALS, K))
         self.b_out = bridge.vr(signal_names(RAIL_SIGNALS, K))
+        self.b_contact = bridge.vr(signal_names((CONTACT_SIGNAL,), K))
         self.b_resp = bridge.vr(list(system.responses))
         self.v_in = [s.vr(signal_names(RAIL_SIGNALS, na)) for s, na in zip(vehicles, system.axles)]
         self.v_F = [s.vr(signal_names(("F",), na)) for s, na in zip(vehicles, system.axles)]
         self.v_xv = [s.vr(signal_names(("x", "v"), na)) for s, na in zip(vehicles, system.axles)]
-        self.bin_buf, self.y_buf, self.F_buf = np.zeros(3 * K), np.zeros(3 * K), np.zeros(K)
+        n_rail = len(RAIL_SIGNALS)
+        self.bin_buf, self.y_buf, self.F_buf = np.zeros(3 * K), np.zeros(n_rail * K), np.zeros(K)
+        self.Fc = np.zeros(K)
         self.xv = np.zeros(2 * K)  # positions and speeds of every slot, from the vehicles
         self.tmp_xv = [np.zeros(2 * na) for na in system.axles]
         self.tmp_F = [np.zeros(na) for na in system.axles]
-        self.tmp_w = [np.zeros(3 * na) for na in system.axles]  # z, zd, zdd of each vehicle
+        self.tmp_w = [np.zeros(n_rail * na) for na in system.axles]  # rail motion under each vehicle
         self.resp = np.zeros(len(system.responses))
         self.x_end, self.v_end = np.zeros(K), np.zeros(K)
         self.k, self.t, self.h = 0, 0.0, 0.0  # the step being computed, its start time and size
@@ -198,6 +202,10 @@ class _Exchange:
     def read_responses(self, step: int, t: float) -> np.ndarray:
         return self.bridge.get_real(self.b_resp, self.resp, step, t)
 
+    def read_contact(self, step: int, t: float) -> np.ndarray:
+        """The contact forces of every slot, from the bridge (N)."""
+        return self.bridge.get_real(self.b_contact, self.Fc, step, t)
+
     def begin_step(self, k: int, t: float, h: float) -> None:
         """Step ``k`` (1-based) from ``t``: wheels at ``t + h`` predicted as ``x + v h`` (exact at constant speed)."""
         K = self.K
@@ -206,7 +214,7 @@ class _Exchange:
         self.v_end[:] = self.xv[K:]
 
     def bridge_half(self, F: np.ndarray) -> np.ndarray:
-        """Contact forces at ``t + h`` -> rail motion under the wheels ``[z; zd; zdd]``."""
+        """Wheelset forces at ``t + h`` -> rail motion under the wheels (blocks of :data:`RAIL_SIGNALS`)."""
         k, t, K, b = self.k, self.t, self.K, self.bridge
         b.restore(k, t)
         self.bin_buf[:K], self.bin_buf[K:2 * K], self.bin_buf[2 * K:] = self.x_end, self.v_end, F
@@ -218,12 +226,13 @@ class _Exchange:
         return self.y_buf
 
     def vehicle_half(self, y: np.ndarray) -> np.ndarray:
-        """Rail motion at ``t + h`` -> contact forces of every slot."""
+        """Rail motion at ``t + h`` -> wheelset forces of every slot."""
         k, t, K = self.k, self.t, self.K
         for j, s in enumerate(self.vehicles):
             a, b = self.offs[j], self.offs[j + 1]
             na, w = b - a, self.tmp_w[j]
-            w[:na], w[na:2 * na], w[2 * na:] = y[a:b], y[K + a:K + b], y[2 * K + a:2 * K + b]
+            for q in range(len(RAIL_SIGNALS)):
+                w[q * na:(q + 1) * na] = y[q * K + a:q * K + b]
             s.restore(k, t)
             s.set_real(self.v_in[j], w, k, t)
             s.do_step(t, self.h, k)
@@ -287,6 +296,7 @@ class Master:
         t_wall = time.perf_counter()
         ex.read_positions(0, 0.0)
         F0 = ex.read_forces(0, 0.0)
+        # at rest the contact forces are the wheelset forces (no inertia yet)
         rec.responses[0], rec.contact[0], rec.axle_x[0] = ex.read_responses(0, 0.0), F0, ex.xv[:K]
         engine = CouplingEngine(self.coupling)
         history = [F0.copy()]
@@ -304,10 +314,10 @@ class Master:
                 Fk = np.asarray(res.x, dtype=float)  # the slaves hold the last iteration
                 history = (history + [Fk.copy()])[-3:]
                 ex.read_positions(k + 1, t + h)
-                resp = ex.read_responses(k + 1, t + h)
-                if not (np.all(np.isfinite(resp)) and np.all(np.isfinite(Fk))):
+                resp, Fc = ex.read_responses(k + 1, t + h), ex.read_contact(k + 1, t + h)
+                if not (np.all(np.isfinite(resp)) and np.all(np.isfinite(Fc))):
                     raise RunFailed(f"co-simulation diverged at step {k + 1} (t = {t + h:.4f} s): non-finite outputs")
-                rec.responses[k + 1], rec.contact[k + 1], rec.axle_x[k + 1] = resp, Fk, ex.xv[:K]
+                rec.responses[k + 1], rec.contact[k + 1], rec.axle_x[k + 1] = resp, Fc, ex.xv[:K]
                 if progress is not None and k % 500 == 0:
                     progress(k, n_steps)
                 done = k + 1

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from trainbridge.orchestrator import scenario as sc
-from trainbridge.orchestrator.coupling import CouplingError
 from trainbridge.orchestrator.cosim import run_cosimulation
 from trainbridge.orchestrator.run import simulate
 
@@ -51,15 +50,15 @@ def test_paper_train_on_paper_bridge(fmu_dir):
     assert c["iterations_mean"] < 10
 
 
-def test_strong_coupling_needs_acceleration(fmu_dir):
+def test_heavy_wheel_mass_converges_without_acceleration(fmu_dir):
+    """A 40 t moving mass on a light beam: with the wheelsets' mass on the bridge's side
+    (interface version 2) no inertia crosses the interface, so even plain fixed-point iteration
+    converges, in one iteration (a moving mass puts a constant force on its wheelset)."""
     s = sc.load(DATA / "heavy_mass.toml")
-    s["solver"].update(acceleration="none", max_iterations=30)
-    with pytest.raises(CouplingError, match="did not converge|diverge"):
-        run_cosimulation(s, "iterative", fmu_dir=fmu_dir)
-    for acc in ("aitken", "iqn-ils"):
-        s["solver"]["acceleration"] = acc
-        s["solver"]["max_iterations"] = 100
-        check_same(s, fmu_dir)
+    for acc in ("none", "aitken", "iqn-ils"):
+        s["solver"].update(acceleration=acc, max_iterations=30)
+        c = check_same(s, fmu_dir)
+        assert c["iterations_max"] <= 2
 
 
 def test_jacobi_reaches_the_same_fixed_point(fmu_dir):

@@ -16,7 +16,7 @@ from trainbridge.models.track import make_irregularity
 from trainbridge.models.trains import train_from_vehicles
 from trainbridge.models.vehicles import moving_mass, sprung_mass
 from trainbridge.models.coupled import ResponseRecorder
-from trainbridge.orchestrator.coupling import CouplingConfig, CouplingDivergedError
+from trainbridge.orchestrator.coupling import CouplingConfig
 from trainbridge.orchestrator.master import Instance, Master, MasterOptions, System
 
 
@@ -56,9 +56,12 @@ class _Mock:
 
 
 class MockBridge(_Mock):
-    def __init__(self, op, irr, rec, K):
-        self.K, self.op, self.stepper, self.rec = K, op, BridgeStepper(op, irr), rec
-        names = [f"{p}[{k}]" for p in ("x", "v", "F", "z", "zd", "zdd") for k in range(1, K + 1)] + ["resp"]
+    """The bridge of interface version 2: it carries the wheelsets (masses ``m_w``)."""
+
+    def __init__(self, op, irr, rec, m_w):
+        K = len(m_w)
+        self.K, self.op, self.stepper, self.rec, self.m_w = K, op, BridgeStepper(op, irr), rec, m_w
+        names = [f"{p}[{k}]" for p in ("x", "v", "F", "z", "zd", "zdd", "Fc") for k in range(1, K + 1)] + ["resp"]
         super().__init__("bridge", names)
 
     def _init(self):
@@ -68,14 +71,15 @@ class MockBridge(_Mock):
     def do_step(self, t, h, step):
         K = self.K
         x, v, F = self.values[:K], self.values[K : 2 * K], self.values[2 * K : 3 * K]
-        self.state, kin = self.stepper.step(self.state, self.op.history(self.state), x, v[0], F)
-        self.values[3 * K : 6 * K] = np.concatenate(kin)
+        self.state, kin, Fc = self.stepper.step_with_wheels(self.state, self.op.history(self.state), x, v[0], F,
+                                                            self.m_w)
+        self.values[3 * K : 7 * K] = np.concatenate([*kin, Fc])
 
 
 class MockVehicle(_Mock):
     def __init__(self, vehicle, h, x0, speed):
         self.na, self.st, self.x0, self.speed = vehicle.n_axles, VehicleStepper(VehicleBlocks.of(vehicle), h), x0, speed
-        names = [f"{p}[{i}]" for p in ("x", "v", "F", "z", "zd", "zdd") for i in range(1, self.na + 1)]
+        names = [f"{p}[{i}]" for p in ("x", "v", "F", "z", "zd") for i in range(1, self.na + 1)]
         super().__init__("vehicle", names)
         self.offsets = vehicle.axle_offsets - vehicle.axle_offsets[0]
         self.time = 0.0
@@ -89,8 +93,8 @@ class MockVehicle(_Mock):
 
     def do_step(self, t, h, step):
         na = self.na
-        z, zd, zdd = (self.values[(3 + j) * na : (4 + j) * na] for j in range(3))
-        vs, F = self.st.step(self.state[0], z, zd, zdd)
+        z, zd = (self.values[(3 + j) * na : (4 + j) * na] for j in range(2))
+        vs, F = self.st.step(self.state[0], z, zd, np.zeros(na))  # the force on the wheelsets (no inertia)
         self.state = (vs, t + h)
         self.values[:na] = self.x0 + self.speed * (t + h) - self.offsets
         self.values[2 * na : 3 * na] = F
@@ -110,7 +114,7 @@ def run_both(vehicle, config, dt=1e-3, n_el=20, mass=2303.0):
 
     def factory(inst, workdir):
         if inst.name == "bridge":
-            return MockBridge(op, irr, rec, tr.n_axles)
+            return MockBridge(op, irr, rec, np.asarray(tr.m_w))
         return MockVehicle(vehicle, dt, 0.0, V)
 
     system = System(Instance("bridge", None), [Instance("car", None)], [vehicle.n_axles], [])
@@ -126,17 +130,17 @@ def test_iterative_fixed_point_is_the_coupled_solution():
     assert out.iterations[1:].mean() > 1
 
 
-def test_strong_coupling_plain_gauss_seidel_diverges_accelerations_converge():
-    """A moving mass much heavier than a light, finely meshed beam's nodal mass (added-mass effect)."""
+def test_heavy_moving_mass_needs_no_acceleration():
+    """A moving mass much heavier than a light, finely meshed beam's nodal mass: with its mass on
+    the bridge's side (interface version 2) no inertia crosses the interface, so plain fixed-point
+    iteration converges at once; the accelerations give the same fixed point."""
     heavy = moving_mass(40000.0)
-    plain = CouplingConfig(scheme="gauss-seidel", acceleration="none", relative_tolerance=1e-10, max_iterations=30)
-    with pytest.raises(CouplingDivergedError):
-        run_both(heavy, plain, n_el=40, mass=500.0)
-    for acc, opts in (("aitken", {}), ("iqn-ils", {"reuse": 4})):
+    for acc, opts in (("none", {}), ("aitken", {}), ("iqn-ils", {"reuse": 4})):
         cfg = CouplingConfig(scheme="gauss-seidel", acceleration=acc, acceleration_options=opts,
                              relative_tolerance=1e-10, max_iterations=100)
         ref, out = run_both(heavy, cfg, n_el=40, mass=500.0)
         assert np.abs(out.contact - ref.contact).max() / np.abs(ref.contact).max() < 1e-6
+        assert out.iterations[1:].max() <= 2
 
 
 def test_explicit_master_lags_but_stays_close():
@@ -144,4 +148,16 @@ def test_explicit_master_lags_but_stays_close():
     ref, out = run_both(sprung_mass(5750.0, 0.0, 1595e3, 0.0), cfg)
     err = np.abs(out.contact - ref.contact).max() / np.abs(ref.contact).max()
     assert 1e-6 < err < 0.05
+    assert np.all(out.iterations[1:] == 1)
+
+
+@pytest.mark.parametrize("vehicle", [sprung_mass(5750.0, 1000.0, 1595e3, 2000.0), moving_mass(20000.0)],
+                         ids=["sprung mass, 1 t wheel", "20 t moving mass"])
+def test_explicit_master_is_stable_with_wheel_mass(vehicle):
+    """Without iteration, vehicles with wheel mass stay stable and close to the coupled solution:
+    the wheelsets' inertia is on the bridge's side, only suspension forces lag a step."""
+    cfg = CouplingConfig(scheme="explicit", acceleration="none")
+    ref, out = run_both(vehicle, cfg)
+    err = np.abs(out.contact - ref.contact).max() / np.ptp(ref.contact)
+    assert err < 0.05  # one step of lag in the suspension forces only
     assert np.all(out.iterations[1:] == 1)

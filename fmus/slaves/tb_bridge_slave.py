@@ -1,6 +1,7 @@
 """Bridge FMU: the linearised bridge loaded by contact forces in K slots (BridgeStepper).
 
-Inputs ``x[k], v[k], F[k]`` at the end of the step; outputs ``z[k], zd[k], zdd[k]`` (eqs. 17-19)
+Inputs ``x[k], v[k], F[k]`` at the end of the step; outputs ``z[k], zd[k], zdd[k]`` (eqs. 17-19),
+the contact forces ``Fc[k]`` (the wheelsets, masses ``m_w[k]``, ride with the bridge)
 and the monitored responses at the end of the step. The bridge (M, C, K, deck interpolation,
 structure for the response rows), the responses and the irregularity are resources of the FMU.
 """
@@ -19,8 +20,9 @@ from tb_store import remember
 class TrainbridgeBridge(TrainbridgeSlave):
     """The bridge of one scenario as an FMI 2.0 co-simulation slave."""
 
-    summary = ("trainbridge bridge FMU: linearised bridge under contact forces in K slots; inputs x, v, F "
-               "at the end of the step, outputs z, zd, zdd and the monitored responses (Newmark)")
+    summary = ("trainbridge bridge FMU: linearised bridge under K wheelsets (masses m_w[k]) loaded by the cars' "
+               "forces F; inputs x, v, F at the end of the step, outputs z, zd, zdd, the contact forces Fc and the "
+               "monitored responses (Newmark; interface version 2)")
 
     def define_variables(self):
         cfg = self.manifest["bridge"]
@@ -51,18 +53,24 @@ class TrainbridgeBridge(TrainbridgeSlave):
         op, _ = self.operator(dt)
         u = op.initial_state()
         K = int(cfg["n_slots"])
-        if [self.vr[f"{b}[1]"] for b in ("x", "v", "F", "z", "zd", "zdd")] != [k * K for k in range(6)]:
-            raise RuntimeError("variable layout differs from x, v, F, z, zd, zdd blocks")
+        if [self.vr[f"{b}[1]"] for b in ("x", "v", "F", "z", "zd", "zdd", "Fc")] != [k * K for k in range(7)]:
+            raise RuntimeError("variable layout differs from x, v, F, z, zd, zdd, Fc blocks")
         self._K = K
         self._in = self.buf[: 3 * K]  # x, v, F blocks
-        self._out = self.buf[3 * K : 6 * K]  # z, zd, zdd blocks
+        self._out = self.buf[3 * K : 7 * K]  # z, zd, zdd, Fc blocks
+        p = self.parameters()
+        m_w = np.array([p[f"m_w[{k}]"] for k in range(1, K + 1)])
+        if not (np.all(np.isfinite(m_w)) and np.all(m_w >= 0.0)):
+            raise ValueError(f"m_w = {m_w.tolist()}: expected wheelset masses >= 0 kg")
+        frozen(m_w)
+        self._m_w = m_w
         x, v, F = self.inputs("x", "v", "F")
         self.finite("slot inputs x, v, F", x, v, F)
         pts = self.bridge.deck_interpolation(x)
         kin = models.kinematics.wheel_kinematics(pts, *u, v, self.irregularity.evaluate(x))
-        frozen(*u, x, F)
+        frozen(*u, x, F)  # at rest: the contact force is the wheelset force (no inertia yet)
         self.state.update(u=u, hist=None, hist_h=dt, resp_x=x, resp_F=F, lazy=True)
-        self._outputs(kin)
+        self._outputs(kin, F)
 
     def operator(self, h: float):
         """``(BridgeOperator, BridgeStepper)`` for step ``h`` (factorised once per step size)."""
@@ -100,17 +108,19 @@ class TrainbridgeBridge(TrainbridgeSlave):
         x, v, F = w[:K], w[K : 2 * K], w[2 * K :]
         hist = self.history(h)
         _, stepper = self.operator(h)
-        u, kin = stepper.step(self.state["u"], hist, x, v, F)
-        frozen(*u)  # shared by saved states: the models return new arrays, never modify them
+        # the wheelsets ride with the bridge: contact forces F_c = F + m_w z'' (interface version 2)
+        u, kin, F_c = stepper.step_with_wheels(self.state["u"], hist, x, v, F, self._m_w)
+        frozen(*u, F_c)  # shared by saved states: the models return new arrays, never modify them
         st = self.state
         st["u"], st["hist"], st["hist_h"], st["t"] = u, None, h, t + h
-        st["resp_x"], st["resp_F"], st["lazy"] = x, F, True
-        self._outputs(kin)
+        st["resp_x"], st["resp_F"], st["lazy"] = x, F_c, True
+        self._outputs(kin, F_c)
 
-    def _outputs(self, kin) -> None:
+    def _outputs(self, kin, F_c) -> None:
         K = self._K
         out = self._out
-        out[:K], out[K : 2 * K], out[2 * K :] = kin
+        out[:K], out[K : 2 * K], out[2 * K : 3 * K] = kin
+        out[3 * K :] = F_c
 
     def refresh(self) -> None:
         """Responses at the current time: ``R d`` plus the point-load correction of the slot forces.

@@ -28,7 +28,10 @@ class TrainbridgeVehicle(TrainbridgeSlave):
     ``models.partitioned.VehicleStepper`` (unit states and inputs, static loads apart) and every
     ``doStep`` is one matrix product for all cars::
 
-        [F | q, qd, qdd](t + h) = [q, qd, qdd (t) | z, zd, zdd (t + h) | 1] @ T
+        [F | q, qd, qdd](t + h) = [q, qd, qdd (t) | z, zd (t + h) | 1] @ T
+
+    ``F`` is the force of the car on its wheelsets: eq. (9) without the wheelsets' inertia
+    ``m_w z''``, which the bridge FMU carries (interface version 2).
 
     one row per car. :attr:`work` holds these rows (the state part is the rollback state, the
     input part is scratch) with at least two rows (a spare one for a single car), so that the
@@ -55,7 +58,8 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         what = f"{self.MODEL} ({kind.n_axles} axle{'s' if kind.n_axles > 1 else ''})"
         if n > 1:
             what = f"consist of {n} identical cars {what}, {n * kind.n_axles} axles"
-        return f"trainbridge vehicle FMU: {what}; inputs z, zd, zdd at the end of the step, outputs x, v, F (Newmark)"
+        return (f"trainbridge vehicle FMU: {what}; inputs z, zd at the end of the step, outputs x, v and F, the "
+                "force on each wheelset (Newmark; interface version 2: the bridge carries the wheelsets' mass)")
 
     def define_variables(self):
         return self.interface.vehicle_variables(self.MODEL, self.manifest.get("defaults"), self.n_cars)
@@ -67,7 +71,7 @@ class TrainbridgeVehicle(TrainbridgeSlave):
 
     # --- the affine step map -----------------------------------------------------------------
     def step_map(self, h: float) -> np.ndarray:
-        """``T (3 nu + 3 na + 1, na + 3 nu)`` of one car for step ``h`` s (a few step sizes are kept)."""
+        """``T (3 nu + 2 na + 1, na + 3 nu)`` of one car for step ``h`` s (a few step sizes are kept)."""
         T = self._maps.get(h)
         if T is None:
             T = self._probe(h)
@@ -79,17 +83,17 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         b = self._blocks
         st = P.VehicleStepper(dataclasses.replace(b, static_loads=np.zeros_like(b.static_loads)), h, "newmark")
         nu, na = self._nu, self._na
-        T = np.zeros((3 * nu + 3 * na + 1, na + 3 * nu))
+        T = np.zeros((3 * nu + 2 * na + 1, na + 3 * nu))
         zero_u, zero_a = np.zeros(nu), np.zeros(na)
         for j in range(3 * nu):  # response to a unit state component
             e = np.zeros(3 * nu)
             e[j] = 1.0
             new, F = st.step((e[:nu], e[nu : 2 * nu], e[2 * nu :]), zero_a, zero_a, zero_a)
             T[j] = np.concatenate([F, *new])
-        for j in range(3 * na):  # response to a unit wheel motion component
-            e = np.zeros(3 * na)
+        for j in range(2 * na):  # response to a unit wheel motion component (no inertia: z'' = 0)
+            e = np.zeros(2 * na)
             e[j] = 1.0
-            new, F = st.step((zero_u, zero_u.copy(), zero_u.copy()), e[:na], e[na : 2 * na], e[2 * na :])
+            new, F = st.step((zero_u, zero_u.copy(), zero_u.copy()), e[:na], e[na:], zero_a)
             T[3 * nu + j] = np.concatenate([F, *new])
         T[-1, :na] = b.static_loads  # times the constant 1 of every row
         if not np.all(np.isfinite(T)):
@@ -106,8 +110,8 @@ class TrainbridgeVehicle(TrainbridgeSlave):
             raise ValueError(f"model {self.MODEL!r} built {car.n_axles} axles, the FMU has {na} per car")
         n = self.n_cars
         N = n * na
-        if [self.vr[f"{b}[1]"] for b in ("x", "v", "F", "z", "zd", "zdd")] != [k * N for k in range(6)]:
-            raise RuntimeError("variable layout differs from x, v, F, z, zd, zdd blocks")
+        if [self.vr[f"{b}[1]"] for b in ("x", "v", "F", "z", "zd")] != [k * N for k in range(5)]:
+            raise RuntimeError("variable layout differs from x, v, F, z, zd blocks")
         for key in ("x0", "speed", "dt"):
             self.finite(key, np.array(p[key]))
         if p["dt"] <= 0:
@@ -119,12 +123,12 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         self._x0, self._speed = p["x0"], p["speed"]
         self._maps = {}
         self.step_map(p["dt"])
-        # state at rest in static equilibrium; contact forces of the start inputs (eq. 9)
+        # state at rest in static equilibrium; wheelset forces of the start inputs (eq. 9 less m_w z'')
         st = models.partitioned.VehicleStepper(self._blocks, p["dt"], "newmark")
         q0 = st.initial_state()
-        z, zd, zdd = (w.reshape(n, na) for w in self.inputs("z", "zd", "zdd"))
-        F = np.concatenate([st.contact_force(q0, z[c], zd[c], zdd[c]) for c in range(n)])
-        self.work = np.zeros((max(n, 2), 3 * self._nu + 3 * na + 1))
+        z, zd = (w.reshape(n, na) for w in self.inputs("z", "zd"))
+        F = np.concatenate([st.contact_force(q0, z[c], zd[c], np.zeros(na)) for c in range(n)])
+        self.work = np.zeros((max(n, 2), 3 * self._nu + 2 * na + 1))
         self.work[:, -1] = 1.0
         self.bind_work()
         self.buf[N : 2 * N] = self._speed
@@ -134,14 +138,14 @@ class TrainbridgeVehicle(TrainbridgeSlave):
     def bind_work(self) -> None:
         """Views of :attr:`work` and :attr:`buf` used by :meth:`step`."""
         n, nu, na = self._n, self._nu, self._na
-        self._bound = n > 0 and self.work.shape == (max(n, 2), 3 * nu + 3 * na + 1)
+        self._bound = n > 0 and self.work.shape == (max(n, 2), 3 * nu + 2 * na + 1)
         if not self._bound:
             return
         N = n * na
         w = self.work
-        self._w_in = self.buf[3 * N : 6 * N]  # z, zd, zdd blocks, train order
-        self._w_src = self._w_in.reshape(3, n, na).transpose(1, 0, 2)  # (car, z/zd/zdd, axle)
-        self._w_dst = w[:n, 3 * nu : 3 * nu + 3 * na].reshape(n, 3, na)
+        self._w_in = self.buf[3 * N : 5 * N]  # z, zd blocks, train order
+        self._w_src = self._w_in.reshape(2, n, na).transpose(1, 0, 2)  # (car, z/zd, axle)
+        self._w_dst = w[:n, 3 * nu : 3 * nu + 2 * na].reshape(n, 2, na)
         self._s_dst = w[:, : 3 * nu]
         self._Y = np.zeros((w.shape[0], na + 3 * nu))
         self._F_src, self._F_dst = self._Y[:n, :na], self.buf[2 * N : 3 * N].reshape(n, na)
@@ -156,7 +160,7 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         if not self._bound:
             raise ValueError("the FMU state does not fit this instance (set a state saved after initialisation)")
         if not all_finite(self._w_in):
-            raise ValueError(f"non-finite wheel motion inputs z, zd, zdd: {self._w_in.tolist()}")
+            raise ValueError(f"non-finite wheel motion inputs z, zd: {self._w_in.tolist()}")
         np.copyto(self._w_dst, self._w_src)
         np.matmul(self.work, T, out=self._Y)
         np.copyto(self._F_dst, self._F_src)
