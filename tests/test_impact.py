@@ -1,6 +1,7 @@
 """Impact factors, eq. (31): the static envelope of a train against the closed forms of a simple beam."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,6 +11,7 @@ from trainbridge.models.bridge import linearise
 from trainbridge.models.impact import StaticEnvelope, impact_factors, static_envelope
 from trainbridge.models.presets.beams import simple_beam
 from trainbridge.models.responses import Response
+from trainbridge.models.structure import Support
 from trainbridge.models.trains import train_from_vehicles
 from trainbridge.models.vehicles import moving_force
 
@@ -59,6 +61,30 @@ def test_default_step_finds_the_peak_between_metre_marks(bridge):
     """L/4 = 6.25 m: a coarse step (1 m) would miss the peak of the moment's influence line."""
     env = static_envelope(bridge, train_from_vehicles([moving_force(2.0e5)]), RESP)
     np.testing.assert_allclose(env.value[:2], static_at_quarter(2.0e5), rtol=1e-9)
+
+
+def test_a_step_that_does_not_divide_the_span_still_reaches_the_deck_end(bridge):
+    """Shear just left of the right support: its influence line is -a / L up to the support, so
+    the governing load position is the last grid point on the deck (24.9 m for a 0.3 m step)."""
+    P = 2.0e5
+    env = static_envelope(bridge, train_from_vehicles([moving_force(P)]), [Response("shear", "end", NE - 1, 1.0)], ds=0.3)
+    assert env.value[0] == pytest.approx(-P * 24.9 / L, rel=1e-9)
+    assert env.front_x[0] == pytest.approx(24.9, abs=1e-9)
+
+
+def test_axles_off_the_deck_carry_nothing_even_past_an_overhang():
+    """Supports four elements in from each end: loads on the overhang tips have an effect, and an
+    axle beyond a tip none. Tip deflection under a tip load P: P c^2 (c + l) / (3 E I), the
+    governing one for overhangs this long (a load in the span lifts the tip less)."""
+    s0 = simple_beam(L, NE, E, I, 5.0, 1.0e4)
+    s = dataclasses.replace(s0, supports=(Support(4, (True, True, False)), Support(NE - 4, (False, True, False))))
+    b = linearise(s, None)
+    c, span = 4 * L / NE, L - 8 * L / NE
+    P = 3.0e5
+    # two equal axles further apart than the deck is long: one is always off the deck
+    far = train_from_vehicles([moving_force(P), moving_force(P, length=2.4 * L)])
+    env = static_envelope(b, far, [Response("deflection", "tip", 0, 0.0), Response("deflection", "tip2", NE - 1, 1.0)])
+    np.testing.assert_allclose(env.value, -P * c**2 * (c + span) / (3 * E * I), rtol=1e-9)
 
 
 def test_impact_factor_is_relative_excess_of_the_dynamic_peak_in_the_static_sense():

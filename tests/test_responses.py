@@ -24,23 +24,28 @@ L, NE, E, I, A, m = 20.0, 10, 3.0e10, 0.8, 2.0, 1.0e4
 EC, AC, H = 1.9e11, 4.0e-3, 8.0  # a vertical hanger from midspan to a fixed anchor H above
 
 
-def beam_with_hanger() -> Structure:
-    """A simple beam whose midspan node hangs from a fixed point by one cable (cable 1)."""
+def beam_with_hanger(from_anchor: bool = False) -> Structure:
+    """A simple beam whose midspan node hangs from a fixed point by one cable (cable 1).
+
+    The cable runs from the deck node up to the anchor, or from the anchor down (``from_anchor``).
+    """
     beam = simple_beam(L, NE, E, I, A, m)
     mid = NE // 2
     coords = np.vstack([beam.coords, [[L / 2, H]]])
     anchor = len(coords) - 1
+    ends = [anchor, mid] if from_anchor else [mid, anchor]
     return dataclasses.replace(
-        beam, name="hanger", coords=coords, conn=np.vstack([beam.conn, [[mid, anchor]]]),
+        beam, name="hanger", coords=coords, conn=np.vstack([beam.conn, [ends]]),
         kind=beam.kind + ("cable",), E=np.append(beam.E, EC), A=np.append(beam.A, AC), I=np.append(beam.I, 0.0),
         mass_per_length=np.append(beam.mass_per_length, 30.0), group=beam.group + ("cable",),
         cable_no=np.append(beam.cable_no, 1), supports=beam.supports + (Support(anchor, (True, True, True)),),
     )
 
 
-def test_hanger_tension_influence_line_is_the_compatibility_solution():
+@pytest.mark.parametrize("from_anchor", [False, True])
+def test_hanger_tension_influence_line_is_the_compatibility_solution(from_anchor):
     """Unit load at a: the beam's midspan deflection under (load - T) equals the cable's stretch."""
-    s = beam_with_hanger()
+    s = beam_with_hanger(from_anchor)
     b = linearise(s, None)
     r = cable_response(b, 1)
     assert (r.quantity, r.name, r.element, r.key, r.unit) == ("tension", "cable1", NE, "tension:cable1", "N")
@@ -82,6 +87,7 @@ def test_response_kind_errors():
         with pytest.raises(ValueError, match=f"unknown section quantity '{bad}', expected one of deflection"):
             section_responses(point, ("moment", bad))
     assert response_matrix(b, []).shape == (0, b.n)
+    assert [r.key for r in section_responses(point, ("moment", "shear"))] == ["moment:p", "shear:p"]
 
 
 def test_nodal_shear_with_the_load_on_the_node_takes_no_correction():
