@@ -168,6 +168,9 @@ def build_fmu(module: str, class_name: str, out: Path, stem: str, config: dict[s
             sys.path[:] = saved_path
             for mod in [m for m in set(sys.modules) - saved_modules if h in m]:
                 del sys.modules[mod]  # imported by the builder from the staging folder
+        # Native (non-Python) FMI hosts: ship the libpython loader shim (fmus/native.py).
+        from .native import make_native_loadable
+        make_native_loadable(built)
         os.replace(built, target)
     log.info("built %s (%s, code %s)", target, class_name, h)
     return target
