@@ -46,6 +46,7 @@ BEAM = {"preset": "simple_beam", "span": 25.0, "elements": 20, "E": 2.87e9, "I":
         "mass_per_length": 2303.0}  # Yang & Yau (1997) / Biggs (1964)
 SPRUNG = {"model": "sprung_mass", "mass": 5750.0, "stiffness": 1595e3}
 SINE = {"kind": "sine", "amplitude": 0.0005, "wavelength": 6.25}
+WHEEL = dict(SPRUNG, wheel_mass=1500.0)  # the same car on a heavy wheelset, kg
 
 
 def beam_scenario(name: str = "beam", vehicles=(SPRUNG,), irregularity=SINE) -> dict:
@@ -149,8 +150,11 @@ def gauss_seidel(bridge: Instance, vehicles: list[tuple[Instance, list[int]]], n
                  tol: float = 1e-12, max_iter: int = 60):
     """A hand-written iterative master: per step restore, bridge first, then the vehicles, until F agrees.
 
-    ``vehicles`` pairs each vehicle instance with the bridge slots of its axles. Returns the
-    contact forces (n_steps + 1, n_axles), the bridge responses (n_steps, n_resp) and iterations.
+    ``vehicles`` pairs each vehicle instance with the bridge slots of its axles; the bridge
+    instance carries the wheelsets' masses ``m_w[k]`` (interface version 2). The bridge gets the
+    vehicles' wheelset forces ``F`` and returns ``z, zd`` to the vehicles and the contact forces
+    ``Fc``. Returns the contact forces (n_steps + 1, n_axles; at rest those of the vehicles), the
+    bridge responses (n_steps, n_resp) and iterations.
     """
     resp = [v.name for v in bridge.md.modelVariables if v.causality == "output" and "[" not in v.name]
     axes = [(v, list(range(1, len(slots) + 1)), slots) for v, slots in vehicles]
@@ -159,7 +163,7 @@ def gauss_seidel(bridge: Instance, vehicles: list[tuple[Instance, list[int]]], n
     def vehicle_out(q):
         return np.concatenate([v.get(v.names(q, ax)) for v, ax, _ in axes])
 
-    F_hist, R_hist, iters = [vehicle_out("F")], [], []
+    Fc_hist, R_hist, iters = [vehicle_out("F")], [], []
     for k in range(n_steps):
         t = k * h
         saved_b = bridge.fmu.getFMUstate()
@@ -172,13 +176,13 @@ def gauss_seidel(bridge: Instance, vehicles: list[tuple[Instance, list[int]]], n
             bridge.set(bridge.names("x", allslots) + bridge.names("v", allslots) + bridge.names("F", allslots),
                        np.concatenate([x1, vel, F]))
             bridge.step(t, h)
-            w = {q: bridge.get(bridge.names(q, allslots)) for q in ("z", "zd", "zdd")}
+            w = {q: bridge.get(bridge.names(q, allslots)) for q in ("z", "zd")}
             start = 0
             for (v, ax, slots), sv in zip(axes, saved_v):
                 n = len(slots)
                 v.fmu.setFMUstate(sv)
-                v.set(v.names("z", ax) + v.names("zd", ax) + v.names("zdd", ax),
-                      np.concatenate([w[q][start : start + n] for q in ("z", "zd", "zdd")]))
+                v.set(v.names("z", ax) + v.names("zd", ax),
+                      np.concatenate([w[q][start : start + n] for q in ("z", "zd")]))
                 v.step(t, h)
                 start += n
             F_new = vehicle_out("F")
@@ -192,9 +196,9 @@ def gauss_seidel(bridge: Instance, vehicles: list[tuple[Instance, list[int]]], n
         for (v, _, _), sv in zip(axes, saved_v):
             v.fmu.freeFMUstate(sv)
         iters.append(it + 1)
-        F_hist.append(F)
+        Fc_hist.append(bridge.get(bridge.names("Fc", allslots)))  # of the bridge step on the last F
         R_hist.append(bridge.get(resp))
-    return np.array(F_hist), np.array(R_hist), np.array(iters)
+    return np.array(Fc_hist), np.array(R_hist), np.array(iters)
 
 
 # ------------------------------------------------------------------------------- unit tests
@@ -214,10 +218,13 @@ def test_vehicle_kinds_match_slave_scripts():
 def test_vehicle_value_reference_layout(model, n_cars):
     variables = I.vehicle_variables(model, n_cars=n_cars)
     na = I.VEHICLE_KINDS[model].n_axles * n_cars
-    for j, q in enumerate(("x", "v", "F", "z", "zd", "zdd")):
+    for j, q in enumerate(("x", "v", "F", "z", "zd")):  # interface version 2: no zdd input
         assert I.block(variables, q) == list(range(j * na, (j + 1) * na))
-    assert {v.causality for v in variables[6 * na :]} == {"parameter"}
-    assert [v.name for v in variables[6 * na :]] == [v.name for v in I.VEHICLE_KINDS[model].parameters]
+    assert [v.causality for v in variables[: 5 * na]] == ["output"] * 3 * na + ["input"] * 2 * na
+    assert (I.WHEEL_SIGNALS, I.RAIL_SIGNALS) == (("x", "v", "F"), ("z", "zd"))
+    assert {v.causality for v in variables[5 * na :]} == {"parameter"}
+    assert [v.name for v in variables[5 * na :]] == [v.name for v in I.VEHICLE_KINDS[model].parameters]
+    assert not any(v.name.startswith(("zdd", "Fc")) for v in variables)
     assert {"x0", "speed", "dt"} <= set(I.value_references(variables))
     assert all(v.unit in I.UNITS for v in variables if v.unit)
 
@@ -236,7 +243,15 @@ def test_bridge_value_reference_layout():
     variables = I.bridge_variables(3, outs)
     assert [v.name for v in variables[-3:]] == ["moment_G", "tension_cable22", "deflection_mid_span"]
     assert [v.unit for v in variables[-3:]] == ["N.m", "N", "m"]
-    assert I.block(variables, "zdd") == [15, 16, 17]
+    for j, q in enumerate(("x", "v", "F", "z", "zd", "zdd", "Fc")):
+        assert I.block(variables, q) == list(range(3 * j, 3 * j + 3))
+    assert [v.causality for v in variables[:21]] == ["input"] * 9 + ["output"] * 12
+    assert I.CONTACT_SIGNAL == "Fc" and [v.unit for v in variables[18:21]] == ["N"] * 3
+    assert (variables[21].name, variables[21].causality, variables[21].unit) == ("dt", "parameter", "s")
+    m_w = variables[22:25]  # then the wheelset masses, massless by default
+    assert [(v.name, v.causality, v.unit, v.start) for v in m_w] == [
+        (f"m_w[{k}]", "parameter", "kg", 0.0) for k in (1, 2, 3)]
+    assert len(variables) == 28
     assert all(v.start == I.OFF_DECK_X for v in variables[:3])
     with pytest.raises(ValueError, match="n_slots"):
         I.bridge_variables(0, outs)
@@ -380,6 +395,19 @@ def reference(built):
     return coupled_reference(built.scenario)
 
 
+@pytest.fixture(scope="module")
+def wheel(built):
+    """The beam under the sprung mass on a heavy wheelset (:data:`WHEEL`): scenario, system, its SSP
+    (the bridge FMU of :func:`built`; the SSD binds the bridge's ``m_w[1]``) and the coupled solution."""
+    scenario = beam_scenario(vehicles=(WHEEL,))
+    system = scenario_system(scenario)
+    out = built.out / "wheel"
+    out.mkdir()
+    shutil.copy2(built.bridge, out / built.bridge.name)  # the same bridge: reused, not rebuilt
+    ssp = B.build_system(system, out)
+    return SimpleNamespace(scenario=scenario, system=system, ssp=ssp, reference=coupled_reference(scenario))
+
+
 @pytest.mark.integration
 def test_every_fmu_validates(built):
     from fmpy import read_model_description
@@ -393,7 +421,7 @@ def test_every_fmu_validates(built):
     md = read_model_description(str(built.paper))
     units = {v.name: v.unit for v in md.modelVariables}
     assert units["moment_G"] == "N.m" and units["tension_cable22"] == "N" and units["deflection_M"] == "m"
-    assert units["zdd[32]"] == "m/s2" and "x[33]" not in units
+    assert units["zdd[32]"] == "m/s2" and units["Fc[32]"] == "N" and units["m_w[32]"] == "kg" and "x[33]" not in units
     with zipfile.ZipFile(built.ssp) as zf:
         assert sorted(zf.namelist()) == ["SystemStructure.ssd", f"resources/{built.bridge.name}",
                                          "resources/TrainbridgeSprungMass.fmu"]
@@ -402,6 +430,7 @@ def test_every_fmu_validates(built):
     md = read_model_description(str(built.consist))
     names = [v.name for v in md.modelVariables]
     assert "F[12]" in names and "F[13]" not in names and md.coSimulation.modelIdentifier == "TrainbridgeCar10dof"
+    assert "zd[12]" in names and not any(n.startswith(("zdd[", "Fc[", "m_w[")) for n in names)
 
 
 @pytest.mark.integration
@@ -472,7 +501,7 @@ def _rollback(inst: Instance, inputs: dict[str, float], outputs: list[str], n1=3
 @pytest.mark.integration
 def test_vehicle_rolls_back_bit_exactly(built, open_fmu):
     v = open_fmu(built.vehicles["car_10dof"], "car", {"preset": 2, "x0": 3.0})
-    inputs = {f"{q}[{i}]": s * i for q, s in (("z", -1e-3), ("zd", 2e-3), ("zdd", 0.3)) for i in range(1, 5)}
+    inputs = {f"{q}[{i}]": s * i for q, s in (("z", -1e-3), ("zd", 2e-3)) for i in range(1, 5)}
     first, second, third, blob = _rollback(v, inputs, v.names("F", range(1, 5)) + v.names("x", range(1, 5)))
     assert first.tobytes() == second.tobytes() == third.tobytes()
     fresh = open_fmu(built.vehicles["car_10dof"], "car2", {"preset": 2, "x0": 3.0})
@@ -484,13 +513,14 @@ def test_vehicle_rolls_back_bit_exactly(built, open_fmu):
 
 @pytest.mark.integration
 def test_bridge_rolls_back_bit_exactly(built, open_fmu):
-    b = open_fmu(built.bridge4, "bridge")
+    b = open_fmu(built.bridge4, "bridge", {"m_w[1]": 1500.0, "m_w[2]": 800.0, "m_w[4]": 900.0})
     x = {"x[1]": 8.0, "x[2]": 12.5, "x[3]": 20.0, "v[1]": SPEED, "v[2]": SPEED, "v[3]": SPEED,
          "F[1]": 6e4, "F[2]": 5e4, "F[3]": 7e4}
-    outs = b.names("z", range(1, 5)) + b.names("zdd", range(1, 5)) + ["deflection_mid", "moment_mid"]
+    outs = (b.names("z", range(1, 5)) + b.names("zdd", range(1, 5)) + ["deflection_mid", "moment_mid"]
+            + b.names("Fc", range(1, 5)))
     first, second, third, _ = _rollback(b, x, outs)
     assert first.tobytes() == second.tobytes() == third.tobytes()
-    assert np.all(first[:, [3, 7]] == 0.0)  # slot 4 stays off the deck
+    assert np.all(first[:, [3, 7, 13]] == 0.0)  # slot 4 stays off the deck (and unloaded)
 
 
 @pytest.mark.integration
@@ -511,10 +541,10 @@ def test_nine_instances_keep_independent_state(built, open_fmu):
     ax = range(1, 5)
     for k in range(12):
         for j, (f, st) in enumerate(zip(fmus, steppers)):  # interleaved, each with its own inputs
-            w = [1e-3 * np.sin(0.3 * k + j + np.arange(4)) * s for s in (1.0, 5.0, 40.0)]
-            f.set(f.names("z", ax) + f.names("zd", ax) + f.names("zdd", ax), np.concatenate(w))
+            w = [1e-3 * np.sin(0.3 * k + j + np.arange(4)) * s for s in (1.0, 5.0)]
+            f.set(f.names("z", ax) + f.names("zd", ax), np.concatenate(w))
             f.step(k * H)
-            states[j], F = st.step(states[j], *w)
+            states[j], F = st.step(states[j], *w, np.zeros(4))  # the wheelsets' inertia is the bridge's
             np.testing.assert_allclose(f.get(f.names("F", ax)), F, rtol=1e-12)
     t = 12 * H
     for f, inst in zip(fmus[:8], instances):
@@ -533,12 +563,12 @@ def test_consist_steps_bitwise_like_single_car_fmus(built, open_fmu):
     ref = VehicleStepper(VehicleBlocks.of(train_matrices(train_from_vehicles([degenerate(car)] * 3))), H)
     q = ref.initial_state()
     ax, ax12 = range(1, 5), range(1, 13)
-    names = lambda f, r: f.names("z", r) + f.names("zd", r) + f.names("zdd", r)  # noqa: E731
+    names = lambda f, r: f.names("z", r) + f.names("zd", r)  # noqa: E731
     F0 = consist.get(consist.names("F", ax12))
     assert F0.tobytes() == np.concatenate([s.get(s.names("F", ax)) for s in singles]).tobytes()
     for k in range(25):
         phase = 0.35 * k + 0.7 * np.arange(12)
-        w = [2e-3 * np.sin(phase), 2e-2 * np.cos(phase), -0.3 * np.sin(1.3 * phase)]
+        w = [2e-3 * np.sin(phase), 2e-2 * np.cos(phase)]
         consist.set(names(consist, ax12), np.concatenate(w))
         consist.step(k * H)
         for c, f in enumerate(singles):
@@ -546,7 +576,7 @@ def test_consist_steps_bitwise_like_single_car_fmus(built, open_fmu):
             f.step(k * H)
         F = consist.get(consist.names("F", ax12))
         assert F.tobytes() == np.concatenate([f.get(f.names("F", ax)) for f in singles]).tobytes()
-        q, F_ref = ref.step(q, *w)
+        q, F_ref = ref.step(q, *w, np.zeros(12))
         np.testing.assert_allclose(F, F_ref, rtol=1e-12, atol=1e-9)
     x = consist.get(consist.names("x", ax12))
     np.testing.assert_allclose(x, 40.0 + SPEED * 25 * H - offsets, atol=1e-12)
@@ -563,7 +593,8 @@ def _paper_master(scenario: dict, system: B.SystemInputs, out: Path, consist: bo
     from trainbridge.orchestrator.master import Instance as MInstance, Master, MasterOptions, System
 
     fmus = B.build_fmus(system, out, consist=consist)
-    master = System(bridge=MInstance("bridge", fmus.bridge, {"dt": H}),
+    master = System(bridge=MInstance("bridge", fmus.bridge,
+                                                I.bridge_parameter_values(H, system.train.m_w, fmus.n_slots)),
                     vehicles=[MInstance(v.name, fmus.fmu(v), v.parameters) for v in fmus.instances],
                     axles=[len(v.slots) for v in fmus.instances], responses=["moment_G", "deflection_M"])
     cfg = coupling_config(scenario["solver"], "iterative", system.train.static_loads, 1e-3)
@@ -608,9 +639,12 @@ def test_ssp_of_the_paper_train_with_a_consist(built):
             assert comps == expected and "resources/TrainbridgeCar10dof_x7.fmu" in files
             conns = {(c.get("startElement"), c.get("startConnector"), c.get("endConnector"))
                      for c in ssd.iter(f"{{{ns['ssd']}}}Connection")}
-            assert ("vehicle02_08", "F[28]", "F[32]") in conns and ("bridge", "zdd[5]", "zdd[1]") in conns
+            assert ("vehicle02_08", "F[28]", "F[32]") in conns and ("bridge", "zd[5]", "zd[1]") in conns
+            assert not any(c[1].startswith(("zdd", "Fc")) for c in conns)  # interface version 2
         else:
             assert len(comps) == 9 and "resources/TrainbridgeCar10dof_x7.fmu" not in files
+        bound = {q.name: float(q.value) for q in S.fmpy_parameter_set(ssp).parameters if q.name.startswith("bridge.")}
+        assert bound == {"bridge.dt": H, **{f"bridge.m_w[{k}]": m for k, m in enumerate(system.train.m_w, 1)}}
 
 
 def _vehicle_of(model: str, p: dict):
@@ -638,17 +672,20 @@ def test_vehicle_fmu_matches_vehicle_stepper(built, open_fmu, model):
     ax = range(1, vehicle.n_axles + 1)
     for k in range(20):
         phase = 0.4 * k + np.arange(vehicle.n_axles)
-        w = [2e-3 * np.sin(phase), 2e-2 * np.cos(phase), -0.2 * np.sin(phase)]
-        f.set(f.names("z", ax) + f.names("zd", ax) + f.names("zdd", ax), np.concatenate(w))
+        w = [2e-3 * np.sin(phase), 2e-2 * np.cos(phase)]
+        f.set(f.names("z", ax) + f.names("zd", ax), np.concatenate(w))
         f.step(k * H)
-        q, F = st.step(q, *w)
+        q, F = st.step(q, *w, np.zeros(vehicle.n_axles))  # eq. (9) less the wheelsets' inertia
         np.testing.assert_allclose(f.get(f.names("F", ax)), F, rtol=1e-12, atol=1e-9)
     offsets = vehicle.axle_offsets - vehicle.axle_offsets[0]
     np.testing.assert_allclose(f.get(f.names("x", ax)), -5.0 + SPEED * 20 * H - offsets, atol=1e-12)
 
 
 @pytest.mark.integration
-def test_bridge_fmu_matches_bridge_stepper(built, open_fmu):
+@pytest.mark.parametrize("m_w", [(0.0, 0.0, 0.0, 0.0), (1500.0, 800.0, 2000.0, 900.0)], ids=["massless", "wheelsets"])
+def test_bridge_fmu_matches_bridge_stepper(built, open_fmu, m_w):
+    """Slots with wheelset masses ``m_w[k]``: a moving mass, a fixed one (v = 0) and one off the deck."""
+    m_w = np.array(m_w)
     scenario = built.scenario
     bridge, _ = make_bridge(scenario)
     irr = make_track(scenario, bridge)
@@ -656,9 +693,9 @@ def test_bridge_fmu_matches_bridge_stepper(built, open_fmu):
     stepper = BridgeStepper(op, irr)
     responses = monitored_responses(scenario, bridge)
     R, correction = response_matrix(bridge, responses), PointLoadCorrection.of(bridge, responses)
-    f = open_fmu(built.bridge4, "bridge")
-    u = op.initial_state()
     slots = range(1, 5)
+    f = open_fmu(built.bridge4, "bridge", dict(zip(I.signal_names(("m_w",), 4), m_w)))
+    u = op.initial_state()
     for k in range(40):
         t1 = (k + 1) * H
         x = np.array([SPEED * t1, SPEED * t1 - 7.5, 12.5, -3.0])  # slot 4 off the deck
@@ -666,19 +703,27 @@ def test_bridge_fmu_matches_bridge_stepper(built, open_fmu):
         F = np.array([6e4, 4e4, 2e4 * np.sin(20 * t1), 5e4])
         f.set(f.names("x", slots) + f.names("v", slots) + f.names("F", slots), np.concatenate([x, v, F]))
         f.step(k * H)
-        u, kin = stepper.step(u, op.history(u), x, v, F)
+        u, kin, Fc = stepper.step_with_wheels(u, op.history(u), x, v, F, m_w)
         for q, ref in zip(("z", "zd", "zdd"), kin):
             np.testing.assert_allclose(f.get(f.names(q, slots)), ref, rtol=1e-12, atol=1e-15)
             assert f.get([f"{q}[4]"])[0] == 0.0
+        got = f.get(f.names("Fc", slots))
+        np.testing.assert_allclose(got, Fc, rtol=1e-12)
+        np.testing.assert_allclose(got, F + m_w * kin[2], rtol=1e-10)  # eq. (9): the wheelsets' inertia
+        assert got[3] == F[3] and (np.any(m_w) or got.tobytes() == F.tobytes())
+    assert np.any(m_w) == (np.max(np.abs(got - F)) > 1.0)  # the masses do load the deck here
     resp = R @ u[0]
-    correction.add_to(resp, x, F)  # as the coupled solver's recorder
+    correction.add_to(resp, x, Fc)  # as the coupled solver's recorder: the contact forces
     np.testing.assert_allclose(f.get(["deflection_mid", "moment_mid"]), resp, rtol=1e-12)
 
 
 @pytest.mark.integration
-def test_gauss_seidel_fixed_point_equals_coupled_solution(built, reference, open_fmu):
-    inst = built.system.instances()[0]
-    b = open_fmu(built.bridge, "bridge")
+@pytest.mark.parametrize("heavy", [False, True], ids=["massless_wheel", "heavy_wheel"])
+def test_gauss_seidel_fixed_point_equals_coupled_solution(built, reference, wheel, open_fmu, heavy):
+    """The bridge carries the wheelset (``m_w[1]``, the scenario's wheel mass); contact forces are its ``Fc``."""
+    system, reference = (wheel.system, wheel.reference) if heavy else (built.system, reference)
+    inst = system.instances()[0]
+    b = open_fmu(built.bridge, "bridge", {"m_w[1]": WHEEL["wheel_mass"] if heavy else 0.0})
     v = open_fmu(built.vehicles["sprung_mass"], inst.name, inst.parameters)
     n = len(reference.t) - 1
     F, R, iters = gauss_seidel(b, [(v, list(inst.slots))], n)
@@ -691,21 +736,25 @@ def test_gauss_seidel_fixed_point_equals_coupled_solution(built, reference, open
 
 
 THIRD_PARTY = '''
-"""A sprung-mass vehicle written against the documented trainbridge FMU interface only."""
+"""A sprung-mass vehicle written against the documented trainbridge FMU interface (version 2) only."""
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
 
 
 class ThirdPartySprungMass(Fmi2Slave):
-    """Mass m on a spring k and dashpot c over a massless wheel; Newmark average acceleration."""
+    """Mass m on a spring k and dashpot c over a wheelset of mass m_w; Newmark average acceleration.
+
+    The wheelset follows the rail (z, zd at the end of the step); its mass rides with the bridge,
+    so F is what the car puts on it: its weight, the sprung mass's and the suspension force.
+    """
 
     description = "third-party sprung mass"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.m, self.k, self.c, self.g, self.x0, self.speed = 5750.0, 1.595e6, 0.0, 9.81, 0.0, 27.0
-        self.z = self.zd = self.zdd = 0.0
+        self.m, self.m_w, self.k, self.c, self.g, self.x0, self.speed = 5750.0, 0.0, 1.595e6, 0.0, 9.81, 0.0, 27.0
+        self.z = self.zd = 0.0
         self.t = self.y = self.yd = self.ydd = 0.0
-        self.F = self.m * self.g
+        self.F = (self.m + self.m_w) * self.g
         out, inp, par = Fmi2Causality.output, Fmi2Causality.input, Fmi2Causality.parameter
 
         def reg(name, attr, causality, writable):
@@ -718,10 +767,10 @@ class ThirdPartySprungMass(Fmi2Slave):
         reg("x[1]", "x_out", out, False)
         reg("v[1]", "speed", out, False)
         reg("F[1]", "F", out, False)
-        for name in ("z", "zd", "zdd"):
+        for name in ("z", "zd"):
             reg(f"{name}[1]", name, inp, True)
-        for name, attr in (("mass", "m"), ("stiffness", "k"), ("damping", "c"), ("g", "g"), ("x0", "x0"),
-                           ("speed", "speed")):
+        for name, attr in (("mass", "m"), ("wheel_mass", "m_w"), ("stiffness", "k"), ("damping", "c"), ("g", "g"),
+                           ("x0", "x0"), ("speed", "speed")):
             reg(name, attr, par, True)
 
     @property
@@ -729,7 +778,7 @@ class ThirdPartySprungMass(Fmi2Slave):
         return self.x0 + self.speed * self.t
 
     def exit_initialization_mode(self):
-        self.F = self.m * self.g
+        self.F = (self.m + self.m_w) * self.g
 
     def do_step(self, current_time, step_size):
         h, m, k, c = step_size, self.m, self.k, self.c
@@ -738,12 +787,13 @@ class ThirdPartySprungMass(Fmi2Slave):
         vh = self.yd + 0.5 * h * self.ydd + 0.5 * h * ah
         y = (k * self.z + c * self.zd - m * ah - c * vh) / (m * A + c * Bv + k)
         self.y, self.yd, self.ydd = y, Bv * y + vh, A * y + ah
-        self.F = m * self.g + m * self.ydd             # weight plus inertia of the sprung mass
+        # weights plus the suspension's compression force on the wheelset (its inertia is the bridge's)
+        self.F = (m + self.m_w) * self.g + k * (self.z - y) + c * (self.zd - self.yd)
         self.t = current_time + step_size
         return True
 
     def _get_fmu_state(self):
-        return {key: getattr(self, key) for key in ("t", "y", "yd", "ydd", "F", "z", "zd", "zdd")}
+        return {key: getattr(self, key) for key in ("t", "y", "yd", "ydd", "F", "z", "zd")}
 
     def _set_fmu_state(self, state):
         for key, value in state.items():
@@ -752,7 +802,8 @@ class ThirdPartySprungMass(Fmi2Slave):
 
 
 @pytest.mark.integration
-def test_third_party_vehicle_fmu_in_the_gauss_seidel_loop(built, reference, open_fmu, tmp_path):
+def test_third_party_vehicle_fmu_in_the_gauss_seidel_loop(built, wheel, open_fmu, tmp_path):
+    """An FMU written without trainbridge code replaces the shipped one; the bridge carries its wheelset."""
     from pythonfmu import FmuBuilder
 
     script = tmp_path / "third_party_sprung_mass.py"
@@ -763,9 +814,10 @@ def test_third_party_vehicle_fmu_in_the_gauss_seidel_loop(built, reference, open
     finally:
         sys.path[:] = saved
         sys.modules.pop("third_party_sprung_mass", None)
-    inst = built.system.instances()[0]
-    b = open_fmu(built.bridge, "bridge")
-    v = open_fmu(fmu, "third_party", {"speed": SPEED, "x0": inst.parameters["x0"]})
+    inst = wheel.system.instances()[0]
+    reference = wheel.reference
+    b = open_fmu(built.bridge, "bridge", {"m_w[1]": WHEEL["wheel_mass"]})
+    v = open_fmu(fmu, "third_party", {"speed": SPEED, "x0": inst.parameters["x0"], "wheel_mass": WHEEL["wheel_mass"]})
     F, R, _ = gauss_seidel(b, [(v, list(inst.slots))], len(reference.t) - 1)
     assert np.max(np.abs(F[:, 0] - reference.contact[:, 0])) / np.max(reference.contact) < 1e-6
     ref = reference.responses[1:, 0]
@@ -820,11 +872,11 @@ def test_different_fmus_coexist_in_one_process(built, open_fmu):
     for k in range(5):
         b.set(["x[1]", "v[1]", "F[1]"], [5.0 + k, SPEED, 5e4])
         b.step(k * H)
-        w = b.get(["z[1]", "zd[1]", "zdd[1]"])
+        w = b.get(["z[1]", "zd[1]"])
         for name, inst in (("sprung_mass", s), ("moving_mass", m)):
-            inst.set(["z[1]", "zd[1]", "zdd[1]"], w)
+            inst.set(["z[1]", "zd[1]"], w)
             inst.step(k * H)
-            qs[name], F = refs[name].step(qs[name], *(w[j : j + 1] for j in range(3)))
+            qs[name], F = refs[name].step(qs[name], w[:1], w[1:], np.zeros(1))
             np.testing.assert_allclose(inst.get(["F[1]"]), F, rtol=1e-12)
 
 
@@ -869,106 +921,137 @@ def test_fmus_run_without_the_trainbridge_package(built, tmp_path):
     assert np.isfinite(out["bridge"]) and out["vehicle"] > 5750.0 * 9.81
 
 
-def _lag_gap(F, R, reference):
+def _lag_gap(F, R, reference, force_from: int = 0):
     """Gap of a one-pass (non-iterated) co-simulation to the coupled solution.
 
-    Returns the largest midspan-deflection difference over the peak deflection, the peak
-    deflection's relative error, and the largest contact-force difference over the dynamic force
-    range (max |F - F_static|).
+    ``F`` are the contact forces (the bridge's ``Fc``) and ``R`` the midspan deflections at
+    ``t = h, 2 h, ...``; the forces are compared from row ``force_from`` on. Returns the largest
+    midspan-deflection difference over the peak deflection, the peak deflection's relative error,
+    and the largest contact-force difference over the dynamic force range (max |F - F_static|).
     """
     Fr = reference.contact[1 : len(F) + 1, 0]
     Rr = reference.responses[1 : len(R) + 1, 0]
     dyn = np.max(np.abs(reference.contact[:, 0] - reference.contact[0, 0]))
     peak = np.max(np.abs(Rr))
-    return np.max(np.abs(R - Rr)) / peak, np.max(np.abs(R)) / peak - 1.0, np.max(np.abs(F - Fr)) / dyn
+    force = np.max(np.abs(F - Fr)[force_from:]) / dyn
+    return np.max(np.abs(R - Rr)) / peak, np.max(np.abs(R)) / peak - 1.0, force
 
 
-@pytest.fixture(scope="module")
-def jacobi(built, reference):
-    """A hand-written fixed-step master without iteration: every FMU steps on the others' outputs at t."""
-    inst = built.system.instances()[0]
+@pytest.fixture(scope="module", params=["massless_wheel", "heavy_wheel"])
+def lag_case(request, built, reference, wheel):
+    """A system for the masters without iteration and its run by a hand-written fixed-step master:
+    every FMU steps on the others' outputs at t; the contact force is the bridge's ``Fc``.
+
+    ``heavy_wheel`` puts the sprung mass on a heavy wheelset, which the bridge carries
+    (interface version 2: no acceleration crosses the interface, so the lag stays stable).
+    """
+    heavy = request.param == "heavy_wheel"
+    system, ref, ssp = (wheel.system, wheel.reference, wheel.ssp) if heavy else (built.system, reference, built.ssp)
+    inst = system.instances()[0]
     with ExitStack() as stack:
-        b = Instance(built.bridge, "bridge")
+        b = Instance(built.bridge, "bridge", {"m_w[1]": WHEEL["wheel_mass"] if heavy else 0.0})
         stack.callback(b.close)
         v = Instance(built.vehicles["sprung_mass"], inst.name, inst.parameters)
         stack.callback(v.close)
         F, R = [], []
-        for k in range(len(reference.t) - 1):
-            xvf, w = v.get(["x[1]", "v[1]", "F[1]"]), b.get(["z[1]", "zd[1]", "zdd[1]"])
+        for k in range(len(ref.t) - 1):
+            xvf, w = v.get(["x[1]", "v[1]", "F[1]"]), b.get(["z[1]", "zd[1]"])
             b.set(["x[1]", "v[1]", "F[1]"], xvf)
-            v.set(["z[1]", "zd[1]", "zdd[1]"], w)
+            v.set(["z[1]", "zd[1]"], w)
             b.step(k * H)
             v.step(k * H)
-            F.append(v.get(["F[1]"])[0])
+            F.append(b.get(["Fc[1]"])[0])
             R.append(b.get(["deflection_mid"])[0])
-    return np.array(F), np.array(R)
+    return SimpleNamespace(name=request.param, ssp=ssp, reference=ref, F=np.array(F), R=np.array(R))
+
+
+def _property(tool: str, case: SimpleNamespace) -> str:
+    """Name of the recorded lag gap: ``<tool>_gap`` (the classic sprung mass), ``<tool>_gap_<case>``."""
+    return f"{tool}_gap" if case.name == "massless_wheel" else f"{tool}_gap_{case.name}"
 
 
 @pytest.mark.integration
-def test_libcosim_runs_the_ssp_with_a_one_step_lag(built, reference, jacobi, record_property):
+def test_libcosim_runs_the_ssp_with_a_one_step_lag(lag_case, record_property):
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
 
+    reference = lag_case.reference
     log_output_level(CosimLogLevel.ERROR)
-    ex = CosimExecution.from_ssp_file(str(built.ssp), step_size=int(round(H * 1e9)))
+    ex = CosimExecution.from_ssp_file(str(lag_case.ssp), step_size=int(round(H * 1e9)))
     obs = CosimObserver.create_last_value()
     ex.add_observer(obs)
-    bi, vi = ex.slave_index_from_instance_name("bridge"), ex.slave_index_from_instance_name("vehicle01")
+    bi = ex.slave_index_from_instance_name("bridge")
     name = lambda v: v.name.decode() if isinstance(v.name, bytes) else v.name  # noqa: E731
     bvr = {name(v): v.reference for v in ex.slave_variables(bi)}
-    vvr = {name(v): v.reference for v in ex.slave_variables(vi)}
     F, R = [], []
     for _ in range(len(reference.t) - 1):
         assert ex.step(1)
-        F.append(obs.last_real_values(vi, [vvr["F[1]"]])[0])
+        F.append(obs.last_real_values(bi, [bvr["Fc[1]"]])[0])
         R.append(obs.last_real_values(bi, [bvr["deflection_mid"]])[0])
     F, R = np.array(F), np.array(R)
-    np.testing.assert_allclose(R, jacobi[1], rtol=1e-9, atol=1e-15)  # libcosim = plain Jacobi, no iteration
-    np.testing.assert_allclose(F, jacobi[0], rtol=1e-9)
+    # libcosim = plain Jacobi, no iteration, with the SSD's parameters (the bridge's m_w[1] too).
+    # Its clock counts integer ns: an axle on a node may land on the other element within roundoff,
+    # where N'' jumps, so z'' and with it the wheelset's inertia differ there by ~1e-7 (1e-14 massless)
+    tol = 1e-9 if lag_case.name == "massless_wheel" else 1e-6
+    assert float(np.max(np.abs(R - lag_case.R))) <= tol * float(np.max(np.abs(lag_case.R)))
+    assert float(np.max(np.abs(F - lag_case.F))) <= tol * float(np.max(np.abs(lag_case.F)))
     gap, peak, force = _lag_gap(F, R, reference)
-    record_property("libcosim_gap", {"deflection": gap, "peak": peak, "dynamic_force": force})
-    log.info("libcosim (no iteration): midspan deflection gap %.3f of the peak (peak %+.4f), contact force gap %.3f "
-             "of the dynamic range", gap, peak, force)
+    record_property(_property("libcosim", lag_case), {"deflection": gap, "peak": peak, "dynamic_force": force})
+    log.info("libcosim (no iteration, %s): midspan deflection gap %.3f of the peak (peak %+.4f), contact force gap "
+             "%.3f of the dynamic range", lag_case.name, gap, peak, force)
     assert 1e-3 < gap < 0.2 and abs(peak) < 0.05 and force < 0.6
 
 
 @pytest.mark.integration
-def test_fmpy_simulate_ssp_runs_the_system(built, reference, jacobi, record_property):
+def test_fmpy_simulate_ssp_runs_the_system(lag_case, record_property):
     from fmpy.ssp.simulation import simulate_ssp
 
+    reference = lag_case.reference
     n = len(reference.t) - 1
-    rows = simulate_ssp(str(built.ssp), stop_time=(n - 0.5) * H, step_size=H,
-                        parameter_set=S.fmpy_parameter_set(built.ssp))
+    rows = simulate_ssp(str(lag_case.ssp), stop_time=(n - 0.5) * H, step_size=H,
+                        parameter_set=S.fmpy_parameter_set(lag_case.ssp))
     assert len(rows) == n
-    F, R = rows["vehicle01.F[1]"], rows["bridge.deflection_mid"]
-    gap, peak, force = _lag_gap(F, R, reference)
-    record_property("fmpy_gap", {"deflection": gap, "peak": peak, "dynamic_force": force})
-    log.info("FMPy simulate_ssp: midspan deflection gap %.3f (peak %+.4f), contact force gap %.3f", gap, peak, force)
-    # FMPy starts every connection from 0 instead of the initial outputs; otherwise it is the same scheme
-    assert np.max(np.abs(R - jacobi[1])) < 0.05 * np.max(np.abs(R))
+    F, R = rows["bridge.Fc[1]"], rows["bridge.deflection_mid"]
+    # FMPy starts every connection from 0 instead of the initial outputs: the bridge's first step
+    # carries no wheel (F = 0 at x = 0), its contact force is 0
+    assert F[0] == 0.0 and rows["vehicle01.F[1]"][0] == reference.contact[0, 0]
+    gap, peak, force = _lag_gap(F, R, reference, force_from=1)
+    record_property(_property("fmpy", lag_case), {"deflection": gap, "peak": peak, "dynamic_force": force})
+    log.info("FMPy simulate_ssp (%s): midspan deflection gap %.3f (peak %+.4f), contact force gap %.3f",
+             lag_case.name, gap, peak, force)
+    # otherwise it is the same scheme
+    assert np.max(np.abs(R - lag_case.R)) < 0.05 * np.max(np.abs(R))
+    assert np.max(np.abs(F - lag_case.F)[1:]) < 0.05 * np.max(np.abs(lag_case.F - reference.contact[0, 0]))
     assert 1e-3 < gap < 0.2 and abs(peak) < 0.05 and force < 0.6
 
 
 @pytest.mark.integration
-def test_paper_bridge_fmu_steps_like_the_bridge_stepper(built, open_fmu):
+@pytest.mark.parametrize("wheelsets", [False, True], ids=["massless", "train_wheelsets"])
+def test_paper_bridge_fmu_steps_like_the_bridge_stepper(built, open_fmu, wheelsets):
     scenario = sc.load("paper")
     bridge, _ = make_bridge(scenario)
     train = make_train(scenario)
     op = BridgeOperator(bridge, H)
     stepper = BridgeStepper(op, make_track(scenario, bridge))
-    f = open_fmu(built.paper, "paper")
     slots = range(1, train.n_axles + 1)
+    m_w = train.m_w if wheelsets else np.zeros(train.n_axles)
+    params = I.bridge_parameter_values(H, m_w, train.n_axles) if wheelsets else {}
+    f = open_fmu(built.paper, "paper", params)
     u = op.initial_state()
     for k in range(4):
         x = 30.0 + SPEED * (k + 1) * H - train.axle_offsets
         v = np.full(train.n_axles, SPEED)
-        f.set(f.names("x", slots) + f.names("v", slots) + f.names("F", slots),
-              np.concatenate([x, v, train.static_loads]))
+        F = train.static_loads * (1.0 + 0.05 * np.sin(k + np.arange(train.n_axles)))
+        f.set(f.names("x", slots) + f.names("v", slots) + f.names("F", slots), np.concatenate([x, v, F]))
         f.step(k * H)
-        u, (z, _, zdd) = stepper.step(u, op.history(u), x, v, train.static_loads)
+        u, (z, zd, zdd), Fc = stepper.step_with_wheels(u, op.history(u), x, v, F, m_w)
         np.testing.assert_allclose(f.get(f.names("z", slots)), z, rtol=1e-10, atol=1e-15)
+        np.testing.assert_allclose(f.get(f.names("zd", slots)), zd, rtol=1e-10, atol=1e-13)
         np.testing.assert_allclose(f.get(f.names("zdd", slots)), zdd, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(f.get(f.names("Fc", slots)), Fc, rtol=1e-10)
+        np.testing.assert_allclose(Fc, F + m_w * zdd, rtol=1e-10)  # eq. (9)
+    assert wheelsets == (np.max(np.abs(Fc - F)) > 1.0)
     assert np.isfinite(f.get(["tension_cable22", "moment_G", "deflection_M"])).all()
 
 
