@@ -389,8 +389,10 @@ def bridge_parameter_values(dt: float, wheel_masses: Sequence[float], n_slots: i
 
     Slot ``k`` carries the train's axle ``k``; slots beyond the train's axles are massless.
     """
+    if len(wheel_masses) > n_slots:
+        raise ValueError(f"{len(wheel_masses)} wheelsets for {n_slots} slots: expected one slot per axle")
     masses = [float(m) for m in wheel_masses] + [0.0] * (n_slots - len(wheel_masses))
-    return {"dt": float(dt), **{f"m_w[{k}]": m for k, m in enumerate(masses[:n_slots], start=1)}}
+    return {"dt": float(dt), **{f"m_w[{k}]": m for k, m in enumerate(masses, start=1)}}
 
 
 def value_references(variables: Sequence[Variable]) -> dict[str, int]:

@@ -155,6 +155,7 @@ class BridgeStepper:
         self.irr = irregularity
         self._key = None
         self._pts = None
+        self._wheels = None
         self._Zcore = np.ascontiguousarray(op.Zfull[:, : op.n_dd])
 
     def _points(self, x: np.ndarray):
