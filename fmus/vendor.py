@@ -12,6 +12,9 @@ names the manifest (:data:`resources.MANIFEST`) gives.
 
 Builds are cached: an FMU whose stored build key (a hash of the code, the configuration and the
 embedded data) matches is not rebuilt.
+
+After PythonFMU's builder, the FMU's linux64 library is put behind the front library of
+:mod:`trainbridge.fmus.status_shim`, so that invalid variable accesses return ``fmi2Error``.
 """
 from __future__ import annotations
 
@@ -33,6 +36,7 @@ from trainbridge import models as _models_pkg
 
 from . import interface as I
 from . import resources as R
+from . import status_shim
 
 log = logging.getLogger(__name__)
 
@@ -141,7 +145,9 @@ def build_fmu(module: str, class_name: str, out: Path, stem: str, config: dict[s
     """
     h = code_hash(module)
     names = vendored_names(module, h)
-    manifest = {"code_hash": h, "version": _version(), "class": class_name, **names, **config}
+    front = {"function": status_shim.FLAG_FUNCTION, "platforms": list(status_shim.PLATFORMS),
+             "source": status_shim.source_hash()}
+    manifest = {"code_hash": h, "version": _version(), "class": class_name, "front": front, **names, **config}
     key = hashlib.sha256(json.dumps(manifest, sort_keys=True).encode())
     for name in sorted(data):
         key.update(name.encode())
@@ -168,7 +174,9 @@ def build_fmu(module: str, class_name: str, out: Path, stem: str, config: dict[s
             sys.path[:] = saved_path
             for mod in [m for m in set(sys.modules) - saved_modules if h in m]:
                 del sys.modules[mod]  # imported by the builder from the staging folder
-        # Native (non-Python) FMI hosts: ship the libpython loader shim (fmus/native.py).
+        status_shim.install(built)
+        # Native (non-Python) FMI hosts: ship the libpython loader shim (fmus/native.py); after
+        # the front library, whose install expects PythonFMU's library alone in binaries/linux64.
         from .native import make_native_loadable
         make_native_loadable(built)
         os.replace(built, target)

@@ -13,19 +13,28 @@ only adapt it to FMI:
   header, no pickle);
 * an exception inside ``doStep`` is logged (category ``logStatusDiscard``) and the step returns
   ``fmi2Discard`` with nothing changed; a failed initialisation is logged (``logStatusError``)
-  and every later step is discarded.
+  and every later step is discarded;
+* an invalid variable access returns ``fmi2Error`` through the FMU's front library
+  (:func:`front_library_hook`; ``trainbridge.fmus.status_shim``);
+* the model description declares the outputs ``initial="calculated"`` with their
+  initialisation dependencies (``ModelStructure/InitialUnknowns``, :func:`initial_unknowns`),
+  no direct feedthrough in ``ModelStructure/Outputs`` (``dependencies=""``: outputs change only
+  in ``doStep``) and the build's ``DefaultExperiment``.
 """
 from __future__ import annotations
 
 import ctypes
 import json
 import math
+import os
 import sys
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 from xml.etree.ElementTree import Element, SubElement
 
 import numpy as np
+from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from tb_loader import load_module, load_package
@@ -67,6 +76,89 @@ def all_finite(a: np.ndarray) -> bool:
     return math.isfinite(float(np.dot(a, a)))
 
 
+def front_library_hook(resources: Path, model_identifier: str, front: Mapping[str, Any] | None) -> Callable | None:
+    """The front library's "reject this call" function for this FMU instance, or None.
+
+    ``front`` is the manifest's description of the front library (``function``, ``platforms``).
+    Only a library the host has already loaded from this FMU's binaries is used
+    (``RTLD_NOLOAD``: nothing is loaded, e.g. when the builder instantiates the class); the
+    reference taken by the lookup is released at once, the host keeps the library loaded while
+    the instance lives.
+    """
+    if not front or not hasattr(os, "RTLD_NOLOAD"):
+        return None
+    import _ctypes
+
+    for platform in front.get("platforms", ()):
+        lib = Path(resources).parent / "binaries" / platform / f"{model_identifier}.so"
+        if not lib.is_file():
+            continue
+        try:
+            handle = ctypes.CDLL(str(lib), mode=os.RTLD_NOLOAD | os.RTLD_LOCAL)
+        except OSError:  # not the library the host loaded
+            continue
+        try:
+            address = ctypes.cast(getattr(handle, front["function"]), ctypes.c_void_p).value
+        except AttributeError:
+            address = None
+        finally:
+            _ctypes.dlclose(handle._handle)
+        if address:
+            return ctypes.CFUNCTYPE(None)(address)
+    return None
+
+
+#: Inputs each output block depends on at initialisation, by FMU kind: output block -> input
+#: blocks of the same group (the same car of a vehicle FMU, the same slot of the bridge); ``"*"``
+#: is every other output, on all groups; an output block not listed depends on every input.
+INITIAL_INPUTS: dict[str, dict[str, tuple[str, ...]]] = {
+    # x = x0 + v t - offset, v = speed: parameters only; F: eq. 9 with the wheel motion of its car
+    "vehicle": {"x": (), "v": (), "F": ("z", "zd", "zdd")},
+    # z, zd, zdd: deck at rest plus r(x) and its derivatives (speed); Fc: F at rest (no inertia
+    # yet); responses: the point-load terms of the slot forces
+    "bridge": {"z": ("x", "v"), "zd": ("x", "v"), "zdd": ("x", "v"), "Fc": ("F",), "*": ("x", "F")},
+}
+
+
+def _split(name: str) -> tuple[str, int | None]:
+    """``"F[3]" -> ("F", 3)``, ``"moment_G" -> ("moment_G", None)``."""
+    if name.endswith("]") and "[" in name:
+        base, index = name[:-1].split("[", 1)
+        return base, int(index)
+    return name, None
+
+
+def initial_unknowns(variables: Sequence, table: Mapping[str, tuple[str, ...]], group: int) -> dict[int, list[int]]:
+    """``ModelStructure/InitialUnknowns`` of a slave: output index -> indices of its knowns.
+
+    Parameters
+    ----------
+    variables : sequence of interface ``Variable``
+        In value-reference order (index = value reference + 1).
+    table : mapping
+        Output block -> the input blocks it depends on (see :data:`INITIAL_INPUTS`).
+    group : int
+        Number of consecutive block elements that share inputs (axles of a car; 1 for slots).
+
+    Every output also depends on every parameter (``initial="exact"`` knowns).
+    """
+    params = [k + 1 for k, v in enumerate(variables) if v.causality == "parameter"]
+    inputs = [(k + 1, *_split(v.name)) for k, v in enumerate(variables) if v.causality == "input"]
+    out: dict[int, list[int]] = {}
+    for k, v in enumerate(variables):
+        if v.causality != "output":
+            continue
+        base, i = _split(v.name)
+        blocks = table.get(base if i is not None else "*")
+        if blocks is None:
+            deps = [j for j, _, _ in inputs]
+        else:
+            deps = [j for j, b, m in inputs if b in blocks
+                    and (i is None or m is None or (m - 1) // group == (i - 1) // group)]
+        out[k + 1] = sorted(deps + params)
+    return out
+
+
 # ------------------------------------------------------------------------------------- the slave
 class TrainbridgeSlave(VariableStore):
     """Common FMI plumbing of the trainbridge slaves (subclasses add the physics calls).
@@ -102,6 +194,12 @@ class TrainbridgeSlave(VariableStore):
         self.version = str(self.manifest.get("version", "0"))
         self.work = np.zeros(0)
         self.bind_variables(self.define_variables())
+        self.reject_hook = front_library_hook(self.res, type(self).__name__, self.manifest.get("front"))
+        experiment = self.manifest.get("default_experiment")
+        if experiment:
+            self.default_experiment = DefaultExperiment(start_time=experiment.get("start_time"),
+                                                        stop_time=experiment.get("stop_time"),
+                                                        step_size=experiment.get("step_size"))
         self.state: dict[str, Any] = {"t": 0.0, "mode": "instantiated", "error": None, "lazy": False}
         self._update_mask()
         self._models = None
@@ -208,7 +306,8 @@ class TrainbridgeSlave(VariableStore):
 
     # --- model description -------------------------------------------------------------------
     def to_xml(self, model_options: dict | None = None) -> Element:
-        """PythonFMU's model description plus units (``UnitDefinitions`` and ``unit`` attributes)."""
+        """PythonFMU's model description plus units (``UnitDefinitions``, ``unit``), exact start values
+        and the model structure of :meth:`_model_structure`."""
         root = super().to_xml(model_options or {})
         units = sorted({v.unit for v in self.variables if v.unit})
         if units:
@@ -218,9 +317,32 @@ class TrainbridgeSlave(VariableStore):
                 SubElement(unit, "BaseUnit", {k: str(e) for k, e in self.interface.UNITS[u].items()})
             after = [k for k, child in enumerate(root) if child.tag in ("ModelExchange", "CoSimulation")]
             root.insert(after[-1] + 1 if after else 0, defs)
-        by_name = {v.name: v for v in self.variables}
         for sv in root.find("ModelVariables"):
-            v = by_name.get(sv.get("name"))
-            if v is not None and v.unit and v.type == "Real":
-                sv.find("Real").set("unit", v.unit)
+            k = self.vr.get(sv.get("name"))
+            if k is None or self.variables[k].type != "Real":
+                continue
+            real, v = sv.find("Real"), self.variables[k]
+            if v.unit:
+                real.set("unit", v.unit)
+            if real.get("start") is not None:  # shortest exact text (PythonFMU writes 16 digits)
+                real.set("start", repr(float(self.buf[k])))
+        self._model_structure(root.find("ModelStructure"))
         return root
+
+    def initial_group(self) -> int:
+        """Consecutive output / input elements that share initialisation inputs (a car's axles)."""
+        if self.manifest.get("kind") == "vehicle":
+            return int(self.interface.VEHICLE_KINDS[self.manifest["model"]].n_axles)
+        return 1
+
+    def _model_structure(self, structure: Element) -> None:
+        """No direct feedthrough in ``Outputs``; the calculated outputs in ``InitialUnknowns``."""
+        outputs = structure.find("Outputs")
+        if outputs is None:
+            return
+        for unknown in outputs:
+            unknown.set("dependencies", "")  # outputs change only in doStep
+        table = INITIAL_INPUTS.get(self.manifest.get("kind"), {})
+        initial = SubElement(structure, "InitialUnknowns")
+        for index, deps in initial_unknowns(self.variables, table, self.initial_group()).items():
+            SubElement(initial, "Unknown", index=str(index), dependencies=" ".join(map(str, deps)))

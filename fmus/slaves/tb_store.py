@@ -3,9 +3,16 @@
 Copied into every FMU (as ``_tb_store_<hash>``). ``getReal`` / ``setReal`` are a numpy gather /
 scatter on the buffer indexed by value reference (a slice when the value references are
 contiguous); the index of every value-reference list seen is validated once and kept.
+
+An invalid call (an unknown value reference, a variable of another type, a set of an output or
+of a parameter after initialisation, any String access) changes nothing, is logged
+(``logStatusError``) and calls :attr:`VariableStore.reject_hook`, which makes the FMU's front
+library return ``fmi2Error`` (``trainbridge.fmus.status_shim``). It never raises: an exception
+escaping a PythonFMU 0.7 access method is ``fmi2Fatal`` and frees the Python slave.
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -56,10 +63,13 @@ class VariableStore(Fmi2Slave):
             self._register(k, v)
         #: First value reference whose value is computed lazily (see :meth:`refresh`).
         self.lazy_from = n
+        #: Called (no arguments) when an access is rejected: marks the FMI call as fmi2Error.
+        self.reject_hook = None
 
     def _register(self, vr: int, v) -> None:
         kind = {"Real": float, "Integer": int, "Boolean": bool}[v.type]
-        initial = Fmi2Initial.exact if v.causality in ("output", "parameter") else None
+        # outputs are computed at initialisation (x = x0, F = static load, z = r(x)): calculated
+        initial = {"output": Fmi2Initial.calculated, "parameter": Fmi2Initial.exact}.get(v.causality)
         var = _VARIABLE_TYPES[v.type](
             v.name, causality=_CAUSALITY[v.causality], variability=_VARIABILITY[v.variability], initial=initial,
             description=v.description or None,
@@ -114,7 +124,10 @@ class VariableStore(Fmi2Slave):
         key = tuple(vrs)
         hit = self._get_index.get(key)
         if hit is None:
-            index = self._index(key)
+            index = self._checked_index(key, self._is_real)
+            if index is None:
+                self._reject(key, "Real", "get")
+                return [math.nan] * len(key)
             hit = (index, bool(key) and max(key) >= self.lazy_from)
             remember(self._get_index, key, hit, 64)
         if hit[1] and self.state["lazy"]:
@@ -125,42 +138,71 @@ class VariableStore(Fmi2Slave):
         key = tuple(vrs)
         index = self._set_index.get(key)
         if index is None:
-            try:
-                index = self._index(key)
-                ok = bool(self._real_writable[index].all())
-            except IndexError:
-                ok = False
-            if not ok:
-                self._reject(vrs, "Real")
+            index = self._checked_index(key, self._real_writable)
+            if index is None:
+                self._reject(key, "Real", "set")
                 return
             remember(self._set_index, key, index, 64)
         self.buf[index] = values
 
     def get_integer(self, vrs):
-        return [int(self.buf[k]) for k in vrs]
+        return self._get_typed(vrs, "Integer", int)
 
     def set_integer(self, vrs, values):
         self._set_typed(vrs, values, "Integer")
 
     def get_boolean(self, vrs):
-        return [bool(self.buf[k]) for k in vrs]
+        return self._get_typed(vrs, "Boolean", bool)
 
     def set_boolean(self, vrs, values):
         self._set_typed(vrs, values, "Boolean")
 
+    def get_string(self, vrs):
+        self._reject(vrs, "String", "get")  # no String variables
+        return [""] * len(vrs)
+
+    def set_string(self, vrs, values):
+        self._reject(vrs, "String", "set")
+
+    def _checked_index(self, vrs, allowed: np.ndarray) -> Any:
+        """Index of ``vrs`` (see :meth:`_index`) if every one is ``allowed``, else None."""
+        try:
+            index = self._index(vrs)
+        except IndexError:
+            return None
+        return index if bool(allowed[index].all()) else None
+
+    def _get_typed(self, vrs, type_: str, cast) -> list:
+        n = len(self.variables)
+        if not all(0 <= k < n and self._type[k] == type_ for k in vrs):
+            self._reject(vrs, type_, "get")
+            return [cast(0)] * len(vrs)
+        return [cast(self.buf[k]) for k in vrs]
+
     def _set_typed(self, vrs, values, type_: str) -> None:
+        n = len(self.variables)
+        if not all(0 <= k < n and self._type[k] == type_ and self._writable[k] for k in vrs):
+            self._reject(vrs, type_, "set")  # all or nothing, as for setReal
+            return
         for k, value in zip(vrs, values):
-            if not (0 <= k < len(self.variables)) or self._type[k] != type_ or not self._writable[k]:
-                self._reject([k], type_)
-                continue
             self.buf[k] = float(value)
 
-    def _reject(self, vrs, type_: str) -> None:
-        names = [self.variables[k].name if 0 <= k < len(self.variables) else f"<vr {k}>" for k in vrs]
-        bad = [n for k, n in zip(vrs, names) if not (0 <= k < len(self.variables)) or not self._writable[k]
-               or self._type[k] != type_]
-        self.log(f"set{type_} ignored: {bad} cannot be set now (inputs always, parameters only before "
-                 "exitInitializationMode; type must match)", Fmi2Status.error, "logStatusError")
+    def _reject(self, vrs, type_: str, what: str) -> None:
+        """Log an invalid access and make the call return ``fmi2Error`` (nothing was changed)."""
+        n = len(self.variables)
+        bad = []
+        for k in vrs:
+            if not 0 <= k < n:
+                bad.append(f"<vr {k}>")
+            elif self._type[k] != type_ or (what == "set" and not self._writable[k]):
+                bad.append(self.variables[k].name)
+        rule = ("inputs always, parameters only before exitInitializationMode; type must match" if what == "set"
+                else "unknown value reference or another type")
+        verdict = "cannot be set now" if what == "set" else "cannot be read"
+        self.log(f"{what}{type_} rejected: {bad} {verdict} ({rule})", Fmi2Status.error, "logStatusError")
+        hook = self.reject_hook
+        if hook is not None:
+            hook()
 
     def refresh(self) -> None:
         """Compute the lazily evaluated outputs (from :attr:`lazy_from` on)."""

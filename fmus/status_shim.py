@@ -1,0 +1,221 @@
+"""A native front library that lets a slave report ``fmi2Error`` from its variable access calls.
+
+PythonFMU 0.7's export library maps the outcome of a Python ``set_real`` / ``set_integer`` /
+``set_boolean`` / ``set_string`` (and of the getters) to a status as follows: a normal return is
+``fmi2OK`` whatever the method returns (the value is discarded), an exception escaping the
+method is ``fmi2Fatal`` and also releases the Python slave object (the instance is dead, the
+next call on it crashes). There is no way to return ``fmi2Error`` from Python.
+
+So every FMU gets, on platforms where a C compiler is available at build time (linux64 here), a
+small front library as ``binaries/<platform>/<modelIdentifier>.so``. It exports the 34 FMI 2.0
+functions and forwards each of them to PythonFMU's library, renamed :data:`INNER_NAME` and loaded
+from the same folder. For the variable access functions it clears a thread-local flag before
+forwarding and returns ``fmi2Error`` if the slave raised it meanwhile: the slave's Python code
+calls :data:`FLAG_FUNCTION` of the front library (found with ``dlopen(RTLD_NOLOAD)``, see
+``tb_slavebase``) when it rejects a call. The flag is thread-local because the Python code runs
+on the caller's thread, so two host threads never see each other's flag.
+
+Without a compiler the FMU keeps PythonFMU's library as it is (invalid calls are logged and
+return ``fmi2OK``); the build logs a warning.
+"""
+from __future__ import annotations
+
+import functools
+import hashlib
+import logging
+import shutil
+import subprocess
+import tempfile
+import zipfile
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+#: File name of PythonFMU's export library inside the FMU, next to the front library.
+INNER_NAME = "pythonfmu-export.so"
+#: Function of the front library that marks the current call as rejected (fmi2Error).
+FLAG_FUNCTION = "tb_fmi2_reject_call"
+#: Platform folders (FMI 2.0 names) the front library is compiled for.
+PLATFORMS = ("linux64",)
+
+# Signatures of the forwarded functions: (return type, name, parameter list, argument names).
+# FMI 2.0 types spelled out: component and states are pointers, Boolean and enums are int,
+# value references unsigned int, statuses int (fmi2OK 0 ... fmi2Error 3, fmi2Fatal 4).
+_C = "void *c"
+_FORWARD = [
+    ("const char *", "fmi2GetTypesPlatform", "void", ""),
+    ("const char *", "fmi2GetVersion", "void", ""),
+    ("int", "fmi2SetDebugLogging", f"{_C}, int on, size_t n, const char *const cats[]", "c, on, n, cats"),
+    ("void *", "fmi2Instantiate", "const char *name, int type, const char *guid, const char *res, "
+     "const void *callbacks, int visible, int logging_on", "name, type, guid, res, callbacks, visible, logging_on"),
+    ("void", "fmi2FreeInstance", _C, "c"),
+    ("int", "fmi2SetupExperiment", f"{_C}, int tol_defined, double tol, double t0, int stop_defined, double t1",
+     "c, tol_defined, tol, t0, stop_defined, t1"),
+    ("int", "fmi2EnterInitializationMode", _C, "c"),
+    ("int", "fmi2ExitInitializationMode", _C, "c"),
+    ("int", "fmi2Terminate", _C, "c"),
+    ("int", "fmi2Reset", _C, "c"),
+    ("int", "fmi2GetFMUstate", f"{_C}, void **s", "c, s"),
+    ("int", "fmi2SetFMUstate", f"{_C}, void *s", "c, s"),
+    ("int", "fmi2FreeFMUstate", f"{_C}, void **s", "c, s"),
+    ("int", "fmi2SerializedFMUstateSize", f"{_C}, void *s, size_t *n", "c, s, n"),
+    ("int", "fmi2SerializeFMUstate", f"{_C}, void *s, char *b, size_t n", "c, s, b, n"),
+    ("int", "fmi2DeSerializeFMUstate", f"{_C}, const char *b, size_t n, void **s", "c, b, n, s"),
+    ("int", "fmi2GetDirectionalDerivative", f"{_C}, const unsigned *u, size_t nu, const unsigned *k, size_t nk, "
+     "const double *dk, double *du", "c, u, nu, k, nk, dk, du"),
+    ("int", "fmi2SetRealInputDerivatives", f"{_C}, const unsigned *vr, size_t n, const int *o, const double *v",
+     "c, vr, n, o, v"),
+    ("int", "fmi2GetRealOutputDerivatives", f"{_C}, const unsigned *vr, size_t n, const int *o, double *v",
+     "c, vr, n, o, v"),
+    ("int", "fmi2DoStep", f"{_C}, double t, double h, int no_prior", "c, t, h, no_prior"),
+    ("int", "fmi2CancelStep", _C, "c"),
+    ("int", "fmi2GetStatus", f"{_C}, int kind, int *v", "c, kind, v"),
+    ("int", "fmi2GetRealStatus", f"{_C}, int kind, double *v", "c, kind, v"),
+    ("int", "fmi2GetIntegerStatus", f"{_C}, int kind, int *v", "c, kind, v"),
+    ("int", "fmi2GetBooleanStatus", f"{_C}, int kind, int *v", "c, kind, v"),
+    ("int", "fmi2GetStringStatus", f"{_C}, int kind, const char **v", "c, kind, v"),
+]
+# Variable access: forwarded with the thread-local rejection flag.
+_CHECKED = [
+    ("fmi2GetReal", "double *"), ("fmi2GetInteger", "int *"), ("fmi2GetBoolean", "int *"),
+    ("fmi2GetString", "const char **"), ("fmi2SetReal", "const double *"), ("fmi2SetInteger", "const int *"),
+    ("fmi2SetBoolean", "const int *"), ("fmi2SetString", "const char *const *"),
+]
+
+_HEAD = r"""/* Front library of a trainbridge FMU: forwards FMI 2.0 calls to PythonFMU's library and
+   turns a variable access the slave rejected into fmi2Error (generated by trainbridge). */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <string.h>
+
+#define TB_ERROR 3
+#define TB_FATAL 4
+
+static void *tb_inner;
+static __thread int tb_rejected;
+
+__attribute__((visibility("default"))) void %(flag)s(void) { tb_rejected = 1; }
+
+static void *tb_symbol(const char *name)
+{
+    return tb_inner ? dlsym(tb_inner, name) : NULL;
+}
+
+__attribute__((constructor)) static void tb_load(void)
+{
+    Dl_info info;
+    char path[4096];
+    const char *slash;
+    size_t dir;
+    if (!dladdr((void *)&tb_load, &info) || info.dli_fname == NULL) return;
+    slash = strrchr(info.dli_fname, '/');
+    dir = slash ? (size_t)(slash - info.dli_fname) + 1 : 0;
+    if (dir + sizeof("%(inner)s") > sizeof(path)) return;
+    memcpy(path, info.dli_fname, dir);
+    memcpy(path + dir, "%(inner)s", sizeof("%(inner)s"));
+    tb_inner = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (tb_inner == NULL) fprintf(stderr, "trainbridge FMU: cannot load %%s: %%s\n", path, dlerror());
+}
+
+/* The host unloads the FMU's library: unload PythonFMU's with it, as without the front. */
+__attribute__((destructor)) static void tb_unload(void)
+{
+    if (tb_inner != NULL) dlclose(tb_inner);
+    tb_inner = NULL;
+}
+"""
+
+
+def _forwarder(ret: str, name: str, params: str, args: str) -> str:
+    fail = {"void": "return;", "int": "return TB_FATAL;"}.get(ret, "return NULL;")
+    call = f"f({args})"
+    body = f"{call};" if ret == "void" else f"return {call};"
+    return (f"__attribute__((visibility(\"default\"))) {ret} {name}({params})\n{{\n"
+            f"    static {ret} (*f)({params});\n"
+            f"    if (f == NULL && (*(void **)&f = tb_symbol(\"{name}\")) == NULL) {fail}\n"
+            f"    {body}\n}}\n")
+
+
+def _checked(name: str, values: str) -> str:
+    params = f"{_C}, const unsigned *vr, size_t n, {values}v"
+    return (f"__attribute__((visibility(\"default\"))) int {name}({params})\n{{\n"
+            f"    static int (*f)({params});\n"
+            f"    int status;\n"
+            f"    if (f == NULL && (*(void **)&f = tb_symbol(\"{name}\")) == NULL) return TB_FATAL;\n"
+            f"    tb_rejected = 0;\n"
+            f"    status = f(c, vr, n, v);\n"
+            f"    if (tb_rejected && status < TB_ERROR) status = TB_ERROR;\n"
+            f"    tb_rejected = 0;\n"
+            f"    return status;\n}}\n")
+
+
+def source() -> str:
+    """The C source of the front library."""
+    parts = [_HEAD % {"flag": FLAG_FUNCTION, "inner": INNER_NAME}]
+    parts += [_forwarder(*f) for f in _FORWARD]
+    parts += [_checked(*f) for f in _CHECKED]
+    return "\n".join(parts)
+
+
+def source_hash() -> str:
+    """Hash (12 hex digits) of the front library's source (part of every FMU's build key)."""
+    return hashlib.sha256(source().encode()).hexdigest()[:12]
+
+
+def _compiler() -> str | None:
+    for cc in ("cc", "gcc", "clang"):
+        path = shutil.which(cc)
+        if path:
+            return path
+    return None
+
+
+@functools.lru_cache(maxsize=1)
+def _compiled() -> bytes | None:
+    """The front library for linux64 (compiled once per process), or None without a compiler."""
+    cc = _compiler()
+    if cc is None:
+        log.warning("no C compiler: FMUs keep PythonFMU's library (invalid set calls return fmi2OK)")
+        return None
+    with tempfile.TemporaryDirectory(prefix="tb_shim_") as tmp:
+        src, lib = Path(tmp) / "front.c", Path(tmp) / "front.so"
+        src.write_text(source(), encoding="utf-8")
+        run = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-o", str(lib), str(src), "-ldl"],
+                             capture_output=True, text=True)
+        if run.returncode != 0:
+            log.warning("compiling the FMU front library failed (FMUs keep PythonFMU's library): %s", run.stderr)
+            return None
+        return lib.read_bytes()
+
+
+def install(fmu: Path) -> bool:
+    """Put the front library into ``fmu`` (rewritten in place); True if it was installed.
+
+    ``binaries/linux64/<id>.so`` (PythonFMU's library) becomes ``binaries/linux64/`` +
+    :data:`INNER_NAME` and the front library takes its name. Other platforms are left as they are.
+    """
+    front = _compiled()
+    if front is None:
+        return False
+    fmu = Path(fmu)
+    with zipfile.ZipFile(fmu) as zf:
+        entries = [(info, zf.read(info)) for info in zf.infolist()]
+    names = {info.filename for info, _ in entries}
+    libs = [n for n in names if n.startswith("binaries/linux64/") and n.endswith(".so")]
+    if len(libs) != 1:
+        log.warning("%s: expected one linux64 library, found %s; front library not installed", fmu.name, libs)
+        return False
+    lib = libs[0]
+    inner = lib.rsplit("/", 1)[0] + "/" + INNER_NAME
+    tmp = fmu.with_suffix(".tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        for info, data in entries:
+            if info.filename == lib:
+                zf.writestr(inner, data)
+                zf.writestr(lib, front)
+            else:
+                zf.writestr(info, data)
+    tmp.replace(fmu)
+    return True
