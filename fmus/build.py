@@ -6,9 +6,16 @@ with its monitored responses and rail irregularity for the bridge FMU, the train
 for the vehicle instances, all in one :class:`SystemInputs` for a whole system. (The orchestrator
 translates a scenario into these, ``trainbridge.orchestrator.fmu_inputs``.)
 
-Vehicle FMUs do not depend on the system (one file per vehicle model type and consist size,
-instances differ by parameters); the bridge FMU embeds one bridge. Staging, hashing and the
-build cache are in :mod:`trainbridge.fmus.vendor`, the grouping of vehicles into instances in
+A vehicle FMU built alone is generic (one file per vehicle model type and consist size, its
+parameters' built-in defaults, ``<ClassName>[_x<n>].fmu``). A vehicle FMU built for a system
+defaults to its role there: its parameters' start values are those of the instance it was built
+for (preset, damping case, car data, ``x0``, ``speed``, ``dt``, ``g``, ...), so a tool that
+ignores the SSD's parameter bindings still runs the same train; the file name carries the build
+key (``<ClassName>[_x<n>]_<key>.fmu``) and instances with different values (e.g. two cars at
+different ``x0``) get different files. The bridge FMU embeds one bridge (keyed name too). Every
+FMU has a ``DefaultExperiment``: start 0, the system's step and passage duration (built alone:
+the ``dt`` default and :data:`STANDALONE_STOP_TIME`). Staging, hashing and the build cache are
+in :mod:`trainbridge.fmus.vendor`, the grouping of vehicles into instances in
 :mod:`trainbridge.fmus.instances`, the data formats in :mod:`trainbridge.fmus.resources`.
 
 Public functions: :func:`build_vehicle_fmu`, :func:`build_vehicle_fmus`, :func:`build_bridge_fmu`,
@@ -39,34 +46,68 @@ from .instances import VehicleInstance, vehicle_instances
 from .ssp import Component, Connector, Parameter, System, connect_slots, write_ssp
 from .vendor import SLAVES, build_fmu, code_hash
 
-__all__ = ["SLAVES", "SystemInputs", "SystemFMUs", "VehicleInstance", "build_vehicle_fmu", "build_vehicle_fmus",
-           "build_bridge_fmu", "build_fmus", "build_system", "code_hash", "vehicle_instances"]
+__all__ = ["SLAVES", "STANDALONE_STOP_TIME", "SystemInputs", "SystemFMUs", "VehicleInstance", "build_vehicle_fmu",
+           "build_vehicle_fmus", "build_bridge_fmu", "build_fmus", "build_system", "code_hash", "vehicle_instances"]
 
 log = logging.getLogger(__name__)
 
+#: Stop time of the default experiment of an FMU built alone (no system, no passage), s.
+STANDALONE_STOP_TIME = 10.0
+
+
+def _experiment(step_size: float, stop_time: float | None) -> dict[str, float]:
+    """The ``DefaultExperiment`` of an FMU (manifest entry): start 0, ``stop_time``, ``step_size``, s."""
+    stop = STANDALONE_STOP_TIME if stop_time is None else float(stop_time)
+    step = float(step_size)
+    if not (np.isfinite(step) and step > 0 and np.isfinite(stop) and stop > 0):
+        raise ValueError(f"default experiment: step {step!r} s and stop time {stop!r} s must be positive")
+    return {"start_time": 0.0, "stop_time": stop, "step_size": step}
+
 
 # ----------------------------------------------------------------------------------- vehicles
-def build_vehicle_fmu(model: str, out: Path, *, n_cars: int = 1, force: bool = False) -> Path:
+def build_vehicle_fmu(model: str, out: Path, *, n_cars: int = 1, defaults: Mapping[str, Any] | None = None,
+                      dt: float | None = None, stop_time: float | None = None, force: bool = False) -> Path:
     """Build the vehicle FMU of ``model`` (a key of :data:`interface.VEHICLE_KINDS`) into ``out``.
 
     Parameters
     ----------
     model : str
+        Vehicle model type.
     out : Path
+        Output folder.
     n_cars : int, default 1
         Number of identical cars the FMU carries (a consist, coupled one behind the other): its
         axles are ``x[1..n_cars * na]`` in train order, ``x0`` is the first car's leading axle.
+    defaults : mapping, optional
+        Start values of its parameters (the instance of a system it is built for; ``x0`` in m,
+        ``speed`` in m/s, ``dt`` in s, ...). None: the built-in defaults.
+    dt : float, optional
+        Step size of the default experiment, s (default: ``defaults["dt"]``, else the ``dt``
+        parameter's built-in default).
+    stop_time : float, optional
+        Stop time of the default experiment, s (default :data:`STANDALONE_STOP_TIME`).
     force : bool
         Rebuild even if an up-to-date FMU exists.
 
-    Returns the FMU path, ``out / "<ClassName>.fmu"`` (one car) or ``out / "<ClassName>_x<n>.fmu"``.
+    Returns
+    -------
+    Path
+        ``out / "<ClassName>.fmu"`` (one car) or ``out / "<ClassName>_x<n>.fmu"`` when built
+        alone; with ``defaults`` or ``stop_time`` (built for a system) the stem is followed by
+        ``_<build key>`` (10 hex digits), so that different roles never share a file.
     """
     if model not in I.VEHICLE_KINDS:
         raise ValueError(f"vehicle model {model!r}: expected one of {sorted(I.VEHICLE_KINDS)}")
     kind = I.VEHICLE_KINDS[model]
     stem = I.vehicle_fmu_stem(model, n_cars)
-    config = {"kind": "vehicle", "model": model, "n_cars": int(n_cars)}
-    return build_fmu(kind.module, kind.class_name, Path(out), stem, config, {}, force)
+    start = {v.name: v.start for v in I.vehicle_variables(model, defaults, n_cars) if v.causality == "parameter"}
+    step = start["dt"] if dt is None else dt
+    config: dict[str, Any] = {"kind": "vehicle", "model": model, "n_cars": int(n_cars),
+                              "default_experiment": _experiment(step, stop_time)}
+    if defaults:
+        config["defaults"] = {k: start[k] for k in defaults}  # cast to the variables' types
+    keyed = bool(defaults) or stop_time is not None
+    return build_fmu(kind.module, kind.class_name, Path(out), stem, config, {}, force, keyed=keyed)
 
 
 def build_vehicle_fmus(out: Path, models: Iterable[str] | None = None, *, force: bool = False) -> dict[str, Path]:
@@ -95,7 +136,8 @@ def _bridge_payload(bridge: LinearBridge) -> bytes:
 
 
 def build_bridge_fmu(bridge: LinearBridge, responses: Sequence[Response], irregularity: Mapping[str, Any], *,
-                     n_slots: int, dt: float, name: str, out: Path, force: bool = False) -> Path:
+                     n_slots: int, dt: float, name: str, out: Path, stop_time: float | None = None,
+                     force: bool = False) -> Path:
     """Build the bridge FMU of a linearised bridge into ``out``.
 
     Parameters
@@ -110,12 +152,17 @@ def build_bridge_fmu(bridge: LinearBridge, responses: Sequence[Response], irregu
     n_slots : int
         Number of contact slots K (at least the number of axles of the train).
     dt : float
-        Expected communication step, s (the default of the ``dt`` parameter).
+        Expected communication step, s (the default of the ``dt`` parameter and the step size
+        of the default experiment).
     name : str
         System name; the FMU is ``out / "TrainbridgeBridge_<name>_<build key>.fmu"`` (the key,
-        10 hex digits, changes with the bridge, responses, irregularity, K and ``dt``).
+        10 hex digits, changes with the bridge, responses, irregularity, K, ``dt`` and the stop
+        time).
     out : Path
         Output folder.
+    stop_time : float, optional
+        Stop time of the default experiment (the passage duration), s; default
+        :data:`STANDALONE_STOP_TIME`.
     force : bool
         Rebuild even if an up-to-date FMU exists.
     """
@@ -130,7 +177,8 @@ def build_bridge_fmu(bridge: LinearBridge, responses: Sequence[Response], irregu
     config = {"kind": "bridge", "bridge": {
         "name": bridge.structure.name, "file": "bridge.npz", "n_slots": int(n_slots),
         "dt": float(dt), "responses": _response_config(responses),
-        "irregularity": irregularity, "x_range": list(bridge.x_range)}}
+        "irregularity": irregularity, "x_range": list(bridge.x_range)},
+        "default_experiment": _experiment(dt, stop_time)}
     slug = re.sub(r"[^A-Za-z0-9_-]", "_", str(name))
     return build_fmu(I.BRIDGE_MODULE, I.BRIDGE_CLASS, Path(out), f"{I.BRIDGE_CLASS}_{slug}", config, data, force,
                      keyed=True)
@@ -193,8 +241,9 @@ class SystemInputs:
 class SystemFMUs:
     """The FMUs of a system: the bridge FMU, the vehicle FMUs and the vehicle instances.
 
-    ``vehicles`` maps :attr:`VehicleInstance.fmu_key` (the model, plus ``_x<n>`` for a consist of
-    n cars) to the FMU file; :meth:`fmu` gives an instance's FMU.
+    ``vehicles`` maps each instance's name to its FMU file (built for that instance's role;
+    instances with equal model, consist size and parameter values share one file); :meth:`fmu`
+    gives an instance's FMU.
     """
 
     bridge: Path
@@ -204,7 +253,7 @@ class SystemFMUs:
 
     def fmu(self, instance: VehicleInstance) -> Path:
         """The FMU file of a vehicle instance."""
-        return self.vehicles[instance.fmu_key]
+        return self.vehicles[instance.name]
 
 
 def build_fmus(system: SystemInputs, out: Path, *, n_slots: int | None = None, force: bool = False,
@@ -214,6 +263,8 @@ def build_fmus(system: SystemInputs, out: Path, *, n_slots: int | None = None, f
     ``n_slots``: contact slots of the bridge FMU (default: one per axle of the train).
     ``consist``: consecutive identical cars share one consist FMU instance (see
     :func:`instances.vehicle_instances`); False gives one single-car instance per vehicle.
+    Every FMU's default experiment is the passage (``system.duration``) at ``system.dt``; each
+    vehicle FMU defaults to the parameters of its instance (one build per distinct role).
     """
     instances = system.instances(consist)
     total = sum(len(v.slots) for v in instances)
@@ -221,9 +272,15 @@ def build_fmus(system: SystemInputs, out: Path, *, n_slots: int | None = None, f
     if n_slots < total:
         raise ValueError(f"n_slots = {n_slots}: the train has {total} axles, each needs a slot")
     bridge = build_bridge_fmu(system.bridge, system.responses, system.irregularity, n_slots=n_slots, dt=system.dt,
-                              name=system.name, out=out, force=force)
-    kinds = sorted({(v.fmu_key, v.model, v.n_cars) for v in instances})
-    vehicles = {key: build_vehicle_fmu(model, out, n_cars=n, force=force) for key, model, n in kinds}
+                              name=system.name, out=out, stop_time=system.duration, force=force)
+    roles: dict[str, Path] = {}
+    vehicles = {}
+    for inst in instances:
+        role = json.dumps([inst.model, inst.n_cars, inst.parameters], sort_keys=True)
+        if role not in roles:
+            roles[role] = build_vehicle_fmu(inst.model, out, n_cars=inst.n_cars, defaults=inst.parameters,
+                                            dt=system.dt, stop_time=system.duration, force=force)
+        vehicles[inst.name] = roles[role]
     return SystemFMUs(bridge, vehicles, instances, n_slots)
 
 

@@ -45,7 +45,11 @@ class VehicleInstance:
 
     @property
     def fmu_key(self) -> str:
-        """Key of its FMU in ``SystemFMUs.vehicles``: the model, plus ``_x<n>`` for a consist."""
+        """Its vehicle FMU type: the model, plus ``_x<n>`` for a consist of n cars.
+
+        The FMU file itself is built for the instance's role (its parameter values,
+        ``build.build_fmus``); ``SystemFMUs.fmu`` gives it.
+        """
         return self.model if self.n_cars == 1 else f"{self.model}_x{self.n_cars}"
 
 
