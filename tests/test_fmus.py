@@ -423,8 +423,9 @@ def test_every_fmu_validates(built):
     assert units["moment_G"] == "N.m" and units["tension_cable22"] == "N" and units["deflection_M"] == "m"
     assert units["zdd[32]"] == "m/s2" and units["Fc[32]"] == "N" and units["m_w[32]"] == "kg" and "x[33]" not in units
     with zipfile.ZipFile(built.ssp) as zf:
-        assert sorted(zf.namelist()) == ["SystemStructure.ssd", f"resources/{built.bridge.name}",
-                                         "resources/TrainbridgeSprungMass.fmu"]
+        names = sorted(zf.namelist())
+    assert names[:2] == ["SystemStructure.ssd", f"resources/{built.bridge.name}"] and len(names) == 3
+    assert names[2].startswith("resources/TrainbridgeSprungMass_")  # built for its role (keyed)
     assert built.bridge.name.startswith("TrainbridgeBridge_beam_") and built.bridge != built.bridge4
     assert built.consist.name == "TrainbridgeCar10dof_x3.fmu"
     md = read_model_description(str(built.consist))
@@ -609,7 +610,7 @@ def test_master_gives_the_same_run_with_consists_and_single_cars(built):
     fmus_c, consist = _paper_master(scenario, system, built.out, True, 20)
     fmus_s, single = _paper_master(scenario, system, built.out, False, 20)
     assert [len(v.slots) for v in fmus_c.instances] == [4, 28] and len(fmus_s.instances) == 8
-    assert fmus_c.fmu(fmus_c.instances[1]).name == "TrainbridgeCar10dof_x7.fmu"
+    assert fmus_c.fmu(fmus_c.instances[1]).name.startswith("TrainbridgeCar10dof_x7_")
     assert consist.iterations[1:].min() > 1
     # the forces of a consist are bitwise those of its cars; the axle positions may differ in the
     # last bit (x0 + v t - offset from the consist's or from each car's leading axle)
@@ -636,13 +637,13 @@ def test_ssp_of_the_paper_train_with_a_consist(built):
         ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
         comps = [c.get("name") for c in ssd.iter(f"{{{ns['ssd']}}}Component")]
         if expected:
-            assert comps == expected and "resources/TrainbridgeCar10dof_x7.fmu" in files
+            assert comps == expected and any(f.startswith("resources/TrainbridgeCar10dof_x7_") for f in files)
             conns = {(c.get("startElement"), c.get("startConnector"), c.get("endConnector"))
                      for c in ssd.iter(f"{{{ns['ssd']}}}Connection")}
             assert ("vehicle02_08", "F[28]", "F[32]") in conns and ("bridge", "zd[5]", "zd[1]") in conns
             assert not any(c[1].startswith(("zdd", "Fc")) for c in conns)  # interface version 2
         else:
-            assert len(comps) == 9 and "resources/TrainbridgeCar10dof_x7.fmu" not in files
+            assert len(comps) == 9 and not any("_x7" in f for f in files)
         bound = {q.name: float(q.value) for q in S.fmpy_parameter_set(ssp).parameters if q.name.startswith("bridge.")}
         assert bound == {"bridge.dt": H, **{f"bridge.m_w[{k}]": m for k, m in enumerate(system.train.m_w, 1)}}
 
@@ -842,8 +843,9 @@ def test_failing_step_is_discarded_not_fatal(built, open_fmu):
     v.step(0.0)  # the instance is still alive and steps normally
     F = v.get(["F[1]"])[0]
     assert np.isfinite(F)
-    v.set(["F[1]"], [1.0])  # an output
-    v.set(["mass"], [1.0])  # a fixed parameter after initialisation
+    for name in ("F[1]", "mass"):  # an output, a fixed parameter after initialisation: fmi2Error
+        with pytest.raises(FMICallException, match="status 3"):
+            v.set([name], [1.0])
     assert v.get(["F[1]", "mass"]).tolist() == [F, 5750.0]
     assert sum(cat == "logStatusError" and "cannot be set now" in msg for _, cat, msg in messages) == 2
     bad_msgs: list = []
