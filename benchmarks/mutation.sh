@@ -22,8 +22,10 @@ children=${MUTATION_CHILDREN:-1}
 if [ "$#" -gt 0 ]; then
     modules=("$@")
 else
+    # the impact factor lived in the orchestrator before; a module missing from a commit is skipped
     modules=(trainbridge.models.integrators trainbridge.models.responses trainbridge.orchestrator.impact
-             trainbridge.models.impact trainbridge.models.vehicles trainbridge.models.coupled)
+             trainbridge.models.impact trainbridge.models.vehicles trainbridge.models.vehicle_base
+             trainbridge.models.simple_vehicles trainbridge.models.car10dof trainbridge.models.coupled)
 fi
 
 echo "scratch clone: $work/repo"
