@@ -137,7 +137,7 @@ def _bridge_payload(bridge: LinearBridge) -> bytes:
 
 def build_bridge_fmu(bridge: LinearBridge, responses: Sequence[Response], irregularity: Mapping[str, Any], *,
                      n_slots: int, dt: float, name: str, out: Path, stop_time: float | None = None,
-                     force: bool = False) -> Path:
+                     start: Mapping[str, float] | None = None, force: bool = False) -> Path:
     """Build the bridge FMU of a linearised bridge into ``out``.
 
     Parameters
@@ -163,6 +163,9 @@ def build_bridge_fmu(bridge: LinearBridge, responses: Sequence[Response], irregu
     stop_time : float, optional
         Stop time of the default experiment (the passage duration), s; default
         :data:`STANDALONE_STOP_TIME`.
+    start : mapping, optional
+        Start values of slot inputs and parameters by name (``x[k]``, ``v[k]``, ``F[k]``,
+        ``m_w[k]``; see :func:`interface.bridge_variables`); part of the build key.
     force : bool
         Rebuild even if an up-to-date FMU exists.
     """
@@ -177,7 +180,8 @@ def build_bridge_fmu(bridge: LinearBridge, responses: Sequence[Response], irregu
     config = {"kind": "bridge", "bridge": {
         "name": bridge.structure.name, "file": "bridge.npz", "n_slots": int(n_slots),
         "dt": float(dt), "responses": _response_config(responses),
-        "irregularity": irregularity, "x_range": list(bridge.x_range)},
+        "irregularity": irregularity, "x_range": list(bridge.x_range),
+        "start": {k: float(v) for k, v in (start or {}).items()}},
         "default_experiment": _experiment(dt, stop_time)}
     slug = re.sub(r"[^A-Za-z0-9_-]", "_", str(name))
     return build_fmu(I.BRIDGE_MODULE, I.BRIDGE_CLASS, Path(out), f"{I.BRIDGE_CLASS}_{slug}", config, data, force,
@@ -256,6 +260,22 @@ class SystemFMUs:
         return self.vehicles[instance.name]
 
 
+def bridge_start(system: SystemInputs) -> dict[str, float]:
+    """The bridge FMU's role defaults in a system: each slot's wheel at t = 0 and its wheelset mass.
+
+    Slot ``k`` carries the train's axle ``k`` (at ``start_x`` less its offset, at the train's
+    speed, with its static wheel load and wheelset mass); spare slots keep their defaults (off
+    the deck, massless).
+    """
+    train = system.train
+    x0 = system.start_x - np.asarray(train.axle_offsets, dtype=float)
+    out: dict[str, float] = {}
+    for k in range(train.n_axles):
+        out.update({f"x[{k + 1}]": float(x0[k]), f"v[{k + 1}]": float(system.speed),
+                    f"F[{k + 1}]": float(train.static_loads[k]), f"m_w[{k + 1}]": float(train.m_w[k])})
+    return out
+
+
 def build_fmus(system: SystemInputs, out: Path, *, n_slots: int | None = None, force: bool = False,
                consist: bool = True) -> SystemFMUs:
     """Build the bridge FMU and the vehicle FMUs of a system.
@@ -272,7 +292,8 @@ def build_fmus(system: SystemInputs, out: Path, *, n_slots: int | None = None, f
     if n_slots < total:
         raise ValueError(f"n_slots = {n_slots}: the train has {total} axles, each needs a slot")
     bridge = build_bridge_fmu(system.bridge, system.responses, system.irregularity, n_slots=n_slots, dt=system.dt,
-                              name=system.name, out=out, stop_time=system.duration, force=force)
+                              name=system.name, out=out, stop_time=system.duration,
+                              start=bridge_start(system), force=force)
     roles: dict[str, Path] = {}
     vehicles = {}
     for inst in instances:

@@ -77,12 +77,10 @@ read after it are at ``t + h``. Both FMUs integrate with Newmark's average-accel
 * the bridge FMU takes ``x, v, F`` at ``t + h`` and returns ``z, zd, zdd``, the contact forces
   ``Fc`` and the responses at ``t + h``.
 
-Interface version 2 (:data:`INTERFACE_VERSION`): the wheelsets' (unsprung) masses travel with
-the bridge, as moving masses at the contact points; the vehicles exchange only the forces of
-their suspensions, driven by displacement and velocity. No acceleration feeds a force through
-the interface, so even a master that does not iterate (a plain fixed-step one, one step of lag)
-is stable for vehicles with heavy wheelsets: the explicit coupling runs through the suspension
-springs and dampers only.
+Interface version 2 (:data:`INTERFACE_VERSION`): the wheelsets' masses ride with the bridge as
+moving masses; the vehicles give only their suspension forces, driven by displacement and
+velocity. No acceleration feeds a force through the interface, so a master that does not
+iterate is stable for heavy wheelsets (the lag runs through springs and dampers only).
 
 A master predicts the wheel positions at ``t + h`` from the vehicle outputs at ``t``
 (``x + v h``, exact at constant speed), then iterates bridge and vehicles within the step (restoring
@@ -110,28 +108,11 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
-__all__ = [
-    "Variable",
-    "VehicleKind",
-    "ResponseOutput",
-    "VEHICLE_KINDS",
-    "BRIDGE_CLASS",
-    "BRIDGE_MODULE",
-    "UNITS",
-    "OFF_DECK_X",
-    "PRESETS",
-    "vehicle_variables",
-    "vehicle_fmu_stem",
-    "bridge_variables",
-    "value_references",
-    "block",
-    "response_output_name",
-    "response_output",
-    "CAR_DATA",
-    "POINT_PARAMETERS",
-    "fmu_parameters",
-    "spec_fields",
-]
+__all__ = ["Variable", "VehicleKind", "ResponseOutput", "VEHICLE_KINDS", "BRIDGE_CLASS", "BRIDGE_MODULE",
+           "UNITS", "OFF_DECK_X", "PRESETS", "vehicle_variables", "vehicle_fmu_stem", "bridge_variables",
+           "value_references", "block", "response_output_name", "response_output", "CAR_DATA",
+           "POINT_PARAMETERS", "fmu_parameters", "spec_fields", "INTERFACE_VERSION", "WHEEL_SIGNALS",
+           "RAIL_SIGNALS", "CONTACT_SIGNAL", "signal_names", "bridge_parameter_values"]
 
 #: Start value of the bridge slots' ``x[k]``: far off the deck, so an unused slot carries no load.
 OFF_DECK_X = -1.0e6
@@ -362,15 +343,20 @@ def vehicle_variables(model: str, defaults: Mapping[str, object] | None = None, 
     )
 
 
-def bridge_variables(n_slots: int, responses: Sequence[ResponseOutput], dt: float = 0.005) -> list[Variable]:
-    """All variables of a bridge FMU with ``n_slots`` contact slots, in value-reference order."""
+def bridge_variables(n_slots: int, responses: Sequence[ResponseOutput], dt: float = 0.005,
+                     start: Mapping[str, float] | None = None) -> list[Variable]:
+    """All variables of a bridge FMU with ``n_slots`` contact slots, in value-reference order.
+
+    ``start``: start values of inputs and parameters by name (``x[1]``, ``m_w[1]``, ...), so that a
+    bridge built for a system starts as the system does, even under a master that binds nothing.
+    """
     if isinstance(n_slots, bool) or not isinstance(n_slots, int) or n_slots < 1:
         raise ValueError(f"n_slots = {n_slots!r}: expected an integer >= 1")
     names = [r.name for r in responses]
     if len(set(names)) != len(names):
         raise ValueError(f"response output names must be unique, got {names}")
     K = n_slots
-    return (
+    out = (
         _signals("x", K, "input", OFF_DECK_X, "m", "position of the wheel in slot {i}")
         + _signals("v", K, "input", 0.0, "m/s", "horizontal speed of the wheel in slot {i}")
         + _signals("F", K, "input", 0.0, "N", "force of the car on the wheelset in slot {i}, compression positive")
@@ -382,13 +368,17 @@ def bridge_variables(n_slots: int, responses: Sequence[ResponseOutput], dt: floa
         + [_p(f"m_w[{i}]", 0.0, "kg", f"mass of the wheelset in slot {i} (moving with it)") for i in range(1, K + 1)]
         + [Variable(r.name, "Real", "output", 0.0, r.unit, r.description) for r in responses]
     )
+    if start:
+        unknown = sorted(set(start) - {v.name for v in out if v.causality != "output"})
+        if unknown:
+            raise ValueError(f"start values for {unknown}: expected inputs or parameters of the bridge FMU")
+        out = [replace(v, start=float(start[v.name])) if v.name in start else v for v in out]
+    return out
 
 
 def bridge_parameter_values(dt: float, wheel_masses: Sequence[float], n_slots: int) -> dict[str, float]:
-    """Parameter values of a bridge FMU instance: ``dt`` (s) and each slot's wheelset mass ``m_w[k]`` (kg).
-
-    Slot ``k`` carries the train's axle ``k``; slots beyond the train's axles are massless.
-    """
+    """Parameter values of a bridge FMU instance: ``dt`` (s) and each slot's wheelset mass ``m_w[k]``
+    (kg); slot ``k`` carries the train's axle ``k``, slots beyond the train's axles are massless."""
     if len(wheel_masses) > n_slots:
         raise ValueError(f"{len(wheel_masses)} wheelsets for {n_slots} slots: expected one slot per axle")
     masses = [float(m) for m in wheel_masses] + [0.0] * (n_slots - len(wheel_masses))

@@ -27,7 +27,7 @@ class TrainbridgeBridge(TrainbridgeSlave):
     def define_variables(self):
         cfg = self.manifest["bridge"]
         outs = [self.interface.ResponseOutput(r["output"], r["unit"], r["description"]) for r in cfg["responses"]]
-        return self.interface.bridge_variables(int(cfg["n_slots"]), outs, float(cfg["dt"]))
+        return self.interface.bridge_variables(int(cfg["n_slots"]), outs, float(cfg["dt"]), cfg.get("start"))
 
     # --- set-up ----------------------------------------------------------------------------
     def initialize(self) -> None:
