@@ -38,6 +38,11 @@ from . import interface as I
 from . import resources as R
 from . import status_shim
 
+# The installed PythonFMU, imported before any FMU runs in this process: an FMU's runtime puts its
+# own embedded copy under the name ``pythonfmu`` into sys.modules, from a folder that is deleted
+# when the FMU is unloaded, and a builder taken from that copy writes FMUs without binaries.
+import pythonfmu.builder as _pythonfmu_builder  # noqa: E402
+
 log = logging.getLogger(__name__)
 
 SLAVES = Path(__file__).parent / "slaves"
@@ -122,6 +127,16 @@ def _stage(stage: Path, module: str, names: Mapping[str, Any], manifest: Mapping
     return script
 
 
+def _installed_builder():
+    """PythonFMU's ``FmuBuilder`` of the installed package (see the import above)."""
+    builder = _pythonfmu_builder
+    if not Path(builder.__file__).is_file():  # imported from an FMU's deleted copy after all
+        for name in [m for m in sys.modules if m == "pythonfmu" or m.startswith("pythonfmu.")]:
+            del sys.modules[name]
+        import pythonfmu.builder as builder
+    return builder.FmuBuilder
+
+
 def build_fmu(module: str, class_name: str, out: Path, stem: str, config: dict[str, Any],
               data: Mapping[str, bytes], force: bool, keyed: bool = False) -> Path:
     """Stage the sources and data of one FMU and run PythonFMU's builder (cached by build key).
@@ -157,8 +172,7 @@ def build_fmu(module: str, class_name: str, out: Path, stem: str, config: dict[s
     if not force and target.is_file() and stored_key(target) == manifest["build_key"]:
         log.info("%s is up to date", target)
         return target
-    from pythonfmu import FmuBuilder
-
+    FmuBuilder = _installed_builder()
     target.parent.mkdir(parents=True, exist_ok=True)
     saved_path, saved_modules = list(sys.path), set(sys.modules)
     with tempfile.TemporaryDirectory(prefix="tb_fmu_", dir=target.parent) as tmp:

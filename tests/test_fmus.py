@@ -1085,3 +1085,28 @@ def test_cli_builds_the_system(tmp_path):
     with zipfile.ZipFile(tmp_path / "out" / "system.ssp") as zf:
         ssd = zf.read("SystemStructure.ssd").decode()
     assert 'name="vehicle02"' in ssd and 'startConnector="F[1]"' in ssd and 'endConnector="F[2]"' in ssd
+
+
+BUILD_AFTER_RUN = r'''
+import copy, sys
+from pathlib import Path
+from trainbridge.orchestrator import scenario as sc
+from trainbridge.orchestrator.cosim import run_cosimulation
+s = sc.load(sys.argv[1])
+run_cosimulation(s, "iterative", fmu_dir=Path(sys.argv[2]))
+s = copy.deepcopy(s)
+s["train"]["speed_kmh"] = float(sys.argv[3])  # another role: new FMUs, built after FMUs have run here
+print(run_cosimulation(s, "iterative", fmu_dir=Path(sys.argv[2])).n_steps)
+'''
+
+
+@pytest.mark.integration
+def test_fmus_built_after_fmus_ran_in_the_process_have_binaries(tmp_path):
+    """An FMU's runtime registers its embedded PythonFMU copy as ``pythonfmu``; a build that took
+    the builder from it wrote FMUs without binaries. The first process builds and caches, the
+    second runs the cached FMUs first, then builds new ones."""
+    scenario = str(Path(__file__).parent / "data" / "master" / "sprung.toml")
+    for speed in ("90", "80"):
+        run = subprocess.run([sys.executable, "-c", BUILD_AFTER_RUN, scenario, str(tmp_path), speed],
+                             capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0, run.stderr[-2000:]
