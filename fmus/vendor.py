@@ -35,6 +35,7 @@ from typing import Any
 from trainbridge import models as _models_pkg
 
 from . import interface as I
+from . import native
 from . import resources as R
 from . import status_shim
 
@@ -162,7 +163,8 @@ def build_fmu(module: str, class_name: str, out: Path, stem: str, config: dict[s
     names = vendored_names(module, h)
     front = {"function": status_shim.FLAG_FUNCTION, "platforms": list(status_shim.PLATFORMS),
              "source": status_shim.source_hash()}
-    manifest = {"code_hash": h, "version": _version(), "class": class_name, "front": front, **names, **config}
+    manifest = {"code_hash": h, "version": _version(), "class": class_name, "front": front,
+                "native_loader": native.NATIVE_LOADER_VERSION, **names, **config}
     key = hashlib.sha256(json.dumps(manifest, sort_keys=True).encode())
     for name in sorted(data):
         key.update(name.encode())
@@ -191,8 +193,7 @@ def build_fmu(module: str, class_name: str, out: Path, stem: str, config: dict[s
         status_shim.install(built)
         # Native (non-Python) FMI hosts: ship the libpython loader shim (fmus/native.py); after
         # the front library, whose install expects PythonFMU's library alone in binaries/linux64.
-        from .native import make_native_loadable
-        make_native_loadable(built)
+        native.make_native_loadable(built)
         os.replace(built, target)
     log.info("built %s (%s, code %s)", target, class_name, h)
     return target
