@@ -18,6 +18,7 @@ import pytest
 from trainbridge.orchestrator.coupling import (
     ACCELERATIONS,
     IQNILS,
+    IQNIMVJ,
     SCHEMES,
     AbsoluteConvergence,
     AllOf,
@@ -183,7 +184,7 @@ def test_plain_gauss_seidel_diverges_when_strongly_coupled(strongly_coupled):
     assert result.residual_norm > 1e6 * initial  # grows like 3^k
 
 
-@pytest.mark.parametrize("acceleration", ["aitken", "iqn-ils"])
+@pytest.mark.parametrize("acceleration", ["aitken", "iqn-ils", "iqn-imvj"])
 def test_aitken_and_iqn_ils_converge_when_strongly_coupled(strongly_coupled, acceleration):
     tol = 1e-9
     config = CouplingConfig(acceleration=acceleration, relative_tolerance=tol, max_iterations=100)
@@ -271,10 +272,107 @@ def test_iqn_ils_reuse_reduces_iterations_on_slowly_changing_problems(force_init
     assert totals[3] < 0.8 * totals[0]
 
 
+@pytest.mark.parametrize("coupling", ["contracting", "strong"])
+def test_iqn_imvj_reaches_the_fixed_point_over_several_steps(rng, coupling):
+    """The Jacobian carried from step to step keeps converging to the fixed point."""
+    spread = rng.uniform(-0.8, 0.8, 6) if coupling == "contracting" else \
+        np.r_[-3.0, rng.uniform(-0.5, 0.5, 5)]
+    problem = LinearProblem(spread, n_y=9, rng=rng)
+    tol = 1e-10
+    engine = CouplingEngine(CouplingConfig(acceleration="iqn-imvj", relative_tolerance=tol))
+    x_star, _ = problem.fixed_point()
+    iterations = []
+    for k in range(6):
+        x0 = x_star * (1.0 + 0.05 * rng.standard_normal(problem.n_x))
+        result = run_step(problem, engine.config, x0=x0, engine=engine, step_index=k)
+        assert result.converged
+        assert np.linalg.norm(result.x - x_star) <= problem.error_bound("gauss-seidel", result, tol)
+        iterations.append(result.iterations)
+    assert iterations[-1] <= 3  # the learned Jacobian is (nearly) the exact one
+    assert engine.acceleration.columns_used <= problem.n_x
+
+
+def test_iqn_imvj_learns_the_jacobian_of_a_fixed_linear_problem(rng):
+    problem = LinearProblem(np.r_[-3.0, rng.uniform(-0.5, 0.5, 3)], n_y=6, rng=rng)
+    engine = CouplingEngine(CouplingConfig(acceleration="iqn-imvj", relative_tolerance=1e-12,
+                                           acceleration_options={"reuse": 0}))
+    x_star, _ = problem.fixed_point()
+    for k in range(8):
+        run_step(problem, engine.config, x0=x_star + rng.standard_normal(problem.n_x) * 1e3,
+                 engine=engine, step_index=k)
+    M = problem.M  # x~ = M x + const, so dx~ = M (M - I)^-1 dr
+    exact = M @ np.linalg.inv(M - np.eye(problem.n_x))
+    np.testing.assert_allclose(engine.acceleration.jacobian, exact, atol=1e-6 * np.abs(exact).max())
+
+
+def test_iqn_imvj_needs_about_two_iterations_on_slowly_varying_problems(rng):
+    """A train moving a few cm per step: each step's affine map changes a little, the
+    fixed point moves smoothly and the master predicts it by linear extrapolation."""
+    n, steps = 16, 200
+    A0 = rng.standard_normal((n, n)) * 1e-4
+    A1 = rng.standard_normal((n, n)) * 1e-4
+    b0, b1 = rng.uniform(0.5, 1.5, n) * 1e5, rng.standard_normal(n) * 1e4
+    totals = {}
+    for acceleration in ("none", "iqn-imvj"):
+        engine = CouplingEngine(CouplingConfig(acceleration=acceleration, relative_tolerance=1e-8,
+                                               absolute_tolerance=1e-6))
+        history, its = [], []
+        for k in range(steps):
+            s = 0.01 * k  # the slow parameter (e.g. position, m)
+            Ak, bk = A0 + A1 * np.sin(s), b0 + b1 * np.sin(1.3 * s)
+            x_star = np.linalg.solve(np.eye(n) - Ak, bk)
+            x0 = extrapolate(history[-3:], order=1) if history else bk
+            result = engine.step(lambda x: x.copy(), lambda y, Ak=Ak, bk=bk: Ak @ y + bk, x0,
+                                 step_index=k, time=0.0)
+            assert result.converged
+            assert np.abs(result.x - x_star).max() <= 1e-6
+            history.append(result.x)
+            its.append(result.iterations)
+        totals[acceleration] = np.mean(its[10:])
+    assert totals["none"] >= 3.0
+    assert totals["iqn-imvj"] <= 2.2
+
+
+def test_iqn_imvj_restart_and_failure_return_to_the_initial_jacobian(strongly_coupled):
+    engine = CouplingEngine(CouplingConfig(acceleration="iqn-imvj", relative_tolerance=1e-10,
+                                           acceleration_options={"restart": "reset",
+                                                                 "restart_interval": 2,
+                                                                 "initial_omega": 0.25}))
+    initial = 0.75 * np.eye(strongly_coupled.n_x)
+    run_step(strongly_coupled, engine.config, engine=engine)
+    assert not np.allclose(engine.acceleration.jacobian, initial)
+    run_step(strongly_coupled, engine.config, engine=engine)
+    np.testing.assert_array_equal(engine.acceleration.jacobian, initial)  # reset after 2 steps
+    failing = CouplingEngine(CouplingConfig(acceleration="iqn-imvj", max_iterations=2,
+                                            relative_tolerance=1e-14, on_nonconvergence="accept"))
+    run_step(strongly_coupled, failing.config, engine=failing)
+    np.testing.assert_array_equal(failing.acceleration.jacobian, 0.5 * np.eye(strongly_coupled.n_x))
+    assert failing.acceleration.n_columns == 0
+    failing.reset()
+    assert failing.acceleration.jacobian is None
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"initial_omega": 0.0}, "'initial_omega' must be a finite number > 0"),
+    ({"reuse": -1}, "'reuse' must be an integer >= 0"),
+    ({"restart": "slide"}, "'restart' must be one of 'none', 'reset'"),
+    ({"restart_interval": 0}, "'restart_interval' must be an integer >= 1"),
+    ({"filter_tolerance": 1.0}, "'filter_tolerance' must be in [0, 1)"),
+    ({"max_columns": 0}, "'max_columns' must be an integer >= 1"),
+    ({"reset_on_failure": 1}, "'reset_on_failure' must be True or False"),
+    ({"omega": 0.5}, "unknown key(s) 'omega' for acceleration 'iqn-imvj'"),
+])
+def test_iqn_imvj_options_are_validated(options, message):
+    with pytest.raises(ValueError) as info:
+        CouplingConfig(acceleration="iqn-imvj", acceleration_options=options)
+    assert message in str(info.value)
+    assert ACCELERATIONS["iqn-imvj"] is IQNIMVJ
+
+
 # --------------------------------------------------------------------------- Jacobi
 
 
-@pytest.mark.parametrize("acceleration", ["none", "constant", "iqn-ils"])
+@pytest.mark.parametrize("acceleration", ["none", "constant", "iqn-ils", "iqn-imvj"])
 def test_jacobi_and_gauss_seidel_reach_the_same_fixed_point(contracting, acceleration):
     tol = 1e-10
     options = {"scale": jacobi_scale(contracting)} if acceleration != "none" else {}

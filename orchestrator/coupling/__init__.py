@@ -30,6 +30,7 @@ from __future__ import annotations
 from .accelerations import (
     ACCELERATIONS,
     IQNILS,
+    IQNIMVJ,
     Acceleration,
     AitkenRelaxation,
     ConstantRelaxation,
@@ -67,6 +68,7 @@ __all__ = [
     "ExplicitScheme",
     "GaussSeidelScheme",
     "IQNILS",
+    "IQNIMVJ",
     "IterationData",
     "JacobiScheme",
     "MinIterations",

@@ -59,7 +59,8 @@ class CouplingEngine:
 
     Notes
     -----
-    The engine keeps the acceleration's state across steps (IQN-ILS reuse);
+    The engine keeps the acceleration's state across steps (reused columns, the
+    IQN-IMVJ Jacobian);
     use one engine per coupled problem and call :meth:`reset` after rolling
     the problem back to an unrelated state.
     """
@@ -163,6 +164,7 @@ class CouplingEngine:
                 logger.debug("step %d (t=%.9g s) iteration %d: |r_x|_2 = %.6e",
                              step_index, time, iteration, residual_norm)
             if not self.scheme.implicit or self.convergence(data):
+                acceleration.record(data.values_tilde, data.residual)
                 return data, iteration, True, residual_norm
             if iteration < self._max_iterations:
                 acceleration.update(values, data.values_tilde, data.residual)

@@ -9,11 +9,13 @@ from __future__ import annotations
 
 from .base import Acceleration
 from .iqnils import IQNILS
+from .iqnimvj import IQNIMVJ
 from .relaxation import AitkenRelaxation, ConstantRelaxation, NoAcceleration
 
 __all__ = [
     "ACCELERATIONS",
     "IQNILS",
+    "IQNIMVJ",
     "Acceleration",
     "AitkenRelaxation",
     "ConstantRelaxation",
@@ -27,4 +29,5 @@ ACCELERATIONS: dict[str, type[Acceleration]] = {
     "constant": ConstantRelaxation,
     "aitken": AitkenRelaxation,
     "iqn-ils": IQNILS,
+    "iqn-imvj": IQNIMVJ,
 }

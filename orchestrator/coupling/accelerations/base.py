@@ -81,6 +81,24 @@ class Acceleration(ABC):
             scaled = np.multiply(residual, self._inv_scale, out=self._scaled)
         self._update(values, values_tilde, residual, scaled)
 
+    def record(self, values_tilde: np.ndarray, residual: np.ndarray) -> None:
+        """See the converged iteration's answer and residual (no update follows).
+
+        The engine calls this once per converged step, before :meth:`end_step`,
+        so that an acceleration that learns across steps also keeps the last
+        secant pair. The default ignores it.
+        """
+        if self._size != values_tilde.shape[0]:
+            return
+        if self._inv_scale is None:
+            scaled = residual
+        else:
+            scaled = np.multiply(residual, self._inv_scale, out=self._scaled)
+        self._record(values_tilde, scaled)
+
+    def _record(self, values_tilde: np.ndarray, scaled_residual: np.ndarray) -> None:
+        """Subclass part of :meth:`record`; the default does nothing."""
+
     def _allocate(self, n: int) -> None:
         """Size the work arrays for an interface vector of length ``n``."""
         if self._size is not None:
