@@ -43,9 +43,9 @@ def coupling_config(solver: dict[str, Any], method: str, static_loads: np.ndarra
         opts = {"omega": solver["relaxation"]}
     elif acc == "aitken":
         opts = {"initial_omega": solver["relaxation"]}
-    elif acc == "iqn-ils":
+    elif acc in ("iqn-ils", "iqn-imvj"):
         opts = {"initial_omega": solver["relaxation"], "reuse": solver["iqn_reuse"]}
-    if solver["scheme"] == "jacobi" and acc in ("aitken", "iqn-ils", "constant"):
+    if solver["scheme"] == "jacobi" and acc in ("aitken", "iqn-ils", "iqn-imvj", "constant"):
         K = len(static_loads)
         opts["scale"] = np.r_[np.full(K, float(np.max(np.abs(static_loads)))),
                               np.full(len(RAIL_SIGNALS) * K, motion_scale)]

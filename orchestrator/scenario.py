@@ -162,7 +162,7 @@ def _solver(t: Table) -> dict:
         "tail": t.number("tail", 0.0, low=0, high=600.0, unit="s"),
         "wilson_theta": t.number("wilson_theta", 1.4, low=1.37, high=2.0),
         "scheme": t.choice("scheme", SCHEMES, "gauss-seidel"),
-        "acceleration": t.choice("acceleration", ACCELERATIONS, "iqn-ils"),
+        "acceleration": t.choice("acceleration", ACCELERATIONS, "iqn-imvj"),
         "relaxation": t.number("relaxation", 0.5, low=0, high=1.0, low_open=True),
         "tolerance": t.number("tolerance", 1e-8, low=0, high=1.0, low_open=True),
         "abs_tolerance": t.number("abs_tolerance", 1e-6, low=0, unit="N"),

@@ -229,7 +229,7 @@ def test_iqn_ils_converges_in_about_n_plus_2_iterations(rng, n, coupling):
 
 def test_iqn_ils_never_keeps_more_columns_than_the_interface_size(rng):
     problem = LinearProblem(np.r_[-3.0, 0.2, -0.1], n_y=5, rng=rng)
-    engine = CouplingEngine(CouplingConfig(acceleration_options={"reuse": 8},
+    engine = CouplingEngine(CouplingConfig(acceleration="iqn-ils", acceleration_options={"reuse": 8},
                                            relative_tolerance=1e-13))
     for k in range(6):
         run_step(problem, engine.config, engine=engine, step_index=k)
@@ -667,7 +667,8 @@ def test_extrapolate_starts_up_with_short_history_and_validates():
 
 
 def test_iqn_ils_drops_columns_of_unconverged_steps(strongly_coupled):
-    engine = CouplingEngine(CouplingConfig(acceleration_options={"reuse": 2}, max_iterations=3,
+    engine = CouplingEngine(CouplingConfig(acceleration="iqn-ils", acceleration_options={"reuse": 2},
+                                           max_iterations=3,
                                            on_nonconvergence="accept",
                                            relative_tolerance=1e-14))
     result = run_step(strongly_coupled, engine.config, engine=engine)
@@ -675,3 +676,10 @@ def test_iqn_ils_drops_columns_of_unconverged_steps(strongly_coupled):
     assert engine.acceleration.n_columns == 0
     engine.reset()
     assert isinstance(engine.acceleration, IQNILS)
+
+
+def test_default_acceleration_is_iqn_imvj():
+    from trainbridge.orchestrator import scenario
+
+    assert isinstance(CouplingEngine().acceleration, IQNIMVJ)
+    assert scenario.load("paper")["solver"]["acceleration"] == "iqn-imvj"

@@ -39,7 +39,8 @@ class CouplingConfig:
     acceleration_options : mapping
         Keyword arguments of the acceleration's constructor (e.g. ``omega``,
         ``initial_omega``, ``max_omega``, ``reuse``, ``max_columns``,
-        ``filter_tolerance``, ``force_initial_relaxation``, ``scale``).
+        ``filter_tolerance``, ``force_initial_relaxation``, ``restart``,
+        ``restart_interval``, ``reset_on_failure``, ``scale``).
     relative_tolerance : float or None
         ``||x~ - x|| <= tol * ||x~||`` (dimensionless).
     absolute_tolerance : float or None
@@ -70,7 +71,7 @@ class CouplingConfig:
     """
 
     scheme: str | type[CouplingScheme] = "gauss-seidel"
-    acceleration: str | type[Acceleration] = "iqn-ils"
+    acceleration: str | type[Acceleration] = "iqn-imvj"
     acceleration_options: Mapping[str, Any] = field(default_factory=dict)
     relative_tolerance: float | None = 1e-8
     absolute_tolerance: float | None = None
