@@ -202,16 +202,28 @@ class BridgeStepper:
         kinematics : tuple of ndarray
             ``(z, zd, zdd)`` at the evaluation point.
         """
+        _, idx, _, _, (N, dN, d2N), irr = self._points(np.asarray(x, dtype=float))
+        d_t, v_t, a_t = self._end_motion(history, x, F)
+        kin = rail_motion(N, dN, d2N, d_t[idx], v_t[idx], a_t[idx], speed, irr)
+        return self.op.scheme.finish(*state, d_t, v_t, a_t, self.op.h), kin
+
+    def _end_motion(self, history, x, F):
+        """Bridge displacement, velocity and acceleration at the evaluation point under ``F`` (N)."""
         op = self.op
         hv, ha, d_star = history
-        pts, idx, local, (lo, hi), (N, dN, d2N), (r, r1, r2) = self._points(np.asarray(x, dtype=float))
+        _, _, local, (lo, hi), (N, _, _), _ = self._points(np.asarray(x, dtype=float))
         u = np.bincount(local.ravel(), weights=(N * F[:, None]).ravel(), minlength=hi - lo)
         d_t = d_star - self._Zcore[:, lo:hi] @ u  # the wheels push the deck down: load -N^T F
-        v_t = op.cv * d_t + hv
-        a_t = op.ca * d_t + ha
-        kin = rail_motion(N, dN, d2N, d_t[idx], v_t[idx], a_t[idx], speed, (r, r1, r2))
-        new = op.scheme.finish(*state, d_t, v_t, a_t, op.h)
-        return new, kin
+        return d_t, op.cv * d_t + hv, op.ca * d_t + ha
+
+    def finish(self, state, history, x, F_c):
+        """The bridge state at the end of a step taken with contact forces ``F_c`` (N) at ``x`` (m).
+
+        The full-length half of :meth:`step` (its kinematics apart): with the ``F_c`` of
+        :meth:`wheel_map` it is the state :meth:`step_with_wheels` returns.
+        """
+        d_t, v_t, a_t = self._end_motion(history, x, F_c)
+        return self.op.scheme.finish(*state, d_t, v_t, a_t, self.op.h)
 
     def step_with_wheels(self, state, history, x, speed, F, m_w):
         """One step with the wheelsets' mass carried by the bridge (moving masses at the contacts).
@@ -252,3 +264,39 @@ class BridgeStepper:
         F_c = np.linalg.solve(S, rhs)
         new, kin = self.step(state, history, x, speed, F_c)
         return new, kin, F_c
+
+    def wheel_map(self, history, x, speed, m_w) -> tuple[np.ndarray, np.ndarray]:
+        """The answer of :meth:`step_with_wheels` within one step as an affine map of ``F``.
+
+        The bridge is linear: for a given state (its ``history``), positions ``x`` (m), speeds
+        (m/s) and wheelset masses ``m_w`` (kg), the kinematics and the contact forces are affine
+        in the wheelset forces ``F`` (N),
+
+            [z; zd; zdd; F_c] = A F + b,   A (4 na, na), b (4 na,),
+
+        so that an iterating master's later iterations cost one small product. With ``Hq`` the
+        rows of the contact compliance (:meth:`_wheel_terms`) and ``H = ca Q0 + 2 v cv Q1 + v^2 Q2``:
+        ``F_c = S^-1 (F + m_w e)`` with ``S = I + m_w H`` and ``e`` the rail acceleration ``z''``
+        under no contact force, then ``z = z0 - Q0 F_c``, ``zd = zd0 - (cv Q0 + v Q1) F_c``,
+        ``zdd = e - H F_c`` (eqs. 17-19 on the deck window). The full-length state follows from
+        ``F_c`` by :meth:`finish`.
+        """
+        op = self.op
+        m_w = np.asarray(m_w, dtype=float)
+        V = np.broadcast_to(np.asarray(speed, dtype=float), m_w.shape)
+        hv, ha, d_star = history
+        points = self._points(np.asarray(x, dtype=float))
+        (lo, hi), (r, r1, r2) = points[3], points[5]
+        W, Q = self._wheel_terms(points)
+        dofs = op.deck_dofs[lo:hi]
+        dw, hvw, haw = d_star[dofs], hv[dofs], ha[dofs]
+        Wd, W1d = W[0] @ dw, W[1] @ dw
+        Vc = V[:, None]
+        H = op.ca * Q[0] + (2 * Vc * op.cv) * Q[1] + (Vc * Vc) * Q[2]
+        e = op.ca * Wd + (2 * V * op.cv) * W1d + (V * V) * (W[2] @ dw) + W[0] @ haw + (2 * V) * (W[1] @ hvw) + V**2 * r2
+        S_inv = np.linalg.inv(np.eye(len(m_w)) + m_w[:, None] * H)
+        c = S_inv @ (m_w * e)
+        Qz, Qzd = Q[0], op.cv * Q[0] + Vc * Q[1]
+        A = np.vstack([-Qz @ S_inv, -Qzd @ S_inv, -H @ S_inv, S_inv])
+        b = np.concatenate([Wd + r - Qz @ c, op.cv * Wd + W[0] @ hvw + V * W1d + V * r1 - Qzd @ c, e - H @ c, c])
+        return A, b
