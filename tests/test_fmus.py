@@ -696,7 +696,7 @@ def test_bridge_fmu_matches_bridge_stepper(built, open_fmu, m_w):
     R, correction = response_matrix(bridge, responses), PointLoadCorrection.of(bridge, responses)
     slots = range(1, 5)
     f = open_fmu(built.bridge4, "bridge", dict(zip(I.signal_names(("m_w",), 4), m_w)))
-    u = op.initial_state()
+    u = u_map = op.initial_state()
     for k in range(40):
         t1 = (k + 1) * H
         x = np.array([SPEED * t1, SPEED * t1 - 7.5, 12.5, -3.0])  # slot 4 off the deck
@@ -704,17 +704,31 @@ def test_bridge_fmu_matches_bridge_stepper(built, open_fmu, m_w):
         F = np.array([6e4, 4e4, 2e4 * np.sin(20 * t1), 5e4])
         f.set(f.names("x", slots) + f.names("v", slots) + f.names("F", slots), np.concatenate([x, v, F]))
         f.step(k * H)
+        # the FMU's path: the step's affine map of F, then the full-length state from F_c
+        hist = op.history(u_map)
+        A, b = stepper.wheel_map(hist, x, v, m_w)
+        y = A @ F + b
+        ref_kin, ref_Fc = np.split(y, 4)[:3], y[12:]
+        # the same step by step_with_wheels from the same state: equal to rounding (relative to
+        # each block: zdd cancels terms ca d about 1e3 times larger than itself)
+        _, kin, Fc = stepper.step_with_wheels(u_map, hist, x, v, F, m_w)
+        for a, r in zip([*ref_kin, ref_Fc], [*kin, Fc]):
+            np.testing.assert_allclose(a, r, rtol=1e-12, atol=1e-12 * np.abs(r).max())
+        u_map = stepper.finish(u_map, hist, x, ref_Fc)
         u, kin, Fc = stepper.step_with_wheels(u, op.history(u), x, v, F, m_w)
-        for q, ref in zip(("z", "zd", "zdd"), kin):
-            np.testing.assert_allclose(f.get(f.names(q, slots)), ref, rtol=1e-12, atol=1e-15)
+        for q, ref, far in zip(("z", "zd", "zdd"), ref_kin, kin):
+            got = f.get(f.names(q, slots))
+            np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-15)
+            np.testing.assert_allclose(got, far, rtol=1e-9, atol=1e-9 * np.abs(far).max())  # 40 steps on
             assert f.get([f"{q}[4]"])[0] == 0.0
         got = f.get(f.names("Fc", slots))
-        np.testing.assert_allclose(got, Fc, rtol=1e-12)
-        np.testing.assert_allclose(got, F + m_w * kin[2], rtol=1e-10)  # eq. (9): the wheelsets' inertia
+        np.testing.assert_allclose(got, ref_Fc, rtol=1e-12)
+        np.testing.assert_allclose(got, Fc, rtol=1e-9)
+        np.testing.assert_allclose(got, F + m_w * ref_kin[2], rtol=1e-10)  # eq. (9): the wheelsets' inertia
         assert got[3] == F[3] and (np.any(m_w) or got.tobytes() == F.tobytes())
     assert np.any(m_w) == (np.max(np.abs(got - F)) > 1.0)  # the masses do load the deck here
-    resp = R @ u[0]
-    correction.add_to(resp, x, Fc)  # as the coupled solver's recorder: the contact forces
+    resp = R @ u_map[0]
+    correction.add_to(resp, x, ref_Fc)  # as the coupled solver's recorder: the contact forces
     np.testing.assert_allclose(f.get(["deflection_mid", "moment_mid"]), resp, rtol=1e-12)
 
 

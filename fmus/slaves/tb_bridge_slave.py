@@ -69,7 +69,8 @@ class TrainbridgeBridge(TrainbridgeSlave):
         pts = self.bridge.deck_interpolation(x)
         kin = models.kinematics.wheel_kinematics(pts, *u, v, self.irregularity.evaluate(x))
         frozen(*u, x, F)  # at rest: the contact force is the wheelset force (no inertia yet)
-        self.state.update(u=u, hist=None, hist_h=dt, resp_x=x, resp_F=F, lazy=True)
+        self.state.update(u=u, hist=None, hist_h=dt, resp_x=x, resp_F=F, lazy=True, pending=False)
+        self._map = None  # (history, h, positions and speeds, A, b): the step's affine map, see step
         self._outputs(kin, F)
 
     def operator(self, h: float):
@@ -83,8 +84,25 @@ class TrainbridgeBridge(TrainbridgeSlave):
         return pair
 
     # --- stepping ----------------------------------------------------------------------------
+    def current(self):
+        """The bridge state at the current time (completing the last step's full-length part).
+
+        A step computes only the wheels' kinematics and contact forces (:meth:`step`); the state
+        dict then holds the state at the step's start, its history and ``pending = True``, and
+        the end state (``BridgeStepper.finish`` of ``resp_x``, ``resp_F``) is made here when first
+        needed: by the next step's history, the responses or a saved state.
+        """
+        st = self.state
+        if st["pending"]:
+            _, stepper = self.operator(st["hist_h"])
+            u = stepper.finish(st["u"], st["hist"], st["resp_x"], st["resp_F"])
+            frozen(*u)
+            st["u"], st["hist"], st["pending"] = u, None, False
+        return st["u"]
+
     def history(self, h: float):
         """History terms of the current state for step ``h`` (cached in the state)."""
+        self.current()
         st = self.state
         if st["hist"] is None or st["hist_h"] != h:
             op, _ = self.operator(h)
@@ -98,23 +116,33 @@ class TrainbridgeBridge(TrainbridgeSlave):
             self.history(self.state["hist_h"])
 
     def step(self, t: float, h: float) -> None:
-        w = self._in.copy()  # one copy of x, v, F: kept (read-only) for the responses
+        """The wheels' kinematics and contact forces at ``t + h``; the end state is left pending.
+
+        The wheelsets ride with the bridge: ``F_c = F + m_w z''`` (interface version 2). Within a
+        step the outputs are an affine map of ``F`` (``BridgeStepper.wheel_map``), made once per
+        history, step size and slot positions and speeds: an iterating master's later iterations
+        (restore, set F, step) cost one product of ``4 K x K``.
+        """
+        K = self._K
+        w = self._in
         if not all_finite(w):
-            K = self._K
             raise ValueError(f"non-finite slot inputs x, v, F: {w[:K].tolist()}, {w[K:2 * K].tolist()}, "
                              f"{w[2 * K:].tolist()}")
-        frozen(w)
-        K = self._K
-        x, v, F = w[:K], w[K : 2 * K], w[2 * K :]
         hist = self.history(h)
-        _, stepper = self.operator(h)
-        # the wheelsets ride with the bridge: contact forces F_c = F + m_w z'' (interface version 2)
-        u, kin, F_c = stepper.step_with_wheels(self.state["u"], hist, x, v, F, self._m_w)
-        frozen(*u, F_c)  # shared by saved states: the models return new arrays, never modify them
+        key = w[: 2 * K].tobytes()
+        cached = self._map
+        if cached is None or cached[0] is not hist or cached[1] != h or cached[2] != key:
+            _, stepper = self.operator(h)
+            A, b = stepper.wheel_map(hist, w[:K], w[K : 2 * K], self._m_w)
+            cached = self._map = (hist, h, key, A, b)  # holds hist: its id is not reused
+        out = self._out
+        np.matmul(cached[3], w[2 * K :], out=out)
+        out += cached[4]
+        x, F_c = w[:K].copy(), out[3 * K :].copy()  # kept (read-only) for the end state and responses
+        frozen(x, F_c)
         st = self.state
-        st["u"], st["hist"], st["hist_h"], st["t"] = u, None, h, t + h
+        st["hist"], st["hist_h"], st["t"], st["pending"] = hist, h, t + h, True
         st["resp_x"], st["resp_F"], st["lazy"] = x, F_c, True
-        self._outputs(kin, F_c)
 
     def _outputs(self, kin, F_c) -> None:
         K = self._K
@@ -132,7 +160,7 @@ class TrainbridgeBridge(TrainbridgeSlave):
         st = self.state
         n = len(self._responses)
         try:
-            values = self._R @ st["u"][0]
+            values = self._R @ self.current()[0]
             if len(self._correction):
                 self._correction.add_to(values, st["resp_x"], st["resp_F"])
         except Exception as exc:  # getReal must not raise (fatal in the wrapper)
