@@ -67,6 +67,7 @@ class FmpySlave:
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.params = parameters
         self._state = None
+        self._component = None  # the fmi2Component, once instantiated
         self._dirty = True  # changed since its state was last saved or restored
         self._ptrs: dict[int, tuple[np.ndarray, Any]] = {}  # id(buffer) -> (buffer, ctypes pointer)
         self._set = raw_function(self.fmu, "fmi2SetReal")
@@ -126,6 +127,7 @@ class FmpySlave:
         """Instantiate, set parameters, initialise at ``t0`` (s)."""
         try:
             self.fmu.instantiate(loggingOn=False)
+            self._component = self.fmu.component
             self.fmu.setupExperiment(startTime=t0)
             for name, value in self.params.items():
                 self._set_parameter(name, value)
@@ -137,40 +139,51 @@ class FmpySlave:
             raise FMUError(self.name, "initialisation", "error", detail=str(exc)) from None
 
     # --- hot path: raw FMI calls with preallocated buffers
+    def _buffer(self, a: np.ndarray):
+        """ctypes pointer of ``a``: cached for a preallocated buffer, else of a float64 copy."""
+        hit = self._ptrs.get(id(a))
+        if hit is not None and hit[0] is a:
+            return hit[1], a
+        if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous:
+            return self._ptr(a), a
+        a = np.ascontiguousarray(a, dtype=np.float64)  # not reusable: not cached
+        return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), a
+
     def set_real(self, vr: ctypes.Array, values: np.ndarray, step=None, t=None) -> None:
         self._dirty = True
         if self._set is None:
             self.fmu.setReal(list(vr), np.asarray(values, dtype=np.float64).tolist())
             return
-        if type(values) is np.ndarray and values.dtype == np.float64 and values.flags.c_contiguous:
-            ptr = self._ptr(values)  # a preallocated buffer: pointer made once
-        else:
-            values = np.ascontiguousarray(values, dtype=np.float64)
-            ptr = values.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-        self._check("fmi2SetReal", self._set(self.fmu.component, vr, len(vr), ptr), step, t)
+        ptr, _keep = self._buffer(values)
+        status = self._set(self._component, vr, len(vr), ptr)
+        if status > 1:
+            raise FMUError(self.name, "fmi2SetReal", status, step, t)
 
     def get_real(self, vr: ctypes.Array, out: np.ndarray, step=None, t=None) -> np.ndarray:
         if self._get is None or not (out.dtype == np.float64 and out.flags.c_contiguous):
             out[:] = self.fmu.getReal(list(vr))
             return out
-        self._check("fmi2GetReal", self._get(self.fmu.component, vr, len(vr), self._ptr(out)), step, t)
+        status = self._get(self._component, vr, len(vr), self._ptr(out))
+        if status > 1:
+            raise FMUError(self.name, "fmi2GetReal", status, step, t)
         return out
 
     def do_step(self, t: float, h: float, step: int) -> None:
         self._dirty = True
         try:
-            status = (self._step(self.fmu.component, t, h, 0) if self._step is not None
+            status = (self._step(self._component, t, h, 0) if self._step is not None
                       else self.fmu.doStep(t, h, noSetFMUStatePriorToCurrentPoint=False))
         except Exception as exc:
             raise FMUError(self.name, "fmi2DoStep", "error", step, t, str(exc)) from None
-        self._check("fmi2DoStep", status, step, t)
+        if status > 1:
+            raise FMUError(self.name, "fmi2DoStep", status, step, t)
 
     def save(self, step=None, t=None) -> None:
         try:
             if self._state is None or self._get_state is None:
                 self._state = self.fmu.getFMUstate()
             else:  # reuse the state object: FMI allows updating a saved state in place
-                self._check("fmi2GetFMUstate", self._get_state(self.fmu.component, ctypes.byref(self._state)), step, t)
+                self._check("fmi2GetFMUstate", self._get_state(self._component, ctypes.byref(self._state)), step, t)
         except FMUError:
             raise
         except Exception as exc:
@@ -182,7 +195,7 @@ class FmpySlave:
         if not self._dirty or self._state is None:  # nothing to undo, or nothing saved (explicit)
             return
         try:
-            status = (self._set_state(self.fmu.component, self._state) if self._set_state is not None
+            status = (self._set_state(self._component, self._state) if self._set_state is not None
                       else self.fmu.setFMUstate(self._state))
         except Exception as exc:
             raise FMUError(self.name, "fmi2SetFMUstate", "error", step, t, str(exc)) from None
@@ -198,6 +211,6 @@ class FmpySlave:
                 self._state = None
             self.fmu.terminate()
             self.fmu.freeInstance()
-            self.fmu.component = None
+            self.fmu.component = self._component = None
         except Exception:  # closing after a failure must not hide the failure
             log.debug("closing %s failed", self.name, exc_info=True)

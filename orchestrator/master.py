@@ -19,6 +19,7 @@ Variable names are those of :mod:`trainbridge.fmus.interface`.
 from __future__ import annotations
 
 import logging
+import math
 import shutil
 import tempfile
 import time
@@ -166,22 +167,28 @@ class _Exchange:
         self.bridge, self.vehicles, K = bridge, vehicles, system.n_slots
         self.K = K
         self.offs = np.concatenate([[0], np.cumsum(system.axles)]).astype(int)
-        self.b_in = bridge.vr(signal_names(WHEEL_SIGNALS, K))
+        pos, force = WHEEL_SIGNALS[:2], WHEEL_SIGNALS[2:]
+        self.b_xv = bridge.vr(signal_names(pos, K))  # set once per step, before the state is saved
+        self.b_F = bridge.vr(signal_names(force, K))  # set every iteration
         self.b_out = bridge.vr(signal_names(RAIL_SIGNALS, K))
-        self.b_contact = bridge.vr(signal_names((CONTACT_SIGNAL,), K))
-        self.b_resp = bridge.vr(list(system.responses))
+        # contact forces and responses in one getReal per step
+        self.b_rec = bridge.vr(signal_names((CONTACT_SIGNAL,), K) + list(system.responses))
         self.v_in = [s.vr(signal_names(RAIL_SIGNALS, na)) for s, na in zip(vehicles, system.axles)]
         self.v_F = [s.vr(signal_names(("F",), na)) for s, na in zip(vehicles, system.axles)]
         self.v_xv = [s.vr(signal_names(("x", "v"), na)) for s, na in zip(vehicles, system.axles)]
         n_rail = len(RAIL_SIGNALS)
-        self.bin_buf, self.y_buf, self.F_buf = np.zeros(3 * K), np.zeros(n_rail * K), np.zeros(K)
-        self.Fc = np.zeros(K)
+        self.y_buf, self.F_buf = np.zeros(n_rail * K), np.zeros(K)
+        self.F_views = [self.F_buf[a:b] for a, b in zip(self.offs[:-1], self.offs[1:])]  # made once: stable pointers
+        self.rec_buf = np.zeros(K + len(system.responses))
+        self.Fc, self.resp = self.rec_buf[:K], self.rec_buf[K:]
         self.xv = np.zeros(2 * K)  # positions and speeds of every slot, from the vehicles
         self.tmp_xv = [np.zeros(2 * na) for na in system.axles]
-        self.tmp_F = [np.zeros(na) for na in system.axles]
-        self.tmp_w = [np.zeros(n_rail * na) for na in system.axles]  # rail motion under each vehicle
-        self.resp = np.zeros(len(system.responses))
-        self.x_end, self.v_end = np.zeros(K), np.zeros(K)
+        # rail motion under each vehicle: its z, zd blocks gathered from the bridge's by one take
+        self.w_index = [np.concatenate([q * K + np.arange(a, b) for q in range(n_rail)])
+                        for a, b in zip(self.offs[:-1], self.offs[1:])]
+        self.tmp_w = [np.zeros(n_rail * na) for na in system.axles]
+        self.xv_end = np.zeros(2 * K)  # slot positions and speeds at t + h
+        self.x_end, self.v_end = self.xv_end[:K], self.xv_end[K:]
         self.k, self.t, self.h = 0, 0.0, 0.0  # the step being computed, its start time and size
 
     def read_positions(self, step: int, t: float) -> None:
@@ -192,50 +199,58 @@ class _Exchange:
             self.xv[a:b], self.xv[K + a:K + b] = buf[: b - a], buf[b - a:]
 
     def read_forces(self, step: int, t: float) -> np.ndarray:
+        """The wheelset forces of every slot (N), in a buffer reused by the next call."""
         for j, s in enumerate(self.vehicles):
-            s.get_real(self.v_F[j], self.tmp_F[j], step, t)
-            if not np.isfinite(self.tmp_F[j]).all():
-                raise FMUError(s.name, "fmi2GetReal F", "non-finite output", step, t)
-            self.F_buf[self.offs[j]:self.offs[j + 1]] = self.tmp_F[j]
-        return self.F_buf.copy()
+            s.get_real(self.v_F[j], self.F_views[j], step, t)
+        if not math.isfinite(float(np.dot(self.F_buf, self.F_buf))):  # one check for all vehicles
+            j = next(j for j, F in enumerate(self.F_views) if not np.isfinite(F).all())
+            raise FMUError(self.vehicles[j].name, "fmi2GetReal F", "non-finite output", step, t)
+        return self.F_buf
+
+    def read_record(self, step: int, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The contact forces of every slot (N) and the responses, from the bridge (one getReal)."""
+        self.bridge.get_real(self.b_rec, self.rec_buf, step, t)
+        return self.resp, self.Fc
 
     def read_responses(self, step: int, t: float) -> np.ndarray:
-        return self.bridge.get_real(self.b_resp, self.resp, step, t)
+        return self.read_record(step, t)[0]
 
     def read_contact(self, step: int, t: float) -> np.ndarray:
         """The contact forces of every slot, from the bridge (N)."""
-        return self.bridge.get_real(self.b_contact, self.Fc, step, t)
+        return self.read_record(step, t)[1]
 
     def begin_step(self, k: int, t: float, h: float) -> None:
-        """Step ``k`` (1-based) from ``t``: wheels at ``t + h`` predicted as ``x + v h`` (exact at constant speed)."""
+        """Step ``k`` (1-based) from ``t``: wheels at ``t + h`` predicted as ``x + v h`` (exact at constant speed).
+
+        The slot positions and speeds are set on the bridge here, before its state is saved: they
+        are the same in every iteration of the step, which then sets only the forces.
+        """
         K = self.K
         self.k, self.t, self.h = k, t, h
-        self.x_end[:] = self.xv[:K] + self.xv[K:] * h
+        np.multiply(self.xv[K:], h, out=self.x_end)
+        self.x_end += self.xv[:K]
         self.v_end[:] = self.xv[K:]
+        self.bridge.set_real(self.b_xv, self.xv_end, k, t)
 
     def bridge_half(self, F: np.ndarray) -> np.ndarray:
         """Wheelset forces at ``t + h`` -> rail motion under the wheels (blocks of :data:`RAIL_SIGNALS`)."""
-        k, t, K, b = self.k, self.t, self.K, self.bridge
+        k, t, b = self.k, self.t, self.bridge
         b.restore(k, t)
-        self.bin_buf[:K], self.bin_buf[K:2 * K], self.bin_buf[2 * K:] = self.x_end, self.v_end, F
-        b.set_real(self.b_in, self.bin_buf, k, t)
+        b.set_real(self.b_F, F, k, t)
         b.do_step(t, self.h, k)
-        b.get_real(self.b_out, self.y_buf, k, t)
-        if not np.isfinite(self.y_buf).all():
+        y = b.get_real(self.b_out, self.y_buf, k, t)
+        if not math.isfinite(float(np.dot(y, y))):
             raise FMUError(b.name, "fmi2GetReal z", "non-finite output", k, t)
-        return self.y_buf
+        return y
 
     def vehicle_half(self, y: np.ndarray) -> np.ndarray:
         """Rail motion at ``t + h`` -> wheelset forces of every slot."""
-        k, t, K = self.k, self.t, self.K
-        for j, s in enumerate(self.vehicles):
-            a, b = self.offs[j], self.offs[j + 1]
-            na, w = b - a, self.tmp_w[j]
-            for q in range(len(RAIL_SIGNALS)):
-                w[q * na:(q + 1) * na] = y[q * K + a:q * K + b]
+        k, t, h = self.k, self.t, self.h
+        for s, vr, index, w in zip(self.vehicles, self.v_in, self.w_index, self.tmp_w):
+            np.take(y, index, out=w)
             s.restore(k, t)
-            s.set_real(self.v_in[j], w, k, t)
-            s.do_step(t, self.h, k)
+            s.set_real(vr, w, k, t)
+            s.do_step(t, h, k)
         return self.read_forces(k, t)
 
 
@@ -295,11 +310,11 @@ class Master:
                            np.empty((n_steps + 1, K)), np.zeros(n_steps + 1, dtype=int), np.ones(n_steps + 1, dtype=bool))
         t_wall = time.perf_counter()
         ex.read_positions(0, 0.0)
-        F0 = ex.read_forces(0, 0.0)
+        F0 = ex.read_forces(0, 0.0).copy()
         # at rest the contact forces are the wheelset forces (no inertia yet)
         rec.responses[0], rec.contact[0], rec.axle_x[0] = ex.read_responses(0, 0.0), F0, ex.xv[:K]
         engine = CouplingEngine(self.coupling)
-        history = [F0.copy()]
+        history = [F0]
         done = 0  # steps completed
         try:
             for k in range(n_steps):
@@ -314,8 +329,8 @@ class Master:
                 Fk = np.asarray(res.x, dtype=float)  # the slaves hold the last iteration
                 history = (history + [Fk.copy()])[-3:]
                 ex.read_positions(k + 1, t + h)
-                resp, Fc = ex.read_responses(k + 1, t + h), ex.read_contact(k + 1, t + h)
-                if not (np.all(np.isfinite(resp)) and np.all(np.isfinite(Fc))):
+                resp, Fc = ex.read_record(k + 1, t + h)
+                if not math.isfinite(float(np.dot(ex.rec_buf, ex.rec_buf))):
                     raise RunFailed(f"co-simulation diverged at step {k + 1} (t = {t + h:.4f} s): non-finite outputs")
                 rec.responses[k + 1], rec.contact[k + 1], rec.axle_x[k + 1] = resp, Fc, ex.xv[:K]
                 if progress is not None and k % 500 == 0:
