@@ -47,7 +47,8 @@ from .ssp import Component, Connector, Parameter, System, connect_slots, write_s
 from .vendor import SLAVES, build_fmu, code_hash
 
 __all__ = ["SLAVES", "STANDALONE_STOP_TIME", "SystemInputs", "SystemFMUs", "VehicleInstance", "build_vehicle_fmu",
-           "build_vehicle_fmus", "build_bridge_fmu", "build_fmus", "build_system", "code_hash", "vehicle_instances"]
+           "build_vehicle_fmus", "build_bridge_fmu", "bridge_start", "build_fmus", "build_system", "code_hash",
+           "vehicle_instances"]
 
 log = logging.getLogger(__name__)
 
@@ -277,14 +278,18 @@ def bridge_start(system: SystemInputs) -> dict[str, float]:
 
 
 def build_fmus(system: SystemInputs, out: Path, *, n_slots: int | None = None, force: bool = False,
-               consist: bool = True) -> SystemFMUs:
+               consist: bool = True, roles: bool = True) -> SystemFMUs:
     """Build the bridge FMU and the vehicle FMUs of a system.
 
     ``n_slots``: contact slots of the bridge FMU (default: one per axle of the train).
     ``consist``: consecutive identical cars share one consist FMU instance (see
     :func:`instances.vehicle_instances`); False gives one single-car instance per vehicle.
-    Every FMU's default experiment is the passage (``system.duration``) at ``system.dt``; each
-    vehicle FMU defaults to the parameters of its instance (one build per distinct role).
+    ``roles`` (default, for third-party masters that bind nothing): every FMU's default
+    experiment is the passage (``system.duration``) at ``system.dt``, each vehicle FMU defaults
+    to the parameters of its instance (one build per distinct role) and the bridge to the
+    train's start (:func:`bridge_start`). ``roles=False``, for a master that binds every
+    parameter and the bridge's start inputs itself: role-free FMUs (one vehicle FMU per model and
+    consist size, the bridge without start values or passage), the same files for every speed.
     """
     instances = system.instances(consist)
     total = sum(len(v.slots) for v in instances)
@@ -292,16 +297,17 @@ def build_fmus(system: SystemInputs, out: Path, *, n_slots: int | None = None, f
     if n_slots < total:
         raise ValueError(f"n_slots = {n_slots}: the train has {total} axles, each needs a slot")
     bridge = build_bridge_fmu(system.bridge, system.responses, system.irregularity, n_slots=n_slots, dt=system.dt,
-                              name=system.name, out=out, stop_time=system.duration,
-                              start=bridge_start(system), force=force)
-    roles: dict[str, Path] = {}
+                              name=system.name, out=out, stop_time=system.duration if roles else None,
+                              start=bridge_start(system) if roles else None, force=force)
+    built: dict[str, Path] = {}
     vehicles = {}
     for inst in instances:
-        role = json.dumps([inst.model, inst.n_cars, inst.parameters], sort_keys=True)
-        if role not in roles:
-            roles[role] = build_vehicle_fmu(inst.model, out, n_cars=inst.n_cars, defaults=inst.parameters,
-                                            dt=system.dt, stop_time=system.duration, force=force)
-        vehicles[inst.name] = roles[role]
+        role = json.dumps([inst.model, inst.n_cars, inst.parameters if roles else None], sort_keys=True)
+        if role not in built:
+            built[role] = (build_vehicle_fmu(inst.model, out, n_cars=inst.n_cars, defaults=inst.parameters,
+                                             dt=system.dt, stop_time=system.duration, force=force) if roles
+                           else build_vehicle_fmu(inst.model, out, n_cars=inst.n_cars, force=force))
+        vehicles[inst.name] = built[role]
     return SystemFMUs(bridge, vehicles, instances, n_slots)
 
 

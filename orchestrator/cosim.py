@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from trainbridge.fmus.build import build_fmus
+from trainbridge.fmus.build import bridge_start, build_fmus
 from trainbridge.fmus.interface import RAIL_SIGNALS, bridge_parameter_values, response_output_name
 from trainbridge.models.results import CouplingStats, PassageResult
 
@@ -83,14 +83,18 @@ def run_cosimulation(scenario: dict[str, Any], method: str = "iterative", progre
     bridge, _ = make_bridge(scenario)
     responses = monitored_responses(scenario, bridge)
     inputs = fmu_inputs(scenario, bridge, responses, train)
-    fmus = build_fmus(inputs, Path(fmu_dir or DEFAULT_FMU_CACHE), n_slots=slots)
+    # role-free FMUs: the master binds every parameter and the bridge's start, so one build
+    # serves every speed of a sweep
+    fmus = build_fmus(inputs, Path(fmu_dir or DEFAULT_FMU_CACHE), n_slots=slots, roles=False)
     names = {v.name for v in fmus.instances}
     for inst in user.get("parameters", {}):
         if inst not in names:
             raise ScenarioError(f"fmus.parameters.{inst}", inst, f"an instance name of this train {sorted(names)}")
     h = scenario["solver"]["dt"]
     system = System(
-        bridge=Instance("bridge", fmus.bridge, bridge_parameter_values(h, train.m_w, fmus.n_slots)),  # dt, wheelset masses
+        # dt, wheelset masses and each slot's wheel at t = 0
+        bridge=Instance("bridge", fmus.bridge,
+                        {**bridge_start(inputs), **bridge_parameter_values(h, train.m_w, fmus.n_slots)}),
         # a user FMU replaces the shipped one of its model type; extra parameters go to named instances
         vehicles=[Instance(v.name, Path(user["vehicles"].get(v.model, fmus.fmu(v))),
                            {**v.parameters, **user.get("parameters", {}).get(v.name, {})}) for v in fmus.instances],

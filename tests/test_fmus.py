@@ -445,7 +445,8 @@ def test_builds_are_cached(built, tmp_path):
 
 @pytest.mark.integration
 def test_an_iterative_run_builds_the_bridge_and_the_train_once(built, monkeypatch):
-    """One linearisation (and dead-load solve, if any) and one vehicle build per run, FMUs cached."""
+    """One linearisation (and dead-load solve, if any) and one vehicle build per run; the FMUs of a run
+    are role-free (the master binds every parameter), so a run at another speed builds nothing."""
     import trainbridge.models.bridge as MB
     import trainbridge.models.vehicle_specs as MV
     from trainbridge.orchestrator.cosim import run_cosimulation
@@ -461,11 +462,13 @@ def test_an_iterative_run_builds_the_bridge_and_the_train_once(built, monkeypatc
 
         monkeypatch.setattr(module, name, wrapper)
 
+    run_cosimulation(built.scenario, "iterative", fmu_dir=built.out)  # builds its role-free FMUs once
     counting(MB, "solve_dead_load")
     counting(MB, "linearise")
     counting(MV, "vehicle_from_spec")
     before = {p.name: p.stat().st_mtime_ns for p in built.out.glob("*.fmu")}
-    run_cosimulation(built.scenario, "iterative", fmu_dir=built.out)
+    faster = dict(built.scenario, train=dict(built.scenario["train"], speed_kmh=140.0))
+    run_cosimulation(faster, "iterative", fmu_dir=built.out)  # another speed: the same FMUs
     assert calls == {"solve_dead_load": 0, "linearise": 1, "vehicle_from_spec": 1}  # no cables: no dead-load solve
     assert {p.name: p.stat().st_mtime_ns for p in built.out.glob("*.fmu")} == before
 
