@@ -2,7 +2,8 @@
 
 Cases: the sprung mass, a heavy moving mass on a light finely meshed beam (strong coupling), the
 paper's locomotive with the sine irregularity on a simple beam, and the paper's train on the
-paper bridge (at 200 km/h to keep the run short). Gauss-Seidel, relative tolerance 1e-8.
+paper bridge (at 200 km/h to keep the run short). Gauss-Seidel, relative tolerance 1e-8 (and the
+scenarios' absolute tolerance, 1e-6 N by default).
 Run: ``python benchmarks/coupling_table.py`` (prints a Markdown table).
 """
 from __future__ import annotations
@@ -18,11 +19,12 @@ DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "master"
 CASES = {"sprung mass": DATA / "sprung.toml", "heavy moving mass": DATA / "heavy_mass.toml",
          "locomotive, simple beam": DATA / "locomotive_beam.toml", "paper train, paper bridge": "paper"}
 ACCELERATIONS = [("none", {}), ("constant", {"relaxation": 0.5}), ("aitken", {"relaxation": 0.5}),
-                 ("iqn-ils", {"relaxation": 0.1, "iqn_reuse": 0}), ("iqn-ils", {"relaxation": 0.1, "iqn_reuse": 8})]
+                 ("iqn-ils", {"relaxation": 0.1, "iqn_reuse": 0}), ("iqn-ils", {"relaxation": 0.1, "iqn_reuse": 8}),
+                 ("iqn-imvj", {"relaxation": 0.5, "iqn_reuse": 0}), ("iqn-imvj", {"relaxation": 0.5, "iqn_reuse": 8})]
 
 
 def main() -> None:
-    header = ["case"] + [a if a != "iqn-ils" else f"iqn-ils (reuse {o['iqn_reuse']})" for a, o in ACCELERATIONS]
+    header = ["case"] + [a if not a.startswith("iqn") else f"{a} (reuse {o['iqn_reuse']})" for a, o in ACCELERATIONS]
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     with tempfile.TemporaryDirectory() as d:
