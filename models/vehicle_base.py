@@ -50,13 +50,21 @@ def _frozen_array(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
     return arr
 
 
+def _real_array(name: str, value: Any, ndmin: int = 0) -> np.ndarray:
+    """``value`` as a float array, or a ValueError naming the field."""
+    try:
+        return np.array(value, dtype=float, ndmin=ndmin)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a real array, got {value!r}") from None
+
+
 def _check_symmetric(name: str, a: np.ndarray) -> None:
     scale = float(np.max(np.abs(a))) if a.size else 0.0
     if a.size and not np.allclose(a, a.T, rtol=0.0, atol=_SYM_RTOL * max(scale, 1e-300)):
-        worst = np.unravel_index(np.argmax(np.abs(a - a.T)), a.shape)
+        worst = tuple(int(i) for i in np.unravel_index(np.argmax(np.abs(a - a.T)), a.shape))
         raise ValueError(
-            f"{name}: expected a symmetric matrix, but entry {worst} = {a[worst]!r} differs from "
-            f"its transpose entry {a[worst[::-1]]!r}"
+            f"{name}: expected a symmetric matrix, but entry {worst} = {float(a[worst])!r} differs from "
+            f"its transpose entry {float(a[worst[::-1]])!r}"
         )
 
 
@@ -110,9 +118,10 @@ class Vehicle:
             raise ValueError(f"name = {self.name!r}: expected a non-empty string")
         if not isinstance(self.model, str) or not self.model:
             raise ValueError(f"model = {self.model!r}: expected a non-empty string")
-        m_uu = np.array(self.M_uu, dtype=float, ndmin=2) if np.size(self.M_uu) else np.zeros((0, 0))
+        m_uu, m_w = _real_array("M_uu", self.M_uu, ndmin=2), np.atleast_1d(_real_array("m_w", self.m_w))
+        if not m_uu.size:
+            m_uu = np.zeros((0, 0))
         nu = m_uu.shape[0]
-        m_w = np.atleast_1d(np.array(self.m_w, dtype=float))
         na = m_w.shape[0]
         if na < 1:
             raise ValueError(f"m_w = {self.m_w!r}: expected at least one axle")
