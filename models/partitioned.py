@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse.linalg as spla
+from scipy.linalg.lapack import dgesv as _dgesv
 
 from .bridge import LinearBridge
 from .integrators import make_integrator
@@ -283,20 +284,29 @@ class BridgeStepper:
         """
         op = self.op
         m_w = np.asarray(m_w, dtype=float)
+        na = len(m_w)
         V = np.broadcast_to(np.asarray(speed, dtype=float), m_w.shape)
         hv, ha, d_star = history
         points = self._points(np.asarray(x, dtype=float))
         (lo, hi), (r, r1, r2) = points[3], points[5]
         W, Q = self._wheel_terms(points)
         dofs = op.deck_dofs[lo:hi]
-        dw, hvw, haw = d_star[dofs], hv[dofs], ha[dofs]
-        Wd, W1d = W[0] @ dw, W[1] @ dw
+        P = W @ np.stack((d_star[dofs], hv[dofs], ha[dofs]), axis=1)  # (3, na, 3): N_b, N_b', N_b'' of d*, hv, ha
         Vc = V[:, None]
         H = op.ca * Q[0] + (2 * Vc * op.cv) * Q[1] + (Vc * Vc) * Q[2]
-        e = op.ca * Wd + (2 * V * op.cv) * W1d + (V * V) * (W[2] @ dw) + W[0] @ haw + (2 * V) * (W[1] @ hvw) + V**2 * r2
-        S_inv = np.linalg.inv(np.eye(len(m_w)) + m_w[:, None] * H)
-        c = S_inv @ (m_w * e)
-        Qz, Qzd = Q[0], op.cv * Q[0] + Vc * Q[1]
-        A = np.vstack([-Qz @ S_inv, -Qzd @ S_inv, -H @ S_inv, S_inv])
-        b = np.concatenate([Wd + r - Qz @ c, op.cv * Wd + W[0] @ hvw + V * W1d + V * r1 - Qzd @ c, e - H @ c, c])
+        e = (op.ca * P[0, :, 0] + (2 * V * op.cv) * P[1, :, 0] + (V * V) * P[2, :, 0] + P[0, :, 2]
+             + (2 * V) * P[1, :, 1] + V**2 * r2)
+        X, info = _dgesv(np.eye(na) + m_w[:, None] * H, np.column_stack((np.eye(na), m_w * e)))[2:]
+        if info != 0:
+            raise np.linalg.LinAlgError("singular contact system of the wheelset masses")
+        S_inv, c = X[:, :na], X[:, na]
+        Qk = np.concatenate((Q[0], op.cv * Q[0] + Vc * Q[1], H))  # z, zd, zdd rows of the compliance
+        A = np.empty((4 * na, na))
+        np.matmul(Qk, S_inv, out=A[: 3 * na])
+        np.negative(A[: 3 * na], out=A[: 3 * na])
+        A[3 * na :] = S_inv
+        z0 = P[0, :, 0] + r
+        zd0 = op.cv * P[0, :, 0] + P[0, :, 1] + V * P[1, :, 0] + V * r1
+        b = np.concatenate((z0, zd0, e, c))
+        b[: 3 * na] -= Qk @ c
         return A, b
