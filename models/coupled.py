@@ -149,10 +149,6 @@ class StepBlock:
 
     Attributes
     ----------
-    x : ndarray (m, na)
-        Axle positions, m.
-    on : ndarray of bool (m, na)
-        Whether each axle is on the deck.
     lo, width : ndarray of int (m,)
         Window of deck-space DOFs under the train at each step.
     W : ndarray (m, 3, na, w_max + 1)
@@ -164,8 +160,6 @@ class StepBlock:
         Irregularity load of the contact law (:func:`_irregularity_load`), N.
     """
 
-    x: np.ndarray
-    on: np.ndarray
     lo: np.ndarray
     width: np.ndarray
     W: np.ndarray
@@ -193,7 +187,7 @@ def step_block(bridge: LinearBridge, op: BridgeOperator, veh: VehicleStepper, sp
     for q, arr in enumerate((pts.N, pts.dN, pts.d2N)):
         W[ci, q, ai, loc] = np.where(valid, arr, 0.0).reshape(shp)
     r, r1, r2 = (np.asarray(a).reshape(m, na) for a in irregularity.evaluate(x))
-    return StepBlock(x, pts.on.reshape(m, na), lo, width, W, r, r1, _irregularity_load(veh, speed, r, r1, r2))
+    return StepBlock(lo, width, W, r, r1, _irregularity_load(veh, speed, r, r1, r2))
 
 
 class CoupledSolver:

@@ -218,3 +218,67 @@ def test_nodal_section_forces_at_speed_are_continuous_and_corrected(beam, vehicl
     assert np.abs(corr[0]).max() > 0.1 * LE  # the check is not vacuous: the correction is large here
     np.testing.assert_allclose(r[:, 0], r[:, 4] + corr[0] * F[near], atol=1e-6 * P * L / 4)
     np.testing.assert_allclose(r[:, 1], r[:, 5] + corr[1] * F[near], atol=1e-6 * P * L / 4)
+
+
+def wheeled_modal_reference(m_w, c, amplitude, wavelength, n_modes=16, t_end=L / V):
+    """Independent solution of a damped sprung mass on a wheelset of mass ``m_w`` running over a
+    sine irregularity ``r = A sin(2 pi x / lambda)`` on the undamped beam, by modal superposition.
+
+    The wheel follows the rail, ``y_w = sum q_n phi_n(x) + r(x)``, so its inertia couples the
+    modes: ``(m L / 2 I + m_w phi phi^T) q'' = -phi (R + m_w (2 v phi'.q' + v^2 phi''.q + v^2 r'') +
+    k (y_w - y_s) + c (y_w' - y_s')) - m L / 2 omega^2 q``, with ``R = (M_v + m_w) g``; the body
+    obeys ``M_v y_s'' = k (y_w - y_s) + c (y_w' - y_s')``. The contact force is the bracket.
+    """
+    n = np.arange(1, n_modes + 1)
+    wn = (n * np.pi / L) ** 2 * np.sqrt(E * I / m)
+    kx, kr = n * np.pi / L, 2 * np.pi / wavelength
+    M0 = m * L / 2
+
+    def parts(t, y):
+        q, qd, ys, ysd = y[:n_modes], y[n_modes : 2 * n_modes], y[-2], y[-1]
+        x = V * t
+        phi, dphi, d2phi = np.sin(kx * x), kx * np.cos(kx * x), -kx**2 * np.sin(kx * x)
+        r, r1, r2 = amplitude * np.sin(kr * x), amplitude * kr * np.cos(kr * x), -amplitude * kr**2 * np.sin(kr * x)
+        yw, ywd = phi @ q + r, phi @ qd + V * (dphi @ q) + V * r1
+        suspension = kv * (yw - ys) + c * (ywd - ysd)
+        rest = (Mv + m_w) * G + m_w * (2 * V * (dphi @ qd) + V * V * (d2phi @ q) + V * V * r2) + suspension
+        return phi, q, qd, rest, suspension
+
+    def rhs(t, y):
+        phi, q, qd, rest, suspension = parts(t, y)
+        qdd = np.linalg.solve(M0 * np.eye(n_modes) + m_w * np.outer(phi, phi), -phi * rest - M0 * wn**2 * q)
+        return np.concatenate([qd, qdd, [y[-1], suspension / Mv]])
+
+    def contact(t, y):
+        phi, _, _, rest, _ = parts(t, y)
+        return rest + m_w * (phi @ rhs(t, y)[n_modes : 2 * n_modes])
+
+    t = np.linspace(0, t_end, 4001)
+    sol = solve_ivp(rhs, (0, t_end), np.zeros(2 * n_modes + 2), t_eval=t, rtol=1e-10, atol=1e-13, method="DOP853")
+    mid = np.sum(sol.y[:n_modes] * np.sin(n * np.pi / 2)[:, None], axis=0)
+    return sol.t, mid, np.array([contact(tt, sol.y[:, k]) for k, tt in enumerate(sol.t)])
+
+
+@pytest.mark.parametrize("integrator", ["newmark", "wilson"])
+def test_damped_sprung_mass_with_wheel_over_a_sine_against_modal_solution(beam, integrator):
+    """Every term of the contact system: the wheelset's inertia (eqs. 22, 25, 28), the suspension
+    damping through the rail velocity, and the irregularity's r, r', r'' (eqs. 29-30)."""
+    m_w, c, A, lam = 1000.0, 2.0e4, 0.002, 5.0
+    t_ref, mid_ref, F_ref = wheeled_modal_reference(m_w, c, A, lam)
+    irr = make_irregularity({"kind": "sine", "amplitude": A, "wavelength": lam}, 0, L)
+    h = run(beam, sprung_mass(Mv, m_w, kv, c), 2.5e-4, irr, integrator=integrator)
+    on = (h.t > 0) & (h.t < L / V - 1e-9)
+    mid = np.interp(h.t[on], t_ref, mid_ref)
+    F = np.interp(h.t[on], t_ref, F_ref)
+    np.testing.assert_allclose(h.responses[on, 0], mid, atol=1e-2 * np.abs(mid_ref).max())
+    # the wheelset's inertia sees the curvature of the Hermite deck, which jumps at the nodes:
+    # the FE contact force carries those jumps (a few % of the range at a node), the modes do not
+    np.testing.assert_allclose(h.contact[on, 0], F, atol=4e-2 * np.ptp(F_ref))
+    assert np.sqrt(np.mean((h.contact[on, 0] - F) ** 2)) < 1.5e-2 * np.ptp(F_ref)
+
+
+def test_the_passage_ends_when_the_last_axle_has_left(beam):
+    """The run stops at the first step at which the last axle is past the deck end."""
+    h = run(beam, sprung_mass(Mv, 0.0, kv, 0.0), 1e-3)
+    last = h.axle_x[:, -1]
+    assert last[-1] > L and last[-2] <= L
