@@ -609,6 +609,9 @@ def _paper_master(scenario: dict, system: B.SystemInputs, out: Path, consist: bo
 def test_master_gives_the_same_run_with_consists_and_single_cars(built):
     scenario = sc.load("paper")
     scenario["train"]["start_x"] = 330.0  # the whole train on the deck from the start
+    # equal iteration counts need an acceleration insensitive to the last bit of the positions
+    # (IQN-IMVJ's counts in this start transient change with it)
+    scenario["solver"]["acceleration"] = "iqn-ils"
     system = scenario_system(scenario)
     fmus_c, consist = _paper_master(scenario, system, built.out, True, 20)
     fmus_s, single = _paper_master(scenario, system, built.out, False, 20)
