@@ -251,20 +251,9 @@ class BridgeStepper:
         if not np.any(m_w):
             new, kin = self.step(state, history, x, speed, F)
             return new, kin, np.array(F, dtype=float)
-        op = self.op
-        V = np.broadcast_to(np.asarray(speed, dtype=float), m_w.shape)[:, None]  # each wheel's speed, m/s
-        hv, ha, d_star = history
-        points = self._points(np.asarray(x, dtype=float))
-        lo, hi = points[3]
-        r2 = points[5][2]
-        W, Q = self._wheel_terms(points)
-        dw, hvw, haw = d_star[op.deck_dofs[lo:hi]], hv[op.deck_dofs[lo:hi]], ha[op.deck_dofs[lo:hi]]
-        G = op.ca * W[0] + (2 * V * op.cv) * W[1] + (V * V) * W[2]
-        S = np.eye(len(m_w)) + m_w[:, None] * (op.ca * Q[0] + (2 * V * op.cv) * Q[1] + (V * V) * Q[2])
-        rhs = F + m_w * (G @ dw + W[0] @ haw + (2 * V[:, 0]) * (W[1] @ hvw) + (V[:, 0] ** 2) * r2)
-        F_c = np.linalg.solve(S, rhs)
-        new, kin = self.step(state, history, x, speed, F_c)
-        return new, kin, F_c
+        A, b = self.wheel_map(history, x, speed, m_w)  # the one statement of the mass terms
+        z, zd, zdd, F_c = np.split(A @ np.asarray(F, dtype=float) + b, 4)
+        return self.finish(state, history, x, F_c), (z, zd, zdd), F_c
 
     def wheel_map(self, history, x, speed, m_w) -> tuple[np.ndarray, np.ndarray]:
         """The answer of :meth:`step_with_wheels` within one step as an affine map of ``F``.
