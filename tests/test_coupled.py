@@ -282,3 +282,16 @@ def test_the_passage_ends_when_the_last_axle_has_left(beam):
     h = run(beam, sprung_mass(Mv, 0.0, kv, 0.0), 1e-3)
     last = h.axle_x[:, -1]
     assert last[-1] > L and last[-2] <= L
+
+
+def test_result_says_how_it_was_obtained_and_progress_is_reported(beam):
+    """The result names its method and wall time; progress reaches the last step, block by block."""
+    s, b = beam
+    calls = []
+    h = solve_coupled(b, train_from_vehicles([moving_force(1e5)]), make_irregularity({"kind": "none"}, 0, L),
+                      Passage(V), section_responses(s.section("mid"), ("deflection",)), CoupledOptions(dt=1e-3),
+                      progress=lambda k, n: calls.append((k, n)))
+    assert h.method == "coupled" and h.status == "complete" and h.wall_time_s > 0
+    n = h.n_steps
+    assert calls[-1] == (n, n) and all(m == n for _, m in calls)
+    assert [k for k, _ in calls] == sorted({min(n, k0 + 256) for k0 in range(0, n, 256)})
