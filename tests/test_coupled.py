@@ -295,3 +295,34 @@ def test_result_says_how_it_was_obtained_and_progress_is_reported(beam):
     n = h.n_steps
     assert calls[-1] == (n, n) and all(m == n for _, m in calls)
     assert [k for k, _ in calls] == sorted({min(n, k0 + 256) for k0 in range(0, n, 256)})
+
+
+def test_divergence_names_the_first_step_beyond_the_bound(beam):
+    """The reported step is the first at which the bridge leaves the bound, found independently
+    by the same run with a bound no displacement reaches."""
+    s, b = beam
+    import dataclasses
+
+    bad = dataclasses.replace(b, C=(-50.0 * b.M).tocsc())  # negative damping: grows without limit
+    args = (bad, train_from_vehicles([moving_force(1e5)]), make_irregularity({"kind": "none"}, 0, L),
+            Passage(V, tail=0.3), section_responses(s.section("mid"), ("deflection",)))
+    free = solve_coupled(*args, CoupledOptions(dt=1e-3, divergence_bound=1e300))
+    mid = np.abs(free.responses[:, 0])
+    bound = 0.5 * mid.max()
+    with pytest.raises(SolverDivergedError) as err:
+        solve_coupled(*args, CoupledOptions(dt=1e-3, divergence_bound=bound))
+    # the midspan deflection is one DOF of the bridge: the first step beyond the bound is at or before it
+    first_mid = int(np.flatnonzero(mid >= bound)[0])
+    assert 0 < err.value.step <= first_mid and err.value.time_s == pytest.approx(err.value.step * 1e-3)
+    assert f"beyond {bound} m" in str(err.value)
+
+
+def test_the_solve_is_logged_with_its_step_count(beam, caplog):
+    s, b = beam
+    with caplog.at_level("INFO", logger="trainbridge.models.coupled"):
+        h = solve_coupled(b, train_from_vehicles([moving_force(1e5)]), make_irregularity({"kind": "none"}, 0, L),
+                          Passage(V), section_responses(s.section("mid"), ("deflection",)), CoupledOptions(dt=1e-3))
+    line = next(r.getMessage() for r in caplog.records if r.name == "trainbridge.models.coupled")
+    assert line.startswith(f"coupled solve: {h.n_steps} steps of 0.001 s in ") and line.endswith(" us/step)")
+    per_step = float(line.rsplit("(", 1)[1].split()[0])
+    assert per_step == pytest.approx(1e6 * h.wall_time_s / h.n_steps, rel=0.01, abs=0.1)
