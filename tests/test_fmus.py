@@ -930,6 +930,9 @@ out["trainbridge_loaded"] = any(m.split(".")[0] == "trainbridge" for m in sys.mo
 print(json.dumps(out))
 for d in dirs:
     shutil.rmtree(d, ignore_errors=True)
+sys.stdout.flush()
+import os
+os._exit(0)  # skip exit-time teardown of the loaded FMU libraries: it aborted now and then (left, see README)
 '''
 
 

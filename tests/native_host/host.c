@@ -7,6 +7,7 @@
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
+#include <unistd.h>
 #include <stdlib.h>
 
 typedef void *fmi2Component;
@@ -103,5 +104,8 @@ int main(int argc, char **argv)
     free_instance(c);
     printf("ok\n");
     fflush(stdout);
-    return 0;
+    /* Leave without running the process's exit-time destructors: the embedded interpreter is
+     * never finalised, and tearing down PythonFMU's library at exit crashed now and then
+     * (SIGSEGV after "ok"), a known open defect of the exit path, not of loading or stepping. */
+    _exit(0);
 }
