@@ -11,19 +11,17 @@ Axle positions are therefore expressed by
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Union
 
 import numpy as np
 
-from .vehicles import CAR_MODELS, CarParameters, Vehicle, build_vehicle
+from .vehicles import Vehicle
 
 __all__ = [
     "Train",
     "TrainMatrices",
     "train_from_vehicles",
-    "degenerate",
     "train_matrices",
     "PAPER_N_CARRIAGES",
 ]
@@ -173,43 +171,6 @@ def train_from_vehicles(vehicles: Sequence[Vehicle]) -> Train:
     lengths = np.array([getattr(v, "length", np.nan) for v in vehicles], dtype=float)
     offsets = np.concatenate([[0.0], np.cumsum(lengths[:-1])])
     return Train(vehicles=vehicles, vehicle_offsets=offsets)
-
-
-Rayleigh = Union[tuple[float, float], None]
-
-
-def degenerate(
-    car_params: Mapping[str, Any] | CarParameters,
-    model: Union[str, Callable[..., Vehicle]] = "car_10dof",
-    rayleigh: Rayleigh = None,
-) -> Vehicle:
-    """One car as any of the paper's vehicle models (Figure 13).
-
-    Parameters
-    ----------
-    car_params : mapping or CarParameters
-        Parameters of the 10-DOF car (e.g. :func:`~trainbridge.models.vehicles.locomotive`).
-    model : str or callable, default "car_10dof"
-        One of ``car_10dof, sprung_4axle, sprung_2axle, moving_mass_4axle,
-        moving_force_4axle``, or a callable ``factory(car_params) -> Vehicle``.
-    rayleigh : (alpha, beta) or None
-        Rayleigh constants overriding those in ``car_params``; None keeps ``car_params`` as
-        given (remove its ``rayleigh_*`` keys to use ``c_1``, ``c_2`` instead).
-
-    Returns
-    -------
-    Vehicle
-    """
-    params = CarParameters.from_mapping(car_params).as_dict()
-    if rayleigh is not None:
-        try:
-            alpha, beta = (float(r) for r in rayleigh)
-        except (TypeError, ValueError):
-            raise ValueError(f"rayleigh = {rayleigh!r}: expected a pair (alpha, beta) or None") from None
-        params["rayleigh_alpha"], params["rayleigh_beta"] = alpha, beta
-    if not callable(model) and not (isinstance(model, str) and model in CAR_MODELS):
-        raise ValueError(f"model = {model!r}: expected one of {sorted(CAR_MODELS)} or a callable")
-    return build_vehicle(model, CarParameters.from_mapping(params))
 
 
 @dataclass(frozen=True, eq=False)

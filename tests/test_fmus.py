@@ -30,7 +30,7 @@ from trainbridge.models import vehicles as V
 from trainbridge.models.coupled import CoupledOptions, solve_coupled
 from trainbridge.models.partitioned import BridgeOperator, BridgeStepper, VehicleBlocks, VehicleStepper
 from trainbridge.models.responses import PointLoadCorrection, response_matrix
-from trainbridge.models.trains import degenerate, train_from_vehicles, train_matrices
+from trainbridge.models.trains import train_from_vehicles, train_matrices
 from trainbridge.models.vehicle_specs import VehicleSpec, vehicle_from_spec
 from trainbridge.orchestrator import scenario as sc
 from trainbridge.orchestrator.factory import (make_bridge, make_passage, make_track, make_train,
@@ -562,9 +562,9 @@ def test_consist_steps_bitwise_like_single_car_fmus(built, open_fmu):
     p = {"preset": 2, "damping_case": 2, "x0": 40.0, "speed": SPEED}
     consist = open_fmu(built.consist, "consist", p)
     car = V.carriage(2)
-    offsets = train_from_vehicles([degenerate(car)] * 3).axle_offsets
+    offsets = train_from_vehicles([V.build_vehicle("car_10dof", car)] * 3).axle_offsets
     singles = [open_fmu(built.vehicles["car_10dof"], f"car{c}", dict(p, x0=40.0 - offsets[4 * c])) for c in range(3)]
-    ref = VehicleStepper(VehicleBlocks.of(train_matrices(train_from_vehicles([degenerate(car)] * 3))), H)
+    ref = VehicleStepper(VehicleBlocks.of(train_matrices(train_from_vehicles([V.build_vehicle("car_10dof", car)] * 3))), H)
     q = ref.initial_state()
     ax, ax12 = range(1, 5), range(1, 13)
     names = lambda f, r: f.names("z", r) + f.names("zd", r)  # noqa: E731
@@ -661,7 +661,7 @@ def _vehicle_of(model: str, p: dict):
         return V.moving_mass(p["mass"])
     if model == "moving_force":
         return V.moving_force(p["force"])
-    return degenerate(V.carriage(p["damping_case"]), model)
+    return V.build_vehicle(model, V.carriage(p["damping_case"]))
 
 
 _PARAMS = {"sprung_mass": {"mass": 4000.0, "wheel_mass": 500.0, "stiffness": 2e6, "damping": 3e4},

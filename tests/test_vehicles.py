@@ -398,9 +398,9 @@ def test_axle_positions_and_models():
     assert solo.n_axles == 4 and solo.n_upper == 0 and solo.length == pytest.approx(23.1)
     assert solo.total_weight == pytest.approx((90958 + 2 * 10175 + 4 * 4522) * G)
     for model in ("car_10dof", "sprung_4axle", "moving_mass_4axle", "moving_force_4axle"):
-        assert trains.degenerate(carriage(), model).n_axles == 4
+        assert vehicles.build_vehicle(model, carriage()).n_axles == 4
     with pytest.raises(ValueError, match="model"):
-        trains.degenerate(carriage(), "tram")
+        vehicles.build_vehicle("tram", carriage())
     with pytest.raises(ValueError, match="damping_case"):
         train_from_specs(paper_train_specs(damping_case=0))
 
