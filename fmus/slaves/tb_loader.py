@@ -14,21 +14,32 @@ import sys
 from pathlib import Path
 
 
-def load_module(name: str, path: Path):
-    """Import the single-file module at ``path`` as ``name`` (reused if already imported)."""
+def _load(name: str, location: Path, package: Path | None = None):
+    """Import ``location`` as ``name`` (a package from folder ``package``, all its top-level
+    modules at once); on failure nothing of ``name`` stays in ``sys.modules``."""
     if name in sys.modules:
         return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, path)
+    extra = {"submodule_search_locations": [str(package)]} if package is not None else {}
+    spec = importlib.util.spec_from_file_location(name, location, **extra)
     if spec is None or spec.loader is None:
-        raise ImportError(f"cannot import {name!r} from {path}")
+        raise ImportError(f"cannot import {name!r} from {location}")
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     try:
         spec.loader.exec_module(module)
+        for f in sorted(package.glob("*.py")) if package is not None else ():
+            if f.stem != "__init__":
+                importlib.import_module(f"{name}.{f.stem}")
     except BaseException:
-        sys.modules.pop(name, None)
+        for key in [k for k in sys.modules if k == name or k.startswith(name + ".")]:
+            sys.modules.pop(key, None)
         raise
     return module
+
+
+def load_module(name: str, path: Path):
+    """Import the single-file module at ``path`` as ``name`` (reused if already imported)."""
+    return _load(name, path)
 
 
 def load_package(name: str, folder: Path):
@@ -37,20 +48,4 @@ def load_package(name: str, folder: Path):
     Every module is imported at once, so nothing is read from ``folder`` later (the folder of an
     FMU that was freed may be gone while another instance still uses the code).
     """
-    if name not in sys.modules:
-        init = folder / "__init__.py"
-        spec = importlib.util.spec_from_file_location(name, init, submodule_search_locations=[str(folder)])
-        if spec is None or spec.loader is None:
-            raise ImportError(f"cannot import package {name!r} from {folder}")
-        package = importlib.util.module_from_spec(spec)
-        sys.modules[name] = package
-        try:
-            spec.loader.exec_module(package)
-            for f in sorted(folder.glob("*.py")):
-                if f.stem != "__init__":
-                    importlib.import_module(f"{name}.{f.stem}")
-        except BaseException:
-            for key in [k for k in sys.modules if k == name or k.startswith(name + ".")]:
-                sys.modules.pop(key, None)
-            raise
-    return sys.modules[name]
+    return _load(name, folder / "__init__.py", folder)
