@@ -13,13 +13,24 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse.linalg as spla
-from scipy.linalg.lapack import dgesv as _dgesv
+from scipy.linalg.lapack import dgetrf as _dgetrf, dgetri as _dgetri
 
 from .bridge import LinearBridge
+from .deck_table import DeckTable, WheelPoints
 from .integrators import make_integrator
-from .kinematics import deck_window, rail_motion
+from .kinematics import rail_motion
 from .trains import TrainMatrices
 from .vehicle_base import wheel_force
+
+
+def _inverse(S: np.ndarray) -> np.ndarray:
+    """``S^-1`` of a small dense matrix (LAPACK getrf and getri: a fraction of numpy's overhead)."""
+    lu, piv, info = _dgetrf(S)
+    if info == 0:
+        S_inv, info = _dgetri(lu, piv)
+    if info != 0:
+        raise np.linalg.LinAlgError("singular contact system of the wheelset masses")
+    return S_inv
 
 
 #: The blocks of eq. (8) for one vehicle or a whole train (block-diagonal), SI units.
@@ -146,47 +157,43 @@ class BridgeStepper:
 
     Notes
     -----
-    The deck interpolation and the irregularity at the wheel positions are kept for the last
-    positions seen: a partitioned master steps the bridge several times per step at the same
-    positions. This cache is derived data only (a pure function of ``x``), not state.
+    The deck under the wheels (:class:`~trainbridge.models.deck_table.WheelPoints`), the
+    irregularity there and the wheel-mass terms are kept for the last positions seen: a
+    partitioned master steps the bridge several times per step at the same positions. This cache
+    is derived data only (a pure function of ``x``), not state.
     """
 
     def __init__(self, op: BridgeOperator, irregularity):
         self.op = op
         self.irr = irregularity
+        self.table = DeckTable.of(op.bridge, op.dmap)
         self._key = None
         self._pts = None
         self._wheels = None
+        self._rows: dict[int, np.ndarray] = {}  # flat row offsets of W by number of wheels
         self._Zcore = np.ascontiguousarray(op.Zfull[:, : op.n_dd])
 
     def _points(self, x: np.ndarray):
+        """``(WheelPoints, (r, r', r''))`` at ``x``, kept for the last positions seen."""
         key = x.tobytes()
         if key != self._key:
-            op = self.op
-            pts = op.bridge.deck_interpolation(x)
-            valid = pts.index < op.bridge.n
-            # restrained DOFs: weight 0 on a real index, so that gathers need no padding
-            w = tuple(np.where(valid, a, 0.0) for a in (pts.N, pts.dN, pts.d2N))
-            dd = op.dmap[pts.index]
-            # the window of deck DOFs under the train: the loads touch only those columns of Zcore
-            lo, hi = (int(i) for i in deck_window(dd, valid))
-            local = np.where(valid, dd - lo, 0)
-            self._pts = (pts, np.where(valid, pts.index, 0), local, (lo, hi), w, self.irr.evaluate(x))
+            self._pts = (self.table.at(x), self.irr.evaluate(x))
             self._key = key
             self._wheels = None  # the wheel-mass terms of these positions, made when first needed
         return self._pts
 
-    def _wheel_terms(self, points) -> tuple[np.ndarray, np.ndarray]:
-        """``(W, Q)`` of the current positions: ``W[q]`` (na, window) are ``N_b, N_b', N_b''`` on
-        the window, ``Q[q] = W[q] Keff^-1 W[0]^T`` (na, na) the same rows of the contact compliance."""
+    def _wheel_terms(self, pts: WheelPoints) -> tuple[np.ndarray, np.ndarray]:
+        """``(W, Q)`` of the current positions: ``W`` (3 na, window) holds ``N_b, N_b', N_b''`` on
+        the window (blocks of ``na`` rows), ``Q = W Keff^-1 N_b^T`` (3 na, na) the same rows of
+        the contact compliance."""
         if self._wheels is None:
-            _, _, local, (lo, hi), w, _ = points
-            na = local.shape[0]
-            W = np.zeros((3, na, hi - lo))
-            rows = np.broadcast_to(np.arange(na)[:, None], local.shape)
-            for q in range(3):
-                np.add.at(W[q], (rows, local), w[q])
-            Q = W @ (self.op.Zdd[lo:hi, lo:hi] @ W[0].T)
+            na, w = pts.local.shape[0], pts.width
+            base = self._rows.get(na)
+            if base is None:
+                base = self._rows[na] = np.arange(3 * na).reshape(3, na, 1)
+            W = np.bincount((base * w + pts.local).ravel(), weights=pts.S.ravel(), minlength=3 * na * w)
+            W = W.reshape(3 * na, w)
+            Q = W @ (self.op.Zdd[pts.lo : pts.hi, pts.lo : pts.hi] @ W[:na].T)
             self._wheels = (W, Q)
         return self._wheels
 
@@ -203,18 +210,19 @@ class BridgeStepper:
         kinematics : tuple of ndarray
             ``(z, zd, zdd)`` at the evaluation point.
         """
-        _, idx, _, _, (N, dN, d2N), irr = self._points(np.asarray(x, dtype=float))
+        pts, irr = self._points(np.asarray(x, dtype=float))
         d_t, v_t, a_t = self._end_motion(history, x, F)
-        kin = rail_motion(N, dN, d2N, d_t[idx], v_t[idx], a_t[idx], speed, irr)
+        idx = pts.index
+        kin = rail_motion(*pts.S, d_t[idx], v_t[idx], a_t[idx], speed, irr)
         return self.op.scheme.finish(*state, d_t, v_t, a_t, self.op.h), kin
 
     def _end_motion(self, history, x, F):
         """Bridge displacement, velocity and acceleration at the evaluation point under ``F`` (N)."""
         op = self.op
         hv, ha, d_star = history
-        _, _, local, (lo, hi), (N, _, _), _ = self._points(np.asarray(x, dtype=float))
-        u = np.bincount(local.ravel(), weights=(N * F[:, None]).ravel(), minlength=hi - lo)
-        d_t = d_star - self._Zcore[:, lo:hi] @ u  # the wheels push the deck down: load -N^T F
+        pts, _ = self._points(np.asarray(x, dtype=float))
+        u = np.bincount(pts.local.ravel(), weights=(pts.S[0] * F[:, None]).ravel(), minlength=pts.width)
+        d_t = d_star - self._Zcore[:, pts.lo : pts.hi] @ u  # the wheels push the deck down: load -N^T F
         return d_t, op.cv * d_t + hv, op.ca * d_t + ha
 
     def finish(self, state, history, x, F_c):
@@ -274,28 +282,43 @@ class BridgeStepper:
         op = self.op
         m_w = np.asarray(m_w, dtype=float)
         na = len(m_w)
-        V = np.broadcast_to(np.asarray(speed, dtype=float), m_w.shape)
+        V = speed if isinstance(speed, np.ndarray) and speed.shape == m_w.shape else np.full(na, float(speed))
         hv, ha, d_star = history
-        points = self._points(np.asarray(x, dtype=float))
-        (lo, hi), (r, r1, r2) = points[3], points[5]
-        W, Q = self._wheel_terms(points)
-        dofs = op.deck_dofs[lo:hi]
-        P = W @ np.stack((d_star[dofs], hv[dofs], ha[dofs]), axis=1)  # (3, na, 3): N_b, N_b', N_b'' of d*, hv, ha
-        Vc = V[:, None]
-        H = op.ca * Q[0] + (2 * Vc * op.cv) * Q[1] + (Vc * Vc) * Q[2]
-        e = (op.ca * P[0, :, 0] + (2 * V * op.cv) * P[1, :, 0] + (V * V) * P[2, :, 0] + P[0, :, 2]
-             + (2 * V) * P[1, :, 1] + V**2 * r2)
-        X, info = _dgesv(np.eye(na) + m_w[:, None] * H, np.column_stack((np.eye(na), m_w * e)))[2:]
-        if info != 0:
-            raise np.linalg.LinAlgError("singular contact system of the wheelset masses")
-        S_inv, c = X[:, :na], X[:, na]
-        Qk = np.concatenate((Q[0], op.cv * Q[0] + Vc * Q[1], H))  # z, zd, zdd rows of the compliance
+        pts, (r, r1, r2) = self._points(np.asarray(x, dtype=float))
+        W, Q = self._wheel_terms(pts)
+        dofs = op.deck_dofs[pts.lo : pts.hi]
+        P = W @ np.column_stack((d_star[dofs], hv[dofs], ha[dofs]))  # (3 na, 3): N_b, N_b', N_b'' of d*, hv, ha
+        v = float(V[0])
+        if V.min() == v == V.max():  # one speed (a train): the rows combine with scalars
+            C3 = np.array([[1.0, 0.0, 0.0], [op.cv, v, 0.0], [op.ca, 2 * op.cv * v, v * v]])
+            Qk = (C3 @ Q.reshape(3, -1)).reshape(3 * na, na)  # z, zd, zdd rows of the compliance
+            G = (C3 @ P.reshape(3, -1)).reshape(3, na, 3)
+            z0 = G[0, :, 0] + r
+            zd0 = G[1, :, 0] + P[:na, 1] + v * r1
+            e = G[2, :, 0] + P[:na, 2] + (2 * v) * P[na : 2 * na, 1] + (v * v) * r2
+        else:
+            Q0, Q1, Q2 = Q[:na], Q[na : 2 * na], Q[2 * na :]
+            Vc = V[:, None]
+            Qk = np.concatenate((Q0, op.cv * Q0 + Vc * Q1, op.ca * Q0 + (2 * op.cv) * (Vc * Q1) + (Vc * Vc) * Q2))
+            z0 = P[:na, 0] + r
+            zd0 = op.cv * P[:na, 0] + P[:na, 1] + V * (P[na : 2 * na, 0] + r1)
+            e = (op.ca * P[:na, 0] + (2 * op.cv) * V * P[na : 2 * na, 0] + (V * V) * (P[2 * na :, 0] + r2)
+                 + P[:na, 2] + (2 * V) * P[na : 2 * na, 1])
+        S = m_w[:, None] * Qk[2 * na :]
+        S += self._eye(na)
+        S_inv = _inverse(S)
+        c = S_inv @ (m_w * e)
         A = np.empty((4 * na, na))
         np.matmul(Qk, S_inv, out=A[: 3 * na])
         np.negative(A[: 3 * na], out=A[: 3 * na])
         A[3 * na :] = S_inv
-        z0 = P[0, :, 0] + r
-        zd0 = op.cv * P[0, :, 0] + P[0, :, 1] + V * P[1, :, 0] + V * r1
         b = np.concatenate((z0, zd0, e, c))
         b[: 3 * na] -= Qk @ c
         return A, b
+
+    def _eye(self, n: int) -> np.ndarray:
+        eye = getattr(self, "_eye_n", None)
+        if eye is None or eye.shape[0] != n:
+            eye = self._eye_n = np.eye(n)
+            eye.setflags(write=False)
+        return eye

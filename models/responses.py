@@ -193,13 +193,19 @@ class PointLoadCorrection:
         """Add the correction of forces ``F`` (N, downward positive) at ``x`` (m) to ``out`` in place.
 
         ``x`` and ``F`` have shape ``(..., n_wheels)`` and ``out`` ``(..., n_responses)``: one
-        step, or a block of steps.
+        step, or a block of steps. All corrected responses are evaluated at once (the per-step
+        cost of a partitioned bridge is the number of array operations, not their size).
         """
-        for j, row in enumerate(self.rows):
-            hit = self._shape(j, x)
-            if hit is not None:
-                inside, N = hit
-                out[..., row] += self.sign[j] * np.sum(np.where(inside, N * F, 0.0), axis=-1)
+        if not len(self.rows):
+            return
+        X = np.asarray(x, dtype=float)[..., None, :]  # (..., 1, m) against (n_c, 1)
+        xa, xb = self.span[:, :1], self.span[:, 1:]
+        inside = (X > xa) & (X < xb)
+        if not inside.any():
+            return
+        L = xb - xa
+        N = _hermite_column((X - xa) / L, L, self.column[:, None])
+        out[..., self.rows] += self.sign * np.sum(np.where(inside, N * np.asarray(F)[..., None, :], 0.0), axis=-1)
 
     def per_newton(self, x: np.ndarray, n_responses: int) -> np.ndarray:
         """Correction per newton of downward force at each position ``x`` (m), ``(n_responses, m)``."""
@@ -210,6 +216,14 @@ class PointLoadCorrection:
                 inside, N = hit
                 out[row, inside] = self.sign[j] * N[inside]
         return out
+
+
+def _hermite_column(xi: np.ndarray, L: np.ndarray, column: np.ndarray) -> np.ndarray:
+    """Column ``column`` of the Hermite functions ``N`` at ``xi`` (arrays that broadcast), as
+    :func:`~trainbridge.models.elements.hermite` evaluates it."""
+    x2 = xi * xi
+    x3 = x2 * xi
+    return np.choose(column, (1 - 3 * x2 + 2 * x3, L * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3, L * (x3 - x2)))
 
 
 def point_load_correction(bridge: LinearBridge, responses: list[Response], x: np.ndarray) -> np.ndarray:

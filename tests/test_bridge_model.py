@@ -241,3 +241,29 @@ def test_deck_end_rounding_is_on_the_deck_for_bridge_and_track():
     r, r1, _ = irr.evaluate(x)
     assert on.tolist() == [True, True, False, True]
     assert r1[0] == pytest.approx(r1[1], rel=1e-9) and r1[0] != 0.0 and r1[2] == 0.0
+
+
+def test_deck_table_gives_the_shape_functions_of_deck_interpolation():
+    """The per-step interpolation of a partitioned bridge (``deck_table``) against the reference
+    ``deck_interpolation``: inside elements, at nodes, at the deck ends, off the deck."""
+    from trainbridge.models.deck_table import DeckTable
+    from trainbridge.models.partitioned import BridgeOperator
+
+    b = linearise(continuous_beam((12.0, 18.0, 12.0), 5, 3.0e10, 2.0, 1.0, 1.0e4), None)
+    op = BridgeOperator(b, 0.005)
+    table = DeckTable.of(b, op.dmap)
+    x0, x1 = b.x_range
+    rng = np.random.default_rng(3)
+    cases = [rng.uniform(x0, x1, 32), np.r_[x0, x1, 12.0, 30.0, np.nextafter(12.0, 0.0)],
+             np.r_[x0 - 5.0, 7.0, x1 + 1.0, -1.0e6]]
+    for x in cases:
+        ref, got = b.deck_interpolation(x), table.at(x)
+        valid = ref.index < b.n
+        for q, S in enumerate((ref.N, ref.dN, ref.d2N)):
+            np.testing.assert_allclose(got.S[q], np.where(valid, S, 0.0), rtol=1e-12, atol=1e-12)
+        assert np.array_equal(got.index[valid], ref.index[valid])
+        dd = op.dmap[ref.index]
+        assert np.array_equal((got.local + got.lo)[valid], dd[valid])  # the window holds every touched DOF
+        if valid.any():
+            assert got.lo == dd[valid].min() and got.hi == dd[valid].max() + 1
+        assert np.all((got.local >= 0) & (got.local < got.width))
