@@ -109,7 +109,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 __all__ = ["Variable", "VehicleKind", "ResponseOutput", "VEHICLE_KINDS", "BRIDGE_CLASS", "BRIDGE_MODULE",
-           "UNITS", "OFF_DECK_X", "PRESETS", "vehicle_variables", "vehicle_fmu_stem", "bridge_variables",
+           "UNITS", "OFF_DECK_X", "BRIDGE_JACOBIAN", "VEHICLE_JACOBIAN", "jacobian_names", "PRESETS", "vehicle_variables", "vehicle_fmu_stem", "bridge_variables",
            "value_references", "block", "response_output_name", "response_output", "CAR_DATA",
            "POINT_PARAMETERS", "fmu_parameters", "spec_fields", "INTERFACE_VERSION", "WHEEL_SIGNALS",
            "RAIL_SIGNALS", "CONTACT_SIGNAL", "signal_names", "bridge_parameter_values"]
@@ -140,6 +140,8 @@ UNITS: dict[str, dict[str, int]] = {
     "N.m": {"kg": 1, "m": 2, "s": -2},
     "N/m": {"kg": 1, "s": -2},
     "N.s/m": {"kg": 1, "s": -1},
+    "m/N": {"kg": -1, "s": 2},
+    "m/(N.s)": {"kg": -1, "s": 1},
 }
 
 #: Model identifier (class name) and module name of the bridge slave.
@@ -289,6 +291,33 @@ RAIL_SIGNALS = ("z", "zd")
 CONTACT_SIGNAL = "Fc"
 
 
+#: The step Jacobians the FMUs offer as extra outputs (optional for a master, see
+#: :func:`jacobian_names`): of the bridge, d z / d F and d zd / d F over all slots; of a
+#: vehicle, d F / d z and d F / d zd over all its axles (zero between different cars).
+BRIDGE_JACOBIAN = (("z", "F"), ("zd", "F"))
+VEHICLE_JACOBIAN = (("F", "z"), ("F", "zd"))
+
+
+def jacobian_name(output: str, input_: str, i: int, j: int) -> str:
+    """``"dz_dF[i,j]"``: the derivative of output ``output[i]`` by input ``input_[j]`` (1-based)."""
+    return f"d{output}_d{input_}[{i},{j}]"
+
+
+def jacobian_names(pairs: Sequence[tuple[str, str]], count: int, group: int | None = None) -> list[str]:
+    """Names of the Jacobian entries of ``pairs`` over ``count`` slots or axles, block after block,
+    row-major; with ``group``, only entries between axles of the same car (``group`` axles each)."""
+    g = group or count
+    return [jacobian_name(o, u, i, j) for o, u in pairs for i in range(1, count + 1) for j in range(1, count + 1)
+            if (i - 1) // g == (j - 1) // g]
+
+
+def _jacobian(pairs, count: int, group: int | None, what: str, unit: dict[tuple[str, str], str]) -> list[Variable]:
+    names = jacobian_names(pairs, count, group)
+    per = len(names) // len(pairs)
+    return [Variable(n, "Real", "output", 0.0, unit[p], what.format(o=p[0], u=p[1]))
+            for k, p in enumerate(pairs) for n in names[k * per : (k + 1) * per]]
+
+
 def signal_names(signals: Sequence[str], count: int) -> list[str]:
     """Structured names of ``count`` axles or slots, block after block: ``x[1] .. x[n], v[1] ..``."""
     return [f"{s}[{i}]" for s in signals for i in range(1, count + 1)]
@@ -340,6 +369,9 @@ def vehicle_variables(model: str, defaults: Mapping[str, object] | None = None, 
         + _signals("z", na, "input", 0.0, "m", "rail elevation under wheel {i} at the end of the step")
         + _signals("zd", na, "input", 0.0, "m/s", "total time derivative of z[{i}]")
         + _with_defaults(kind.parameters, defaults)
+        + _jacobian(VEHICLE_JACOBIAN, na, None,
+                    "step Jacobian d {o}[i] / d {u}[j] (zero between cars), constant while the step size is: for a master "
+                    "that iterates (optional)", {("F", "z"): "N/m", ("F", "zd"): "N.s/m"})
     )
 
 
@@ -366,6 +398,9 @@ def bridge_variables(n_slots: int, responses: Sequence[ResponseOutput], dt: floa
         + _signals("Fc", K, "output", 0.0, "N", "wheel-rail contact force in slot {i}: F plus the wheelset's inertia")
         + [_p("dt", float(dt), "s", "expected communication step size")]
         + [_p(f"m_w[{i}]", 0.0, "kg", f"mass of the wheelset in slot {i} (moving with it)") for i in range(1, K + 1)]
+        + _jacobian(BRIDGE_JACOBIAN, K, None,
+                    "step Jacobian d {o}[i] / d {u}[j] of the last doStep (its start state, x and v fixed; 0 before "
+                    "the first): for a master that iterates (optional)", {("z", "F"): "m/N", ("zd", "F"): "m/(N.s)"})
         + [Variable(r.name, "Real", "output", 0.0, r.unit, r.description) for r in responses]
     )
     if start:

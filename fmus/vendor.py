@@ -161,7 +161,8 @@ def build_fmu(module: str, class_name: str, out: Path, stem: str, config: dict[s
     """
     h = code_hash(module)
     names = vendored_names(module, h)
-    front = {"function": status_shim.FLAG_FUNCTION, "platforms": list(status_shim.PLATFORMS),
+    front = {"function": status_shim.FLAG_FUNCTION, "fast": status_shim.FAST_FUNCTION,
+             "fast_flags": [status_shim.FAST_READ, status_shim.FAST_WRITE], "platforms": list(status_shim.PLATFORMS),
              "source": status_shim.source_hash()}
     manifest = {"code_hash": h, "version": _version(), "class": class_name, "front": front,
                 "native_loader": native.NATIVE_LOADER_VERSION, **names, **config}

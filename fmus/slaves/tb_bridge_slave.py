@@ -58,6 +58,8 @@ class TrainbridgeBridge(TrainbridgeSlave):
         self._K = K
         self._in = self.buf[: 3 * K]  # x, v, F blocks
         self._out = self.buf[3 * K : 7 * K]  # z, zd, zdd, Fc blocks
+        first = self.vr[self.interface.jacobian_names(self.interface.BRIDGE_JACOBIAN[:1], K)[0]]
+        self._jac = self.buf[first : first + 2 * K * K].reshape(2 * K, K)  # dz_dF, dzd_dF: rows of the map
         p = self.parameters()
         m_w = np.array([p[f"m_w[{k}]"] for k in range(1, K + 1)])
         if not (np.all(np.isfinite(m_w)) and np.all(m_w >= 0.0)):
@@ -138,6 +140,7 @@ class TrainbridgeBridge(TrainbridgeSlave):
         out = self._out
         np.matmul(cached[3], w[2 * K :], out=out)
         out += cached[4]
+        self._jac[:] = cached[3][: 2 * K]
         x, F_c = w[:K].copy(), out[3 * K :].copy()  # kept (read-only) for the end state and responses
         frozen(x, F_c)
         st = self.state

@@ -76,16 +76,16 @@ def all_finite(a: np.ndarray) -> bool:
     return math.isfinite(float(np.dot(a, a)))
 
 
-def front_library_hook(resources: Path, model_identifier: str, front: Mapping[str, Any] | None) -> Callable | None:
-    """The front library's "reject this call" function for this FMU instance, or None.
+def front_symbol(resources: Path, model_identifier: str, front: Mapping[str, Any] | None, key: str) -> int | None:
+    """Address of the front library's function ``front[key]`` for this FMU instance, or None.
 
-    ``front`` is the manifest's description of the front library (``function``, ``platforms``).
+    ``front`` is the manifest's description of the front library (function names, ``platforms``).
     Only a library the host has already loaded from this FMU's binaries is used
     (``RTLD_NOLOAD``: nothing is loaded, e.g. when the builder instantiates the class); the
     reference taken by the lookup is released at once, the host keeps the library loaded while
     the instance lives.
     """
-    if not front or not hasattr(os, "RTLD_NOLOAD"):
+    if not front or not front.get(key) or not hasattr(os, "RTLD_NOLOAD"):
         return None
     import _ctypes
 
@@ -98,14 +98,51 @@ def front_library_hook(resources: Path, model_identifier: str, front: Mapping[st
         except OSError:  # not the library the host loaded
             continue
         try:
-            address = ctypes.cast(getattr(handle, front["function"]), ctypes.c_void_p).value
+            address = ctypes.cast(getattr(handle, front[key]), ctypes.c_void_p).value
         except AttributeError:
             address = None
         finally:
             _ctypes.dlclose(handle._handle)
         if address:
-            return ctypes.CFUNCTYPE(None)(address)
+            return address
     return None
+
+
+def front_library_hook(resources: Path, model_identifier: str, front: Mapping[str, Any] | None) -> Callable | None:
+    """The front library's "reject this call" function for this FMU instance, or None."""
+    address = front_symbol(resources, model_identifier, front, "function")
+    return ctypes.CFUNCTYPE(None)(address) if address else None
+
+
+class _FastBuffers(ctypes.Structure):
+    """The front library's ``tb_fast`` structure of one instance (``trainbridge.fmus.status_shim``)."""
+
+    _fields_ = [("inner", ctypes.c_void_p), ("n", ctypes.c_size_t), ("values", ctypes.POINTER(ctypes.c_double)),
+                ("flags", ctypes.POINTER(ctypes.c_uint8)), ("ctl", ctypes.c_int * 4)]
+
+
+def front_buffers(resources: Path, model_identifier: str, front: Mapping[str, Any] | None, n: int):
+    """``(values, flags, ctl)`` arrays owned by the front library for ``n`` variables, or None.
+
+    Only inside ``fmi2Instantiate`` of a front library (the call that creates this slave) does
+    the front library hand them out; they live until ``fmi2FreeInstance``. ``values`` is the
+    slave's variable buffer, ``flags`` a byte per value reference (the bits
+    ``front["fast_flags"]``: readable as Real, writable now) and ``ctl`` the three integers
+    enabled, lazy outputs stale and first lazy value reference.
+    """
+    address = front_symbol(resources, model_identifier, front, "fast")
+    if not address or n <= 0:
+        return None
+    alloc = ctypes.CFUNCTYPE(ctypes.POINTER(_FastBuffers), ctypes.c_size_t)(address)
+    fast = alloc(n)
+    if not fast:
+        return None
+    s = fast.contents
+    values = np.ctypeslib.as_array(s.values, shape=(n,))
+    flags = np.ctypeslib.as_array(s.flags, shape=(n,))
+    ctl = np.ctypeslib.as_array(ctypes.cast(ctypes.addressof(s) + _FastBuffers.ctl.offset,
+                                            ctypes.POINTER(ctypes.c_int)), shape=(4,))
+    return values, flags, ctl
 
 
 #: Inputs each output block depends on at initialisation, by FMU kind: output block -> input
@@ -113,18 +150,20 @@ def front_library_hook(resources: Path, model_identifier: str, front: Mapping[st
 #: is every other output, on all groups; an output block not listed depends on every input.
 INITIAL_INPUTS: dict[str, dict[str, tuple[str, ...]]] = {
     # x = x0 + v t - offset, v = speed: parameters only; F: eq. 9 with the wheel motion of its car
-    "vehicle": {"x": (), "v": (), "F": ("z", "zd", "zdd")},
+    "vehicle": {"x": (), "v": (), "F": ("z", "zd", "zdd"), "dF_dz": (), "dF_dzd": ()},
     # z, zd, zdd: deck at rest plus r(x) and its derivatives (speed); Fc: F at rest (no inertia
     # yet); responses: the point-load terms of the slot forces
-    "bridge": {"z": ("x", "v"), "zd": ("x", "v"), "zdd": ("x", "v"), "Fc": ("F",), "*": ("x", "F")},
+    # the step Jacobians: positions and speeds of every slot (zero before the first step)
+    "bridge": {"z": ("x", "v"), "zd": ("x", "v"), "zdd": ("x", "v"), "Fc": ("F",), "*": ("x", "F"),
+               "dz_dF": ("x", "v"), "dzd_dF": ("x", "v")},
 }
 
 
 def _split(name: str) -> tuple[str, int | None]:
-    """``"F[3]" -> ("F", 3)``, ``"moment_G" -> ("moment_G", None)``."""
+    """``"F[3]" -> ("F", 3)``, ``"moment_G" -> ("moment_G", None)``, ``"dz_dF[1,2]" -> ("dz_dF", None)``."""
     if name.endswith("]") and "[" in name:
         base, index = name[:-1].split("[", 1)
-        return base, int(index)
+        return base, (None if "," in index else int(index))
     return name, None
 
 
@@ -149,7 +188,7 @@ def initial_unknowns(variables: Sequence, table: Mapping[str, tuple[str, ...]], 
         if v.causality != "output":
             continue
         base, i = _split(v.name)
-        blocks = table.get(base if i is not None else "*")
+        blocks = table.get(base) if i is not None else table.get(base, table.get("*"))
         if blocks is None:
             deps = [j for j, _, _ in inputs]
         else:
@@ -193,8 +232,11 @@ class TrainbridgeSlave(VariableStore):
         self.author = "trainbridge"
         self.version = str(self.manifest.get("version", "0"))
         self.work = np.zeros(0)
+        front = self.manifest.get("front")
+        self.fast_bits = tuple(front.get("fast_flags", (0, 0))) if front else (0, 0)
+        self.buffer_source = lambda n: front_buffers(self.res, type(self).__name__, front, n)
         self.bind_variables(self.define_variables())
-        self.reject_hook = front_library_hook(self.res, type(self).__name__, self.manifest.get("front"))
+        self.reject_hook = front_library_hook(self.res, type(self).__name__, front)
         experiment = self.manifest.get("default_experiment")
         if experiment:
             self.default_experiment = DefaultExperiment(start_time=experiment.get("start_time"),
@@ -244,6 +286,7 @@ class TrainbridgeSlave(VariableStore):
             if not (step_size > 0.0 and math.isfinite(step_size)):
                 raise ValueError(f"step size must be positive and finite, got {step_size!r} s")
             self.step(float(current_time), float(step_size))
+            self.sync_fast()
             return True
         except Exception as exc:
             self.log(f"{self.instance_name}: doStep(t={current_time!r} s, h={step_size!r} s) discarded: "

@@ -45,7 +45,11 @@ class VariableStore(Fmi2Slave):
         """Register ``variables`` with PythonFMU and lay out :attr:`buf` (start values)."""
         self.variables = list(variables)
         n = len(self.variables)
-        self.buf = np.zeros(n)
+        source = getattr(self, "buffer_source", None)
+        fast = source(n) if source is not None else None
+        # with a front library the values live in its memory, so that it serves valid real
+        # access without entering Python (``trainbridge.fmus.status_shim``); buf is never replaced
+        self.buf, self._fast_flags, self._fast_ctl = fast if fast is not None else (np.zeros(n), None, None)
         self.vr = {v.name: k for k, v in enumerate(self.variables)}
         self._var_blocks: dict[str, list[int]] = {}  # "z" -> value references of z[1], z[2], ...
         for name, k in self.vr.items():
@@ -88,6 +92,17 @@ class VariableStore(Fmi2Slave):
             self._real_writable = self._writable & self._is_real
             self._set_index.clear()
             self._mask_mode = mode
+            if self._fast_flags is not None:
+                read, write = getattr(self, "fast_bits", (0, 0))
+                self._fast_flags[:] = np.where(self._is_real, read, 0) | np.where(self._real_writable, write, 0)
+        self.sync_fast()
+
+    def sync_fast(self) -> None:
+        """Tell the front library whether the lazy outputs are stale (after anything that may change it)."""
+        ctl = self._fast_ctl
+        if ctl is not None:
+            ctl[1], ctl[2] = bool(self.state["lazy"]), min(int(self.lazy_from), 2**31 - 1)
+            ctl[0] = 1
 
     def block_slice(self, block: str) -> slice:
         """Slice of ``buf`` holding ``block[1], block[2], ...`` (e.g. ``"z"``)."""
@@ -132,6 +147,7 @@ class VariableStore(Fmi2Slave):
             remember(self._get_index, key, hit, 64)
         if hit[1] and self.state["lazy"]:
             self.refresh()
+            self.sync_fast()
         return self.buf[hit[0]].tolist()
 
     def set_real(self, vrs, values):

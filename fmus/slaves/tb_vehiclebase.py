@@ -46,6 +46,7 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         self._bound = False
         self._n = self._nu = self._na = 0
         self._maps: dict[float, np.ndarray] = {}
+        self._jacobian_h = None
 
     @property
     def n_cars(self) -> int:
@@ -128,6 +129,7 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         q0 = st.initial_state()
         z, zd = (w.reshape(n, na) for w in self.inputs("z", "zd"))
         F = np.concatenate([st.contact_force(q0, z[c], zd[c], np.zeros(na)) for c in range(n)])
+        self._jacobian_at(p["dt"])
         self.work = np.zeros((max(n, 2), 3 * self._nu + 2 * na + 1))
         self.work[:, -1] = 1.0
         self.bind_work()
@@ -152,11 +154,25 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         self._s_src = self._Y[:, na:]
         self._x_out = self.buf[:N]
 
+    def _jacobian_at(self, h: float) -> None:
+        """The step Jacobian outputs ``dF_dz[i,j]``, ``dF_dzd[i,j]`` (block-diagonal over the cars) for step ``h``.
+
+        Row ``3 nu + j`` of the step map is the response to a unit ``z[j]`` (then ``zd[j]``); its
+        first ``na`` columns are the forces.
+        """
+        T, nu, na, n = self.step_map(h), self._nu, self._na, self._n
+        blocks = [T[3 * nu + q * na : 3 * nu + (q + 1) * na, :na].T for q in range(2)]  # dF_i / dz_j
+        first = self.vr[self.interface.jacobian_names(self.interface.VEHICLE_JACOBIAN[:1], na)[0]]
+        self.buf[first : first + 2 * (n * na) ** 2] = np.concatenate([np.kron(np.eye(n), B).ravel() for B in blocks])
+        self._jacobian_h = h
+
     # --- stepping ----------------------------------------------------------------------------
     def step(self, t: float, h: float) -> None:
         T = self._maps.get(h)
         if T is None:
             T = self.step_map(h)
+        if h != self._jacobian_h:
+            self._jacobian_at(h)
         if not self._bound:
             raise ValueError("the FMU state does not fit this instance (set a state saved after initialisation)")
         if not all_finite(self._w_in):
