@@ -45,6 +45,8 @@ def coupling_config(solver: dict[str, Any], method: str, static_loads: np.ndarra
         opts = {"initial_omega": solver["relaxation"]}
     elif acc in ("iqn-ils", "iqn-imvj"):
         opts = {"initial_omega": solver["relaxation"], "reuse": solver["iqn_reuse"]}
+    # "newton": no options (with FMUs that offer no step Jacobians the master falls back to
+    # :func:`fallback_config`)
     if solver["scheme"] == "jacobi" and acc in ("aitken", "iqn-ils", "iqn-imvj", "constant"):
         K = len(static_loads)
         opts["scale"] = np.r_[np.full(K, float(np.max(np.abs(static_loads)))),
@@ -52,6 +54,13 @@ def coupling_config(solver: dict[str, Any], method: str, static_loads: np.ndarra
     return CouplingConfig(scheme=solver["scheme"], acceleration=acc, acceleration_options=opts,
                           relative_tolerance=solver["tolerance"], absolute_tolerance=solver["abs_tolerance"] or None,
                           max_iterations=solver["max_iterations"], on_nonconvergence=solver["on_nonconvergence"])
+
+
+def fallback_config(solver: dict[str, Any], method: str, static_loads: np.ndarray,
+                    motion_scale: float) -> CouplingConfig:
+    """What Newton's acceleration falls back to when an FMU offers no step Jacobians: IQN-IMVJ
+    with the scenario's relaxation and reuse."""
+    return coupling_config({**solver, "acceleration": "iqn-imvj"}, method, static_loads, motion_scale)
 
 
 def run_cosimulation(scenario: dict[str, Any], method: str = "iterative", progress=None,
@@ -103,10 +112,11 @@ def run_cosimulation(scenario: dict[str, Any], method: str = "iterative", progre
     n_steps = int(np.floor(make_passage(scenario).duration(train, bridge.x_range[1]) / h + 1e-9)) + 1  # as coupled
     loads = np.r_[train.static_loads, np.zeros(fmus.n_slots - train.n_axles)]
     cfg = coupling_config(scenario["solver"], method, loads, _motion_scale(bridge, train))
+    fallback = fallback_config(scenario["solver"], method, loads, _motion_scale(bridge, train))
     meta = {"keys": tuple(r.key for r in responses), "units": tuple(r.unit for r in responses),
             "x_range": bridge.x_range, "n_axles": train.n_axles, "method": method, "config": cfg}
     try:
-        out = Master(system, cfg, MasterOptions(dt=h, t_end=n_steps * h)).run(progress)
+        out = Master(system, cfg, MasterOptions(dt=h, t_end=n_steps * h), fallback=fallback).run(progress)
     except RunFailed as exc:
         if isinstance(exc.partial, MasterResult):  # what was computed, for the run's output folder
             exc.partial = _passage_result(exc.partial, meta, status="partial", message=str(exc))
@@ -130,7 +140,7 @@ def _motion_scale(bridge, train) -> float:
 def _passage_result(out: MasterResult, meta: dict[str, Any], status: str = "complete",
                     message: str = "") -> PassageResult:
     na, cfg = meta["n_axles"], meta["config"]
-    stats = CouplingStats(scheme=cfg.scheme_name, acceleration=cfg.acceleration_name, tolerance=cfg.relative_tolerance,
+    stats = CouplingStats(scheme=cfg.scheme_name, acceleration=out.acceleration or cfg.acceleration_name, tolerance=cfg.relative_tolerance,
                           iterations=out.iterations, converged=out.converged)
     return PassageResult(t=out.t, responses=out.responses, contact=out.contact[:, :na], axle_x=out.axle_x[:, :na],
                          response_keys=meta["keys"], response_units=meta["units"], x_range=meta["x_range"],

@@ -30,7 +30,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from trainbridge.fmus.interface import CONTACT_SIGNAL, RAIL_SIGNALS, WHEEL_SIGNALS, signal_names
+from trainbridge.fmus.interface import (BRIDGE_JACOBIAN, CONTACT_SIGNAL, RAIL_SIGNALS, VEHICLE_JACOBIAN, WHEEL_SIGNALS,
+                                        jacobian_names, signal_names)
 
 from .coupling import CouplingConfig, CouplingEngine, extrapolate
 from .errors import FMUError, RunFailed
@@ -137,6 +138,8 @@ class MasterResult:
     iterations : ndarray of int (n,)
     converged : ndarray of bool (n,)
     wall_time_s : float
+    acceleration : str
+        The acceleration used (the fallback's when Newton's had no Jacobians).
     """
 
     t: np.ndarray
@@ -146,12 +149,13 @@ class MasterResult:
     iterations: np.ndarray
     converged: np.ndarray
     wall_time_s: float = 0.0
+    acceleration: str = ""
 
     def head(self, n_steps: int) -> MasterResult:
         """The first ``n_steps`` steps."""
         n = n_steps + 1
         return MasterResult(self.t[:n], self.responses[:n], self.contact[:n], self.axle_x[:n],
-                            self.iterations[:n], self.converged[:n], self.wall_time_s)
+                            self.iterations[:n], self.converged[:n], self.wall_time_s, self.acceleration)
 
 
 class _Exchange:
@@ -190,6 +194,39 @@ class _Exchange:
         self.xv_end = np.zeros(2 * K)  # slot positions and speeds at t + h
         self.x_end, self.v_end = self.xv_end[:K], self.xv_end[K:]
         self.k, self.t, self.h = 0, 0.0, 0.0  # the step being computed, its start time and size
+        self.b_J, self.v_J = self._jacobian_references(system)
+        self.Jb = np.zeros(len(RAIL_SIGNALS) * K * K)
+        self.Jv: np.ndarray | None = None  # (K, 2K) d F / d [z; zd], read at the first use
+
+    def _jacobian_references(self, system: System):
+        """Value references of the step Jacobian outputs, or ``(None, None)`` if a slave lacks them."""
+        try:
+            b = self.bridge.vr(jacobian_names(BRIDGE_JACOBIAN, self.K))
+            v = [s.vr(jacobian_names(VEHICLE_JACOBIAN, na)) for s, na in zip(self.vehicles, system.axles)]
+        except (FMUError, KeyError):
+            return None, None
+        return b, v
+
+    @property
+    def has_jacobian(self) -> bool:
+        """Whether every slave offers its step Jacobian outputs (:data:`BRIDGE_JACOBIAN`, ...)."""
+        return self.b_J is not None
+
+    def interface_jacobian(self) -> np.ndarray:
+        """``d F~ / d F`` (K, K) of the current step: the vehicles' ``d F / d [z; zd]`` times the
+        bridge's ``d [z; zd] / d F``, from the slaves' step Jacobian outputs."""
+        k, t, K = self.k, self.t, self.K
+        if self.Jv is None:  # constant while the step size is: read once, after a step of h
+            Jv = np.zeros((K, len(RAIL_SIGNALS) * K))
+            for j, (s, vr) in enumerate(zip(self.vehicles, self.v_J)):
+                a, b = self.offs[j], self.offs[j + 1]
+                na = b - a
+                blocks = s.get_real(vr, np.zeros(len(vr)), k, t).reshape(len(RAIL_SIGNALS), na, na)
+                for q in range(len(RAIL_SIGNALS)):
+                    Jv[a:b, q * K + a : q * K + b] = blocks[q]
+            self.Jv = Jv
+        Jb = self.bridge.get_real(self.b_J, self.Jb, k, t).reshape(len(RAIL_SIGNALS) * K, K)
+        return self.Jv @ Jb
 
     def read_positions(self, step: int, t: float) -> None:
         K = self.K
@@ -267,9 +304,27 @@ class Master:
     """
 
     def __init__(self, system: System, coupling: CouplingConfig, options: MasterOptions,
-                 slave_factory: Callable[[Instance, Path], Slave] | None = None):
+                 slave_factory: Callable[[Instance, Path], Slave] | None = None,
+                 fallback: CouplingConfig | None = None):
         self.system, self.coupling, self.options = system, coupling, options
         self.slave_factory = slave_factory or FmpySlave.of
+        self.fallback = fallback or CouplingConfig(
+            scheme="gauss-seidel", acceleration="iqn-imvj", relative_tolerance=coupling.relative_tolerance,
+            absolute_tolerance=coupling.absolute_tolerance, max_iterations=coupling.max_iterations,
+            on_nonconvergence=coupling.on_nonconvergence)
+
+    def _engine(self, ex: _Exchange) -> CouplingEngine:
+        """The coupling engine; Newton's acceleration gets the slaves' step Jacobians, or the
+        fallback configuration is used if a slave does not offer them."""
+        if self.coupling.acceleration_name != "newton":
+            return CouplingEngine(self.coupling)
+        if not ex.has_jacobian:
+            log.info("an FMU offers no step Jacobian outputs: coupling with %s instead of newton",
+                     self.fallback.acceleration_name)
+            return CouplingEngine(self.fallback)
+        engine = CouplingEngine(self.coupling)
+        engine.acceleration.jacobian_source = ex.interface_jacobian
+        return engine
 
     def _start(self, work: Path, slaves: list[Slave]) -> _Exchange:
         """Make, check and initialise the slaves (appended to ``slaves`` so they are always closed)."""
@@ -313,7 +368,7 @@ class Master:
         F0 = ex.read_forces(0, 0.0).copy()
         # at rest the contact forces are the wheelset forces (no inertia yet)
         rec.responses[0], rec.contact[0], rec.axle_x[0] = ex.read_responses(0, 0.0), F0, ex.xv[:K]
-        engine = CouplingEngine(self.coupling)
+        engine = self._engine(ex)
         history = [F0]
         done = 0  # steps completed
         try:
@@ -342,4 +397,5 @@ class Master:
         wall = time.perf_counter() - t_wall
         log.info("co-simulation: %d steps in %.2f s, %.2f iterations per step", n_steps, wall,
                  rec.iterations[1:].mean())
-        return MasterResult(rec.t, rec.responses, rec.contact, rec.axle_x, rec.iterations, rec.converged, wall)
+        return MasterResult(rec.t, rec.responses, rec.contact, rec.axle_x, rec.iterations, rec.converged, wall,
+                            engine.config.acceleration_name)

@@ -162,7 +162,7 @@ def _solver(t: Table) -> dict:
         "tail": t.number("tail", 0.0, low=0, high=600.0, unit="s"),
         "wilson_theta": t.number("wilson_theta", 1.4, low=1.37, high=2.0),
         "scheme": t.choice("scheme", SCHEMES, "gauss-seidel"),
-        "acceleration": t.choice("acceleration", ACCELERATIONS, "iqn-imvj"),
+        "acceleration": t.choice("acceleration", ACCELERATIONS, "newton"),
         "relaxation": t.number("relaxation", 0.5, low=0, high=1.0, low_open=True),
         "tolerance": t.number("tolerance", 1e-8, low=0, high=1.0, low_open=True),
         "abs_tolerance": t.number("abs_tolerance", 1e-6, low=0, unit="N"),
@@ -170,6 +170,9 @@ def _solver(t: Table) -> dict:
         "on_nonconvergence": t.choice("on_nonconvergence", ("fail", "accept"), "fail"),
         "iqn_reuse": t.integer("iqn_reuse", 8, low=0, high=100),
     }
+    if out["acceleration"] == "newton" and out["scheme"] != "gauss-seidel":
+        raise ScenarioError(f"{t.path}.acceleration", "newton",
+                            "'newton' with scheme 'gauss-seidel' (with 'jacobi' choose e.g. 'iqn-imvj')")
     if out["method"] != "coupled" and out["integrator"] != "newmark":
         raise ScenarioError(f"{t.path}.integrator", out["integrator"],
                             "'newmark' with the iterative and explicit methods (the FMUs integrate with Newmark)")

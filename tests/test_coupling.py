@@ -137,13 +137,25 @@ def jacobi_scale(problem: LinearProblem) -> np.ndarray:
 # --------------------------------------------------------------------------- convergence of every combination
 
 
+def engine_with_jacobian(problem: LinearProblem, config: CouplingConfig) -> CouplingEngine:
+    """An engine whose Newton acceleration (if any) sees the problem's exact ``d x~ / d x = B A``."""
+    engine = CouplingEngine(config)
+    if config.acceleration_name == "newton":
+        engine.acceleration.jacobian_source = lambda: problem.M
+    return engine
+
+
 @pytest.mark.parametrize("acceleration", list(ACCELERATIONS))
 @pytest.mark.parametrize("scheme", IMPLICIT_SCHEMES)
 def test_every_scheme_and_acceleration_reaches_the_fixed_point(contracting, scheme, acceleration):
     tol = 1e-9
+    if acceleration == "newton" and scheme == "jacobi":
+        with pytest.raises(ValueError, match="needs scheme 'gauss-seidel'"):
+            CouplingConfig(scheme=scheme, acceleration=acceleration)
+        return
     config = CouplingConfig(scheme=scheme, acceleration=acceleration,
                             relative_tolerance=tol, max_iterations=400)
-    result = run_step(contracting, config)
+    result = run_step(contracting, config, engine=engine_with_jacobian(contracting, config))
     x_star, _ = contracting.fixed_point()
     assert result.converged
     assert 1 <= result.iterations < 400
@@ -161,6 +173,38 @@ def test_explicit_is_one_gauss_seidel_pass(contracting, acceleration):
     np.testing.assert_allclose(result.y, y, rtol=1e-12)
     np.testing.assert_allclose(result.x, contracting.B @ y + contracting.b, rtol=1e-12)
     assert result.residual_norm == pytest.approx(np.linalg.norm(result.x - x0), rel=1e-12)
+
+
+@pytest.mark.parametrize("case", ["contracting", "strongly_coupled"])
+def test_newton_with_the_exact_jacobian_lands_on_the_fixed_point_and_confirms_it(case, request):
+    """Affine subsystems: one Newton step is exact, the second evaluation only confirms it (even
+    where plain Gauss-Seidel diverges)."""
+    problem = request.getfixturevalue(case)
+    config = CouplingConfig(acceleration="newton", relative_tolerance=1e-10)
+    result = run_step(problem, config, engine=engine_with_jacobian(problem, config))
+    x_star, _ = problem.fixed_point()
+    assert result.converged and result.iterations == 2
+    np.testing.assert_allclose(result.x, x_star, rtol=1e-9)
+
+
+def test_newton_with_an_inexact_jacobian_still_converges_as_a_chord_method(strongly_coupled):
+    problem = strongly_coupled
+    config = CouplingConfig(acceleration="newton", relative_tolerance=1e-10, max_iterations=60)
+    engine = CouplingEngine(config)
+    engine.acceleration.jacobian_source = lambda: 0.9 * problem.M  # 10 % off
+    result = run_step(problem, config, engine=engine)
+    assert result.converged and 3 <= result.iterations < 60
+    np.testing.assert_allclose(result.x, problem.fixed_point()[0], rtol=1e-8)
+
+
+def test_newton_without_a_jacobian_or_with_a_bad_one_says_so(contracting):
+    config = CouplingConfig(acceleration="newton")
+    with pytest.raises(ValueError, match="needs the interface Jacobian"):
+        run_step(contracting, config)
+    engine = CouplingEngine(config)
+    engine.acceleration.jacobian_source = lambda: np.zeros((2, 2))
+    with pytest.raises(ValueError, match=r"finite \(6, 6\) array"):
+        run_step(contracting, config, engine=engine)
 
 
 def test_results_are_copies_not_the_subsystems_buffers(contracting):
@@ -678,8 +722,10 @@ def test_iqn_ils_drops_columns_of_unconverged_steps(strongly_coupled):
     assert isinstance(engine.acceleration, IQNILS)
 
 
-def test_default_acceleration_is_iqn_imvj():
+def test_defaults_iqn_imvj_for_the_engine_newton_for_scenarios():
+    """The engine alone knows no Jacobian: IQN-IMVJ. A scenario asks for Newton, which the FMI
+    master runs when the FMUs offer their step Jacobians (else it falls back to IQN-IMVJ)."""
     from trainbridge.orchestrator import scenario
 
     assert isinstance(CouplingEngine().acceleration, IQNIMVJ)
-    assert scenario.load("paper")["solver"]["acceleration"] == "iqn-imvj"
+    assert scenario.load("paper")["solver"]["acceleration"] == "newton"

@@ -5,6 +5,7 @@ beam with the Yang & Yau sprung mass, every vehicle FMU type, and the paper's br
 """
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import shutil
@@ -36,6 +37,7 @@ from trainbridge.orchestrator import scenario as sc
 from trainbridge.orchestrator.factory import (make_bridge, make_passage, make_track, make_train,
                                               monitored_responses)
 from trainbridge.orchestrator.factory import train_specs
+from trainbridge.orchestrator.cosim import run_cosimulation
 from trainbridge.orchestrator.fmu_system import scenario_system
 
 log = logging.getLogger(__name__)
@@ -222,8 +224,14 @@ def test_vehicle_value_reference_layout(model, n_cars):
         assert I.block(variables, q) == list(range(j * na, (j + 1) * na))
     assert [v.causality for v in variables[: 5 * na]] == ["output"] * 3 * na + ["input"] * 2 * na
     assert (I.WHEEL_SIGNALS, I.RAIL_SIGNALS) == (("x", "v", "F"), ("z", "zd"))
-    assert {v.causality for v in variables[5 * na :]} == {"parameter"}
-    assert [v.name for v in variables[5 * na :]] == [v.name for v in I.VEHICLE_KINDS[model].parameters]
+    n_p = len(I.VEHICLE_KINDS[model].parameters)
+    assert {v.causality for v in variables[5 * na : 5 * na + n_p]} == {"parameter"}
+    assert [v.name for v in variables[5 * na : 5 * na + n_p]] == [v.name for v in I.VEHICLE_KINDS[model].parameters]
+    # then the optional step Jacobian outputs, all axles of the FMU, row-major
+    jac = variables[5 * na + n_p :]
+    assert [v.name for v in jac] == [f"dF_d{u}[{i},{j}]" for u in ("z", "zd") for i in range(1, na + 1)
+                                     for j in range(1, na + 1)]
+    assert {v.causality for v in jac} == {"output"} and {v.unit for v in jac} == {"N/m", "N.s/m"}
     assert not any(v.name.startswith(("zdd", "Fc")) for v in variables)
     assert {"x0", "speed", "dt"} <= set(I.value_references(variables))
     assert all(v.unit in I.UNITS for v in variables if v.unit)
@@ -251,7 +259,10 @@ def test_bridge_value_reference_layout():
     m_w = variables[22:25]  # then the wheelset masses, massless by default
     assert [(v.name, v.causality, v.unit, v.start) for v in m_w] == [
         (f"m_w[{k}]", "parameter", "kg", 0.0) for k in (1, 2, 3)]
-    assert len(variables) == 28
+    jac = variables[25:-3]  # the optional step Jacobian outputs, before the responses
+    assert [v.name for v in jac] == [f"d{o}_dF[{i},{j}]" for o in ("z", "zd") for i in (1, 2, 3) for j in (1, 2, 3)]
+    assert {v.causality for v in jac} == {"output"}
+    assert len(variables) == 28 + 18
     assert all(v.start == I.OFF_DECK_X for v in variables[:3])
     with pytest.raises(ValueError, match="n_slots"):
         I.bridge_variables(0, outs)
@@ -843,6 +854,81 @@ def test_third_party_vehicle_fmu_in_the_gauss_seidel_loop(built, wheel, open_fmu
     assert np.max(np.abs(F[:, 0] - reference.contact[:, 0])) / np.max(reference.contact) < 1e-6
     ref = reference.responses[1:, 0]
     assert np.max(np.abs(R[:, 0] - ref)) / np.max(np.abs(ref)) < 1e-6
+
+
+def _finite_difference_columns(inst, inputs: list[str], outputs: list[str], base: np.ndarray, t: float = 0.0):
+    """``d outputs / d inputs`` of one doStep from ``t`` by central differences (the state restored
+    before every step), and the outputs at ``base``."""
+    saved = inst.fmu.getFMUstate()
+
+    def outs(values):
+        inst.fmu.setFMUstate(saved)
+        inst.set(inputs, values)
+        inst.step(t)
+        return inst.get(outputs)
+
+    y0 = outs(base)
+    cols = []
+    for j in range(len(inputs)):
+        d = np.zeros(len(inputs))
+        d[j] = 1e-3 * max(1.0, abs(base[j]))
+        cols.append((outs(base + d) - outs(base - d)) / (2 * d[j]))
+    outs(base)  # leave the instance at the base point
+    return np.column_stack(cols), y0
+
+
+@pytest.mark.integration
+def test_step_jacobian_outputs_equal_finite_differences_of_the_fmus(built, open_fmu):
+    """The optional step Jacobian outputs against differences of the FMUs' own steps: the bridge's
+    d z / d F and d zd / d F (two wheels on the beam, each with a wheelset mass) and a consist's
+    d F / d z, d F / d zd (block-diagonal: cars do not interact)."""
+    b = open_fmu(built.bridge4, "bridge4", {"m_w[1]": 1500.0, "m_w[2]": 900.0})
+    b.set(b.names("x", (1, 2)) + b.names("v", (1, 2)), [7.0, 13.0, SPEED, SPEED])
+    F = np.array([60e3, 40e3, 0.0, 0.0])
+    J, _ = _finite_difference_columns(b, b.names("F", (1, 2, 3, 4)), b.names("z", (1, 2, 3, 4)) +
+                                      b.names("zd", (1, 2, 3, 4)), F)
+    reported = b.get([I.jacobian_name(o, "F", i, j) for o in ("z", "zd") for i in range(1, 5)
+                      for j in range(1, 5)]).reshape(8, 4)
+    assert np.abs(reported[:4, :2]).max() > 1e-11  # m/N: the wheels on the beam move under the forces
+    np.testing.assert_allclose(reported, J, rtol=1e-6, atol=1e-7 * np.abs(J).max())
+
+    v = open_fmu(built.consist, "consist", {})
+    na = 12
+    inputs = v.names("z", range(1, na + 1)) + v.names("zd", range(1, na + 1))
+    J, _ = _finite_difference_columns(v, inputs, v.names("F", range(1, na + 1)), np.zeros(2 * na))
+    reported = v.get([I.jacobian_name("F", u, i, j) for u in ("z", "zd") for i in range(1, na + 1)
+                      for j in range(1, na + 1)]).reshape(2, na, na)
+    np.testing.assert_allclose(np.hstack(reported), J, rtol=1e-6, atol=1e-9 * np.abs(J).max())
+    assert np.all(reported[:, :4, 4:] == 0.0) and np.abs(reported[0, :4, :4]).max() > 1e5  # N/m, per car
+
+
+@pytest.mark.integration
+def test_master_falls_back_from_newton_for_a_vehicle_fmu_without_jacobians(wheel, tmp_path):
+    """The third-party sprung mass (no step Jacobian outputs) under the FMI master asked for Newton:
+    the master says so, couples with IQN-IMVJ and still agrees with the coupled solver."""
+    from pythonfmu import FmuBuilder
+
+    script = tmp_path / "third_party_sprung_mass.py"
+    # the master binds every parameter of the shipped FMU's interface, the step size too
+    script.write_text(THIRD_PARTY.replace('("speed", "speed")):', '("speed", "speed"), ("dt", "dt")):')
+                      .replace("self.z = self.zd = 0.0", "self.z = self.zd = 0.0\n        self.dt = 0.005"))
+    saved = list(sys.path)
+    try:
+        fmu = FmuBuilder.build_FMU(script, dest=tmp_path, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+    finally:
+        sys.path[:] = saved
+        sys.modules.pop("third_party_sprung_mass", None)
+    s = copy.deepcopy(wheel.scenario)
+    s["solver"].update(method="iterative", acceleration="newton")
+    s["fmus"] = {"vehicles": {"sprung_mass": str(fmu)}, "parameters": {}}
+    out = run_cosimulation(s, "iterative", fmu_dir=tmp_path / "cache")
+    assert out.coupling.acceleration == "iqn-imvj"
+    ref = wheel.reference
+    assert np.abs(out.contact - ref.contact).max() / np.abs(ref.contact).max() < 1e-6
+    s.pop("fmus")  # the shipped FMUs offer the Jacobians: Newton, two iterations a step
+    own = run_cosimulation(s, "iterative", fmu_dir=tmp_path / "cache")
+    assert own.coupling.acceleration == "newton" and set(own.coupling.iterations[1:]) == {2}
+    assert np.abs(own.contact - ref.contact).max() / np.abs(ref.contact).max() < 1e-6
 
 
 @pytest.mark.integration

@@ -86,7 +86,10 @@ class CouplingConfig:
     def __post_init__(self) -> None:
         owner = "coupling"
         scheme_cls = _resolve(SCHEMES, self.scheme, CouplingScheme, "scheme")
-        _resolve(ACCELERATIONS, self.acceleration, Acceleration, "acceleration")
+        acc_cls = _resolve(ACCELERATIONS, self.acceleration, Acceleration, "acceleration")
+        if acc_cls.name == "newton" and scheme_cls.implicit and not _is_gauss_seidel(scheme_cls):
+            raise ValueError(f"coupling option 'acceleration' = 'newton' needs scheme 'gauss-seidel' (the Jacobian is "
+                             f"that of the forces' fixed-point map); got scheme {self.scheme!r}")
         if not isinstance(self.acceleration_options, Mapping):
             raise ValueError(
                 f"coupling option 'acceleration_options' must be a mapping of keyword "
@@ -187,3 +190,7 @@ class CouplingConfig:
         if y_abs is not None:
             measures.append(AbsoluteConvergence(y_abs, "y", self.norm))
         return AllOf(*measures)
+
+
+def _is_gauss_seidel(scheme_cls) -> bool:
+    return SCHEMES.get("gauss-seidel") is scheme_cls or issubclass(scheme_cls, SCHEMES["gauss-seidel"])

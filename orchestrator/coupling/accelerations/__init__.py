@@ -10,12 +10,14 @@ from __future__ import annotations
 from .base import Acceleration
 from .iqnils import IQNILS
 from .iqnimvj import IQNIMVJ
+from .newton import InterfaceNewton
 from .relaxation import AitkenRelaxation, ConstantRelaxation, NoAcceleration
 
 __all__ = [
     "ACCELERATIONS",
     "IQNILS",
     "IQNIMVJ",
+    "InterfaceNewton",
     "Acceleration",
     "AitkenRelaxation",
     "ConstantRelaxation",
@@ -30,4 +32,5 @@ ACCELERATIONS: dict[str, type[Acceleration]] = {
     "aitken": AitkenRelaxation,
     "iqn-ils": IQNILS,
     "iqn-imvj": IQNIMVJ,
+    "newton": InterfaceNewton,
 }
