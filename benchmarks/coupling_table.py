@@ -20,7 +20,8 @@ CASES = {"sprung mass": DATA / "sprung.toml", "heavy moving mass": DATA / "heavy
          "locomotive, simple beam": DATA / "locomotive_beam.toml", "paper train, paper bridge": "paper"}
 ACCELERATIONS = [("none", {}), ("constant", {"relaxation": 0.5}), ("aitken", {"relaxation": 0.5}),
                  ("iqn-ils", {"relaxation": 0.1, "iqn_reuse": 0}), ("iqn-ils", {"relaxation": 0.1, "iqn_reuse": 8}),
-                 ("iqn-imvj", {"relaxation": 0.5, "iqn_reuse": 0}), ("iqn-imvj", {"relaxation": 0.5, "iqn_reuse": 8})]
+                 ("iqn-imvj", {"relaxation": 0.5, "iqn_reuse": 0}), ("iqn-imvj", {"relaxation": 0.5, "iqn_reuse": 8}),
+                 ("newton", {})]
 
 
 def main() -> None:

@@ -12,6 +12,7 @@ States are plain tuples of arrays, passed in and returned: nothing is stored bet
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.linalg.lapack import dgetrf as _dgetrf, dgetri as _dgetri
 
@@ -133,12 +134,15 @@ class BridgeOperator:
         self.Zfull = np.hstack([Z, np.zeros((n, 1))])  # (n, n_dd + 1)
         self.Zdd = np.vstack([self.Zfull[dd], np.zeros((1, self.n_dd + 1))])  # (n_dd + 1, n_dd + 1)
         self.M, self.C = bridge.M.tocsr(), bridge.C.tocsr()
+        self._MC = sp.hstack([bridge.M, bridge.C]).tocsr()  # M ha + C hv as one product
 
     def history(self, state):
         """``(hv, ha, d_star)``: histories and the displacement under no contact force."""
         d, v, a = state
         hv, ha = self.scheme.history(d, v, a, self.h)
-        d_star = self.lu.solve(-(self.M @ ha + self.C @ hv))
+        rhs = self._MC @ np.concatenate((ha, hv))
+        np.negative(rhs, out=rhs)
+        d_star = self.lu.solve(rhs)
         return hv, ha, d_star
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -6,6 +6,7 @@ converged; measures combine with ``&`` (:class:`AllOf`).
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,10 +25,17 @@ __all__ = [
     "RelativeConvergence",
 ]
 
+def norm2(v: np.ndarray) -> float:
+    """Euclidean norm of a 1-D array: ``sqrt(v . v)`` as numpy's ``norm`` computes it, without
+    its per-call overhead (numpy's ``norm`` only where the sum of squares overflows)."""
+    s = float(np.dot(v, v))
+    return math.sqrt(s) if math.isfinite(s) else float(np.linalg.norm(v))
+
+
 #: Supported vector norms: ``"2"`` is the plain Euclidean norm over all
 #: components (not divided by sqrt(n)); ``"max"`` is the largest absolute value.
 NORMS: dict[str, Callable[[np.ndarray], float]] = {
-    "2": lambda v: float(np.linalg.norm(v)),
+    "2": norm2,
     "max": lambda v: float(np.max(np.abs(v))) if v.size else 0.0,
 }
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import CouplingConfig
-from .convergence import IterationData
+from .convergence import IterationData, norm2
 from .errors import CouplingDivergedError
 from .schemes import Subsystem
 
@@ -154,8 +154,8 @@ class CouplingEngine:
         residual_norm = math.nan
         for iteration in range(1, self._max_iterations + 1):
             data = self.scheme.evaluate(first, second, values, iteration)
-            residual_norm = float(np.linalg.norm(data.x_residual))
-            if not (np.all(np.isfinite(data.residual)) and np.all(np.isfinite(data.y))):
+            residual_norm = norm2(data.x_residual)
+            if not (np.isfinite(data.residual).all() and np.isfinite(data.y).all()):
                 acceleration.end_step(False)
                 raise CouplingDivergedError(step_index, time, residual_norm,
                                             iterations=iteration,
