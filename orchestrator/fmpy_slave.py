@@ -1,5 +1,11 @@
 """The fmpy adapter of the master's slave protocol: one FMI 2.0 co-simulation instance.
 
+:class:`FmpyLoader` makes the slaves of one run. It unpacks each distinct FMU once (the process's
+:data:`~trainbridge.orchestrator.archive.UNPACKED` cache, the run's FMUs within one size limit),
+reads its model description once and checks it (:mod:`.fmu_checks`) against each instance's
+role, all before any shared library is loaded: an :class:`FmpySlave` loads its FMU's library,
+the checked file, only in :meth:`FmpySlave.start`, which the master calls once every slave exists.
+
 Value references are resolved once by name; real values travel through preallocated buffers
 whose ctypes pointers are made once. A slave that has not changed since its state was saved or
 restored (no ``setReal``, no ``doStep``) is not restored again.
@@ -8,14 +14,18 @@ from __future__ import annotations
 
 import ctypes
 import logging
-from collections.abc import Callable
+from collections import Counter
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .archive import safe_extract
+from .archive import UNPACKED, UnpackLease
 from .errors import FMUError, RunFailed
+from .fmu_checks import (Problem, Requirements, description_size_problems, identifier_problems,
+                         library_path, raise_first, variable_problems)
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +41,121 @@ def raw_function(fmu: Any, name: str) -> Callable | None:
     return getattr(fmu, "_functions", {}).get(name)
 
 
+@dataclass(frozen=True)
+class CheckedFMU:
+    """An unpacked FMU whose model description passed the checks common to every role.
+
+    Attributes
+    ----------
+    path : Path
+        The FMU file.
+    folder : Path
+        Where it is unpacked (shared by its instances).
+    md : fmpy ModelDescription
+    library : Path
+        Its shared library, checked to be a regular file inside ``folder``.
+    """
+
+    path: Path
+    folder: Path
+    md: Any
+    library: Path
+
+
+def check_unpacked(fmu: Path, folder: Path, instance: str = "") -> CheckedFMU:
+    """Read and check the model description of ``fmu``, unpacked in ``folder``; nothing is loaded.
+
+    Raises
+    ------
+    ~trainbridge.orchestrator.fmu_checks.FMUCheckError
+        The model description is too large, not an FMI 2.0 co-simulation one, or names a library
+        that is not a regular file in ``folder/binaries/<platform>/``.
+    FMUError
+        The model description cannot be read.
+    """
+    from fmpy import platform, read_model_description, sharedLibraryExtension
+
+    raise_first(description_size_problems(folder), fmu, instance)
+    try:
+        md = read_model_description(str(folder))
+    except Exception as exc:  # fmpy raises bare Exceptions and ValidationErrors for bad XML
+        text = "; ".join(line.strip(" -") for line in str(exc).splitlines() if line.strip())  # one line
+        raise FMUError(instance, "load", "error", detail=f"FMU file '{fmu}': modelDescription.xml: {text}") from None
+    raise_first(identifier_problems(md), fmu, instance)
+    library, problems = library_path(folder, md.coSimulation.modelIdentifier, platform, sharedLibraryExtension)
+    raise_first(problems, fmu, instance)
+    return CheckedFMU(Path(fmu), Path(folder), md, library)
+
+
+class FmpyLoader:
+    """The slave factory of one run (``loader(instance, workdir) -> FmpySlave``).
+
+    Parameters
+    ----------
+    requirements : mapping, optional
+        What the master needs of each instance, by instance name
+        (:func:`~trainbridge.orchestrator.fmu_checks.vehicle_requirements`, ...); an instance
+        without an entry gets only the checks common to every FMU.
+    lease : UnpackLease, optional
+        Where the FMUs are unpacked; default a new lease of the process's cache, which
+        :meth:`close` ends.
+    """
+
+    def __init__(self, requirements: Mapping[str, Requirements] | None = None, lease: UnpackLease | None = None):
+        self.requirements = dict(requirements or {})
+        self._own_lease = lease is None
+        self.lease = UNPACKED.lease() if lease is None else lease
+        self._checked: dict[Path, CheckedFMU] = {}  # by unpacked folder: one per distinct FMU
+        self._instances: Counter[Path] = Counter()
+
+    def check(self, instance) -> CheckedFMU:
+        """Unpack (once) and check the FMU of ``instance`` for its role; nothing is loaded.
+
+        Raises
+        ------
+        FMUError
+            The file is missing or unreadable, the archive is unsafe or too large (with the run's
+            other FMUs), or (:class:`~.fmu_checks.FMUCheckError`) its model description does not fit.
+        """
+        name = instance.name
+        fmu = None if instance.fmu is None else Path(instance.fmu)
+        if fmu is None or not fmu.is_file():
+            raise FMUError(name, "load", "missing", detail=f"no FMU file at {fmu}")
+        try:
+            folder = self.lease.unpack(fmu)
+        except RunFailed as exc:
+            raise FMUError(name, "load", "rejected", detail=str(exc)) from None
+        except OSError as exc:
+            raise FMUError(name, "load", "error", detail=f"FMU file '{fmu}': {exc}") from None
+        checked = self._checked.get(folder)
+        if checked is None:
+            checked = self._checked[folder] = check_unpacked(fmu, folder, name)
+        self._instances[folder] += 1
+        problems = self._instance_problems(checked, self._instances[folder])
+        req = self.requirements.get(name)
+        if req is not None:
+            problems += variable_problems(checked.md, req)
+        raise_first(problems, fmu, name)
+        return checked
+
+    @staticmethod
+    def _instance_problems(checked: CheckedFMU, n_instances: int) -> list[Problem]:
+        # the instances of one FMU share its folder, so its library is loaded once for all of them
+        if n_instances > 1 and getattr(checked.md.coSimulation, "canBeInstantiatedOnlyOncePerProcess", False):
+            return [Problem("canBeInstantiatedOnlyOncePerProcess", f"true, and {n_instances} instances in this run",
+                            "one instance of an FMU that can be instantiated only once per process")]
+        return []
+
+    def __call__(self, instance, _workdir: Path | None = None) -> FmpySlave:
+        """The slave of ``instance`` (``_workdir``, of the factory protocol, is not needed: see :meth:`check`)."""
+        return FmpySlave(instance.name, self.check(instance), instance.parameters)
+
+    def close(self) -> None:
+        """End the lease (if it is the loader's own): its folders may be reused or removed."""
+        if self._own_lease:
+            self.lease.close()
+
+
 class FmpySlave:
     """An fmpy co-simulation instance with vectorised access to its real variables.
 
@@ -38,48 +163,42 @@ class FmpySlave:
     ----------
     name : str
         Instance name.
-    fmu : Path
-        The FMU file.
+    fmu : CheckedFMU
+        The unpacked and checked FMU (:meth:`FmpyLoader.check`); its library is loaded by
+        :meth:`start`.
     parameters : dict
         Start values of parameters, set before initialisation.
-    workdir : Path
-        Where the FMU is unpacked (``workdir / name``).
     """
 
-    def __init__(self, name: str, fmu: Path, parameters: dict[str, Any], workdir: Path):
-        from fmpy import read_model_description
-        from fmpy.fmi2 import FMU2Slave
-
+    def __init__(self, name: str, fmu: CheckedFMU, parameters: dict[str, Any]):
         self.name = name
-        if not Path(fmu).is_file():
-            raise FMUError(name, "load", "missing", detail=f"no FMU file at {fmu}")
-        try:
-            self.unzip = str(safe_extract(Path(fmu), workdir / name))
-            self.md = read_model_description(self.unzip)
-            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip,
-                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-        except FMUError:
-            raise
-        except RunFailed as exc:
-            raise FMUError(name, "load", "rejected", detail=str(exc)) from None
-        except Exception as exc:
-            raise FMUError(name, "load", "error", detail=str(exc)) from None
+        self.checked = fmu
+        self.md = fmu.md
+        self.fmu: Any = None  # the fmpy FMU2Slave, once the library is loaded
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.params = parameters
         self._state = None
         self._component = None  # the fmi2Component, once instantiated
         self._dirty = True  # changed since its state was last saved or restored
         self._ptrs: dict[int, tuple[np.ndarray, Any]] = {}  # id(buffer) -> (buffer, ctypes pointer)
+        self._set = self._get = self._step = self._get_state = self._set_state = None
+
+    def _load(self) -> None:
+        """Load the library by its checked path, so that fmpy never makes one from ``modelIdentifier`` itself."""
+        from fmpy.fmi2 import FMU2Slave
+
+        c = self.checked
+        try:
+            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(c.folder),
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name,
+                                 libraryPath=str(c.library))
+        except Exception as exc:
+            raise FMUError(self.name, "load", "error", detail=f"FMU file '{c.path}': {exc}") from None
         self._set = raw_function(self.fmu, "fmi2SetReal")
         self._get = raw_function(self.fmu, "fmi2GetReal")
         self._step = raw_function(self.fmu, "fmi2DoStep")
         self._get_state = raw_function(self.fmu, "fmi2GetFMUstate")
         self._set_state = raw_function(self.fmu, "fmi2SetFMUstate")
-
-    @classmethod
-    def of(cls, instance, workdir: Path) -> FmpySlave:
-        """The slave of an :class:`~trainbridge.orchestrator.master.Instance`."""
-        return cls(instance.name, instance.fmu, instance.parameters, workdir)
 
     @property
     def can_roll_back(self) -> bool:
@@ -124,7 +243,8 @@ class FmpySlave:
             self.fmu.setString(ref, [str(value)])
 
     def start(self, t0: float) -> None:
-        """Instantiate, set parameters, initialise at ``t0`` (s)."""
+        """Load the library, instantiate, set parameters, initialise at ``t0`` (s)."""
+        self._load()
         try:
             self.fmu.instantiate(loggingOn=False)
             self._component = self.fmu.component
@@ -203,7 +323,7 @@ class FmpySlave:
         self._dirty = False
 
     def close(self) -> None:
-        if getattr(self.fmu, "component", None) is None:  # never instantiated: nothing to free
+        if getattr(self.fmu, "component", None) is None:  # never loaded or instantiated: nothing to free
             return
         try:
             if self._state is not None:

@@ -14,7 +14,9 @@ communication step ``k`` (time ``t = k h``, integer counter):
 
 Slaves are anything that implements :class:`Slave`: the fmpy adapter
 (:class:`~trainbridge.orchestrator.fmpy_slave.FmpySlave`) and the in-process test subsystems.
-Variable names are those of :mod:`trainbridge.fmus.interface`.
+Variable names are those of :mod:`trainbridge.fmus.interface`. What each FMU must offer follows
+from the connections (:func:`interface_requirements`); every FMU is checked against it before
+any of them is loaded or instantiated.
 """
 from __future__ import annotations
 
@@ -35,7 +37,8 @@ from trainbridge.fmus.interface import (BRIDGE_JACOBIAN, CONTACT_SIGNAL, RAIL_SI
 
 from .coupling import CouplingConfig, CouplingEngine, extrapolate
 from .errors import FMUError, RunFailed
-from .fmpy_slave import FmpySlave
+from .fmpy_slave import FmpyLoader
+from .fmu_checks import Requirements, bridge_requirements, vehicle_requirements
 
 log = logging.getLogger(__name__)
 
@@ -102,6 +105,15 @@ class System:
     @property
     def n_slots(self) -> int:
         return int(sum(self.axles))
+
+
+def interface_requirements(system: System) -> dict[str, Requirements]:
+    """What the master needs of each FMU instance of ``system``, by instance name: the bridge's
+    slots and responses, each vehicle's axles, and the start values the master sets."""
+    out = {system.bridge.name: bridge_requirements(system.n_slots, system.responses, system.bridge.parameters)}
+    for inst, na in zip(system.vehicles, system.axles):
+        out[inst.name] = vehicle_requirements(int(na), inst.parameters)
+    return out
 
 
 @dataclass(frozen=True)
@@ -300,14 +312,16 @@ class Master:
     coupling : CouplingConfig
     options : MasterOptions
     slave_factory : callable, optional
-        ``factory(instance, workdir) -> Slave``; default :meth:`FmpySlave.of`.
+        ``factory(instance, workdir) -> Slave``; default, per run, an
+        :class:`~trainbridge.orchestrator.fmpy_slave.FmpyLoader` checking every FMU against
+        :func:`interface_requirements`. The master makes every slave before it starts any.
     """
 
     def __init__(self, system: System, coupling: CouplingConfig, options: MasterOptions,
                  slave_factory: Callable[[Instance, Path], Slave] | None = None,
                  fallback: CouplingConfig | None = None):
         self.system, self.coupling, self.options = system, coupling, options
-        self.slave_factory = slave_factory or FmpySlave.of
+        self.slave_factory = slave_factory
         self.fallback = fallback or CouplingConfig(
             scheme="gauss-seidel", acceleration="iqn-imvj", relative_tolerance=coupling.relative_tolerance,
             absolute_tolerance=coupling.absolute_tolerance, max_iterations=coupling.max_iterations,
@@ -326,19 +340,19 @@ class Master:
         engine.acceleration.jacobian_source = ex.interface_jacobian
         return engine
 
-    def _start(self, work: Path, slaves: list[Slave]) -> _Exchange:
-        """Make, check and initialise the slaves (appended to ``slaves`` so they are always closed)."""
-        bridge = self.slave_factory(self.system.bridge, work)
-        slaves.append(bridge)
-        for inst in self.system.vehicles:
-            slaves.append(self.slave_factory(inst, work))
+    def _start(self, work: Path, slaves: list[Slave], factory: Callable[[Instance, Path], Slave]) -> _Exchange:
+        """Make and check every slave, then initialise them (appended to ``slaves`` so they are
+        always closed): no FMU is loaded or instantiated unless all of them pass."""
+        for inst in (self.system.bridge, *self.system.vehicles):
+            slaves.append(factory(inst, work))
         for s in slaves:
             if self.coupling.iterates and not s.can_roll_back:
                 raise FMUError(s.name, "fmi2GetFMUstate", "unsupported",
                                detail="the FMU does not declare canGetAndSetFMUstate; an iterating master must "
                                       "roll back (use method = 'explicit' for such FMUs)")
+        for s in slaves:
             s.start(0.0)
-        return _Exchange(self.system, bridge, slaves[1:])
+        return _Exchange(self.system, slaves[0], slaves[1:])
 
     def run(self, progress=None) -> MasterResult:
         """Run to ``options.t_end``; ``progress(step, n_steps)`` is called every 500 steps.
@@ -349,12 +363,15 @@ class Master:
             An FMU fault, divergence or non-convergence; ``partial`` holds the steps done.
         """
         work = Path(tempfile.mkdtemp(prefix="trainbridge-master-"))
+        loader = FmpyLoader(interface_requirements(self.system)) if self.slave_factory is None else None
         slaves: list[Slave] = []
         try:
-            return self._loop(self._start(work, slaves), slaves, progress)
+            return self._loop(self._start(work, slaves, self.slave_factory or loader), slaves, progress)
         finally:
             for s in slaves:
                 s.close()
+            if loader is not None:  # after the slaves: their libraries live in the lease's folders
+                loader.close()
             shutil.rmtree(work, ignore_errors=True)
 
     def _loop(self, ex: _Exchange, slaves: list[Slave], progress) -> MasterResult:

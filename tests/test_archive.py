@@ -1,11 +1,13 @@
-"""Untrusted FMU archives: entries escaping the folder and oversized archives are rejected."""
+"""Untrusted FMU archives: entries escaping the folder and oversized archives are rejected; the
+process's cache unpacks each distinct FMU once and keeps a run's FMUs within one limit in total."""
 from __future__ import annotations
 
 import zipfile
 
 import pytest
 
-from trainbridge.orchestrator.archive import UnsafeArchiveError, safe_extract
+from trainbridge.orchestrator import archive
+from trainbridge.orchestrator.archive import UnpackCache, UnsafeArchiveError, safe_extract
 
 
 def make_zip(path, entries):
@@ -41,3 +43,41 @@ def test_not_a_zip(tmp_path):
     f.write_bytes(b"not a zip")
     with pytest.raises(UnsafeArchiveError, match="not a readable zip"):
         safe_extract(f, tmp_path / "out")
+
+
+def blob_fmu(path, size, fill=b"a"):
+    """An archive holding ``size`` bytes of ``fill`` (compressed to almost nothing)."""
+    return make_zip(path, [("modelDescription.xml", "<x/>"), ("resources/blob.bin", fill * size)])
+
+
+def test_the_limit_holds_for_all_fmus_of_a_run_and_unused_ones_make_room(tmp_path, monkeypatch):
+    a, b = blob_fmu(tmp_path / "a.fmu", 60_000), blob_fmu(tmp_path / "b.fmu", 60_000, b"b")
+    monkeypatch.setattr(archive, "MAX_UNPACKED_BYTES", 100_000)
+    cache = UnpackCache()
+    with cache.lease() as run:
+        first = run.unpack(a)
+        assert run.unpack(a) == first  # a second instance: the same folder, no second copy
+        with pytest.raises(UnsafeArchiveError, match="bytes left of the limit of 100000 bytes for all the FMUs"):
+            run.unpack(b)  # each fits alone, not both
+        assert len(list(first.parent.iterdir())) == 1  # nothing of b was written
+    with cache.lease() as run:  # a later run: a is no longer held, so it makes room for b
+        assert (run.unpack(b) / "resources" / "blob.bin").stat().st_size == 60_000
+        assert not first.exists() and cache.cached_bytes <= 100_000
+
+
+def test_each_distinct_fmu_is_unpacked_once_per_process(tmp_path, monkeypatch):
+    calls = []
+    real = archive._unpack
+    monkeypatch.setattr(archive, "_unpack", lambda fmu, *a: calls.append(fmu) or real(fmu, *a))
+    f = blob_fmu(tmp_path / "v.fmu", 1000)
+    cache = UnpackCache()
+    with cache.lease() as run:
+        folder = run.unpack(f)
+    with cache.lease() as run:  # a later run of the same process
+        assert run.unpack(f) == folder
+    assert len(calls) == 1
+    blob_fmu(f, 1000, b"c")  # rebuilt in place: new contents, a new folder
+    with cache.lease() as run:
+        assert run.unpack(f) != folder
+        assert (run.unpack(f) / "resources" / "blob.bin").read_bytes()[:1] == b"c"
+    assert len(calls) == 2
