@@ -130,7 +130,7 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         z, zd = (w.reshape(n, na) for w in self.inputs("z", "zd"))
         F = np.concatenate([st.contact_force(q0, z[c], zd[c], np.zeros(na)) for c in range(n)])
         self._jacobian_at(p["dt"])
-        self.work = np.zeros((max(n, 2), 3 * self._nu + 2 * na + 1))
+        self.work = np.zeros((_rows(n), 3 * self._nu + 2 * na + 1))
         self.work[:, -1] = 1.0
         self.bind_work()
         self.buf[N : 2 * N] = self._speed
@@ -140,7 +140,7 @@ class TrainbridgeVehicle(TrainbridgeSlave):
     def bind_work(self) -> None:
         """Views of :attr:`work` and :attr:`buf` used by :meth:`step`."""
         n, nu, na = self._n, self._nu, self._na
-        self._bound = n > 0 and self.work.shape == (max(n, 2), 3 * nu + 2 * na + 1)
+        self._bound = n > 0 and self.work.shape == (_rows(n), 3 * nu + 2 * na + 1)
         if not self._bound:
             return
         N = n * na
@@ -184,3 +184,12 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         t1 = t + h
         self.state["t"] = t1
         np.subtract(self._x0 + self._speed * t1, self._offsets, out=self._x_out)
+
+
+def _rows(n_cars: int) -> int:
+    """Rows of the work array: an even number, at least 2.
+
+    The BLAS product of an odd row count treats its last row with another kernel (another
+    rounding), so a consist of 3 cars would not step bitwise like 3 single-car FMUs.
+    """
+    return max(2, n_cars + n_cars % 2)
