@@ -13,7 +13,7 @@ Kinds (registry :data:`IRREGULARITIES`, factory :func:`make_irregularity`):
   both in :mod:`~trainbridge.models.irregularity`;
 * ``psd``  -- a random profile from a published one-sided PSD by the spectral representation
   method with seeded random phases (spectra in :data:`SPECTRA`, :mod:`~trainbridge.models.track_psd`);
-* ``file`` -- a measured profile (two columns x, r in m), interpolated by a cubic spline
+* ``file`` -- a measured profile (two columns x, r in m), interpolated by a cubic spline or linearly
   (:mod:`~trainbridge.models.track_file`).
 """
 
@@ -24,7 +24,7 @@ from dataclasses import MISSING, fields
 from typing import Any
 
 from .irregularity import Irregularity, NoIrregularity, SineIrregularity
-from .track_file import FileIrregularity, read_profile
+from .track_file import INTERPOLATIONS, FileIrregularity, read_profile
 from .track_psd import SPECTRA, PSDIrregularity, TrackSpectrum, fra_psd, german_psd
 
 __all__ = [
@@ -33,6 +33,7 @@ __all__ = [
     "SineIrregularity",
     "PSDIrregularity",
     "FileIrregularity",
+    "INTERPOLATIONS",
     "TrackSpectrum",
     "fra_psd",
     "german_psd",

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -12,6 +13,10 @@ from scipy.interpolate import CubicSpline
 from .irregularity import Triple, _check_range, _OnBridge, _Piecewise
 
 __all__ = ["read_profile", "FileIrregularity"]
+
+#: Largest profile file read (bytes) and most rows: far beyond a measured profile of a bridge.
+MAX_PROFILE_BYTES = 50_000_000
+MAX_PROFILE_ROWS = 1_000_000
 
 
 def read_profile(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
@@ -28,7 +33,13 @@ def read_profile(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        if not stat.S_ISREG(p.stat().st_mode):
+            raise ValueError(f"irregularity file {str(p)!r}: not a regular file")
+        with open(p, "rb") as fh:
+            data = fh.read(MAX_PROFILE_BYTES + 1)
+        if len(data) > MAX_PROFILE_BYTES:
+            raise ValueError(f"irregularity file {str(p)!r}: larger than {MAX_PROFILE_BYTES // 1_000_000} MB")
+        text = data.decode("utf-8")
     except OSError as exc:
         raise ValueError(f"irregularity file {str(p)!r}: cannot be read ({exc.strerror or exc})") from None
     except UnicodeDecodeError:
@@ -49,9 +60,10 @@ def read_profile(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             if first:
                 continue  # a header line
             bad = next(i for i, c in enumerate(cells) if not _is_float(c))
+            # the cell is not echoed: the file may not be a profile at all
             raise ValueError(
-                f"irregularity file {str(p)!r}, line {lineno}, column {bad + 1}: "
-                f"{cells[bad]!r} is not a number"
+                f"irregularity file {str(p)!r}, line {lineno}, column {bad + 1}: not a number "
+                f"(expected columns x, r in m)"
             ) from None
         if len(values) != 2:
             raise ValueError(
@@ -70,6 +82,8 @@ def read_profile(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             )
         xs.append(values[0])
         rs.append(values[1])
+        if len(xs) > MAX_PROFILE_ROWS:
+            raise ValueError(f"irregularity file {str(p)!r}: more than {MAX_PROFILE_ROWS} rows")
     if len(xs) < 2:
         raise ValueError(f"irregularity file {str(p)!r}: expected at least 2 data rows (x, r), got {len(xs)}")
     return np.array(xs), np.array(rs)
@@ -85,10 +99,10 @@ def _is_float(text: str) -> bool:
 
 @dataclass(frozen=True, eq=False)
 class FileIrregularity(_OnBridge):
-    """Measured profile from a two-column file, interpolated by a cubic spline.
+    """Measured profile from a two-column file, interpolated between its points.
 
     The profile acts where the file's x range overlaps the bridge ``[x_start, x_end]``; elsewhere
-    r = 0. r' and r'' are the spline's derivatives (not-a-knot end conditions).
+    r = 0.
 
     Parameters
     ----------
@@ -96,11 +110,17 @@ class FileIrregularity(_OnBridge):
         The file (see :func:`read_profile` for the format).
     x_start, x_end : float
         Bridge extent, m.
+    interpolation : {"cubic", "linear"}
+        ``"cubic"`` (default): a cubic spline with not-a-knot ends, for a densely sampled
+        measured profile; r' and r'' are the spline's. ``"linear"``: straight lines between the
+        points, for a profile given by its corners (a ramp, a dip, a joint), which a spline
+        would over- and undershoot; r' is the slope of each segment and r'' = 0.
     """
 
     path: Any
     x_start: float
     x_end: float
+    interpolation: str = "cubic"
     _poly: _Piecewise = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -117,9 +137,22 @@ class FileIrregularity(_OnBridge):
             )
         set_(self, "_lo", lo)
         set_(self, "_hi", hi)
-        spline = CubicSpline(x, r)
-        # CubicSpline stores descending powers in (x - x_i): flip to ascending per interval.
-        set_(self, "_poly", _Piecewise(spline.x, np.ascontiguousarray(spline.c[::-1].T), uniform=False))
+        set_(self, "_poly", _Piecewise(x, _interpolant(x, r, self.interpolation), uniform=False))
 
     def _raw(self, x: np.ndarray) -> Triple:
         return self._poly(x)
+
+
+#: Interpolations of a profile file.
+INTERPOLATIONS = ("cubic", "linear")
+
+
+def _interpolant(x: np.ndarray, r: np.ndarray, kind: str) -> np.ndarray:
+    """Ascending-power coefficients in the local ``t = x - x_i`` of each interval, (n - 1, degree + 1)."""
+    if kind == "linear":
+        return np.column_stack([r[:-1], np.diff(r) / np.diff(x)])
+    if kind == "cubic":
+        spline = CubicSpline(x, r)
+        # CubicSpline stores descending powers in (x - x_i): flip to ascending per interval.
+        return np.ascontiguousarray(spline.c[::-1].T)
+    raise ValueError(f"interpolation = {kind!r}: expected one of {list(INTERPOLATIONS)}")

@@ -7,6 +7,7 @@ was expected. Validated scenarios are plain nested dicts with every default fill
 from __future__ import annotations
 
 import math
+import stat
 import tomllib
 from collections.abc import Mapping
 from importlib import resources
@@ -20,6 +21,7 @@ from .schema import (
     CAR_KEYS,
     CAR_PRESETS,
     INTEGRATORS,
+    INTERPOLATIONS,
     IRREGULARITY_KINDS,
     MAX_SPEED_KMH,
     METHODS,
@@ -34,6 +36,20 @@ from .study_schema import validate_study
 
 __all__ = ["ScenarioError", "METHODS", "validate", "load", "shipped_scenarios"]
 
+#: Largest scenario file read, bytes.
+MAX_SCENARIO_BYTES = 5_000_000
+#: Most output points (and cables) monitored in one run.
+MAX_POINTS = 200
+#: Most axles of a train: the contact system (axles x axles) is solved densely every step.
+MAX_AXLES = 256
+#: Longest car or point vehicle, m.
+MAX_VEHICLE_LENGTH = 1000.0
+#: Upper bounds (and units) of custom car data: far beyond any rail vehicle, to keep the numerics finite.
+CAR_BOUNDS = {"m_v": (1e7, "kg"), "I_v": (1e10, "kg m^2"), "m_f": (1e7, "kg"), "I_f": (1e10, "kg m^2"),
+              "m_w": (1e7, "kg"), "k_1": (1e12, "N/m"), "c_1": (1e10, "N s/m"), "k_2": (1e12, "N/m"),
+              "c_2": (1e10, "N s/m"), "l_1": (MAX_VEHICLE_LENGTH, "m"), "l_2": (MAX_VEHICLE_LENGTH, "m"),
+              "l_3": (MAX_VEHICLE_LENGTH, "m")}
+
 
 # ----------------------------------------------------------------------------- sections
 def _bridge(t: Table) -> dict:
@@ -47,6 +63,10 @@ def _bridge(t: Table) -> dict:
             raise ScenarioError(f"{t.path}.spans", f"<{len(out['spans'])} spans>", "at most 100 spans")
     if preset != "paper":
         out["elements"] = t.integer("elements", 20, low=1, high=2000)
+        n_spans = len(out.get("spans", [0]))
+        if out["elements"] * n_spans > 2000:  # the deck-restricted inverse is dense: (3 n) x (2 n) floats
+            raise ScenarioError(f"{t.path}.elements", out["elements"],
+                                f"at most 2000 elements in all ({n_spans} spans x {out['elements']} elements per span)")
         # bounds far outside any bridge, to keep the numerics meaningful
         out["E"] = t.number("E", low=1e6, high=1e13, unit="Pa")
         out["I"] = t.number("I", low=1e-8, high=1e6, unit="m^4")
@@ -89,7 +109,8 @@ def _vehicle(t: Table, default_damping_case: int) -> dict:
             for k in CAR_KEYS:
                 optional = k in ("c_1", "c_2")
                 low_open = k not in ("c_1", "c_2")
-                v = t.number(k, 0.0 if optional else ..., low=0, low_open=low_open)
+                v = t.number(k, 0.0 if optional else ..., low=0, low_open=low_open, high=CAR_BOUNDS[k][0],
+                             unit=CAR_BOUNDS[k][1])
                 out[k] = v
             if t.has("rayleigh_alpha") or t.has("rayleigh_beta"):
                 out["rayleigh_alpha"] = t.number("rayleigh_alpha", 0.0, low=0, unit="1/s")
@@ -97,16 +118,16 @@ def _vehicle(t: Table, default_damping_case: int) -> dict:
             if out["l_2"] >= out["l_1"] or out["l_1"] + out["l_2"] > out["l_3"]:
                 raise ScenarioError(f"{t.path}.l_1", out["l_1"], "axle base l_2 < bogie spacing l_1 and l_1 + l_2 <= body length l_3")
     elif model == "sprung_mass":
-        out["mass"] = t.number("mass", low=0, low_open=True, unit="kg")
-        out["wheel_mass"] = t.number("wheel_mass", 0.0, low=0, unit="kg")
-        out["stiffness"] = t.number("stiffness", low=0, low_open=True, unit="N/m")
-        out["damping"] = t.number("damping", 0.0, low=0, unit="N s/m")
+        out["mass"] = t.number("mass", low=0, low_open=True, high=1e7, unit="kg")
+        out["wheel_mass"] = t.number("wheel_mass", 0.0, low=0, high=1e7, unit="kg")
+        out["stiffness"] = t.number("stiffness", low=0, low_open=True, high=1e12, unit="N/m")
+        out["damping"] = t.number("damping", 0.0, low=0, high=1e10, unit="N s/m")
     elif model == "moving_mass":
-        out["mass"] = t.number("mass", low=0, low_open=True, unit="kg")
+        out["mass"] = t.number("mass", low=0, low_open=True, high=1e7, unit="kg")
     elif model == "moving_force":
-        out["force"] = t.number("force", low=0, low_open=True, unit="N")
+        out["force"] = t.number("force", low=0, low_open=True, high=1e9, unit="N")
     if model in ("sprung_mass", "moving_mass", "moving_force"):
-        out["length"] = t.number("length", 0.0, low=0, unit="m")
+        out["length"] = t.number("length", 0.0, low=0, high=MAX_VEHICLE_LENGTH, unit="m")
     t.done()
     return out
 
@@ -115,7 +136,7 @@ def _train(t: Table, bridge: dict) -> dict:
     out: dict[str, Any] = {"speed_kmh": t.number("speed_kmh", low=0, high=MAX_SPEED_KMH, low_open=True, unit="km/h")}
     bridge_case = bridge["damping"].get("damping_case", 1)
     out["damping_case"] = t.integer("damping_case", bridge_case, low=1, high=3)
-    out["start_x"] = t.number("start_x", 0.0, high=0.0, unit="m")
+    out["start_x"] = t.number("start_x", 0.0, low=-1e5, high=0.0, unit="m")
     has_vehicles = t.has("vehicles")
     if has_vehicles and (t.has("preset") or t.has("model")):
         raise ScenarioError(f"{t.path}.vehicles", "...", "either preset (+ model) or an explicit vehicles list, not both")
@@ -126,6 +147,11 @@ def _train(t: Table, bridge: dict) -> dict:
         if len(v) > 200:
             raise ScenarioError(f"{t.path}.vehicles", f"<{len(v)} vehicles>", "at most 200 vehicles")
         out["vehicles"] = [_vehicle(Table(x, f"{t.path}.vehicles[{k}]"), out["damping_case"]) for k, x in enumerate(v)]
+        axles = sum(4 if x["model"] in TRAIN_MODELS or x["model"].endswith("4axle") else
+                    2 if x["model"].endswith("2axle") else 1 for x in out["vehicles"])
+        if axles > MAX_AXLES:
+            raise ScenarioError(f"{t.path}.vehicles", f"<{len(v)} vehicles, {axles} axles>",
+                                f"at most {MAX_AXLES} axles (the contact system is solved densely every step)")
     else:
         out["preset"] = t.choice("preset", TRAIN_PRESETS, "paper")
         out["model"] = t.choice("model", TRAIN_MODELS, "car_10dof")
@@ -139,16 +165,18 @@ def _track(t: Table) -> dict:
     out: dict[str, Any] = {"kind": kind}
     if kind == "sine":
         out["amplitude"] = irr.number("amplitude", 0.005, low=0, high=1.0, unit="m")
-        out["wavelength"] = irr.number("wavelength", 11.5, low=0, low_open=True, unit="m")
+        out["wavelength"] = irr.number("wavelength", 11.5, low=0, low_open=True, high=1e4, unit="m")
     elif kind == "psd":
         out["spectrum"] = irr.choice("spectrum", PSD_SPECTRA)
         out["seed"] = irr.integer("seed", 0, low=0)
-        out["wavelength_min"] = irr.number("wavelength_min", 1.0, low=0, low_open=True, unit="m")
-        out["wavelength_max"] = irr.number("wavelength_max", 80.0, low=0, low_open=True, unit="m")
+        # the number of harmonics grows as 1 / wavelength_min and its cost with its square
+        out["wavelength_min"] = irr.number("wavelength_min", 1.0, low=0.25, unit="m")
+        out["wavelength_max"] = irr.number("wavelength_max", 80.0, low=0, low_open=True, high=1000.0, unit="m")
         if out["wavelength_max"] <= out["wavelength_min"]:
             raise ScenarioError(f"{irr.path}.wavelength_max", out["wavelength_max"], f"more than wavelength_min = {out['wavelength_min']}")
     elif kind == "file":
-        out["path"] = irr.string("path")
+        out["path"] = irr.string("path", path=True)
+        out["interpolation"] = irr.choice("interpolation", INTERPOLATIONS, "cubic")
     irr.done()
     t.done()
     return {"irregularity": out}
@@ -184,6 +212,8 @@ def _output(t: Table, bridge: dict) -> dict:
     pts = t.raw("points", [])
     if not isinstance(pts, list):
         raise ScenarioError(f"{t.path}.points", pts, "a list of {name, x} tables ([[output.points]])")
+    if len(pts) > MAX_POINTS:
+        raise ScenarioError(f"{t.path}.points", f"<{len(pts)} points>", f"at most {MAX_POINTS} output points")
     points = []
     names = set()
     for k, p in enumerate(pts):
@@ -192,12 +222,14 @@ def _output(t: Table, bridge: dict) -> dict:
         if name in names:
             raise ScenarioError(f"{pt.path}.name", name, "a name not used by another point")
         names.add(name)
-        points.append({"name": name, "x": pt.number("x", low=0, unit="m")})
+        points.append({"name": name, "x": pt.number("x", low=0, high=1e5, unit="m")})
         pt.done()
     cables = t.raw("cables", None)
     if cables is not None:
         if not isinstance(cables, list) or any(isinstance(c, bool) or not isinstance(c, int) or c < 1 for c in cables):
             raise ScenarioError(f"{t.path}.cables", cables, "a list of cable numbers (positive integers)")
+        if len(set(cables)) != len(cables) or len(cables) > MAX_POINTS:
+            raise ScenarioError(f"{t.path}.cables", cables, f"distinct cable numbers, at most {MAX_POINTS}")
     out = {"points": points, "cables": cables, "history_every": t.integer("history_every", 1, low=1, high=100000),
            "plot": t.boolean("plot", True)}
     t.done()
@@ -236,6 +268,27 @@ def _fmus(t: Table, base_dir: Path | None) -> dict:
     return {"vehicles": out, "parameters": extra, "slots": slots}
 
 
+def _check_user_fmus(scenario: dict) -> None:
+    """``[fmus] vehicles`` must be used: by a co-simulation method and by a model the train has."""
+    user = scenario["fmus"]["vehicles"]
+    if not user:
+        return
+    groups = scenario.get("study", {}).get("groups", [])
+    methods = {scenario["solver"]["method"]} | {m for g in groups for m in g["methods"]}
+    model = sorted(user)[0]
+    if methods == {"coupled"}:
+        raise ScenarioError(f"fmus.vehicles.{model}", user[model],
+                            "FMU files only with method 'iterative' or 'explicit' (this scenario runs the coupled solver only)")
+    train = scenario.get("train", {})
+    used = {v["model"] for v in train.get("vehicles", [])} if "vehicles" in train else {train.get("model")}
+    used |= {m for g in groups for m in g["models"]}
+    used.discard(None)
+    for model in sorted(user):
+        if model not in used:
+            raise ScenarioError(f"fmus.vehicles.{model}", user[model],
+                                f"an FMU for a vehicle model this scenario's train uses ({sorted(used)})")
+
+
 def validate(data: Mapping[str, Any], base_dir: Path | None = None) -> dict:
     """Validate a parsed scenario and return it resolved (every default filled in).
 
@@ -264,6 +317,7 @@ def validate(data: Mapping[str, Any], base_dir: Path | None = None) -> dict:
     out["fmus"] = _fmus(root.table("fmus"), base_dir)
     if root.has("study"):
         out["study"] = validate_study(root.table("study"))
+    _check_user_fmus(out)
     root.done()
     return out
 
@@ -292,14 +346,20 @@ def load(source: str | Path) -> dict:
     if path.is_dir():
         raise ScenarioError("<file>", str(source), "a TOML file, not a folder")
     try:
-        raw = path.read_bytes()
-        if len(raw) > 5_000_000:
+        # a regular file of bounded size, checked before reading (a device or a FIFO never ends)
+        if not stat.S_ISREG(path.stat().st_mode):
+            raise ScenarioError("<file>", str(source), "a regular TOML file (not a device, FIFO or socket)")
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_SCENARIO_BYTES + 1)
+        if len(raw) > MAX_SCENARIO_BYTES:
             raise ScenarioError("<file>", str(source), "a scenario file under 5 MB")
         data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:
         raise ScenarioError("<file>", str(source), "a UTF-8 text file in TOML format") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError("<file>", str(source), f"valid TOML ({exc})") from None
+    except RecursionError:
+        raise ScenarioError("<file>", str(source), "TOML nested less deeply (arrays or tables within each other)") from None
     except OSError as exc:
         raise ScenarioError("<file>", str(source), f"a readable file ({exc.strerror})") from None
     if not data:

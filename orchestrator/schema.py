@@ -25,12 +25,15 @@ CAR_PRESETS = tuple(vehicle_specs.PAPER_CARS)
 CAR_KEYS = ("m_v", "I_v", "m_f", "I_f", "m_w", "k_1", "c_1", "k_2", "c_2", "l_1", "l_2", "l_3")
 IRREGULARITY_KINDS = tuple(track.IRREGULARITIES)
 PSD_SPECTRA = tuple(track.SPECTRA)
+INTERPOLATIONS = track.INTERPOLATIONS
 METHODS = ("coupled", "iterative", "explicit")
 INTEGRATORS = tuple(integrators.INTEGRATORS)
 # Only the iterating schemes: the explicit pass is chosen by method = "explicit".
 SCHEMES = tuple(name for name, cls in coupling.SCHEMES.items() if cls.implicit)
 ACCELERATIONS = tuple(coupling.ACCELERATIONS)
 MAX_SPEED_KMH = 500.0
+#: Longest name (scenario, output point, study group): names become file names, CSV headers and titles.
+MAX_NAME_LENGTH = 120
 
 
 # ----------------------------------------------------------------------------- primitives
@@ -86,7 +89,12 @@ class Table:
             raise ScenarioError(self._p(key), v, f"one of {list(options)}")
         return v
 
-    def string(self, key: str, default: Any = ...) -> str | None:
+    def string(self, key: str, default: Any = ..., *, max_length: int = MAX_NAME_LENGTH, path: bool = False) -> str | None:
+        """A non-empty string of at most ``max_length`` characters.
+
+        Names (the default) become file names, CSV headers and plot titles: no control
+        characters. A ``path`` may be up to 4096 characters and may hold anything but NUL.
+        """
         self.seen.add(key)
         if key not in self.data:
             if default is ...:
@@ -95,6 +103,11 @@ class Table:
         v = self.data[key]
         if not isinstance(v, str) or not v.strip():
             raise ScenarioError(self._p(key), v, "a non-empty string")
+        limit = 4096 if path else max_length
+        if len(v) > limit:
+            raise ScenarioError(self._p(key), v, f"at most {limit} characters (got {len(v)})")
+        if "\0" in v or (not path and any(ord(c) < 32 or ord(c) == 127 for c in v)):
+            raise ScenarioError(self._p(key), v, "a string without control characters (newlines, tabs, NUL)")
         return v
 
     def boolean(self, key: str, default: bool) -> bool:
@@ -144,7 +157,10 @@ def _range(low, high, low_open=False) -> str:
 def _check_number(path: str, v: Any, low, high, low_open, unit) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ScenarioError(path, v, f"a number{_u(unit)}")
-    v = float(v)
+    try:
+        v = float(v)
+    except OverflowError:  # a TOML integer of hundreds of digits
+        raise ScenarioError(path, f"<an integer of about {int(abs(v).bit_length() * 0.30103) + 1} digits>", f"a finite number{_u(unit)}") from None
     if not math.isfinite(v):
         raise ScenarioError(path, v, f"a finite number{_u(unit)}")
     bad_low = low is not None and (v <= low if low_open else v < low)

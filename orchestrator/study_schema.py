@@ -18,7 +18,7 @@ def _speeds(t: Table, key: str, default: Any = ...) -> list[float] | None:
         r = Table(v, path)
         start = r.number("start", 0.0, low=0, high=500, unit="km/h")
         stop = r.number("stop", low=0, high=500, unit="km/h")
-        step = r.number("step", low=0, low_open=True, high=500, unit="km/h")
+        step = r.number("step", low=0.01, high=500, unit="km/h")
         r.done()
         if stop < start:
             raise ScenarioError(f"{path}.stop", stop, f"at least start = {start}")
@@ -71,11 +71,7 @@ def validate_study(t: Table) -> dict:
             "trains": _str_list(gt, "trains", TRAIN_PRESETS, ["paper"]),
             "models": _str_list(gt, "models", TRAIN_MODELS, ["car_10dof"]),
             "methods": _str_list(gt, "methods", METHODS, ["coupled"]),
-            "responses": gt.raw("responses", None),
         })
-        r = out["groups"][-1]["responses"]
-        if r is not None and (not isinstance(r, list) or not all(isinstance(x, str) for x in r)):
-            raise ScenarioError(f"{gt.path}.responses", r, "a list of response keys such as 'moment:G'")
         gt.done()
     t.done()
     return out

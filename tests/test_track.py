@@ -195,7 +195,7 @@ def test_file_round_trip(tmp_path):
 @pytest.mark.parametrize(
     "content, pattern",
     [
-        ("x, r\n0, 0\n1, abc\n2, 0\n", r"line 3, column 2: 'abc' is not a number"),
+        ("x, r\n0, 0\n1, abc\n2, 0\n", r"line 3, column 2: not a number \(expected columns x, r in m\)"),
         ("0 0\n1 0 5\n2 0\n", r"line 2: expected 2 columns"),
         ("0 0\n1 nan\n2 0\n", r"line 2, column 2: r = nan is not finite"),
         ("0 0\ninf 0\n", r"line 2, column 1: x = inf is not finite"),
