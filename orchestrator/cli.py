@@ -13,6 +13,7 @@ from pathlib import Path
 log = logging.getLogger("trainbridge")
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+LARGE_HELP = "run beyond the limits on steps, memory and PSD work (see README, Reliability)"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -43,10 +44,12 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("scenario")
     r.add_argument("--method", choices=METHODS, help="override [solver].method")
     r.add_argument("--out", required=True, type=Path, help="output folder")
+    r.add_argument("--allow-large", action="store_true", help=LARGE_HELP)
 
     c = sub.add_parser("compare", help="coupled solver vs iterative and explicit masters")
     c.add_argument("scenario")
     c.add_argument("--out", required=True, type=Path)
+    c.add_argument("--allow-large", action="store_true", help=LARGE_HELP)
 
     s = sub.add_parser("study", help="impact-factor study (the paper's section 5)")
     s.add_argument("scenario", help="study TOML file or shipped name (paper)")
@@ -54,6 +57,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--quick", action="store_true", help="coarse speed grid for a fast overview")
     s.add_argument("--workers", type=int, default=None, help="parallel processes (default: all cores)")
     s.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    s.add_argument("--allow-large", action="store_true", help=LARGE_HELP)
 
     f = sub.add_parser("fmus", help="FMU tools")
     fsub = f.add_subparsers(dest="fmus_command", required=True, parser_class=_Parser)
@@ -71,11 +75,12 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "bridge":
         return commands.export_bridge(args.scenario, args.out)
     if args.command == "run":
-        return commands.run(args.scenario, args.out, args.method)
+        return commands.run(args.scenario, args.out, args.method, allow_large=args.allow_large)
     if args.command == "compare":
-        return commands.compare(args.scenario, args.out)
+        return commands.compare(args.scenario, args.out, allow_large=args.allow_large)
     if args.command == "study":
-        return commands.study(args.scenario, args.out, quick=args.quick, workers=args.workers, scheduler=args.scheduler)
+        return commands.study(args.scenario, args.out, quick=args.quick, workers=args.workers, scheduler=args.scheduler,
+                              allow_large=args.allow_large)
     if args.command == "fmus":
         return commands.build_fmus(args.scenario, args.out)
     raise AssertionError(args.command)
@@ -83,19 +88,21 @@ def _dispatch(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``trainbridge`` console script."""
-    args = _parser().parse_args(argv)
-    level = (logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
-    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
-    from .errors import classify
-
-    try:
+    verbose = 0
+    try:  # Ctrl-C while the heavy modules load is an interruption too, not a traceback
+        args = _parser().parse_args(argv)
+        verbose = args.verbose
+        level = (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbose, 2)]
+        logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
         return _dispatch(args)
     except KeyboardInterrupt:
         sys.stderr.write("trainbridge: interrupted\n")
         return 130
     except Exception as exc:  # one message, never a traceback
+        from .errors import classify
+
         code, message = classify(exc)
-        if code == EXIT_FAILED and args.verbose >= 2:
+        if code == EXIT_FAILED and verbose >= 2:
             log.exception("details")
         sys.stderr.write(f"trainbridge: error: {message}\n")
         return code

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from . import scenario as sc
+from .errors import ScenarioError
 from .factory import make_bridge
 from .io import atomic_write_text
 
@@ -107,13 +108,15 @@ def fmu_cache() -> Path | None:
     return Path(root) if root else None
 
 
-def run(source: str, out: Path, method: str | None = None) -> int:
+def run(source: str, out: Path, method: str | None = None, allow_large: bool = False) -> int:
+    from .outdir import check_out
     from .run import run_scenario
 
+    check_out(out)  # before the scenario is even read: a bad --out costs nothing
     scenario = sc.load(source)
     if method is not None:
         scenario["solver"]["method"] = method
-    result = run_scenario(scenario, Path(out), fmu_dir=fmu_cache())
+    result = run_scenario(scenario, Path(out), fmu_dir=fmu_cache(), allow_large=allow_large)
     s = result.summary
     sep = s["separation"]
     sys.stdout.write(
@@ -124,17 +127,51 @@ def run(source: str, out: Path, method: str | None = None) -> int:
     return 0 if result.success else 1
 
 
-def compare(source: str, out: Path) -> int:
+def compare(source: str, out: Path, allow_large: bool = False) -> int:
     from .compare import compare_methods
+    from .outdir import StagedFolder, check_out
 
-    compare_methods(sc.load(source), Path(out), fmu_dir=fmu_cache())
+    check_out(out)
+    scenario = sc.load(source)
+    with StagedFolder(Path(out)) as stage:
+        compare_methods(scenario, stage.path, fmu_dir=fmu_cache(), allow_large=allow_large)
+        stage.commit()
     return 0
 
 
-def study(source: str, out: Path, *, quick: bool = False, workers: int | None = None, scheduler: str | None = None) -> int:
-    from .study import run_study
+def check_study_budget(scenario: dict, quick: bool = False, allow_large: bool = False) -> None:
+    """Every distinct run of a study within the limits of :mod:`.budget`, checked before any worker starts."""
+    from . import budget
+    from .study import expand, run_scenario_of
 
-    return run_study(source, Path(out), quick=quick, workers=workers, scheduler=scheduler, fmu_dir=fmu_cache())
+    if allow_large:
+        return
+    seen = set()
+    for spec in expand(scenario, quick=quick):
+        key = (spec["speed_kmh"], spec["train"], spec["model"], spec["dt_s"])
+        if key in seen or spec["speed_kmh"] == 0.0:  # zero speed: quasi-static, no time stepping
+            continue
+        seen.add(key)
+        run = run_scenario_of(scenario, spec)
+        try:
+            budget.check(run, budget.estimate(run))
+        except ScenarioError as exc:
+            raise ScenarioError(f"study run at {spec['speed_kmh']:g} km/h ({spec['train']}, {spec['model']}): "
+                                f"{exc.path}", exc.value, exc.expected) from None
+
+
+def study(source: str, out: Path, *, quick: bool = False, workers: int | None = None, scheduler: str | None = None,
+          allow_large: bool = False) -> int:
+    """``trainbridge study``: input checked, then the folder checked and locked, then resumed in place."""
+    from .outdir import FolderLock, check_out, mark
+    from .study import resolve_study, run_study
+
+    folder = check_out(out)
+    check_study_budget(resolve_study(source), quick=quick, allow_large=allow_large)  # bad input: nothing written
+    with FolderLock(folder):
+        folder.mkdir(parents=True, exist_ok=True)
+        mark(folder)
+        return run_study(source, folder, quick=quick, workers=workers, scheduler=scheduler, fmu_dir=fmu_cache())
 
 
 def build_fmus(source: str, out: Path) -> int:

@@ -10,8 +10,11 @@ from typing import Any
 
 import numpy as np
 
+from . import budget
+from .errors import ScenarioError
 from .io import atomic_write_bytes, atomic_write_text
-from .report.figures import agg_figure, png_bytes
+from .progress import RunProgress
+from .report.figures import agg_figure, plain_text, png_bytes
 from .run import history_csv, simulate
 
 log = logging.getLogger(__name__)
@@ -24,18 +27,26 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def compare_methods(scenario: dict[str, Any], out: Path, methods=("coupled", "iterative", "explicit"),
-                    fmu_dir: Path | None = None) -> dict[str, Any]:
+                    fmu_dir: Path | None = None, allow_large: bool = False) -> dict[str, Any]:
     """Run ``scenario`` by each method; write ``comparison.json``, ``comparison.md`` and ``comparison.png``.
 
-    ``fmu_dir`` is the FMU build cache of the co-simulation methods.
+    ``fmu_dir`` is the FMU build cache of the co-simulation methods; ``allow_large`` lifts the
+    limits of :mod:`.budget`, checked before the first run.
     """
     out = Path(out)
+    if "train" not in scenario:
+        raise ScenarioError("train", "<missing>", "a [train] table for a comparison")
+    budget.check(scenario, budget.estimate(scenario), allow_large)
     runs = {}
     for m in methods:
         s = copy.deepcopy(scenario)
         s["solver"]["method"] = m
         log.info("compare: running %s", m)
-        runs[m] = simulate(s, m, fmu_dir=fmu_dir)
+        progress = RunProgress(f"{scenario['name']} ({m})")
+        try:
+            runs[m] = simulate(s, m, progress=progress, fmu_dir=fmu_dir)
+        finally:
+            progress.close()
     ref_h = runs["coupled"]
     report: dict[str, Any] = {"scenario": scenario["name"], "reference": "coupled", "methods": {}}
     for m, h in runs.items():
@@ -76,6 +87,7 @@ def _markdown(r: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+@plain_text
 def _plot(runs, path: Path) -> None:
     """PNG of the first deflection, first moment and axle-1 contact force of every method against time."""
     ref = runs["coupled"]

@@ -1,15 +1,18 @@
 """One train passage: solve by the chosen method and write summary.json, history.csv and a plot.
 
-Output folder contract: every file is written under a temporary name and renamed, and
-``summary.json`` carries ``status`` = ``"complete"`` or ``"failed"`` (with the message and what was
-computed so far), so a half-written result is never passed off as done.
+Output folder contract: the folder is built beside the target and replaced as a whole under a
+lock (:mod:`.outdir`), and ``summary.json`` carries ``status`` = ``"complete"`` or ``"failed"``
+(with the message and what was computed so far), so a half-written result is never passed off
+as done and no file of an earlier run survives beside a new one.
 """
 from __future__ import annotations
 
+import csv
 import io
 import json
 import logging
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,10 +22,13 @@ import numpy as np
 from trainbridge.models.coupled import CoupledOptions, SolverDivergedError, solve_coupled
 from trainbridge.models.results import PassageResult
 
-from .errors import RunFailed, classify
+from . import budget
+from .errors import RunFailed, ScenarioError, classify
 from .factory import make_bridge, make_passage, make_track, make_train, monitored_responses
 from .io import atomic_write_text
-from .errors import ScenarioError
+from .outdir import StagedFolder
+from .progress import RunProgress
+from .report.figures import plain_text
 
 log = logging.getLogger(__name__)
 
@@ -35,18 +41,6 @@ class RunResult:
     message: str
     history: PassageResult | None = None
     summary: dict[str, Any] = field(default_factory=dict)
-
-
-def _progress(name: str):
-    state = {"next": 0.1, "t0": time.perf_counter()}
-
-    def report(k: int, n: int) -> None:
-        if n and k / n >= state["next"]:
-            el = time.perf_counter() - state["t0"]
-            log.info("%s: %3.0f%% (%d/%d steps, %.1f s, ETA %.1f s)", name, 100 * k / n, k, n, el, el * (n - k) / max(k, 1))
-            state["next"] += 0.1
-
-    return report
 
 
 def simulate(scenario: dict[str, Any], method: str | None = None, progress=None,
@@ -130,11 +124,12 @@ def history_csv(history: PassageResult, every: int = 1) -> str:
         cols.append(np.asarray(arr, dtype=float)[:, None])
     data = np.hstack(cols)[::every]
     buf = io.StringIO()
-    buf.write(",".join(names) + "\n")
+    csv.writer(buf, lineterminator="\n").writerow(names)  # quoted where a name holds a comma or a quote
     np.savetxt(buf, data, delimiter=",", fmt="%.10g")
     return buf.getvalue()
 
 
+@plain_text
 def plot_history(history: PassageResult, path: Path, title: str) -> None:
     """A PNG of the main time histories: deflections, moments, cable tensions, contact forces."""
     from .io import atomic_write_bytes
@@ -166,38 +161,55 @@ def plot_history(history: PassageResult, path: Path, title: str) -> None:
 
 
 def run_scenario(scenario: dict[str, Any], out: Path, method: str | None = None,
-                 fmu_dir: Path | None = None) -> RunResult:
+                 fmu_dir: Path | None = None, allow_large: bool = False) -> RunResult:
     """Run a scenario and write its output folder (see module docstring).
 
-    Bad input raises :class:`ScenarioError` before anything is written; a failed computation
-    leaves ``summary.json`` with ``status = "failed"``.
+    The folder is checked and locked before the computation and replaced as a whole at the end
+    (:class:`~trainbridge.orchestrator.outdir.StagedFolder`). Bad input raises
+    :class:`ScenarioError` and leaves the folder as it was; a failed computation leaves
+    ``summary.json`` with ``status = "failed"`` (and the steps computed, ``history.partial.csv``).
     """
     method = method or scenario["solver"]["method"]
-    out = Path(out)
+    if "train" not in scenario:
+        raise ScenarioError("train", "<missing>", "a [train] table for a run")
+    need = budget.estimate(scenario)
+    budget.check(scenario, need, allow_large)  # before the folder is touched
+    log.info("run: %s", budget.describe(need))
     t0 = time.perf_counter()
-    try:
-        history = simulate(scenario, method, progress=_progress(f"{scenario['name']} ({method})"), fmu_dir=fmu_dir)
-    except ScenarioError:
-        raise
-    except Exception as exc:  # the failure is recorded, then reported by the CLI
-        code, message = classify(exc)
-        if code == 2:
+    with StagedFolder(Path(out)) as stage:
+        progress = RunProgress(f"{scenario['name']} ({method})")
+        try:
+            with warnings.catch_warnings():  # divergence is detected and reported as such
+                warnings.simplefilter("ignore", RuntimeWarning)
+                history = simulate(scenario, method, progress=progress, fmu_dir=fmu_dir)
+        except ScenarioError:
             raise
-        out.mkdir(parents=True, exist_ok=True)
-        partial = exc.partial if isinstance(exc, RunFailed) else None
-        summary = {"status": "failed", "method": method, "message": message, "wall_time_s": time.perf_counter() - t0,
-                   "scenario": scenario, "computed_until_s": getattr(exc, "time_s", getattr(exc, "time", None))}
-        atomic_write_text(out / "summary.json", json.dumps(summary, indent=1, default=float))
-        if partial is not None:
-            atomic_write_text(out / "history.partial.csv", history_csv(partial))
-        raise RunFailed(message) from None
-    summary = summarise(history, scenario)
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "history.csv", history_csv(history, scenario["output"]["history_every"]))
-    if scenario["output"]["plot"]:
-        plot_history(history, out / "history.png", f"{scenario['name']}: {method}, "
-                     f"{scenario['train']['speed_kmh']:g} km/h, dt = {scenario['solver']['dt']:g} s")
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1, default=float))
+        except Exception as exc:  # the failure is recorded, then reported by the CLI
+            code, message = classify(exc)
+            if code == 2:
+                raise
+            partial = exc.partial if isinstance(exc, RunFailed) else None
+            summary = {"status": "failed", "method": method, "message": message,
+                       "wall_time_s": time.perf_counter() - t0, "scenario": scenario,
+                       "computed_until_s": getattr(exc, "time_s", getattr(exc, "time", None))}
+            atomic_write_text(stage.path / "summary.json", json.dumps(summary, indent=1, default=float))
+            if partial is not None:
+                atomic_write_text(stage.path / "history.partial.csv", history_csv(partial))
+            stage.commit()
+            raise RunFailed(message) from None
+        finally:
+            progress.close()
+        summary = summarise(history, scenario)
+        atomic_write_text(stage.path / "history.csv", history_csv(history, scenario["output"]["history_every"]))
+        if scenario["output"]["plot"]:
+            try:
+                plot_history(history, stage.path / "history.png", f"{scenario['name']}: {method}, "
+                             f"{scenario['train']['speed_kmh']:g} km/h, dt = {scenario['solver']['dt']:g} s")
+            except Exception as exc:  # the numbers are good: keep them, say that the plot is missing
+                log.warning("history.png not written: %s", exc)
+                summary["plot"] = f"not written: {type(exc).__name__}: {exc}"
+        atomic_write_text(stage.path / "summary.json", json.dumps(summary, indent=1, default=float))
+        stage.commit()
     sep = summary["separation"]
     log.info("run complete: %d steps in %.2f s; separation: %s", summary["steps"], summary["wall_time_s"],
              f"yes, first at t = {sep['first_time_s']:.3f} s, axle {sep['axle']}" if sep["occurred"] else "none")

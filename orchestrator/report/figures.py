@@ -6,6 +6,7 @@ impact factors dimensionless.
 """
 from __future__ import annotations
 
+import functools
 import io
 import logging
 from collections.abc import Sequence
@@ -50,6 +51,22 @@ def agg_figure(figsize: tuple[float, float] = (6.0, 4.2)) -> Figure:
     return fig
 
 
+def plain_text(draw):
+    """Decorator: text drawn by ``draw`` is shown as written, never parsed as mathtext.
+
+    Names come from the user's scenario: a ``$`` in one would otherwise be parsed as TeX and
+    can make the figure fail to draw.
+    """
+    @functools.wraps(draw)
+    def plain(*args, **kwargs):
+        import matplotlib
+
+        with matplotlib.rc_context({"text.parse_math": False}):
+            return draw(*args, **kwargs)
+
+    return plain
+
+
 def png_bytes(fig: Figure, dpi: float = 120) -> bytes:
     """The PNG file of a figure.
 
@@ -79,6 +96,7 @@ def _style_axes(ax, title: str) -> None:
     ax.grid(alpha=0.2)
 
 
+@plain_text
 def plot_curves(curves: Sequence[tuple[str, str, np.ndarray, np.ndarray]], title: str) -> bytes:
     """PNG of impact factor against speed, black lines with the paper's markers.
 
@@ -200,6 +218,7 @@ def along_values(data: StudyData, s: Series, method: str | None) -> list[tuple[s
     return out
 
 
+@plain_text
 def plot_along(values: Sequence[tuple[str, str, float]], title: str) -> bytes:
     """PNG bar chart of max impact factor per section and cable, grouped and shaded by kind."""
     from matplotlib.patches import Patch
