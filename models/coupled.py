@@ -54,7 +54,7 @@ class SolverDivergedError(RuntimeError):
         super().__init__(f"integration diverged at step {step} (t = {time_s:.4f} s): {what}")
 
     def __reduce__(self):  # picklable, so a failure in a study worker reaches the parent intact
-        return (type(self), (self.step, self.time_s, self.what))
+        return (type(self), (self.step, self.time_s, self.what), self.__dict__)
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,25 @@ class ScenarioError(ValueError):
         super().__init__(f"scenario key '{path}': got {shown}, expected {expected}")
 
     def __reduce__(self):  # picklable, so a failure in a study worker reaches the parent intact
-        return (type(self), (self.path, self.value, self.expected))
+        return (type(self), (self.path, self.value, self.expected), self.__dict__)
+
+
+def rebuild_exception(cls: type, args: tuple, state: dict) -> BaseException:
+    """Unpickle an exception without calling its ``__init__`` (whatever its signature).
+
+    Parameters
+    ----------
+    cls : type
+        The exception class.
+    args : tuple
+        Its ``args`` (the message).
+    state : dict
+        Its attributes (``__dict__``).
+    """
+    exc = cls.__new__(cls, *args)
+    exc.args = args
+    exc.__dict__.update(state)
+    return exc
 
 
 class RunFailed(RuntimeError):
@@ -47,6 +65,12 @@ class RunFailed(RuntimeError):
         super().__init__(message)
         self.partial = partial
 
+    def __reduce__(self):
+        # The default pickling calls ``cls(*args)``, which fails for a subclass whose ``__init__``
+        # takes other arguments; a study worker's failure must reach the parent intact, with
+        # every attribute (``partial`` included, which is often set after construction).
+        return (rebuild_exception, (type(self), self.args, self.__dict__))
+
 
 _FMI_STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal", 5: "fmi2Pending"}
 
@@ -62,9 +86,6 @@ class FMUError(RunFailed):
         st = _FMI_STATUS.get(status, status) if isinstance(status, int) else status
         super().__init__(f"FMU instance '{instance}': {call} failed{where} with status {st}"
                          + (f": {detail}" if detail else ""))
-
-    def __reduce__(self):  # picklable, so a failure in a study worker reaches the parent intact
-        return (type(self), (self.instance, self.call, self.status, self.step, self.time_s, self.detail))
 
 
 def classify(exc: BaseException) -> tuple[int, str]:

@@ -4,7 +4,10 @@ A study scenario is a base scenario plus a ``[study]`` table of groups; each gro
 Cartesian product of speeds, damping cases, trains, models and methods. Identical runs shared by
 several groups are computed once. Every finished run is stored at once as
 ``runs/<run_id>.json`` (atomic rename), so an interrupted study resumes where it stopped and its
-final files are the same as those of an uninterrupted one.
+final files are the same as those of an uninterrupted one. The run id hashes the run's whole
+resolved scenario and the contents of the files it reads, so a changed input is never mistaken
+for a finished run. A failed run (even one whose worker process died) never costs another run
+its result.
 """
 from __future__ import annotations
 
@@ -14,16 +17,19 @@ import hashlib
 import json
 import logging
 import os
+import pickle
+import signal
 import sys
 import time
-from collections.abc import Iterable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from collections import Counter, deque
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
-from .errors import RunFailed, classify
+from .errors import RunFailed, ScenarioError, classify
 from .io import atomic_write_text
-from .errors import ScenarioError
 from .scenario import load
 
 log = logging.getLogger(__name__)
@@ -36,6 +42,7 @@ CSV_COLUMNS = ("run_id", "groups", "speed_kmh", "damping_case", "train", "model"
 def expand(scenario: dict, quick: bool = False) -> list[dict]:
     """The distinct runs of a study, in a stable order (group order, then the grid order)."""
     study = scenario["study"]
+    digests = input_digests(scenario)  # once per study: FMU files may be large
     runs: dict[str, dict] = {}
     for g in study["groups"]:
         speeds = g["speeds_kmh"]
@@ -49,7 +56,7 @@ def expand(scenario: dict, quick: bool = False) -> list[dict]:
                         for v in speeds:
                             spec = {"speed_kmh": float(v), "damping_case": case, "train": train, "model": model,
                                     "method": method, "dt_s": study["dt"] or scenario["solver"]["dt"]}
-                            rid = run_id(scenario, spec)
+                            rid = run_id(scenario, spec, digests)
                             if rid in runs:
                                 runs[rid]["groups"].append(g["name"])
                             else:
@@ -57,12 +64,80 @@ def expand(scenario: dict, quick: bool = False) -> list[dict]:
     return list(runs.values())
 
 
-def run_id(scenario: dict, spec: dict) -> str:
-    """Content hash of everything that determines a run's numbers."""
-    base = {k: scenario[k] for k in ("gravity", "bridge", "track", "solver")}
-    base["train"] = {k: v for k, v in scenario.get("train", {}).items() if k not in ("speed_kmh", "preset", "model", "damping_case")}
-    blob = json.dumps({"base": base, "spec": spec, "static_step": scenario["study"]["static_step"]}, sort_keys=True)
+def run_id(scenario: dict, spec: dict, digests: dict[str, str] | None = None) -> str:
+    """Content hash of everything that determines a run's numbers.
+
+    That is the run's whole resolved scenario (what the worker receives: bridge, train, track,
+    solver, output points and cables, ``[fmus]`` with resolved paths, ...), the static step, and
+    the SHA-256 of every file the run reads (:func:`input_digests`). Only the names that do not
+    change a number are left out.
+
+    Parameters
+    ----------
+    scenario : dict
+        The resolved study scenario.
+    spec : dict
+        One grid point (speed in km/h, damping case, train, model, method, dt in s).
+    digests : dict, optional
+        :func:`input_digests` of the scenario, when the caller already has them.
+    """
+    run = run_scenario_of(scenario, spec)
+    run.pop("name", None)  # renaming a study does not change its runs
+    files = input_digests(scenario) if digests is None else digests
+    blob = json.dumps({"run": run, "spec": spec, "static_step": scenario["study"]["static_step"], "files": files},
+                      sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def input_files(scenario: dict) -> dict[str, str]:
+    """The files a study's runs read, by scenario key: the irregularity profile and user FMUs."""
+    files = {}
+    irr = scenario["track"]["irregularity"]
+    if irr.get("kind") == "file":
+        files["track.irregularity.path"] = irr["path"]
+    for model, path in sorted(((scenario.get("fmus") or {}).get("vehicles") or {}).items()):
+        files[f"fmus.vehicles.{model}"] = path
+    return files
+
+
+def input_digests(scenario: dict) -> dict[str, str]:
+    """SHA-256 (hex) of the contents of every file of :func:`input_files`, by path.
+
+    Raises
+    ------
+    ScenarioError
+        A file cannot be read.
+    """
+    out = {}
+    for key, path in input_files(scenario).items():
+        try:
+            out[path] = _sha256_of(path)
+        except OSError as exc:
+            raise ScenarioError(key, path, f"a readable file ({exc.strerror or exc})") from None
+    return out
+
+
+#: Digests already computed in this process, by (path, size, mtime, inode): a file is read once
+#: per study even though several steps (budget check, expansion) need the run ids.
+_DIGESTS: dict[tuple, str] = {}
+
+#: A file modified less than this long ago (ns) is hashed again each time: its next edit may
+#: keep the same size and mtime (timestamps are as coarse as the kernel's clock tick).
+_RACY_NS = 2_000_000_000
+
+
+def _sha256_of(path: str) -> str:
+    st = os.stat(path)
+    key = (path, st.st_size, st.st_mtime_ns, st.st_ino)
+    if key in _DIGESTS:
+        return _DIGESTS[key]
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while chunk := fh.read(1 << 20):
+            h.update(chunk)
+    if time.time_ns() - st.st_mtime_ns > _RACY_NS:
+        _DIGESTS[key] = h.hexdigest()
+    return h.hexdigest()
 
 
 def run_scenario_of(scenario: dict, spec: dict) -> dict:
@@ -128,29 +203,117 @@ def run_one(scenario: dict, spec: dict, fmu_dir: str | None = None) -> dict:
             "wall_time_s": time.perf_counter() - t0}
 
 
+def run_task(task: Callable[[dict, dict, str | None], dict], scenario: dict, spec: dict,
+             fmu_dir: str | None) -> dict:
+    """Worker entry point: ``task(scenario, spec, fmu_dir)``, its failure made safe to send back.
+
+    An exception that the parent cannot unpickle breaks the whole process pool, and with it
+    every other run in flight; so a failure is sent back as itself only when it survives
+    pickling, and otherwise as a :class:`RunFailed` with its message.
+    """
+    try:
+        return task(scenario, spec, fmu_dir)
+    except Exception as exc:
+        raise portable(exc) from None
+
+
+def portable(exc: Exception) -> Exception:
+    """``exc`` if it survives pickling, else a :class:`RunFailed` carrying its message.
+
+    The partial result a :class:`RunFailed` may carry is dropped: a study does not store it,
+    and it can be large.
+    """
+    if isinstance(exc, RunFailed):
+        exc.partial = None
+    try:
+        clone = pickle.loads(pickle.dumps(exc))
+        if type(clone) is type(exc) and str(clone) == str(exc):
+            return exc
+    except Exception:  # any failure to pickle or unpickle, whatever the exception's code raises
+        pass
+    return RunFailed(classify(exc)[1])
+
+
 # ----------------------------------------------------------------------------- executors
 class _Local:
-    """Processes on this machine (not threads: FMUs and numpy loops share one GIL)."""
+    """Processes on this machine (not threads: FMUs and numpy loops share one GIL).
+
+    Each worker process is a pool of its own, so a worker that dies (a crashing FMU, the
+    out-of-memory killer) breaks only its own pool: the run it was computing is known, no other
+    run is lost, and a fresh process takes its place.
+
+    Parameters
+    ----------
+    workers : int
+        Number of worker processes.
+    """
 
     def __init__(self, workers: int):
         import multiprocessing as mp
 
+        self.capacity = workers
+        self._context = mp.get_context("spawn")
+        self._idle: list[ProcessPoolExecutor | None] = [None] * workers  # None: started on first use
+        self._busy: dict[Future, tuple[ProcessPoolExecutor, list]] = {}
+
+    def _new_pool(self) -> ProcessPoolExecutor:
         from .workers import one_blas_thread
 
         # one BLAS thread per worker, set in the worker before numpy loads: no oversubscription,
-        # bitwise-reproducible results, and the parent's environment untouched
-        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                        initializer=one_blas_thread)
+        # bitwise-reproducible results, and the parent's environment untouched; the worker also
+        # dies with this process (no orphans after a kill -9). The kernel ties that to the thread
+        # that starts the worker: this one, which runs the whole study.
+        return ProcessPoolExecutor(max_workers=1, mp_context=self._context, initializer=one_blas_thread,
+                                   initargs=(os.getpid(),))
 
-    def submit(self, fn, *args):
-        return self.pool.submit(fn, *args)
+    def submit(self, fn, *args) -> Future:
+        """Start ``fn(*args)`` in an idle worker (at most :attr:`capacity` at a time)."""
+        pool = self._idle.pop() or self._new_pool()
+        try:
+            fut = pool.submit(fn, *args)
+        except BrokenProcessPool:  # its idle worker died meanwhile: take a fresh one
+            pool.shutdown(wait=False)
+            pool = self._new_pool()
+            fut = pool.submit(fn, *args)
+        # the worker process, for its exit code should it die (the pool keeps no other record)
+        self._busy[fut] = (pool, list((getattr(pool, "_processes", None) or {}).values()))
+        return fut
 
     def wait(self, futures):
         done, _ = wait(futures, return_when=FIRST_COMPLETED)
         return done
 
+    def release(self, fut: Future) -> str | None:
+        """Take back the worker of a finished future; if that worker died, say how."""
+        pool, processes = self._busy.pop(fut)
+        exc = None if fut.cancelled() else fut.exception()
+        if not isinstance(exc, BrokenProcessPool):
+            self._idle.append(pool)
+            return None
+        pool.shutdown(wait=False)
+        self._idle.append(None)
+        return _death(exc, processes)
+
     def close(self):
-        self.pool.shutdown(cancel_futures=True)
+        for pool in self._idle + [p for p, _ in self._busy.values()]:
+            if pool is not None:
+                pool.shutdown(cancel_futures=True)
+
+
+def _death(exc: BrokenProcessPool, processes: list) -> str:
+    """Why a worker's pool broke: its exit status, or the reason the pool gave."""
+    for p in processes:
+        p.join(timeout=5)  # the pool reaps it concurrently: wait for the status
+        code = p.exitcode
+        if code is not None and code < 0:
+            try:
+                return f"the worker process computing it was killed by signal {signal.Signals(-code).name}"
+            except ValueError:
+                return f"the worker process computing it was killed by signal {-code}"
+        if code is not None:
+            return f"the worker process computing it exited abruptly with code {code}"
+    cause = str(exc.__cause__ or "").strip().splitlines()
+    return f"the worker process computing it died ({cause[-1] if cause else exc})"
 
 
 class _Dask:
@@ -166,6 +329,8 @@ class _Dask:
         except Exception as exc:
             raise ScenarioError("--scheduler", address, f"a reachable Dask scheduler ({exc})") from None
 
+    capacity = None  # the scheduler queues every run itself
+
     def submit(self, fn, *args):
         return self.client.submit(fn, *args, pure=False)
 
@@ -173,6 +338,9 @@ class _Dask:
         from dask.distributed import wait as dwait
 
         return dwait(list(futures), return_when="FIRST_COMPLETED").done
+
+    def release(self, fut) -> None:  # Dask retries or reports a lost worker itself (KilledWorker)
+        return None
 
     def close(self):
         self.client.close()
@@ -215,52 +383,137 @@ def _hms(s: float) -> str:
     return f"{s // 3600}h{s % 3600 // 60:02d}m{s % 60:02d}s" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
 
 
+#: Deaths of its worker process after which a run is recorded failed. The first death is
+#: retried in a fresh process: it may have another cause (the out-of-memory killer).
+MAX_WORKER_DEATHS = 2
+
+#: Keys every stored run result holds (what :func:`rows_of` reads).
+RESULT_KEYS = ("run_id", "speed_kmh", "damping_case", "train", "model", "method", "dt_s", "results", "units",
+               "separation", "wall_time_s")
+
+
 def execute(scenario: dict, runs: list[dict], out: Path, workers: int | None = None, scheduler: str | None = None,
-            fmu_dir: Path | None = None) -> tuple[list[dict], list[dict]]:
-    """Compute the runs not yet stored under ``out/runs``; returns (results, failures) in run order."""
+            fmu_dir: Path | None = None, task: Callable[[dict, dict, str | None], dict] = run_one,
+            ) -> tuple[list[dict], list[dict]]:
+    """Compute the runs not yet stored under ``out/runs``; returns (results, failures) in run order.
+
+    Parameters
+    ----------
+    scenario : dict
+        The resolved study scenario.
+    runs : list of dict
+        The runs of :func:`expand`.
+    out : Path
+        The study folder (runs are stored in ``out/runs``).
+    workers : int, optional
+        Local worker processes (default: one per CPU).
+    scheduler : str, optional
+        Address of a Dask scheduler, instead of local processes.
+    fmu_dir : Path, optional
+        The FMU build cache.
+    task : callable, optional
+        What computes one run in a worker, ``task(scenario, spec, fmu_dir) -> result`` (a
+        module-level function: it is sent to the worker by name). :func:`run_one` by default.
+    """
     store = out / "runs"
     store.mkdir(parents=True, exist_ok=True)
-    todo = [r for r in runs if not (store / f"{r['run_id']}.json").is_file()]
-    log.info("study: %d runs, %d already done, %d to compute", len(runs), len(runs) - len(todo), len(todo))
-    progress = Progress(len(runs), len(runs) - len(todo))
+    done = {r["run_id"]: res for r in runs if (res := _stored(store, r["run_id"])) is not None}
+    todo = [r for r in runs if r["run_id"] not in done]
+    log.info("study: %d runs, %d already done, %d to compute", len(runs), len(done), len(todo))
     failures: dict[str, dict] = {}
     if todo:
+        progress = Progress(len(runs), len(done))
         ex = _Dask(scheduler) if scheduler else _Local(workers or os.cpu_count() or 1)
         try:
-            # longest runs (low speeds) first so that the tail of the study stays short
-            order = sorted(todo, key=lambda r: -1.0 / max(r["speed_kmh"], 1.0))
-            cache = str(fmu_dir) if fmu_dir else None
-            pending = {ex.submit(run_one, scenario, spec, cache): spec for spec in order}
-            while pending:
-                for fut in ex.wait(pending.keys()):
-                    spec = pending.pop(fut)
-                    try:
-                        res = fut.result()
-                    except Exception as exc:  # a failed run is recorded; the study goes on
-                        _, msg = classify(exc)
-                        failures[spec["run_id"]] = {**spec, "message": msg}
-                        atomic_write_text(store / f"{spec['run_id']}.failed.json", json.dumps(failures[spec["run_id"]]))
-                        log.warning("run %s (%s km/h, case %s, %s, %s) failed: %s", spec["run_id"], spec["speed_kmh"],
-                                    spec["damping_case"], spec["train"], spec["model"], msg)
-                        progress.update(False)
-                        continue
-                    res["groups"] = spec["groups"]
-                    atomic_write_text(store / f"{spec['run_id']}.json", json.dumps(res, sort_keys=True))
-                    stale = store / f"{spec['run_id']}.failed.json"
-                    if stale.exists():
-                        stale.unlink()
-                    progress.update(True)
+            _compute(ex, task, scenario, todo, store, str(fmu_dir) if fmu_dir else None, done, failures, progress)
         finally:
             ex.close()
             progress.close()
-    results = []
-    for r in runs:
-        p = store / f"{r['run_id']}.json"
-        if p.is_file():
-            res = json.loads(p.read_text())
-            res["groups"] = r["groups"]
-            results.append(res)
+    results = [{**done[r["run_id"]], "groups": r["groups"]} for r in runs if r["run_id"] in done]
     return results, [failures[r["run_id"]] for r in runs if r["run_id"] in failures]
+
+
+def _compute(ex, task, scenario: dict, todo: list[dict], store: Path, fmu_dir: str | None, results: dict,
+             failures: dict, progress: Progress) -> None:
+    """Run ``todo`` on ``ex``; each outcome goes to ``results`` or ``failures`` (by run id) and to disk.
+
+    At most ``ex.capacity`` runs are in flight, so a worker that dies takes only its own run
+    with it; that run is retried in a fresh worker, up to :data:`MAX_WORKER_DEATHS` deaths.
+    """
+    # longest runs (low speeds) first so that the tail of the study stays short
+    queue = deque(sorted(todo, key=lambda r: -1.0 / max(r["speed_kmh"], 1.0)))
+    deaths: Counter[str] = Counter()
+    pending: dict[Any, dict] = {}
+    while queue or pending:
+        while queue and (ex.capacity is None or len(pending) < ex.capacity):
+            spec = queue.popleft()
+            pending[ex.submit(run_task, task, scenario, spec, fmu_dir)] = spec
+        for fut in ex.wait(pending.keys()):
+            spec = pending.pop(fut)
+            rid = spec["run_id"]
+            died = ex.release(fut)
+            if died:
+                deaths[rid] += 1
+                if deaths[rid] < MAX_WORKER_DEATHS:
+                    log.warning("run %s: %s; retrying it in a fresh process", rid, died)
+                    queue.appendleft(spec)
+                    continue
+                failures[rid] = _failed(store, spec, f"{died} ({deaths[rid]} times, so it was not retried again)")
+            elif fut.exception() is not None:
+                failures[rid] = _failed(store, spec, classify(fut.exception())[1])
+            else:
+                results[rid] = _succeeded(store, spec, fut.result())
+            progress.update(rid in results)
+
+
+def _succeeded(store: Path, spec: dict, res: dict) -> dict:
+    """Store a finished run; returns it as it reads back from its file."""
+    res["groups"] = spec["groups"]
+    text = json.dumps(res, sort_keys=True)
+    atomic_write_text(store / f"{spec['run_id']}.json", text)
+    stale = store / f"{spec['run_id']}.failed.json"
+    if stale.exists():
+        stale.unlink()
+    return json.loads(text)  # what a resumed study reads: both give identical tables
+
+
+def _failed(store: Path, spec: dict, message: str) -> dict:
+    """Record a failed run in ``runs/<id>.failed.json``; the study goes on."""
+    record = {**spec, "message": message}
+    atomic_write_text(store / f"{spec['run_id']}.failed.json", json.dumps(record))
+    log.warning("run %s (%s km/h, case %s, %s, %s, %s) failed: %s", spec["run_id"], spec["speed_kmh"],
+                spec["damping_case"], spec["train"], spec["model"], spec["method"], message)
+    return record
+
+
+def _stored(store: Path, rid: str) -> dict | None:
+    """The stored result of run ``rid``, or None when there is none or it is unreadable.
+
+    A truncated or corrupt file (a full disk, an edit by hand) means "not done": it is
+    logged and the run is computed again, and its file replaced.
+    """
+    path = store / f"{rid}.json"
+    if not path.is_file():
+        return None
+    try:
+        res = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        log.warning("run %s: stored result %s is unreadable (%s); computing it again", rid, path, exc)
+        return None
+    if not _is_result(res, rid):
+        log.warning("run %s: stored result %s is incomplete; computing it again", rid, path)
+        return None
+    return res
+
+
+def _is_result(res: Any, rid: str) -> bool:
+    """Whether ``res`` has the shape of the stored result of run ``rid``."""
+    if not isinstance(res, dict) or any(k not in res for k in RESULT_KEYS) or res["run_id"] != rid:
+        return False
+    rows, units = res["results"], res["units"]
+    return (isinstance(rows, dict) and isinstance(units, dict)
+            and all(isinstance(v, dict) and {"R_d", "R_s", "I"} <= set(v) and k in units and ":" in k
+                    for k, v in rows.items()))
 
 
 def rows_of(results: Iterable[dict]) -> list[dict]:
@@ -289,13 +542,67 @@ def write_csv(rows: list[dict], path: Path) -> None:
 
 
 def resolve_study(source: str) -> dict:
-    """Load a study scenario; the name ``paper`` means the shipped ``paper_study``."""
+    """Load a study scenario; the name ``paper`` means the shipped ``paper_study``.
+
+    Raises
+    ------
+    ScenarioError
+        The scenario is invalid, has no ``[study]``, or asks for outputs its bridge lacks.
+    """
     if source == "paper" and not Path(source).exists():
         source = "paper_study"
     scenario = load(source)
     if "study" not in scenario:
         raise ScenarioError("study", "<missing>", "a [study] table with [[study.groups]]")
+    check_outputs(scenario)
     return scenario
+
+
+def check_outputs(scenario: dict) -> None:
+    """The study's output points on the deck and its cables on the bridge, checked before any worker starts.
+
+    The same check as a single run's (:func:`.factory.monitored_responses`), on the study's
+    bridge: the runs of a study differ in damping, train and speed, never in the structure.
+
+    Raises
+    ------
+    ScenarioError
+        ``output.points[k].x`` off the deck, or ``output.cables`` naming a missing cable.
+    """
+    out = scenario["output"]
+    if not out["points"] and out["cables"] is None:
+        return  # only the bridge's own sections: always valid, no need to build it
+    from .factory import make_bridge, monitored_responses
+
+    groups = scenario["study"]["groups"]
+    g = groups[0]
+    spec = {"speed_kmh": 100.0, "damping_case": g["damping_cases"][0], "train": g["trains"][0],
+            "model": g["models"][0], "method": "coupled", "dt_s": scenario["solver"]["dt"]}
+    run = run_scenario_of(scenario, spec)
+    bridge, _ = make_bridge(run)
+    monitored_responses(run, bridge)
+
+
+def failure_summary(failures: list[dict], n_runs: int, out: Path, shown: int = 3) -> str:
+    """The study's final error message: how many runs failed, and why (the distinct messages).
+
+    Parameters
+    ----------
+    failures : list of dict
+        The failed runs, each with its ``message``.
+    n_runs : int
+        Number of runs in the study.
+    out : Path
+        The study folder.
+    shown : int, optional
+        Most distinct messages given (the others are counted).
+    """
+    counts = Counter(f["message"] for f in failures)
+    why = [f"{m} ({k} run{'s' if k > 1 else ''})" for m, k in counts.most_common(shown)]
+    if len(counts) > shown:
+        why.append(f"and {len(counts) - shown} other message(s)")
+    return (f"{len(failures)} of {n_runs} runs failed (see {out}/runs/*.failed.json); rerun to retry them: "
+            + "; ".join(why))
 
 
 def run_study(source: str, out: Path, *, quick: bool = False, workers: int | None = None, scheduler: str | None = None,
@@ -303,6 +610,13 @@ def run_study(source: str, out: Path, *, quick: bool = False, workers: int | Non
     """``trainbridge study``: compute (or resume) the study and write its tables, figures and report.
 
     ``fmu_dir`` is the FMU build cache of co-simulation runs.
+
+    Raises
+    ------
+    ScenarioError
+        Bad input, found before any run starts.
+    RunFailed
+        Some runs failed (the others are stored); the message gives the reasons.
     """
     from .report import write_report
 
@@ -318,5 +632,5 @@ def run_study(source: str, out: Path, *, quick: bool = False, workers: int | Non
     write_report(rows, out, scenario=scenario, quick=quick, failures=failures, wall_time_s=time.perf_counter() - t0)
     sys.stdout.write(f"study: {len(results)}/{len(runs)} runs; wrote {out}/impact_factors.csv and {out}/report.html\n")
     if failures:
-        raise RunFailed(f"{len(failures)} of {len(runs)} runs failed (see {out}/runs/*.failed.json); rerun to retry them")
+        raise RunFailed(failure_summary(failures, len(runs), out))
     return 0

@@ -50,13 +50,3 @@ class CouplingDivergedError(CouplingError):
             f"coupling at step {step} (time {time:.9g} s) {reason}{after}: "
             f"residual {residual:.6e}"
         )
-
-    def __reduce__(self):  # keep picklable (e.g. for dask workers)
-        return (
-            _rebuild_diverged,
-            (self.step, self.time, self.residual, self.iterations, self.reason),
-        )
-
-
-def _rebuild_diverged(step, time, residual, iterations, reason):
-    return CouplingDivergedError(step, time, residual, iterations=iterations, reason=reason)

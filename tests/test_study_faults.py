@@ -1,0 +1,293 @@
+"""Faults in a study: a failed or crashed run never costs another run its result, every failure
+keeps its real message, the run id covers every input (file contents included), a corrupt
+stored run is computed again, bad output points are refused before any worker starts, and no
+worker outlives a killed study."""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from trainbridge.models.coupled import SolverDivergedError
+from trainbridge.models.statics import StaticsError
+from trainbridge.orchestrator.archive import UnsafeArchiveError
+from trainbridge.orchestrator.cli import main
+from trainbridge.orchestrator.coupling.errors import CouplingDivergedError, CouplingError
+from trainbridge.orchestrator.errors import FMUError, RunFailed, ScenarioError
+from trainbridge.orchestrator.study import execute, expand, portable, resolve_study, run_one
+
+DATA = Path(__file__).parent / "data"
+TINY = DATA / "tiny_study.toml"
+
+
+# ----------------------------------------------------------------------------- pickling
+class ChannelError(RunFailed):
+    """A RunFailed subclass whose __init__ does not take the message (the default pickling fails)."""
+
+    def __init__(self, channel: int, level: float):
+        self.channel, self.level = channel, level
+        super().__init__(f"channel {channel} saturated at {level} V")
+
+
+def _with_partial(exc):
+    exc.partial = {"t": [0.0, 0.01], "status": "partial"}  # set after construction, as the master does
+    return exc
+
+
+EXCEPTIONS = {
+    "ScenarioError": lambda: ScenarioError("train.speed_kmh", -1.0, "a number in [0, 500] km/h"),
+    "RunFailed": lambda: RunFailed("dead-load iteration failed", partial={"steps": 3}),
+    "FMUError": lambda: _with_partial(FMUError("vehicle01", "fmi2DoStep", 3, step=5, time_s=0.05, detail="boom")),
+    "UnsafeArchiveError": lambda: UnsafeArchiveError("FMU 'x.fmu' is not a readable zip archive"),
+    "SolverDivergedError": lambda: SolverDivergedError(12, 0.12, "non-finite displacement"),
+    "StaticsError": lambda: StaticsError("cable 3 goes slack under dead load (T = -1 N)"),
+    "CouplingError": lambda: CouplingError("no FMU state support"),
+    "CouplingDivergedError": lambda: _with_partial(CouplingDivergedError(7, 0.07, 1.5e3, iterations=50)),
+    "subclass with its own __init__": lambda: _with_partial(ChannelError(2, 9.5)),
+}
+
+
+@pytest.mark.parametrize("name", list(EXCEPTIONS))
+def test_exception_survives_pickling(name):
+    """Type, message and every attribute (``partial`` included) cross a process boundary."""
+    exc = EXCEPTIONS[name]()
+    clone = pickle.loads(pickle.dumps(exc))
+    assert type(clone) is type(exc)
+    assert str(clone) == str(exc) and clone.args == exc.args
+    assert vars(clone) == vars(exc)
+
+
+def test_a_failure_that_cannot_be_pickled_is_sent_as_its_message():
+    class Unpicklable(Exception):  # a local class: pickle cannot name it (whatever reducers are installed)
+        def __init__(self, a, b):
+            super().__init__(f"{a} and {b}")
+
+    sent = portable(Unpicklable(1, 2))
+    assert type(sent) is RunFailed and "1 and 2" in str(sent)
+    fmu = FMUError("vehicle01", "load", "rejected", detail="bad zip")
+    fmu.partial = np.zeros(10**6)  # what was computed before the failure: not shipped back
+    assert portable(fmu) is fmu and fmu.partial is None
+
+
+# ----------------------------------------------------------------------------- failed runs
+MIXED = """
+name = "mixed"
+[bridge]
+preset = "simple_beam"
+span = 20.0
+elements = 6
+E = 3.0e10
+I = 2.0
+mass_per_length = 10000.0
+[bridge.damping]
+damping_ratios = [0.02, 0.02]
+[solver]
+dt = 0.01
+[fmus]
+vehicles = { moving_force_4axle = "not_a_zip.fmu" }
+[output]
+points = [{ name = "q", x = 10.0 }]
+[study]
+static_step = 0.5
+[[study.groups]]
+name = "g"
+speeds_kmh = [100, 150]
+damping_cases = [2]
+trains = ["locomotive"]
+models = ["moving_force_4axle"]
+methods = ["explicit", "coupled"]
+"""
+
+
+def test_failed_fmu_runs_keep_their_message_and_cost_no_other_run(tmp_path, capsys):
+    """The explicit runs fail on a user FMU that is not a zip; the coupled runs complete."""
+    (tmp_path / "not_a_zip.fmu").write_text("not a zip archive\n")
+    scen = tmp_path / "mixed.toml"
+    scen.write_text(MIXED)
+    out = tmp_path / "out"
+    assert main(["study", str(scen), "--out", str(out), "--workers", "2"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "2 of 4 runs failed" in err and "not a readable zip archive" in err, err
+    runs = expand(resolve_study(str(scen)))
+    for r in runs:
+        done, failed = out / "runs" / f"{r['run_id']}.json", out / "runs" / f"{r['run_id']}.failed.json"
+        if r["method"] == "coupled":
+            assert done.is_file() and not failed.exists()
+        else:
+            assert not done.exists()
+            message = json.loads(failed.read_text())["message"]
+            assert "not_a_zip.fmu" in message and "not a readable zip archive" in message, message
+    rows = (out / "impact_factors.csv").read_text().splitlines()[1:]
+    assert rows and all(",coupled," in row for row in rows)
+
+
+def crashing_run(scenario: dict, spec: dict, fmu_dir: str | None) -> dict:
+    """A study task whose worker process dies: always for the moving force at 60 km/h, and on
+    the first attempt only for the 10-DOF car at 120 km/h (a marker file remembers it)."""
+    if (spec["model"], spec["speed_kmh"]) == ("moving_force_4axle", 60.0):
+        os.kill(os.getpid(), signal.SIGKILL)
+    if (spec["model"], spec["speed_kmh"]) == ("car_10dof", 120.0):
+        marker = Path(os.environ["TRAINBRIDGE_TEST_CRASH_DIR"]) / spec["run_id"]
+        if not marker.exists():
+            marker.touch()
+            os._exit(3)
+    return run_one(scenario, spec, fmu_dir)
+
+
+def test_a_dying_worker_costs_only_its_own_run(tmp_path, monkeypatch):
+    """A worker that dies is replaced; its run is retried once; every other run completes."""
+    monkeypatch.setenv("TRAINBRIDGE_TEST_CRASH_DIR", str(tmp_path))  # spawned workers inherit it
+    sc = resolve_study(str(DATA / "small_study.toml"))
+    runs = expand(sc)
+    results, failures = execute(sc, runs, tmp_path / "out", workers=2, task=crashing_run)
+    assert len(results) == len(runs) - 1
+    assert [(f["model"], f["speed_kmh"]) for f in failures] == [("moving_force_4axle", 60.0)]
+    message = failures[0]["message"]
+    assert "SIGKILL" in message and "2 times" in message, message
+    stored = json.loads((tmp_path / "out" / "runs" / f"{failures[0]['run_id']}.failed.json").read_text())
+    assert stored["message"] == message
+    assert (tmp_path / next(r["run_id"] for r in runs if (r["model"], r["speed_kmh"]) == ("car_10dof", 120.0))).exists()
+
+
+# ----------------------------------------------------------------------------- run id
+def test_run_id_covers_every_input_and_file_contents(tmp_path):
+    profile = tmp_path / "profile.csv"
+    profile.write_text("x,r\n0,0\n10,0.001\n20,0\n30,0.001\n")
+    fmu = tmp_path / "car.fmu"
+    fmu.write_bytes(b"PK first build")
+    scen = tmp_path / "s.toml"
+    text = TINY.read_text().replace('kind = "sine"\namplitude = 0.002\nwavelength = 11.5',
+                                    f'kind = "file"\npath = "{profile.name}"')
+    scen.write_text(text)
+
+    def ids(mutate=lambda s: None):
+        sc = resolve_study(str(scen))
+        sc["fmus"]["vehicles"] = {"moving_force_4axle": str(fmu)}
+        mutate(sc)
+        return [r["run_id"] for r in expand(sc)]
+
+    base = ids()
+    assert ids() == base  # nothing changed, nothing to recompute
+    assert ids(lambda s: s["output"]["points"][0].update(x=6.0)) != base
+    assert ids(lambda s: s["output"].update(cables=[1])) != base
+    other = tmp_path / "other.fmu"
+    other.write_bytes(fmu.read_bytes())
+    assert ids(lambda s: s["fmus"]["vehicles"].update(moving_force_4axle=str(other))) != base  # another file
+    assert ids(lambda s: s.update(name="renamed")) == base  # a name changes no number
+    profile.write_text("x,r\n0,0\n10,0.002\n20,0\n30,0.001\n")  # same size, other contents
+    changed = ids()
+    assert changed != base and ids() == changed
+    fmu.write_bytes(b"PK other build")
+    assert ids() != changed
+
+
+# ----------------------------------------------------------------------------- resume
+@pytest.mark.parametrize("damage", ["truncated", "not a result"])
+def test_corrupt_stored_run_is_computed_again(tmp_path, caplog, damage):
+    out = tmp_path / "out"
+    assert main(["study", str(TINY), "--out", str(out), "--workers", "1"]) == 0
+    first = (out / "impact_factors.csv").read_bytes()
+    rid = expand(resolve_study(str(TINY)))[0]["run_id"]
+    path = out / "runs" / f"{rid}.json"
+    good = path.read_bytes()
+    path.write_bytes(good[: len(good) // 2] if damage == "truncated" else b'{"run_id": "x"}')
+    with caplog.at_level(logging.WARNING, logger="trainbridge.orchestrator.study"):
+        assert main(["study", str(TINY), "--out", str(out), "--workers", "1"]) == 0
+    assert any(rid in r.getMessage() and "computing it again" in r.getMessage() for r in caplog.records)
+    redone, before = json.loads(path.read_text()), json.loads(good)
+    assert redone.pop("wall_time_s") > 0 and before.pop("wall_time_s") > 0
+    assert redone == before
+    assert (out / "impact_factors.csv").read_bytes() == first
+
+
+# ----------------------------------------------------------------------------- bad input
+def test_output_point_off_the_deck_is_refused_before_any_worker(tmp_path, capsys):
+    scen = tmp_path / "off.toml"
+    scen.write_text(TINY.read_text().replace('x = 5.0', 'x = 50.0'))
+    with pytest.raises(ScenarioError) as info:
+        resolve_study(str(scen))
+    assert info.value.path == "output.points[0].x" and info.value.value == 50.0
+    assert "0 <= x <= 20 m" in info.value.expected
+    out = tmp_path / "out"
+    assert main(["study", str(scen), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "output.points[0].x" in err and "50.0" in err and "0 <= x <= 20 m" in err, err
+    assert not (out / "runs").exists()  # no run was started
+
+
+# ----------------------------------------------------------------------------- orphans
+LONG = TINY.read_text().replace("dt = 0.01", "dt = 0.0005").replace("speeds_kmh = [80, 120]", "speeds_kmh = [2, 3]")
+
+
+def _children(pid: int) -> list[int]:
+    """Process ids whose parent is ``pid`` (from /proc)."""
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            stat = _stat(int(d))
+            if stat and int(stat[1]) == pid:
+                out.append(int(d))
+    return out
+
+
+def _stat(pid: int) -> list[str] | None:
+    """State and following fields of /proc/<pid>/stat (after the command name), None if gone."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+
+
+def _alive(pid: int) -> bool:
+    stat = _stat(pid)
+    return stat is not None and stat[0] not in ("Z", "X")  # a zombie has exited already
+
+
+@pytest.mark.integration
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the parent-death signal and /proc are Linux's")
+def test_no_worker_outlives_a_killed_study(tmp_path):
+    scen = tmp_path / "long.toml"
+    scen.write_text(LONG)
+    proc = subprocess.Popen([sys.executable, "-m", "trainbridge.orchestrator.cli", "study", str(scen), "--out",
+                             str(tmp_path / "out"), "--workers", "2"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    found: list[int] = []
+    try:
+        t0 = time.time()
+        while time.time() - t0 < 120 and proc.poll() is None:
+            kids = _children(proc.pid)
+            workers = [k for k in kids if b"spawn_main" in _cmdline(k)]
+            if len(workers) >= 2:
+                found = kids  # the workers and the resource tracker
+                break
+            time.sleep(0.05)
+        assert len(found) >= 2 and proc.poll() is None, "the study ended before its workers were seen"
+        time.sleep(1.0)  # the workers are past their initializer, computing
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        t0 = time.time()
+        while time.time() - t0 < 10 and any(_alive(k) for k in found):
+            time.sleep(0.1)
+        assert not [k for k in found if _alive(k)], "processes left behind by the killed study"
+    finally:
+        for k in found:
+            if _alive(k):
+                os.kill(k, signal.SIGKILL)
+        if proc.poll() is None:
+            proc.kill()
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
