@@ -37,7 +37,7 @@ from .integrators import make_integrator
 from .kinematics import Passage, deck_window, wheel_kinematics
 from .partitioned import BridgeOperator, VehicleBlocks, VehicleStepper
 from .responses import PointLoadCorrection, Response, response_matrix
-from .results import PassageResult
+from .results import HistoryRecorder, PassageResult
 from .trains import Train, train_matrices
 
 log = logging.getLogger(__name__)
@@ -71,12 +71,16 @@ class CoupledOptions:
         Theta of Wilson's method.
     divergence_bound : float
         A bridge displacement beyond this (m) is treated as divergence.
+    record_every : int
+        Keep every k-th step of the histories (the extremes and the separation are still those
+        of every step): memory grows with the steps kept, not with the steps.
     """
 
     dt: float = 0.005
     integrator: str = "newmark"
     wilson_theta: float = 1.4
     divergence_bound: float = 100.0
+    record_every: int = 1
 
 
 def integrator_for(options: CoupledOptions):
@@ -290,15 +294,19 @@ class CoupledSolver:
         t_wall = time.perf_counter()
         h, n_steps, tau, train = self.h, self.n_steps, self.scheme.tau, self.train
         bstate, vstate = self.op.initial_state(), self.veh.initial_state()
-        out_r = np.empty((n_steps + 1, len(self.responses)))
-        out_F = np.empty((n_steps + 1, train.n_axles))
-        out_x = np.empty((n_steps + 1, train.n_axles))
-        out_x[0] = self.passage.positions(train, 0.0)
-        out_F[0] = train.static_loads
-        out_r[0] = self.recorder(bstate[0][None, :], out_x[:1], out_F[:1])[0]
+        rec = HistoryRecorder(n_steps, len(self.responses), train.n_axles, self.bridge.x_range,
+                              self.options.record_every, h)
+        x0 = self.passage.positions(train, 0.0)[None, :]
+        F0 = train.static_loads[None, :]
+        rec.add(self.recorder(bstate[0][None, :], x0, F0), F0, x0)
+        # one block of steps at a time: memory is the recorder's, whatever the number of steps
         d_buf = np.empty((BLOCK_STEPS, self.bridge.n))
+        F_buf = np.empty((BLOCK_STEPS, train.n_axles))
+        x_buf = np.empty((BLOCK_STEPS, train.n_axles))
+        finite = True
         for k0 in range(0, n_steps, BLOCK_STEPS):
             k1 = min(n_steps, k0 + BLOCK_STEPS)
+            m = k1 - k0
             xs = np.stack([self.passage.positions(train, k * h + tau * h) for k in range(k0, k1)])
             blk = step_block(self.bridge, self.op, self.veh, self.passage.speed, xs, self.irregularity)
             for c, k in enumerate(range(k0, k1)):
@@ -306,20 +314,24 @@ class CoupledSolver:
                 x = xs[c]
                 if tau != 1.0:  # Wilson: forces at the end of the step, not at t + theta h
                     x, F = self._end_of_step_force(vstate, bstate, (k + 1) * h)
-                out_F[k + 1], out_x[k + 1], d_buf[c] = F, x, bstate[0]
-            self._check_block(k0, out_F[k0 + 1 : k1 + 1], d_buf[: k1 - k0])
-            out_r[k0 + 1 : k1 + 1] = self.recorder(d_buf[: k1 - k0], out_x[k0 + 1 : k1 + 1], out_F[k0 + 1 : k1 + 1])
+                F_buf[c], x_buf[c], d_buf[c] = F, x, bstate[0]
+            self._check_block(k0, F_buf[:m], d_buf[:m])
+            r = self.recorder(d_buf[:m], x_buf[:m], F_buf[:m])
+            finite = finite and bool(np.all(np.isfinite(r)))
+            rec.add(r, F_buf[:m], x_buf[:m])
             if progress is not None:
                 progress(k1, n_steps)
-        if not np.all(np.isfinite(out_r)) or np.abs(bstate[0]).max() > self.options.divergence_bound:
+        if not finite or np.abs(bstate[0]).max() > self.options.divergence_bound:
             raise SolverDivergedError(n_steps, n_steps * h, "non-finite or unbounded bridge response")
         wall = time.perf_counter() - t_wall
         log.info("coupled solve: %d steps of %.4g s in %.2f s (%.1f us/step)", n_steps, h, wall,
                  1e6 * wall / max(n_steps, 1))
-        return PassageResult(t=np.arange(n_steps + 1) * h, responses=out_r, contact=out_F, axle_x=out_x,
+        t, out_r, out_F, out_x = rec.histories()
+        return PassageResult(t=t, responses=out_r, contact=out_F, axle_x=out_x,
                              response_keys=tuple(r.key for r in self.responses),
                              response_units=tuple(r.unit for r in self.responses),
-                             x_range=self.bridge.x_range, method="coupled", wall_time_s=wall)
+                             x_range=self.bridge.x_range, method="coupled", wall_time_s=wall,
+                             extremes=rec.extremes())
 
 
 def solve_coupled(bridge: LinearBridge, train: Train, irregularity, passage: Passage, responses: list[Response],

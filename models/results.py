@@ -120,6 +120,9 @@ class PassageResult:
         Solver wall time, s.
     coupling : CouplingStats or None
         Iteration statistics of a co-simulation.
+    extremes : Extremes or None
+        The extremes and the separation over every step, when the histories hold every k-th
+        step only (:class:`HistoryRecorder`); None when they hold every step.
     """
 
     t: np.ndarray
@@ -134,6 +137,7 @@ class PassageResult:
     message: str = ""
     wall_time_s: float = 0.0
     coupling: CouplingStats | None = field(default=None, repr=False)
+    extremes: Extremes | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
@@ -148,20 +152,152 @@ class PassageResult:
 
     @property
     def n_steps(self) -> int:
-        return len(self.t) - 1
+        """Steps of the passage (every step, whatever the histories keep)."""
+        return len(self.t) - 1 if self.extremes is None else self.extremes.n_steps
 
     @cached_property
     def separation(self) -> Separation:
-        """The first wheel-rail separation (:func:`detect_separation`)."""
+        """The first wheel-rail separation (:func:`detect_separation`), over every step."""
+        if self.extremes is not None:
+            return self.extremes.separation
         return detect_separation(self.t, self.axle_x, self.contact, self.x_range)
+
+    @cached_property
+    def response_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(min, max)`` of every response over every step, in ``response_units``."""
+        if self.extremes is not None:
+            return self.extremes.response_min, self.extremes.response_max
+        return self.responses.min(axis=0), self.responses.max(axis=0)
+
+    @cached_property
+    def contact_range(self) -> tuple[float, float] | None:
+        """``(min, max)`` contact force while on the deck over every step, N (None if never on it)."""
+        if self.extremes is not None:
+            return self.extremes.contact_range
+        return _contact_range(self.axle_x, self.contact, self.x_range)
 
     @property
     def columns(self) -> Mapping[str, np.ndarray]:
         """Extra per-step columns of ``history.csv`` (the iterations of a co-simulation)."""
-        return {} if self.coupling is None else {"iterations": self.coupling.iterations}
+        if self.coupling is None:
+            return {}
+        every = 1 if self.extremes is None else self.extremes.every
+        return {"iterations": self.coupling.iterations[::every]}
 
     def partial(self, n_steps: int, message: str) -> PassageResult:
         """The first ``n_steps`` steps of this result, marked partial with ``message``."""
         n = n_steps + 1
         return replace(self, t=self.t[:n], responses=self.responses[:n], contact=self.contact[:n],
                        axle_x=self.axle_x[:n], status="partial", message=message, coupling=None)
+
+
+def _contact_range(axle_x: np.ndarray, contact: np.ndarray, x_range: tuple[float, float]) -> tuple[float, float] | None:
+    """Extremes of the contact forces of axles on the deck (``x0 <= x <= x1``), N."""
+    on = (axle_x >= x_range[0]) & (axle_x <= x_range[1])
+    if not on.any():
+        return None
+    F = contact[on]
+    return float(F.min()), float(F.max())
+
+
+@dataclass(frozen=True)
+class Extremes:
+    """What a passage reached over every step, kept beside histories that hold every k-th step.
+
+    Attributes
+    ----------
+    n_steps : int
+    every : int
+        The histories hold rows ``0, every, 2 every, ...``.
+    response_min, response_max : ndarray (n_responses,)
+        In the responses' units.
+    contact_range : (float, float) or None
+        Contact force while on the deck, N.
+    separation : Separation
+    """
+
+    n_steps: int
+    every: int
+    response_min: np.ndarray
+    response_max: np.ndarray
+    contact_range: tuple[float, float] | None
+    separation: Separation
+
+
+class HistoryRecorder:
+    """Collects a passage block by block, keeping rows ``0, k, 2k, ...`` and the extremes of all.
+
+    Memory grows with ``n_steps / every``, not with the number of steps, while the extremes,
+    the contact range and the first separation are those of every step (bitwise the values a
+    recorder of every step gives). Rows are added in order: row 0 (the static state), then
+    blocks of consecutive steps.
+
+    Parameters
+    ----------
+    n_steps : int
+        Steps of the passage.
+    n_responses, n_axles : int
+        Columns kept; further columns of the contact forces and positions (the spare contact
+        slots of a co-simulation) are ignored.
+    x_range : (float, float)
+        Deck extent, m.
+    every : int
+        Keep every ``every``-th row (1: all).
+    dt : float
+        Time step, s (``t = k dt``).
+    """
+
+    def __init__(self, n_steps: int, n_responses: int, n_axles: int, x_range: tuple[float, float], every: int,
+                 dt: float):
+        if every < 1:
+            raise ValueError(f"every = {every!r}: expected an integer >= 1")
+        self.every, self.dt, self.x_range, self.n_axles = int(every), float(dt), x_range, int(n_axles)
+        rows = n_steps // self.every + 1
+        self.responses = np.empty((rows, n_responses))
+        self.contact = np.empty((rows, n_axles))
+        self.axle_x = np.empty((rows, n_axles))
+        self.n = 0  # rows added (steps + 1)
+        self.r_min = np.full(n_responses, np.inf)
+        self.r_max = np.full(n_responses, -np.inf)
+        self.F_lo, self.F_hi = np.inf, -np.inf
+        self.separation = Separation(False)
+
+    def add(self, responses: np.ndarray, contact: np.ndarray, axle_x: np.ndarray) -> None:
+        """Append consecutive rows (m, ...): responses, contact forces (N), axle positions (m)."""
+        m, k0 = len(responses), self.n
+        if m == 0:
+            return
+        contact, axle_x = contact[:, : self.n_axles], axle_x[:, : self.n_axles]
+        np.minimum(self.r_min, responses.min(axis=0), out=self.r_min)
+        np.maximum(self.r_max, responses.max(axis=0), out=self.r_max)
+        rng = _contact_range(axle_x, contact, self.x_range)
+        if rng is not None:
+            self.F_lo, self.F_hi = min(self.F_lo, rng[0]), max(self.F_hi, rng[1])
+        if not self.separation.occurred:
+            first = 1 if k0 == 0 else 0  # row 0 (the static state) is not checked
+            t = (k0 + np.arange(-1, m)) * self.dt  # detect_separation skips its first row
+            rows = slice(first, m)
+            sep = detect_separation(t[first:], np.vstack([axle_x[:1], axle_x[rows]]),
+                                    np.vstack([contact[:1], contact[rows]]), self.x_range)
+            self.separation = sep
+        keep = np.flatnonzero((k0 + np.arange(m)) % self.every == 0)
+        dst = (k0 + keep) // self.every
+        self.responses[dst], self.contact[dst], self.axle_x[dst] = responses[keep], contact[keep], axle_x[keep]
+        self.n += m
+
+    @property
+    def n_steps(self) -> int:
+        return self.n - 1
+
+    def extremes(self) -> Extremes | None:
+        """The :class:`Extremes` of the rows added, None when every row is kept (nothing to add)."""
+        if self.every == 1:
+            return None
+        contact = None if self.F_lo > self.F_hi else (float(self.F_lo), float(self.F_hi))
+        return Extremes(self.n_steps, self.every, self.r_min.copy(), self.r_max.copy(), contact, self.separation)
+
+    def histories(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(t, responses, contact, axle_x)`` of the rows kept so far."""
+        rows = (self.n - 1) // self.every + 1 if self.n else 0
+        t = (np.arange(rows) * self.every) * self.dt  # as np.arange(n) * dt, then every k-th
+        return t, self.responses[:rows], self.contact[:rows], self.axle_x[:rows]

@@ -38,7 +38,7 @@ class Budget:
     dofs, deck_dofs, axles, responses : int
         Bridge DOFs, DOFs of the deck (vertical and rotation), train axles, monitored responses.
     history_bytes : int
-        The time histories held in memory (every step) and the CSV text (every ``history_every``).
+        The time histories held in memory and their CSV text (every ``history_every``-th step).
     dense_bytes : int
         The deck-restricted inverse of the bridge solver, dense (DOFs x deck DOFs), bytes.
     psd_work : float
@@ -80,7 +80,7 @@ def estimate(scenario: dict[str, Any]) -> Budget:
     responses = 2 * len(structure.sections) + 2 * len(out["points"]) + len(cables)
     axles = int(train.n_axles)
     columns = 1 + responses + 2 * axles
-    history = 8 * columns * (steps + 1) + _CSV_BYTES * columns * (steps // out["history_every"] + 1)
+    history = (8 + _CSV_BYTES) * columns * (steps // out["history_every"] + 1)  # arrays and CSV text
     return Budget(steps=int(steps), dofs=dofs, deck_dofs=deck_dofs, axles=axles, responses=responses,
                   history_bytes=int(history), dense_bytes=16 * dofs * (deck_dofs + 1),
                   psd_work=_psd_work(scenario["track"]["irregularity"], x1 - x0))

@@ -12,7 +12,7 @@ import numpy as np
 
 from trainbridge.fmus.build import bridge_start, build_fmus
 from trainbridge.fmus.interface import RAIL_SIGNALS, bridge_parameter_values, response_output_name
-from trainbridge.models.results import CouplingStats, PassageResult
+from trainbridge.models.results import CouplingStats, Extremes, HistoryRecorder, PassageResult
 
 from .coupling import CouplingConfig
 from .errors import RunFailed, ScenarioError
@@ -64,7 +64,7 @@ def fallback_config(solver: dict[str, Any], method: str, static_loads: np.ndarra
 
 
 def run_cosimulation(scenario: dict[str, Any], method: str = "iterative", progress=None,
-                     fmu_dir: Path | None = None) -> PassageResult:
+                     fmu_dir: Path | None = None, record_every: int = 1) -> PassageResult:
     """Run a scenario through the FMUs with the FMI master.
 
     Parameters
@@ -76,6 +76,8 @@ def run_cosimulation(scenario: dict[str, Any], method: str = "iterative", progre
         ``progress(step, n_steps)``.
     fmu_dir : Path, optional
         Build cache of the FMUs (default :data:`DEFAULT_FMU_CACHE`).
+    record_every : int
+        Keep every k-th step of the histories; extremes and separation are those of every step.
 
     Raises
     ------
@@ -115,13 +117,15 @@ def run_cosimulation(scenario: dict[str, Any], method: str = "iterative", progre
     fallback = fallback_config(scenario["solver"], method, loads, _motion_scale(bridge, train))
     meta = {"keys": tuple(r.key for r in responses), "units": tuple(r.unit for r in responses),
             "x_range": bridge.x_range, "n_axles": train.n_axles, "method": method, "config": cfg}
+    rows = HistoryRecorder(n_steps, len(responses), train.n_axles, bridge.x_range, record_every, h)
     try:
-        out = Master(system, cfg, MasterOptions(dt=h, t_end=n_steps * h), fallback=fallback).run(progress)
+        out = Master(system, cfg, MasterOptions(dt=h, t_end=n_steps * h), fallback=fallback).run(progress, rows)
     except RunFailed as exc:
         if isinstance(exc.partial, MasterResult):  # what was computed, for the run's output folder
-            exc.partial = _passage_result(exc.partial, meta, status="partial", message=str(exc))
+            exc.partial = _passage_result(exc.partial, meta, status="partial", message=str(exc),
+                                          extremes=rows.extremes())
         raise
-    return _passage_result(out, meta)
+    return _passage_result(out, meta, extremes=rows.extremes())
 
 
 def _motion_scale(bridge, train) -> float:
@@ -138,11 +142,11 @@ def _motion_scale(bridge, train) -> float:
 
 
 def _passage_result(out: MasterResult, meta: dict[str, Any], status: str = "complete",
-                    message: str = "") -> PassageResult:
+                    message: str = "", extremes: Extremes | None = None) -> PassageResult:
     na, cfg = meta["n_axles"], meta["config"]
     stats = CouplingStats(scheme=cfg.scheme_name, acceleration=out.acceleration or cfg.acceleration_name, tolerance=cfg.relative_tolerance,
                           iterations=out.iterations, converged=out.converged)
     return PassageResult(t=out.t, responses=out.responses, contact=out.contact[:, :na], axle_x=out.axle_x[:, :na],
                          response_keys=meta["keys"], response_units=meta["units"], x_range=meta["x_range"],
                          method=meta["method"], status=status, message=message, wall_time_s=out.wall_time_s,
-                         coupling=None if status == "partial" else stats)
+                         coupling=None if status == "partial" else stats, extremes=extremes)

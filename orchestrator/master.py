@@ -163,11 +163,59 @@ class MasterResult:
     wall_time_s: float = 0.0
     acceleration: str = ""
 
-    def head(self, n_steps: int) -> MasterResult:
-        """The first ``n_steps`` steps."""
-        n = n_steps + 1
-        return MasterResult(self.t[:n], self.responses[:n], self.contact[:n], self.axle_x[:n],
-                            self.iterations[:n], self.converged[:n], self.wall_time_s, self.acceleration)
+
+#: Rows the master collects before it hands them to its :class:`RowSink`.
+BLOCK_ROWS = 256
+
+
+@runtime_checkable
+class RowSink(Protocol):
+    """Where the master's recorded rows go, in order: row 0 (t = 0), then each step's."""
+
+    def add(self, responses: np.ndarray, contact: np.ndarray, axle_x: np.ndarray) -> None:
+        """Consecutive rows: responses (m, n_responses), slot forces and positions (m, K)."""
+
+    def histories(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(t, responses, contact, axle_x)`` of the rows kept so far."""
+
+
+class AllRows:
+    """The default :class:`RowSink`: every row, in arrays allocated for the whole run."""
+
+    def __init__(self, n_steps: int, n_responses: int, K: int, dt: float):
+        self.t = np.arange(n_steps + 1) * dt
+        self.responses = np.empty((n_steps + 1, n_responses))
+        self.contact = np.empty((n_steps + 1, K))
+        self.axle_x = np.empty((n_steps + 1, K))
+        self.n = 0
+
+    def add(self, responses: np.ndarray, contact: np.ndarray, axle_x: np.ndarray) -> None:
+        rows = slice(self.n, self.n + len(responses))
+        self.responses[rows], self.contact[rows], self.axle_x[rows] = responses, contact, axle_x
+        self.n += len(responses)
+
+    def histories(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        n = self.n
+        return self.t[:n], self.responses[:n], self.contact[:n], self.axle_x[:n]
+
+
+class _Block:
+    """A few hundred rows collected step by step and handed to a sink together."""
+
+    def __init__(self, rows: int, n_responses: int, K: int, sink: RowSink):
+        self.r, self.F, self.x = np.empty((rows, n_responses)), np.empty((rows, K)), np.empty((rows, K))
+        self.n, self.sink = 0, sink
+
+    def put(self, responses: np.ndarray, contact: np.ndarray, axle_x: np.ndarray) -> None:
+        self.r[self.n], self.F[self.n], self.x[self.n] = responses, contact, axle_x
+        self.n += 1
+        if self.n == len(self.r):
+            self.flush()
+
+    def flush(self) -> None:
+        if self.n:
+            self.sink.add(self.r[: self.n], self.F[: self.n], self.x[: self.n])
+            self.n = 0
 
 
 class _Exchange:
@@ -354,8 +402,11 @@ class Master:
             s.start(0.0)
         return _Exchange(self.system, slaves[0], slaves[1:])
 
-    def run(self, progress=None) -> MasterResult:
+    def run(self, progress=None, rows: RowSink | None = None) -> MasterResult:
         """Run to ``options.t_end``; ``progress(step, n_steps)`` is called every 500 steps.
+
+        ``rows`` receives the recorded rows in blocks (default: all of them kept in memory); a
+        sink that keeps every k-th row bounds the memory of a long run.
 
         Raises
         ------
@@ -366,7 +417,7 @@ class Master:
         loader = FmpyLoader(interface_requirements(self.system)) if self.slave_factory is None else None
         slaves: list[Slave] = []
         try:
-            return self._loop(self._start(work, slaves, self.slave_factory or loader), slaves, progress)
+            return self._loop(self._start(work, slaves, self.slave_factory or loader), slaves, progress, rows)
         finally:
             for s in slaves:
                 s.close()
@@ -374,17 +425,18 @@ class Master:
                 loader.close()
             shutil.rmtree(work, ignore_errors=True)
 
-    def _loop(self, ex: _Exchange, slaves: list[Slave], progress) -> MasterResult:
+    def _loop(self, ex: _Exchange, slaves: list[Slave], progress, rows: RowSink | None) -> MasterResult:
         h = float(self.options.dt)
         n_steps = int(np.ceil(self.options.t_end / h - 1e-9))
         K, n_resp = ex.K, len(self.system.responses)
-        rec = MasterResult(np.arange(n_steps + 1) * h, np.empty((n_steps + 1, n_resp)), np.empty((n_steps + 1, K)),
-                           np.empty((n_steps + 1, K)), np.zeros(n_steps + 1, dtype=int), np.ones(n_steps + 1, dtype=bool))
+        sink = rows if rows is not None else AllRows(n_steps, n_resp, K, h)
+        block = _Block(min(n_steps + 1, BLOCK_ROWS), n_resp, K, sink)
+        iterations, converged = np.zeros(n_steps + 1, dtype=int), np.ones(n_steps + 1, dtype=bool)
         t_wall = time.perf_counter()
         ex.read_positions(0, 0.0)
         F0 = ex.read_forces(0, 0.0).copy()
         # at rest the contact forces are the wheelset forces (no inertia yet)
-        rec.responses[0], rec.contact[0], rec.axle_x[0] = ex.read_responses(0, 0.0), F0, ex.xv[:K]
+        block.put(ex.read_responses(0, 0.0), F0, ex.xv[:K])
         engine = self._engine(ex)
         history = [F0]
         done = 0  # steps completed
@@ -397,22 +449,24 @@ class Master:
                         s.save(k, t)
                 guess = extrapolate(history[-3:], order=self.options.predictor_order)
                 res = engine.step(ex.bridge_half, ex.vehicle_half, guess, step_index=k + 1, time=t + h)
-                rec.iterations[k + 1], rec.converged[k + 1] = res.iterations, res.converged
+                iterations[k + 1], converged[k + 1] = res.iterations, res.converged
                 Fk = np.asarray(res.x, dtype=float)  # the slaves hold the last iteration
                 history = (history + [Fk.copy()])[-3:]
                 ex.read_positions(k + 1, t + h)
                 resp, Fc = ex.read_record(k + 1, t + h)
                 if not math.isfinite(float(np.dot(ex.rec_buf, ex.rec_buf))):
                     raise RunFailed(f"co-simulation diverged at step {k + 1} (t = {t + h:.4f} s): non-finite outputs")
-                rec.responses[k + 1], rec.contact[k + 1], rec.axle_x[k + 1] = resp, Fc, ex.xv[:K]
+                block.put(resp, Fc, ex.xv[:K])
                 if progress is not None and k % 500 == 0:
                     progress(k, n_steps)
                 done = k + 1
         except RunFailed as exc:  # keep what was computed, for the run's output folder
-            exc.partial = rec.head(done)
+            block.flush()
+            exc.partial = MasterResult(*sink.histories(), iterations[: done + 1], converged[: done + 1],
+                                       time.perf_counter() - t_wall, engine.config.acceleration_name)
             raise
+        block.flush()
         wall = time.perf_counter() - t_wall
         log.info("co-simulation: %d steps in %.2f s, %.2f iterations per step", n_steps, wall,
-                 rec.iterations[1:].mean())
-        return MasterResult(rec.t, rec.responses, rec.contact, rec.axle_x, rec.iterations, rec.converged, wall,
-                            engine.config.acceleration_name)
+                 iterations[1:].mean())
+        return MasterResult(*sink.histories(), iterations, converged, wall, engine.config.acceleration_name)

@@ -44,12 +44,13 @@ class RunResult:
 
 
 def simulate(scenario: dict[str, Any], method: str | None = None, progress=None,
-             bridge=None, fmu_dir: Path | None = None) -> PassageResult:
+             bridge=None, fmu_dir: Path | None = None, record_every: int = 1) -> PassageResult:
     """Solve one passage by the scenario's (or the given) method.
 
     ``bridge`` (coupled method only) is the scenario's linear bridge when the caller already
     built it (a study reuses it for every speed); ``fmu_dir`` is the FMU build cache of the
-    co-simulation methods.
+    co-simulation methods; ``record_every`` keeps every k-th step of the histories (the
+    extremes and the separation are still those of every step).
 
     Raises
     ------
@@ -64,7 +65,8 @@ def simulate(scenario: dict[str, Any], method: str | None = None, progress=None,
     if method != "coupled":
         from .cosim import run_cosimulation  # the FMI master (iterative / explicit)
 
-        return _logged(run_cosimulation(scenario, method=method, progress=progress, fmu_dir=fmu_dir))
+        return _logged(run_cosimulation(scenario, method=method, progress=progress, fmu_dir=fmu_dir,
+                                        record_every=record_every))
     if bridge is None:
         bridge, _ = make_bridge(scenario)
     train = make_train(scenario)
@@ -72,7 +74,8 @@ def simulate(scenario: dict[str, Any], method: str | None = None, progress=None,
     responses = monitored_responses(scenario, bridge)
     passage = make_passage(scenario)
     sv = scenario["solver"]
-    opts = CoupledOptions(dt=sv["dt"], integrator=sv["integrator"], wilson_theta=sv["wilson_theta"])
+    opts = CoupledOptions(dt=sv["dt"], integrator=sv["integrator"], wilson_theta=sv["wilson_theta"],
+                          record_every=record_every)
     try:
         return _logged(solve_coupled(bridge, train, irr, passage, responses, opts, progress=progress))
     except SolverDivergedError as exc:
@@ -90,21 +93,18 @@ def _logged(result: PassageResult) -> PassageResult:
 def summarise(history: PassageResult, scenario: dict[str, Any]) -> dict[str, Any]:
     """The ``summary.json`` content of a finished run."""
     responses = {}
+    lo, hi = history.response_range  # over every step, whatever the history keeps
     for j, (key, unit) in enumerate(zip(history.response_keys, history.response_units)):
-        col = history.responses[:, j]
-        responses[key] = {"min": float(col.min()), "max": float(col.max()), "unit": unit}
-    x0, x1 = history.x_range
-    on = (history.axle_x >= x0) & (history.axle_x <= x1)
-    Fon = np.where(on, history.contact, np.nan)
+        responses[key] = {"min": float(lo[j]), "max": float(hi[j]), "unit": unit}
+    F = history.contact_range
     out = {
         "status": "complete",
         "method": history.method,
         "responses": responses,
-        "contact_force": {"min": float(np.nanmin(Fon)) if np.isfinite(Fon).any() else None,
-                          "max": float(np.nanmax(Fon)) if np.isfinite(Fon).any() else None, "unit": "N",
+        "contact_force": {"min": None if F is None else F[0], "max": None if F is None else F[1], "unit": "N",
                           "note": "total wheel-rail force while on the bridge, compression positive"},
         "separation": history.separation.as_dict(),
-        "steps": int(len(history.t) - 1),
+        "steps": int(history.n_steps),
         "dt_s": float(scenario["solver"]["dt"]),
         "wall_time_s": float(history.wall_time_s),
         "scenario": scenario,
@@ -115,7 +115,13 @@ def summarise(history: PassageResult, scenario: dict[str, Any]) -> dict[str, Any
 
 
 def history_csv(history: PassageResult, every: int = 1) -> str:
-    """The ``history.csv`` text: ``t`` and one column per response and per axle contact force."""
+    """The ``history.csv`` text: ``t`` and one column per response and per axle contact force.
+
+    ``every`` thins a history that holds every step; one recorded at every k-th step already
+    (``history.extremes``) is written as it is.
+    """
+    if history.extremes is not None:
+        every = 1
     names = ["t_s"] + [f"{k}[{u}]" for k, u in zip(history.response_keys, history.response_units)]
     names += [f"F{a + 1}[N]" for a in range(history.contact.shape[1])]
     cols = [history.t[:, None], history.responses, history.contact]
@@ -181,7 +187,8 @@ def run_scenario(scenario: dict[str, Any], out: Path, method: str | None = None,
         try:
             with warnings.catch_warnings():  # divergence is detected and reported as such
                 warnings.simplefilter("ignore", RuntimeWarning)
-                history = simulate(scenario, method, progress=progress, fmu_dir=fmu_dir)
+                history = simulate(scenario, method, progress=progress, fmu_dir=fmu_dir,
+                                   record_every=scenario["output"]["history_every"])
         except ScenarioError:
             raise
         except Exception as exc:  # the failure is recorded, then reported by the CLI

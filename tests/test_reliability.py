@@ -373,3 +373,62 @@ def test_a_profile_given_by_its_corners_is_interpolated_linearly(tmp_path):
     assert cubic.max() > 0.0105 and cubic.min() < -0.0005  # the spline's over- and undershoot
     with pytest.raises(ValueError, match="interpolation"):
         FileIrregularity(path, 0.0, L, interpolation="quadratic")
+
+
+# ----------------------------------------------------------------------------- history at history_every
+def test_the_recorder_keeps_every_kth_row_and_the_extremes_of_all():
+    """Blocks of random rows with a separation in the third block: rows, extremes and the first
+    separation equal those computed from all rows at once."""
+    from trainbridge.models.results import HistoryRecorder, _contact_range, detect_separation
+
+    rng = np.random.default_rng(3)
+    n_steps, every, dt, x_range = 1000, 7, 0.01, (0.0, 50.0)
+    r = rng.standard_normal((n_steps + 1, 3))
+    F = 1e5 + 1e4 * rng.standard_normal((n_steps + 1, 4))
+    x = np.linspace(-10, 60, n_steps + 1)[:, None] - np.array([0.0, 2.5, 10.0, 12.5])
+    F[0, 2] = -1.0  # row 0 is not checked for separation
+    F[613, 3] = F[700, 1] = -5.0
+    F[612, 1] = -5.0 if x[612, 1] > 0 else F[612, 1]
+    rec = HistoryRecorder(n_steps, 3, 4, x_range, every, dt)
+    for lo, hi in [(0, 1), (1, 256), (256, 600), (600, 1001)]:
+        rec.add(r[lo:hi], np.hstack([F[lo:hi], np.zeros((hi - lo, 2))]), np.hstack([x[lo:hi], np.zeros((hi - lo, 2))]))
+    t, rr, FF, xx = rec.histories()
+    np.testing.assert_array_equal(t, (np.arange(n_steps + 1) * dt)[::every])
+    np.testing.assert_array_equal(rr, r[::every])
+    np.testing.assert_array_equal(FF, F[::every])
+    np.testing.assert_array_equal(xx, x[::every])
+    ext = rec.extremes()
+    np.testing.assert_array_equal(ext.response_min, r.min(axis=0))
+    np.testing.assert_array_equal(ext.response_max, r.max(axis=0))
+    assert ext.contact_range == _contact_range(x, F, x_range)
+    assert ext.separation == detect_separation(np.arange(n_steps + 1) * dt, x, F, x_range)
+    assert ext.separation.occurred and ext.n_steps == n_steps
+
+
+@pytest.mark.parametrize("method", ["coupled", "explicit"])
+def test_history_every_bounds_the_history_and_keeps_the_results(tmp_path, method):
+    """history_every = 7: the summary of every step, and every 7th row of the full history.csv."""
+    outs = {}
+    for every in (1, 7):
+        path = write(tmp_path, file=f"s{every}.toml")
+        path.write_text(path.read_text().replace("[output]", f"[output]\nhistory_every = {every}"))
+        out = tmp_path / f"out{every}"
+        assert main(["run", str(path), "--method", method, "--out", str(out)]) == 0
+        outs[every] = out
+    full, thin = (json.loads((outs[k] / "summary.json").read_text()) for k in (1, 7))
+    for s in (full, thin):
+        s.pop("wall_time_s"), s.pop("scenario")
+    assert full == thin
+    full_rows, thin_rows = ((outs[k] / "history.csv").read_text().splitlines() for k in (1, 7))
+    assert thin_rows[0] == full_rows[0] and thin_rows[1:] == full_rows[1:][::7] and len(thin_rows) > 10
+
+
+@pytest.mark.parametrize("method", ["coupled", "explicit"])
+def test_the_solvers_hold_only_the_rows_asked_for(tmp_path, method):
+    from trainbridge.orchestrator.run import simulate
+
+    s = sc.load(write(tmp_path))
+    full, thin = simulate(s, method, record_every=1), simulate(s, method, record_every=50)
+    assert thin.n_steps == full.n_steps and len(thin.t) == full.n_steps // 50 + 1
+    assert thin.responses.shape[0] == thin.contact.shape[0] == thin.axle_x.shape[0] == len(thin.t)
+    np.testing.assert_array_equal(thin.response_range[1], full.responses.max(axis=0))
