@@ -61,6 +61,10 @@ class RunFailed(RuntimeError):
         What was computed before the failure (a passage result), for the run's output folder.
     """
 
+    #: True for a failure that is the input's fault, found before any result (an FMU that does
+    #: not implement the interface): exit code 2, and nothing is written.
+    bad_input = False
+
     def __init__(self, message: str = "", partial: Any = None):
         super().__init__(message)
         self.partial = partial
@@ -93,7 +97,7 @@ def classify(exc: BaseException) -> tuple[int, str]:
     if isinstance(exc, ScenarioError):
         return 2, str(exc)
     if isinstance(exc, RunFailed):
-        return 1, str(exc)
+        return (2 if exc.bad_input else 1), str(exc)
     if isinstance(exc, (ValueError, KeyError, FileNotFoundError)):
         return 2, str(exc).strip("'\"")
     if isinstance(exc, OSError):

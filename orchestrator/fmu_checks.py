@@ -74,6 +74,8 @@ class FMUCheckError(FMUError):
         Number of further problems (named in the message as a count only).
     """
 
+    bad_input = True  # exit 2 and nothing written: the user's FMU is at fault, not a computation
+
     def __init__(self, fmu, subject: str, found: str, expected: str, instance: str = "", more: int = 0):
         self.fmu, self.subject, self.found, self.expected, self.more = str(fmu), subject, found, expected, more
         self.instance, self.call, self.status, self.step, self.time_s = instance, "check", "rejected", None, None

@@ -209,6 +209,24 @@ def test_a_user_fmu_off_the_interface_is_rejected_before_loading(case, user_fmu,
     assert loads == []  # no library of any FMU was loaded, none instantiated
     code, shown = classify(err.value)
     assert shown == message and isinstance(err.value, FMUError)
+    assert code == 2  # bad input: the user's FMU, not a failed computation
+
+
+def test_a_run_with_a_rejected_user_fmu_exits_2_and_writes_nothing(user_fmu, fmu_dir, tmp_path, monkeypatch, capsys):
+    import trainbridge.orchestrator.commands as commands
+    from trainbridge.orchestrator.cli import main
+
+    bad = edited(user_fmu, tmp_path / "bad.fmu", BAD_VARIABLES["F[1] declared as a parameter"][0])
+    text = (DATA / "sprung.toml").read_text()
+    path = tmp_path / "s.toml"
+    path.write_text(text.replace("[solver]", "[solver]\nmethod = \"iterative\"", 1)
+                    + f'\n[fmus]\nvehicles = {{ sprung_mass = "{bad}" }}\n')
+    monkeypatch.setattr(commands, "fmu_cache", lambda: fmu_dir)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "is rejected" in err and "F[1]" in err, err
+    assert not out.exists()
 
 
 def test_the_check_error_survives_pickling():
