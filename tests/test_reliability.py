@@ -432,3 +432,35 @@ def test_the_solvers_hold_only_the_rows_asked_for(tmp_path, method):
     assert thin.n_steps == full.n_steps and len(thin.t) == full.n_steps // 50 + 1
     assert thin.responses.shape[0] == thin.contact.shape[0] == thin.axle_x.shape[0] == len(thin.t)
     np.testing.assert_array_equal(thin.response_range[1], full.responses.max(axis=0))
+
+
+def test_a_profile_file_too_large_or_too_long_is_refused_before_parsing(tmp_path, monkeypatch):
+    from trainbridge.models import track_file
+
+    path = tmp_path / "p.csv"
+    path.write_text("x,r\n" + "".join(f"{k},0\n" for k in range(100)))
+    monkeypatch.setattr(track_file, "MAX_PROFILE_BYTES", 200)
+    with pytest.raises(ValueError, match="larger than"):
+        track_file.read_profile(path)
+    monkeypatch.setattr(track_file, "MAX_PROFILE_BYTES", 10**6)
+    monkeypatch.setattr(track_file, "MAX_PROFILE_ROWS", 50)
+    with pytest.raises(ValueError, match="more than 50 rows"):
+        track_file.read_profile(path)
+
+
+def test_a_study_key_that_does_nothing_is_refused(tmp_path):
+    data = sc.tomllib.loads((Path(__file__).parent / "data" / "small_study.toml").read_text())
+    data["study"]["groups"][0]["responses"] = ["moment:G"]
+    with pytest.raises(ScenarioError) as err:
+        sc.validate(data, tmp_path)
+    assert err.value.path.endswith("responses")
+
+
+def test_a_study_folder_another_study_is_writing_is_refused(tmp_path, capsys, monkeypatch):
+    import trainbridge.orchestrator.study as study_module
+
+    monkeypatch.setattr(study_module, "run_study", lambda *a, **k: pytest.fail("the study started"))
+    out = tmp_path / "study"
+    with FolderLock(out):
+        assert main(["study", str(Path(__file__).parent / "data" / "small_study.toml"), "--out", str(out)]) == 2
+    assert "locked" in capsys.readouterr().err
