@@ -65,7 +65,11 @@ def static_envelope(bridge: LinearBridge, train: Train, responses: list[Response
 
 
 def impact_factors(envelope: StaticEnvelope, histories: np.ndarray, keys: list[str]) -> dict[str, dict[str, float]]:
-    """``R_s``, ``R_d`` and ``I`` per response key (histories: (n_steps, n_responses))."""
+    """``R_s``, ``R_d`` and ``I`` per response key.
+
+    ``histories`` (n_rows, n_responses) holds every step, or any rows that hold each response's
+    extremes (such as its minimum and maximum over the passage): only those decide ``R_d``.
+    """
     order = {k: j for j, k in enumerate(keys)}
     out = {}
     for j, key in enumerate(envelope.keys):

@@ -34,6 +34,8 @@ from .scenario import load
 
 log = logging.getLogger(__name__)
 
+#: ``record_every`` of a study run: its extremes only (a study writes no history).
+EXTREMES_ONLY = 2**62
 CSV_COLUMNS = ("run_id", "groups", "speed_kmh", "damping_case", "train", "model", "method", "dt_s", "response",
                "quantity", "location", "unit", "R_d", "R_s", "I", "separation", "wall_time_s")
 
@@ -181,6 +183,8 @@ def _static(scenario: dict, spec: dict):
 
 def run_one(scenario: dict, spec: dict, fmu_dir: str | None = None) -> dict:
     """Compute one study run (in a worker process): impact factors of every monitored response."""
+    import numpy as np
+
     from trainbridge.models.impact import impact_factors
     from .run import simulate
 
@@ -194,9 +198,10 @@ def run_one(scenario: dict, spec: dict, fmu_dir: str | None = None) -> dict:
             rows[key] = {"R_s": float(env.magnitude[j]), "R_d": float(env.magnitude[j]), "I": 0.0}
     else:
         run = run_scenario_of(scenario, spec)
+        # no history is written: keep only the extremes of every step, not the rows
         history = simulate(run, bridge=bridge if run["solver"]["method"] == "coupled" else None,
-                           fmu_dir=Path(fmu_dir) if fmu_dir else None)
-        rows = impact_factors(env, history.responses, list(history.response_keys))
+                           fmu_dir=Path(fmu_dir) if fmu_dir else None, record_every=EXTREMES_ONLY)
+        rows = impact_factors(env, np.vstack(history.response_range), list(history.response_keys))
         separation = bool(history.separation.occurred)
     units = {r.key: r.unit for r in responses}
     return {**spec, "results": rows, "units": units, "separation": separation,

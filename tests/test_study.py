@@ -111,3 +111,16 @@ def test_dask_cluster_gives_the_same_numbers(tmp_path):
 def test_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
     assert main(["study", SMALL, "--out", str(tmp_path / "x"), "--scheduler", "tcp://127.0.0.1:1"]) == 2
     assert "--scheduler" in capsys.readouterr().err
+
+
+def test_a_study_run_keeping_only_extremes_gives_the_impact_factors_of_every_step():
+    from trainbridge.models.impact import impact_factors
+    from trainbridge.orchestrator.run import simulate
+    from trainbridge.orchestrator.study import _static, run_scenario_of
+
+    scenario = resolve_study(SMALL)
+    spec = next(s for s in expand(scenario) if s["speed_kmh"] > 0 and s["method"] == "coupled")
+    got = run_one(scenario, spec)["results"]
+    history = simulate(run_scenario_of(scenario, spec))  # every step kept
+    assert len(history.t) > 100
+    assert got == impact_factors(_static(scenario, spec)[2], history.responses, list(history.response_keys))
