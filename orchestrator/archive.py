@@ -33,6 +33,8 @@ MAX_ENTRIES = 20000
 class UnsafeArchiveError(RunFailed):
     """The FMU archive is malformed, escapes its folder, or is too large."""
 
+    bad_input = True  # the FMU file is at fault: exit 2, nothing written
+
 
 def _limit_text(max_bytes: int, total_of: int | None) -> str:
     """``"the limit of N bytes"``, or what is left of a run's total limit when ``total_of`` is given."""

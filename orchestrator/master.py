@@ -395,9 +395,11 @@ class Master:
             slaves.append(factory(inst, work))
         for s in slaves:
             if self.coupling.iterates and not s.can_roll_back:
-                raise FMUError(s.name, "fmi2GetFMUstate", "unsupported",
+                err = FMUError(s.name, "fmi2GetFMUstate", "unsupported",
                                detail="the FMU does not declare canGetAndSetFMUstate; an iterating master must "
                                       "roll back (use method = 'explicit' for such FMUs)")
+                err.bad_input = True  # the FMU's declared capabilities, known before anything runs
+                raise err
         for s in slaves:
             s.start(0.0)
         return _Exchange(self.system, slaves[0], slaves[1:])

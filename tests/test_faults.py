@@ -139,9 +139,10 @@ def test_vehicle_fault_stops_cleanly(tmp_path, faulty, fault, status):
 
 def test_fmu_without_state_support_is_refused(tmp_path, faulty):
     r = run_cli(tmp_path, faulty[1], 0)
-    assert r.returncode == 1
+    assert r.returncode == 2  # bad input: nothing computed, nothing written
     err = r.stderr.strip().splitlines()[-1]
     assert "vehicle01" in err and "GetFMUstate" in err, err
+    assert not (tmp_path / "out").exists()
 
 
 def test_missing_fmu_file(tmp_path):

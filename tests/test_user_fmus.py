@@ -212,11 +212,17 @@ def test_a_user_fmu_off_the_interface_is_rejected_before_loading(case, user_fmu,
     assert code == 2  # bad input: the user's FMU, not a failed computation
 
 
-def test_a_run_with_a_rejected_user_fmu_exits_2_and_writes_nothing(user_fmu, fmu_dir, tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize("kind", ["off the interface", "not a zip"])
+def test_a_run_with_a_rejected_user_fmu_exits_2_and_writes_nothing(kind, user_fmu, fmu_dir, tmp_path, monkeypatch,
+                                                                   capsys):
     import trainbridge.orchestrator.commands as commands
     from trainbridge.orchestrator.cli import main
 
-    bad = edited(user_fmu, tmp_path / "bad.fmu", BAD_VARIABLES["F[1] declared as a parameter"][0])
+    if kind == "not a zip":
+        bad = tmp_path / "bad.fmu"
+        bad.write_text("not a zip archive\n")
+    else:
+        bad = edited(user_fmu, tmp_path / "bad.fmu", BAD_VARIABLES["F[1] declared as a parameter"][0])
     text = (DATA / "sprung.toml").read_text()
     path = tmp_path / "s.toml"
     path.write_text(text.replace("[solver]", "[solver]\nmethod = \"iterative\"", 1)
@@ -225,7 +231,8 @@ def test_a_run_with_a_rejected_user_fmu_exits_2_and_writes_nothing(user_fmu, fmu
     out = tmp_path / "out"
     assert main(["run", str(path), "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "is rejected" in err and "F[1]" in err, err
+    assert err.count("\n") == 1 and str(bad) in err, err
+    assert ("is rejected" in err and "F[1]" in err) if kind != "not a zip" else "not a readable zip" in err, err
     assert not out.exists()
 
 
