@@ -157,28 +157,38 @@ def run_scenario_of(scenario: dict, spec: dict) -> dict:
     return s
 
 
-def _static_key(scenario: dict, spec: dict) -> str:
-    """What the static part of a run depends on (everything but the speed and the method)."""
-    return json.dumps([scenario["bridge"], scenario["gravity"], spec["train"], spec["model"], spec["damping_case"],
-                       scenario["output"], scenario["study"]["static_step"]], sort_keys=True)
+@functools.lru_cache(maxsize=8)
+def _bridge_of(key: str):
+    """The linear bridge of ``key`` (JSON of ``bridge`` and ``gravity``): shared by every train,
+    model and speed of a damping case, so a worker builds each once."""
+    from .factory import make_bridge
+
+    return make_bridge(json.loads(key))[0]
 
 
-@functools.lru_cache(maxsize=1)  # a worker runs many speeds of one configuration in a row
-def _static_of(key: str, scenario_json: str, spec_json: str):
-    """Linear bridge, responses and static envelope of a configuration (identical for every speed)."""
-    from .factory import make_bridge, make_train, monitored_responses
+@functools.lru_cache(maxsize=64)
+def _static_of(key: str):
+    """Linear bridge, responses and static envelope of a configuration (identical for every speed).
+
+    ``key`` is the JSON of the run scenario's parts they depend on: not the speed, the method or
+    the solver, so every speed of a configuration finds them here.
+    """
+    from .factory import make_train, monitored_responses
     from trainbridge.models.impact import static_envelope
 
-    scenario, spec = json.loads(scenario_json), json.loads(spec_json)
-    s = run_scenario_of(scenario, {**spec, "speed_kmh": 100.0})
-    bridge, _ = make_bridge(s)
+    s = json.loads(key)
+    bridge = _bridge_of(json.dumps({"bridge": s["bridge"], "gravity": s["gravity"]}, sort_keys=True))
     responses = monitored_responses(s, bridge)
-    env = static_envelope(bridge, make_train(s), responses, ds=scenario["study"]["static_step"])
+    env = static_envelope(bridge, make_train(s), responses, ds=s["static_step"])
     return bridge, responses, env
 
 
 def _static(scenario: dict, spec: dict):
-    return _static_of(_static_key(scenario, spec), json.dumps(scenario, sort_keys=True), json.dumps(spec, sort_keys=True))
+    s = run_scenario_of(scenario, {**spec, "speed_kmh": 100.0})
+    parts = {k: s[k] for k in ("bridge", "gravity", "train", "output")}
+    parts["train"] = {k: v for k, v in parts["train"].items() if k != "speed_kmh"}
+    parts["output"] = {k: v for k, v in parts["output"].items() if k in ("points", "cables")}
+    return _static_of(json.dumps({**parts, "static_step": scenario["study"]["static_step"]}, sort_keys=True))
 
 
 def run_one(scenario: dict, spec: dict, fmu_dir: str | None = None) -> dict:

@@ -124,3 +124,18 @@ def test_a_study_run_keeping_only_extremes_gives_the_impact_factors_of_every_ste
     history = simulate(run_scenario_of(scenario, spec))  # every step kept
     assert len(history.t) > 100
     assert got == impact_factors(_static(scenario, spec)[2], history.responses, list(history.response_keys))
+
+
+def test_the_static_part_is_built_once_per_configuration_and_the_bridge_once_per_damping_case():
+    from trainbridge.orchestrator.study import _bridge_of, _static, _static_of
+
+    scenario = resolve_study(SMALL)
+    runs = [s for s in expand(scenario) if s["speed_kmh"] > 0]
+    _static_of.cache_clear(), _bridge_of.cache_clear()
+    by_config = {}
+    for spec in runs:
+        by_config.setdefault((spec["damping_case"], spec["train"], spec["model"]), []).append(_static(scenario, spec))
+    assert _static_of.cache_info().misses == len(by_config)
+    assert _bridge_of.cache_info().misses == len({c[0] for c in by_config})
+    for parts in by_config.values():
+        assert all(p is parts[0] for p in parts)  # every speed of a configuration shares them
