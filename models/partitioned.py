@@ -16,6 +16,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.linalg.lapack import dgetrf as _dgetrf, dgetri as _dgetri
 
+from .banded import factor_spd
 from .bridge import LinearBridge
 from .deck_table import DeckTable, WheelPoints
 from .integrators import make_integrator
@@ -114,8 +115,8 @@ class BridgeOperator:
         self.h = float(h)
         self.scheme = make_integrator(integrator)
         self.ca, self.cv = self.scheme.coefficients(self.h)
-        Keff = (bridge.K + self.ca * bridge.M + self.cv * bridge.C).tocsc()
-        self.lu = spla.splu(Keff)
+        Keff = bridge.K + self.ca * bridge.M + self.cv * bridge.C
+        self.lu = factor_spd(Keff)  # band Cholesky after reordering (SuperLU if not SPD)
         n = bridge.n
         # deck space: the deck's reduced DOFs in order of first appearance along x, so that the
         # DOFs under a train form a contiguous window
