@@ -18,6 +18,7 @@ After PythonFMU's builder, the FMU's linux64 library is put behind the front lib
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
@@ -39,10 +40,25 @@ from . import native
 from . import resources as R
 from . import status_shim
 
-# The installed PythonFMU, imported before any FMU runs in this process: an FMU's runtime puts its
-# own embedded copy under the name ``pythonfmu`` into sys.modules, from a folder that is deleted
-# when the FMU is unloaded, and a builder taken from that copy writes FMUs without binaries.
+
+
+def _is_pythonfmu(name: str) -> bool:
+    return name == "pythonfmu" or name.startswith("pythonfmu.")
+
+
+def _has_binaries(builder) -> bool:
+    """Whether a ``pythonfmu.builder`` module has PythonFMU's libraries beside it."""
+    src = Path(builder.__file__).parent / "resources" / "binaries"
+    return src.is_dir() and any(p.suffix in (".so", ".dll", ".dylib") for p in src.rglob("*"))
+
+
+# The installed PythonFMU, imported as early as possible: an FMU's runtime puts its own embedded
+# copy (sources only, no binaries) under the name ``pythonfmu`` into sys.modules, and a builder
+# taken from that copy writes FMUs without their library (see _installed_pythonfmu).
 import pythonfmu.builder as _pythonfmu_builder  # noqa: E402
+
+_INSTALLED: dict[str, Any] = ({m: mod for m, mod in sys.modules.items() if _is_pythonfmu(m)}
+                              if _has_binaries(_pythonfmu_builder) else {})
 
 log = logging.getLogger(__name__)
 
@@ -128,14 +144,56 @@ def _stage(stage: Path, module: str, names: Mapping[str, Any], manifest: Mapping
     return script
 
 
-def _installed_builder():
-    """PythonFMU's ``FmuBuilder`` of the installed package (see the import above)."""
-    builder = _pythonfmu_builder
-    if not Path(builder.__file__).is_file():  # imported from an FMU's deleted copy after all
-        for name in [m for m in sys.modules if m == "pythonfmu" or m.startswith("pythonfmu.")]:
+@contextlib.contextmanager
+def _installed_pythonfmu():
+    """PythonFMU's ``FmuBuilder`` of the installed package, with that package in ``sys.modules``
+    for the build, never an FMU's embedded copy.
+
+    The copy an FMU's runtime puts into ``sys.modules`` has no ``resources/binaries``, and a
+    builder taken from it writes FMUs without their library. That copy is what ``import
+    pythonfmu`` finds if this module was first imported after an FMU ran in the process, and it
+    stays on disk while the unpacked FMU is cached. The builder and the slave script it imports
+    must see one package (it looks for subclasses of its own ``Fmi2Slave``), so the installed
+    modules stand in for the copy during the build; the copy is put back afterwards, for the
+    FMUs that run on it.
+    """
+    saved = {name: sys.modules.pop(name) for name in [m for m in sys.modules if _is_pythonfmu(m)]}
+    try:
+        sys.modules.update(_installed_modules())
+        yield sys.modules["pythonfmu.builder"].FmuBuilder
+    finally:
+        for name in [m for m in sys.modules if _is_pythonfmu(m)]:
             del sys.modules[name]
-        import pythonfmu.builder as builder
-    return builder.FmuBuilder
+        sys.modules.update(saved)
+
+
+def _installed_modules() -> dict[str, Any]:
+    """The installed ``pythonfmu`` package's modules, kept apart from ``sys.modules``.
+
+    Normally those of the import at the top of this module; if that import already found an
+    FMU's copy, the package is imported from its installed location (``sys.modules`` holds no
+    ``pythonfmu`` entry while this runs: see the caller).
+    """
+    if not _INSTALLED:
+        root = str(Path(metadata.distribution("pythonfmu").locate_file("")))
+        sys.path.insert(0, root)
+        try:
+            import pythonfmu.builder as builder
+        finally:
+            sys.path.remove(root)
+        if not _has_binaries(builder):
+            raise RuntimeError(f"the installed PythonFMU at {root} has no resources/binaries: reinstall pythonfmu")
+        _INSTALLED.update({m: mod for m, mod in sys.modules.items() if _is_pythonfmu(m)})
+    return dict(_INSTALLED)
+
+
+def _has_library(fmu: Path) -> bool:
+    """Whether an FMU file holds a linux64 shared library (a build without one is broken)."""
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            return any(n.startswith("binaries/linux64/") and n.endswith(".so") for n in zf.namelist())
+    except (OSError, zipfile.BadZipFile):
+        return False
 
 
 def build_fmu(module: str, class_name: str, out: Path, stem: str, config: dict[str, Any],
@@ -172,12 +230,14 @@ def build_fmu(module: str, class_name: str, out: Path, stem: str, config: dict[s
         key.update(data[name])
     manifest["build_key"] = key.hexdigest()
     target = Path(out) / (f"{stem}_{manifest['build_key'][:10]}.fmu" if keyed else f"{stem}.fmu")
-    if not force and target.is_file() and stored_key(target) == manifest["build_key"]:
+    if not force and target.is_file() and stored_key(target) == manifest["build_key"] and _has_library(target):
         log.info("%s is up to date", target)
         return target
-    FmuBuilder = _installed_builder()
     target.parent.mkdir(parents=True, exist_ok=True)
-    saved_path, saved_modules = list(sys.path), set(sys.modules)
+    saved_path = list(sys.path)
+    # FMUs of this code that run in the process hold modules of the same hashed names, bound to
+    # the PythonFMU they run on: hidden during the build, so the builder imports the staged ones
+    hidden = {m: sys.modules.pop(m) for m in [m for m in sys.modules if h in m]}
     with tempfile.TemporaryDirectory(prefix="tb_fmu_", dir=target.parent) as tmp:
         stage = Path(tmp) / "stage"
         stage.mkdir()
@@ -185,12 +245,16 @@ def build_fmu(module: str, class_name: str, out: Path, stem: str, config: dict[s
         project = [p for p in stage.iterdir() if p != script]
         built = Path(tmp) / target.name
         try:
-            FmuBuilder.build_FMU(script, dest=built, project_files=project,
-                                 canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+            with _installed_pythonfmu() as FmuBuilder:
+                FmuBuilder.build_FMU(script, dest=built, project_files=project,
+                                     canGetAndSetFMUstate=True, canSerializeFMUstate=True)
         finally:
             sys.path[:] = saved_path
-            for mod in [m for m in set(sys.modules) - saved_modules if h in m]:
+            for mod in [m for m in sys.modules if h in m]:
                 del sys.modules[mod]  # imported by the builder from the staging folder
+            sys.modules.update(hidden)
+        if not _has_library(built):  # never cache a broken build
+            raise RuntimeError(f"PythonFMU built {target.name} without its linux64 library")
         status_shim.install(built)
         # Native (non-Python) FMI hosts: ship the libpython loader shim (fmus/native.py); after
         # the front library, whose install expects PythonFMU's library alone in binaries/linux64.

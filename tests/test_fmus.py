@@ -1219,3 +1219,34 @@ def test_fmus_built_after_fmus_ran_in_the_process_have_binaries(tmp_path):
         run = subprocess.run([sys.executable, "-c", BUILD_AFTER_RUN, scenario, str(tmp_path), speed],
                              capture_output=True, text=True, timeout=300)
         assert run.returncode == 0, run.stderr[-2000:]
+
+
+def test_fmus_are_built_with_their_library_even_beside_an_fmus_copy_of_pythonfmu(tmp_path, monkeypatch):
+    """An FMU's runtime puts its embedded PythonFMU (no binaries) into sys.modules; a builder taken
+    from it wrote FMUs without a library, which the cache then kept. The installed one is used."""
+    import importlib
+    import shutil
+    import sys as _sys
+    import zipfile
+
+    import pythonfmu
+
+    from trainbridge.fmus import vendor
+    from trainbridge.fmus.build import build_vehicle_fmu
+
+    copy = tmp_path / "fmu_resources" / "pythonfmu"
+    copy.mkdir(parents=True)
+    for f in Path(pythonfmu.__file__).parent.glob("*.py"):  # what an FMU embeds: the sources alone
+        shutil.copy2(f, copy)
+    for name in [m for m in _sys.modules if m == "pythonfmu" or m.startswith("pythonfmu.")]:
+        monkeypatch.delitem(_sys.modules, name)
+    monkeypatch.syspath_prepend(str(copy.parent))
+    embedded = importlib.import_module("pythonfmu.builder")
+    assert str(copy) in embedded.__file__ and not vendor._has_binaries(embedded)
+    # as if this module had been imported after an FMU ran: its own import found the copy
+    monkeypatch.setattr(vendor, "_pythonfmu_builder", embedded)
+    monkeypatch.setattr(vendor, "_INSTALLED", {})
+    fmu = build_vehicle_fmu("moving_force", tmp_path / "out", force=True)
+    with zipfile.ZipFile(fmu) as zf:
+        assert [n for n in zf.namelist() if n.startswith("binaries/linux64/") and n.endswith(".so")]
+    assert _sys.modules["pythonfmu.builder"] is embedded  # the running FMUs' copy is left in place
