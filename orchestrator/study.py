@@ -18,17 +18,15 @@ import json
 import logging
 import os
 import pickle
-import signal
 import sys
 import time
 from collections import Counter, deque
 from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
 from .errors import RunFailed, ScenarioError, classify
+from .executors import DaskCluster, LocalProcesses, StudyProgress
 from .io import atomic_write_text
 from .scenario import load
 
@@ -249,155 +247,6 @@ def portable(exc: Exception) -> Exception:
     return RunFailed(classify(exc)[1])
 
 
-# ----------------------------------------------------------------------------- executors
-class _Local:
-    """Processes on this machine (not threads: FMUs and numpy loops share one GIL).
-
-    Each worker process is a pool of its own, so a worker that dies (a crashing FMU, the
-    out-of-memory killer) breaks only its own pool: the run it was computing is known, no other
-    run is lost, and a fresh process takes its place.
-
-    Parameters
-    ----------
-    workers : int
-        Number of worker processes.
-    """
-
-    def __init__(self, workers: int):
-        import multiprocessing as mp
-
-        self.capacity = workers
-        self._context = mp.get_context("spawn")
-        self._idle: list[ProcessPoolExecutor | None] = [None] * workers  # None: started on first use
-        self._busy: dict[Future, tuple[ProcessPoolExecutor, list]] = {}
-
-    def _new_pool(self) -> ProcessPoolExecutor:
-        from .workers import one_blas_thread
-
-        # one BLAS thread per worker, set in the worker before numpy loads: no oversubscription,
-        # bitwise-reproducible results, and the parent's environment untouched; the worker also
-        # dies with this process (no orphans after a kill -9). The kernel ties that to the thread
-        # that starts the worker: this one, which runs the whole study.
-        return ProcessPoolExecutor(max_workers=1, mp_context=self._context, initializer=one_blas_thread,
-                                   initargs=(os.getpid(),))
-
-    def submit(self, fn, *args) -> Future:
-        """Start ``fn(*args)`` in an idle worker (at most :attr:`capacity` at a time)."""
-        pool = self._idle.pop() or self._new_pool()
-        try:
-            fut = pool.submit(fn, *args)
-        except BrokenProcessPool:  # its idle worker died meanwhile: take a fresh one
-            pool.shutdown(wait=False)
-            pool = self._new_pool()
-            fut = pool.submit(fn, *args)
-        # the worker process, for its exit code should it die (the pool keeps no other record)
-        self._busy[fut] = (pool, list((getattr(pool, "_processes", None) or {}).values()))
-        return fut
-
-    def wait(self, futures):
-        done, _ = wait(futures, return_when=FIRST_COMPLETED)
-        return done
-
-    def release(self, fut: Future) -> str | None:
-        """Take back the worker of a finished future; if that worker died, say how."""
-        pool, processes = self._busy.pop(fut)
-        exc = None if fut.cancelled() else fut.exception()
-        if not isinstance(exc, BrokenProcessPool):
-            self._idle.append(pool)
-            return None
-        pool.shutdown(wait=False)
-        self._idle.append(None)
-        return _death(exc, processes)
-
-    def close(self):
-        for pool in self._idle + [p for p, _ in self._busy.values()]:
-            if pool is not None:
-                pool.shutdown(cancel_futures=True)
-
-
-def _death(exc: BrokenProcessPool, processes: list) -> str:
-    """Why a worker's pool broke: its exit status, or the reason the pool gave."""
-    for p in processes:
-        p.join(timeout=5)  # the pool reaps it concurrently: wait for the status
-        code = p.exitcode
-        if code is not None and code < 0:
-            try:
-                return f"the worker process computing it was killed by signal {signal.Signals(-code).name}"
-            except ValueError:
-                return f"the worker process computing it was killed by signal {-code}"
-        if code is not None:
-            return f"the worker process computing it exited abruptly with code {code}"
-    cause = str(exc.__cause__ or "").strip().splitlines()
-    return f"the worker process computing it died ({cause[-1] if cause else exc})"
-
-
-class _Dask:
-    """Runs on an existing Dask distributed cluster (``--scheduler ADDRESS``)."""
-
-    def __init__(self, address: str):
-        try:
-            from dask.distributed import Client
-        except ImportError:
-            raise ScenarioError("--scheduler", address, "dask[distributed] installed (pip install 'trainbridge[dask]')") from None
-        try:
-            self.client = Client(address, timeout="10s")
-        except Exception as exc:
-            raise ScenarioError("--scheduler", address, f"a reachable Dask scheduler ({exc})") from None
-
-    capacity = None  # the scheduler queues every run itself
-
-    def submit(self, fn, *args):
-        return self.client.submit(fn, *args, pure=False)
-
-    def wait(self, futures):
-        from dask.distributed import wait as dwait
-
-        return dwait(list(futures), return_when="FIRST_COMPLETED").done
-
-    def release(self, fut) -> None:  # Dask retries or reports a lost worker itself (KilledWorker)
-        return None
-
-    def close(self):
-        self.client.close()
-
-
-class Progress:
-    """Runs done, failed and ETA on stderr (one updating line on a terminal, log lines otherwise)."""
-
-    def __init__(self, total: int, skipped: int):
-        self.total, self.done, self.failed, self.t0 = total, skipped, 0, time.perf_counter()
-        self.start_done = skipped
-        self.tty = sys.stderr.isatty()
-        self.last = 0.0
-
-    def update(self, ok: bool) -> None:
-        self.done += ok
-        self.failed += not ok
-        now = time.perf_counter()
-        new = self.done - self.start_done + self.failed
-        rate = new / max(now - self.t0, 1e-9)
-        left = self.total - self.done - self.failed
-        eta = left / rate if rate > 0 else float("inf")
-        msg = f"study: {self.done}/{self.total} runs done, {self.failed} failed, ETA {_hms(eta)}"
-        if self.tty:
-            sys.stderr.write("\r" + msg + " " * 8)
-            sys.stderr.flush()
-        elif now - self.last > 10 or left == 0:
-            sys.stderr.write(msg + "\n")
-            self.last = now
-
-    def close(self) -> None:
-        if self.tty:
-            sys.stderr.write("\n")
-
-
-def _hms(s: float) -> str:
-    if s == float("inf"):
-        return "--"
-    s = int(s)
-    return f"{s // 3600}h{s % 3600 // 60:02d}m{s % 60:02d}s" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
-
-
 #: Deaths of its worker process after which a run is recorded failed. The first death is
 #: retried in a fresh process: it may have another cause (the out-of-memory killer).
 MAX_WORKER_DEATHS = 2
@@ -437,8 +286,8 @@ def execute(scenario: dict, runs: list[dict], out: Path, workers: int | None = N
     log.info("study: %d runs, %d already done, %d to compute", len(runs), len(done), len(todo))
     failures: dict[str, dict] = {}
     if todo:
-        progress = Progress(len(runs), len(done))
-        ex = _Dask(scheduler) if scheduler else _Local(workers or os.cpu_count() or 1)
+        progress = StudyProgress(len(runs), len(done))
+        ex = DaskCluster(scheduler) if scheduler else LocalProcesses(workers or os.cpu_count() or 1)
         try:
             _compute(ex, task, scenario, todo, store, str(fmu_dir) if fmu_dir else None, done, failures, progress)
         finally:
@@ -449,7 +298,7 @@ def execute(scenario: dict, runs: list[dict], out: Path, workers: int | None = N
 
 
 def _compute(ex, task, scenario: dict, todo: list[dict], store: Path, fmu_dir: str | None, results: dict,
-             failures: dict, progress: Progress) -> None:
+             failures: dict, progress: StudyProgress) -> None:
     """Run ``todo`` on ``ex``; each outcome goes to ``results`` or ``failures`` (by run id) and to disk.
 
     At most ``ex.capacity`` runs are in flight, so a worker that dies takes only its own run

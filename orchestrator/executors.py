@@ -1,0 +1,168 @@
+"""Where a study's runs are computed: worker processes on this machine or a Dask cluster, and
+the study's progress line.
+
+Both executors offer ``submit(fn, *args) -> Future``, ``wait(futures) -> done``,
+``release(future) -> death message or None`` and ``close()``; :mod:`.study` knows nothing else
+of them.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+
+from .errors import ScenarioError
+
+log = logging.getLogger("trainbridge.orchestrator.study")
+
+
+class LocalProcesses:
+    """Processes on this machine (not threads: FMUs and numpy loops share one GIL).
+
+    Each worker process is a pool of its own, so a worker that dies (a crashing FMU, the
+    out-of-memory killer) breaks only its own pool: the run it was computing is known, no other
+    run is lost, and a fresh process takes its place.
+
+    Parameters
+    ----------
+    workers : int
+        Number of worker processes.
+    """
+
+    def __init__(self, workers: int):
+        import multiprocessing as mp
+
+        self.capacity = workers
+        self._context = mp.get_context("spawn")
+        self._idle: list[ProcessPoolExecutor | None] = [None] * workers  # None: started on first use
+        self._busy: dict[Future, tuple[ProcessPoolExecutor, list]] = {}
+
+    def _new_pool(self) -> ProcessPoolExecutor:
+        from .workers import one_blas_thread
+
+        # one BLAS thread per worker, set in the worker before numpy loads: no oversubscription,
+        # bitwise-reproducible results, and the parent's environment untouched; the worker also
+        # dies with this process (no orphans after a kill -9). The kernel ties that to the thread
+        # that starts the worker: this one, which runs the whole study.
+        return ProcessPoolExecutor(max_workers=1, mp_context=self._context, initializer=one_blas_thread,
+                                   initargs=(os.getpid(),))
+
+    def submit(self, fn, *args) -> Future:
+        """Start ``fn(*args)`` in an idle worker (at most :attr:`capacity` at a time)."""
+        pool = self._idle.pop() or self._new_pool()
+        try:
+            fut = pool.submit(fn, *args)
+        except BrokenProcessPool:  # its idle worker died meanwhile: take a fresh one
+            pool.shutdown(wait=False)
+            pool = self._new_pool()
+            fut = pool.submit(fn, *args)
+        # the worker process, for its exit code should it die (the pool keeps no other record)
+        self._busy[fut] = (pool, list((getattr(pool, "_processes", None) or {}).values()))
+        return fut
+
+    def wait(self, futures):
+        done, _ = wait(futures, return_when=FIRST_COMPLETED)
+        return done
+
+    def release(self, fut: Future) -> str | None:
+        """Take back the worker of a finished future; if that worker died, say how."""
+        pool, processes = self._busy.pop(fut)
+        exc = None if fut.cancelled() else fut.exception()
+        if not isinstance(exc, BrokenProcessPool):
+            self._idle.append(pool)
+            return None
+        pool.shutdown(wait=False)
+        self._idle.append(None)
+        return worker_death(exc, processes)
+
+    def close(self):
+        for pool in self._idle + [p for p, _ in self._busy.values()]:
+            if pool is not None:
+                pool.shutdown(cancel_futures=True)
+
+
+def worker_death(exc: BrokenProcessPool, processes: list) -> str:
+    """Why a worker's pool broke: its exit status, or the reason the pool gave."""
+    for p in processes:
+        p.join(timeout=5)  # the pool reaps it concurrently: wait for the status
+        code = p.exitcode
+        if code is not None and code < 0:
+            try:
+                return f"the worker process computing it was killed by signal {signal.Signals(-code).name}"
+            except ValueError:
+                return f"the worker process computing it was killed by signal {-code}"
+        if code is not None:
+            return f"the worker process computing it exited abruptly with code {code}"
+    cause = str(exc.__cause__ or "").strip().splitlines()
+    return f"the worker process computing it died ({cause[-1] if cause else exc})"
+
+
+class DaskCluster:
+    """Runs on an existing Dask distributed cluster (``--scheduler ADDRESS``)."""
+
+    def __init__(self, address: str):
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise ScenarioError("--scheduler", address, "dask[distributed] installed (pip install 'trainbridge[dask]')") from None
+        try:
+            self.client = Client(address, timeout="10s")
+        except Exception as exc:
+            raise ScenarioError("--scheduler", address, f"a reachable Dask scheduler ({exc})") from None
+
+    capacity = None  # the scheduler queues every run itself
+
+    def submit(self, fn, *args):
+        return self.client.submit(fn, *args, pure=False)
+
+    def wait(self, futures):
+        from dask.distributed import wait as dwait
+
+        return dwait(list(futures), return_when="FIRST_COMPLETED").done
+
+    def release(self, fut) -> None:  # Dask retries or reports a lost worker itself (KilledWorker)
+        return None
+
+    def close(self):
+        self.client.close()
+
+
+class StudyProgress:
+    """Runs done, failed and ETA on stderr (one updating line on a terminal, log lines otherwise)."""
+
+    def __init__(self, total: int, skipped: int):
+        self.total, self.done, self.failed, self.t0 = total, skipped, 0, time.perf_counter()
+        self.start_done = skipped
+        self.tty = sys.stderr.isatty()
+        self.last = 0.0
+
+    def update(self, ok: bool) -> None:
+        self.done += ok
+        self.failed += not ok
+        now = time.perf_counter()
+        new = self.done - self.start_done + self.failed
+        rate = new / max(now - self.t0, 1e-9)
+        left = self.total - self.done - self.failed
+        eta = left / rate if rate > 0 else float("inf")
+        msg = f"study: {self.done}/{self.total} runs done, {self.failed} failed, ETA {_hms(eta)}"
+        if self.tty:
+            sys.stderr.write("\r" + msg + " " * 8)
+            sys.stderr.flush()
+        elif now - self.last > 10 or left == 0:
+            sys.stderr.write(msg + "\n")
+            self.last = now
+
+    def close(self) -> None:
+        if self.tty:
+            sys.stderr.write("\n")
+
+
+def _hms(s: float) -> str:
+    if s == float("inf"):
+        return "--"
+    s = int(s)
+    return f"{s // 3600}h{s % 3600 // 60:02d}m{s % 60:02d}s" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
