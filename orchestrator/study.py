@@ -55,13 +55,23 @@ def expand(scenario: dict, quick: bool = False) -> list[dict]:
                     for method in g["methods"]:
                         for v in speeds:
                             spec = {"speed_kmh": float(v), "damping_case": case, "train": train, "model": model,
-                                    "method": method, "dt_s": study["dt"] or scenario["solver"]["dt"]}
+                                    "method": method, "dt_s": step_of(scenario, float(v))}
                             rid = run_id(scenario, spec, digests)
                             if rid in runs:
                                 runs[rid]["groups"].append(g["name"])
                             else:
                                 runs[rid] = {"run_id": rid, "groups": [g["name"]], **spec}
     return list(runs.values())
+
+
+def step_of(scenario: dict, speed_kmh: float) -> float:
+    """The time step of a study run at ``speed_kmh`` (s): ``low_speed_dt`` up to its speed, else
+    ``[study] dt``, else ``[solver] dt``."""
+    study = scenario["study"]
+    low = study.get("low_speed_dt")
+    if low is not None and speed_kmh <= low["up_to_kmh"]:
+        return low["dt"]
+    return study["dt"] or scenario["solver"]["dt"]
 
 
 def run_id(scenario: dict, spec: dict, digests: dict[str, str] | None = None) -> str:

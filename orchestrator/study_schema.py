@@ -43,12 +43,29 @@ def _str_list(t: Table, key: str, options: tuple[str, ...], default: list[str]) 
     return list(v)
 
 
+def _low_speed_dt(t: Table) -> dict | None:
+    """``low_speed_dt = { up_to_kmh = 60.0, dt = 0.005 }``: a longer step for the slow runs.
+
+    A slow passage lasts long, yet excites the bridge no more finely than a fast one; a larger
+    step there is a choice a convergence check must support (README, "Time step").
+    """
+    if not t.has("low_speed_dt"):
+        t.seen.add("low_speed_dt")
+        return None
+    r = t.table("low_speed_dt")
+    out = {"up_to_kmh": r.number("up_to_kmh", low=0, high=500, unit="km/h"),
+           "dt": r.number("dt", low=0, high=1.0, low_open=True, unit="s")}
+    r.done()
+    return out
+
+
 def validate_study(t: Table) -> dict:
     """Validate a ``[study]`` table (called by :func:`scenario.validate`)."""
     out: dict[str, Any] = {
         "dt": t.number("dt", None, low=0, high=1.0, low_open=True, unit="s"),
         "static_step": t.number("static_step", 0.05, low=0, high=10.0, low_open=True, unit="m"),
         "quick_speeds_kmh": _speeds(t, "quick_speeds_kmh", [20.0 * k for k in range(1, 11)]),
+        "low_speed_dt": _low_speed_dt(t),
     }
     groups = t.raw("groups", None)
     if not isinstance(groups, list) or not groups:

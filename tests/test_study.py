@@ -139,3 +139,22 @@ def test_the_static_part_is_built_once_per_configuration_and_the_bridge_once_per
     assert _bridge_of.cache_info().misses == len({c[0] for c in by_config})
     for parts in by_config.values():
         assert all(p is parts[0] for p in parts)  # every speed of a configuration shares them
+
+
+def test_a_longer_step_for_the_slow_runs_only_where_the_study_says():
+    from trainbridge.orchestrator import scenario as sc
+    from trainbridge.orchestrator.errors import ScenarioError
+
+    data = sc.tomllib.loads(Path(SMALL).read_text())
+    base = sc.validate(data, DATA)
+    assert {r["dt_s"] for r in expand(base)} == {base["solver"]["dt"]}  # absent: one step for all
+    data["study"]["low_speed_dt"] = {"up_to_kmh": 60.0, "dt": 0.01}
+    s = sc.validate(data, DATA)
+    assert {(r["speed_kmh"], r["dt_s"]) for r in expand(s)} == {(0.0, 0.01), (60.0, 0.01), (120.0, base["solver"]["dt"])}
+    for bad, key in [(5, "low_speed_dt"), ({"up_to_kmh": -1.0, "dt": 0.01}, "up_to_kmh"),
+                     ({"up_to_kmh": 60.0, "dt": 0.0}, "dt"), ({"up_to_kmh": 60.0}, "dt"),
+                     ({"up_to_kmh": 60.0, "dt": 0.01, "below": 1}, "below")]:
+        data["study"]["low_speed_dt"] = bad
+        with pytest.raises(ScenarioError) as err:
+            sc.validate(data, DATA)
+        assert err.value.path.startswith("study.low_speed_dt") and err.value.path.endswith(key), err.value.path
