@@ -167,8 +167,9 @@ def test_concurrent_runs_into_one_folder_never_mix(tmp_path):
     paths = [write(tmp_path, speed=80.0 + 10 * k, file=f"s{k}.toml") for k in range(5)]
     procs = [subprocess.Popen([sys.executable, "-m", "trainbridge.orchestrator.cli", "run", str(p), "--out", str(out)],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for p in paths]
-    codes = [p.wait(timeout=300) for p in procs]
-    assert set(codes) <= {0, 2} and 0 in codes, [p.stderr.read() for p in procs]
+    errors = [p.communicate(timeout=300)[1] for p in procs]  # waits, and closes the pipes
+    codes = [p.returncode for p in procs]
+    assert set(codes) <= {0, 2} and 0 in codes, errors
     summary = assert_consistent(out)
     assert summary["scenario"]["train"]["speed_kmh"] in {80.0 + 10 * k for k, c in enumerate(codes) if c == 0}
 
