@@ -157,7 +157,8 @@ class UnpackCache:
         if self._pid != os.getpid():  # first use, or a forked child: the entries are not ours
             self._pid, self._root, self._entries = os.getpid(), None, OrderedDict()
         if self._root is None or not self._root.is_dir():
-            self._root = Path(tempfile.mkdtemp(prefix="trainbridge-fmus-"))
+            remove_orphans(Path(tempfile.gettempdir()))
+            self._root = Path(tempfile.mkdtemp(prefix=f"{ROOT_PREFIX}{os.getpid()}-"))
             self._entries.clear()
             atexit.register(_remove_folder, self._root, os.getpid())
         return self._root
@@ -218,6 +219,28 @@ class UnpackCache:
                 entry = self._entries.get(key)
                 if entry is not None and entry.holders > 0:
                     entry.holders -= 1
+
+
+#: Prefix of a process's unpack folder in the temporary folder; the owner's pid follows.
+ROOT_PREFIX = "trainbridge-fmus-"
+
+
+def remove_orphans(tmp: Path) -> list[Path]:
+    """Remove the unpack folders of processes that no longer exist (killed before their exit
+    handler ran); return them. Folders of live processes, and of other users, are left alone."""
+    removed = []
+    for folder in tmp.glob(f"{ROOT_PREFIX}*-*"):
+        pid = folder.name[len(ROOT_PREFIX):].split("-", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or not folder.is_dir():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:  # no such process: its folder is an orphan
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+        except PermissionError:  # alive, another user's
+            continue
+    return removed
 
 
 def _remove_folder(root: Path, pid: int) -> None:

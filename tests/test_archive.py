@@ -81,3 +81,21 @@ def test_each_distinct_fmu_is_unpacked_once_per_process(tmp_path, monkeypatch):
         assert run.unpack(f) != folder
         assert (run.unpack(f) / "resources" / "blob.bin").read_bytes()[:1] == b"c"
     assert len(calls) == 2
+
+
+def test_unpack_folders_of_dead_processes_are_removed_and_live_ones_kept(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from trainbridge.orchestrator.archive import ROOT_PREFIX, remove_orphans
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True)
+    orphan = tmp_path / f"{ROOT_PREFIX}{dead.stdout.strip()}-abc"
+    live = tmp_path / f"{ROOT_PREFIX}{os.getppid()}-def"  # our parent lives
+    other = tmp_path / f"{ROOT_PREFIX}old-style"
+    for folder in (orphan, live, other):
+        (folder / "x").mkdir(parents=True)
+    assert remove_orphans(tmp_path) == [orphan]
+    assert not orphan.exists() and live.is_dir() and other.is_dir()
