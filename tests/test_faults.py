@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from fmu_sources import build_script_fmu  # tests/fmu_sources.py
+
 pytestmark = pytest.mark.integration
 
 FAULTY = '''
@@ -91,17 +93,10 @@ plot = false
 
 
 def build_faulty(tmp_path, with_state=True):
-    from pythonfmu import FmuBuilder
-
     script = tmp_path / ("faulty_force.py" if with_state else "faulty_force_nostate.py")
-    script.write_text(FAULTY.replace("class FaultyForce", "class FaultyForce" if with_state else "class FaultyForceNoState"))
-    saved = list(sys.path)
-    try:
-        return FmuBuilder.build_FMU(script, dest=tmp_path / ("s" if with_state else "n"),
-                                    canGetAndSetFMUstate=with_state, canSerializeFMUstate=with_state)
-    finally:
-        sys.path[:] = saved
-        sys.modules.pop(script.stem, None)
+    source = FAULTY.replace("class FaultyForce", "class FaultyForce" if with_state else "class FaultyForceNoState")
+    return build_script_fmu(source, script, tmp_path / ("s" if with_state else "n"),
+                            canGetAndSetFMUstate=with_state, canSerializeFMUstate=with_state)
 
 
 @pytest.fixture(scope="module")

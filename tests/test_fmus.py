@@ -40,6 +40,8 @@ from trainbridge.orchestrator.factory import train_specs
 from trainbridge.orchestrator.cosim import run_cosimulation
 from trainbridge.orchestrator.fmu_system import scenario_system
 
+from fmu_sources import build_script_fmu, third_party_sprung_mass  # tests/fmu_sources.py
+
 log = logging.getLogger(__name__)
 
 H = 0.005  # s
@@ -767,85 +769,12 @@ def test_gauss_seidel_fixed_point_equals_coupled_solution(built, reference, whee
     log.info("Gauss-Seidel: %.1f iterations per step on average", iters.mean())
 
 
-THIRD_PARTY = '''
-"""A sprung-mass vehicle written against the documented trainbridge FMU interface (version 2) only."""
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
-
-
-class ThirdPartySprungMass(Fmi2Slave):
-    """Mass m on a spring k and dashpot c over a wheelset of mass m_w; Newmark average acceleration.
-
-    The wheelset follows the rail (z, zd at the end of the step); its mass rides with the bridge,
-    so F is what the car puts on it: its weight, the sprung mass's and the suspension force.
-    """
-
-    description = "third-party sprung mass"
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.m, self.m_w, self.k, self.c, self.g, self.x0, self.speed = 5750.0, 0.0, 1.595e6, 0.0, 9.81, 0.0, 27.0
-        self.z = self.zd = 0.0
-        self.t = self.y = self.yd = self.ydd = 0.0
-        self.F = (self.m + self.m_w) * self.g
-        out, inp, par = Fmi2Causality.output, Fmi2Causality.input, Fmi2Causality.parameter
-
-        def reg(name, attr, causality, writable):
-            setter = (lambda value: setattr(self, attr, value)) if writable else None
-            initial = None if causality == inp else Fmi2Initial.exact
-            variability = Fmi2Variability.fixed if causality == par else Fmi2Variability.continuous
-            self.register_variable(Real(name, causality=causality, initial=initial, variability=variability,
-                                        getter=lambda: getattr(self, attr), setter=setter))
-
-        reg("x[1]", "x_out", out, False)
-        reg("v[1]", "speed", out, False)
-        reg("F[1]", "F", out, False)
-        for name in ("z", "zd"):
-            reg(f"{name}[1]", name, inp, True)
-        for name, attr in (("mass", "m"), ("wheel_mass", "m_w"), ("stiffness", "k"), ("damping", "c"), ("g", "g"),
-                           ("x0", "x0"), ("speed", "speed")):
-            reg(name, attr, par, True)
-
-    @property
-    def x_out(self):
-        return self.x0 + self.speed * self.t
-
-    def exit_initialization_mode(self):
-        self.F = (self.m + self.m_w) * self.g
-
-    def do_step(self, current_time, step_size):
-        h, m, k, c = step_size, self.m, self.k, self.c
-        A, Bv = 4.0 / (h * h), 2.0 / h               # a1 = A y1 + ah,  v1 = Bv y1 + vh
-        ah = -A * (self.y + h * self.yd) - self.ydd
-        vh = self.yd + 0.5 * h * self.ydd + 0.5 * h * ah
-        y = (k * self.z + c * self.zd - m * ah - c * vh) / (m * A + c * Bv + k)
-        self.y, self.yd, self.ydd = y, Bv * y + vh, A * y + ah
-        # weights plus the suspension's compression force on the wheelset (its inertia is the bridge's)
-        self.F = (m + self.m_w) * self.g + k * (self.z - y) + c * (self.zd - self.yd)
-        self.t = current_time + step_size
-        return True
-
-    def _get_fmu_state(self):
-        return {key: getattr(self, key) for key in ("t", "y", "yd", "ydd", "F", "z", "zd")}
-
-    def _set_fmu_state(self, state):
-        for key, value in state.items():
-            setattr(self, key, value)
-'''
 
 
 @pytest.mark.integration
 def test_third_party_vehicle_fmu_in_the_gauss_seidel_loop(built, wheel, open_fmu, tmp_path):
     """An FMU written without trainbridge code replaces the shipped one; the bridge carries its wheelset."""
-    from pythonfmu import FmuBuilder
-
-    script = tmp_path / "third_party_sprung_mass.py"
-    script.write_text(THIRD_PARTY)
-    saved = list(sys.path)
-    try:
-        fmu = FmuBuilder.build_FMU(script, dest=tmp_path, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-    finally:
-        sys.path[:] = saved
-        sys.modules.pop("third_party_sprung_mass", None)
+    fmu = build_script_fmu(third_party_sprung_mass(), tmp_path / "third_party_sprung_mass.py", tmp_path)
     inst = wheel.system.instances()[0]
     reference = wheel.reference
     b = open_fmu(built.bridge, "bridge", {"m_w[1]": WHEEL["wheel_mass"]})
@@ -906,18 +835,9 @@ def test_step_jacobian_outputs_equal_finite_differences_of_the_fmus(built, open_
 def test_master_falls_back_from_newton_for_a_vehicle_fmu_without_jacobians(wheel, tmp_path):
     """The third-party sprung mass (no step Jacobian outputs) under the FMI master asked for Newton:
     the master says so, couples with IQN-IMVJ and still agrees with the coupled solver."""
-    from pythonfmu import FmuBuilder
-
-    script = tmp_path / "third_party_sprung_mass.py"
     # the master binds every parameter of the shipped FMU's interface, the step size too
-    script.write_text(THIRD_PARTY.replace('("speed", "speed")):', '("speed", "speed"), ("dt", "dt")):')
-                      .replace("self.z = self.zd = 0.0", "self.z = self.zd = 0.0\n        self.dt = 0.005"))
-    saved = list(sys.path)
-    try:
-        fmu = FmuBuilder.build_FMU(script, dest=tmp_path, canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-    finally:
-        sys.path[:] = saved
-        sys.modules.pop("third_party_sprung_mass", None)
+    fmu = build_script_fmu(third_party_sprung_mass(step_parameter=True), tmp_path / "third_party_sprung_mass.py",
+                           tmp_path)
     s = copy.deepcopy(wheel.scenario)
     s["solver"].update(method="iterative", acceleration="newton")
     s["fmus"] = {"vehicles": {"sprung_mass": str(fmu)}, "parameters": {}}

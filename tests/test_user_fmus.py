@@ -8,7 +8,6 @@ import pickle
 import re
 import shutil
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -23,81 +22,18 @@ from trainbridge.orchestrator.errors import FMUError, classify
 from trainbridge.orchestrator.fmu_checks import (FMUCheckError, library_path, variable_problems,
                                                  vehicle_requirements)
 
+from fmu_sources import build_script_fmu, third_party_sprung_mass  # tests/fmu_sources.py
+
 DATA = Path(__file__).parent / "data" / "master"
 pytestmark = pytest.mark.integration
 
-# A sprung mass written against the documented vehicle interface only (as in test_fmus.py).
-THIRD_PARTY = '''
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
-
-
-class UserSprungMass(Fmi2Slave):
-    description = "a user's sprung mass"
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.m, self.m_w, self.k, self.c, self.g, self.x0, self.speed, self.dt = 5750.0, 0.0, 1.595e6, 0.0, 9.81, 0.0, 27.0, 0.005
-        self.z = self.zd = 0.0
-        self.t = self.y = self.yd = self.ydd = 0.0
-        self.F = (self.m + self.m_w) * self.g
-        out, inp, par = Fmi2Causality.output, Fmi2Causality.input, Fmi2Causality.parameter
-
-        def reg(name, attr, causality, writable):
-            setter = (lambda value: setattr(self, attr, value)) if writable else None
-            initial = None if causality == inp else Fmi2Initial.exact
-            variability = Fmi2Variability.fixed if causality == par else Fmi2Variability.continuous
-            self.register_variable(Real(name, causality=causality, initial=initial, variability=variability,
-                                        getter=lambda: getattr(self, attr), setter=setter))
-
-        reg("x[1]", "x_out", out, False)
-        reg("v[1]", "speed", out, False)
-        reg("F[1]", "F", out, False)
-        for name in ("z", "zd"):
-            reg(f"{name}[1]", name, inp, True)
-        for name, attr in (("mass", "m"), ("wheel_mass", "m_w"), ("stiffness", "k"), ("damping", "c"), ("g", "g"),
-                           ("x0", "x0"), ("speed", "speed"), ("dt", "dt")):
-            reg(name, attr, par, True)
-
-    @property
-    def x_out(self):
-        return self.x0 + self.speed * self.t
-
-    def exit_initialization_mode(self):
-        self.F = (self.m + self.m_w) * self.g
-
-    def do_step(self, current_time, step_size):
-        h, m, k, c = step_size, self.m, self.k, self.c
-        A, Bv = 4.0 / (h * h), 2.0 / h
-        ah = -A * (self.y + h * self.yd) - self.ydd
-        vh = self.yd + 0.5 * h * self.ydd + 0.5 * h * ah
-        y = (k * self.z + c * self.zd - m * ah - c * vh) / (m * A + c * Bv + k)
-        self.y, self.yd, self.ydd = y, Bv * y + vh, A * y + ah
-        self.F = (m + self.m_w) * self.g + k * (self.z - y) + c * (self.zd - self.yd)
-        self.t = current_time + step_size
-        return True
-
-    def _get_fmu_state(self):
-        return {key: getattr(self, key) for key in ("t", "y", "yd", "ydd", "F", "z", "zd")}
-
-    def _set_fmu_state(self, state):
-        for key, value in state.items():
-            setattr(self, key, value)
-'''
 
 
 @pytest.fixture(scope="module")
 def user_fmu(tmp_path_factory) -> Path:
-    from pythonfmu import FmuBuilder
-
+    """The third-party sprung mass of tests/fmu_sources.py as a user's FMU (modelIdentifier UserSprungMass)."""
     d = tmp_path_factory.mktemp("user_fmu")
-    script = d / "user_sprung_mass.py"
-    script.write_text(THIRD_PARTY)
-    saved = list(sys.path)
-    try:
-        return Path(FmuBuilder.build_FMU(script, dest=d, canGetAndSetFMUstate=True, canSerializeFMUstate=True))
-    finally:
-        sys.path[:] = saved
-        sys.modules.pop(script.stem, None)
+    return build_script_fmu(third_party_sprung_mass("UserSprungMass", step_parameter=True), d / "user_sprung_mass.py", d)
 
 
 @pytest.fixture(scope="module")
