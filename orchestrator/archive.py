@@ -8,7 +8,6 @@ contents) is unpacked once and shared by all its instances, and a run's FMUs tog
 from __future__ import annotations
 
 import atexit
-import hashlib
 import logging
 import os
 import shutil
@@ -21,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from .errors import RunFailed
+from .io import sha256_file
 
 log = logging.getLogger(__name__)
 
@@ -123,11 +123,7 @@ def fmu_key(fmu: Path) -> tuple[str, str]:
     time resolution is never served from a stale unpacked copy.
     """
     path = Path(fmu).resolve()
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(1 << 20):
-            h.update(chunk)
-    return str(path), h.hexdigest()
+    return str(path), sha256_file(path)
 
 
 @dataclass

@@ -18,6 +18,7 @@ import tempfile
 from pathlib import Path
 
 from .errors import ScenarioError
+from .io import umask
 
 #: A file in every folder trainbridge writes: such a folder may be replaced or resumed.
 MARKER = ".trainbridge"
@@ -101,7 +102,7 @@ class StagedFolder:
             for stale in self.folder.parent.glob(f".part.{glob.escape(self.folder.name)}.*"):
                 shutil.rmtree(stale, ignore_errors=True)
             self.path = Path(tempfile.mkdtemp(prefix=f".part.{self.folder.name}.", dir=self.folder.parent))
-            os.chmod(self.path, 0o777 & ~_umask())
+            os.chmod(self.path, 0o777 & ~umask())
         except BaseException:
             self.lock.__exit__()
             raise
@@ -144,10 +145,6 @@ def mark(folder: Path) -> None:
         marker.write_text("written by trainbridge: may be resumed or replaced\n")
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 _AT_FDCWD, _RENAME_EXCHANGE = -100, 2

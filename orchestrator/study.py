@@ -27,7 +27,7 @@ from typing import Any
 
 from .errors import RunFailed, ScenarioError, classify
 from .executors import DaskCluster, LocalProcesses, StudyProgress
-from .io import atomic_write_text
+from .io import atomic_write_text, sha256_file
 from .scenario import load
 
 log = logging.getLogger(__name__)
@@ -141,13 +141,10 @@ def _sha256_of(path: str) -> str:
     key = (path, st.st_size, st.st_mtime_ns, st.st_ino)
     if key in _DIGESTS:
         return _DIGESTS[key]
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while chunk := fh.read(1 << 20):
-            h.update(chunk)
+    digest = sha256_file(path)
     if time.time_ns() - st.st_mtime_ns > _RACY_NS:
-        _DIGESTS[key] = h.hexdigest()
-    return h.hexdigest()
+        _DIGESTS[key] = digest
+    return digest
 
 
 def run_scenario_of(scenario: dict, spec: dict) -> dict:
