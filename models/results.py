@@ -7,7 +7,7 @@ Both ways of solving a passage, the coupled solver and the FMU co-simulation, re
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
@@ -54,13 +54,21 @@ def detect_separation(t: np.ndarray, axle_x: np.ndarray, contact: np.ndarray,
         Deck extent, m; a wheel within ``DECK_END_TOLERANCE`` of an end counts as on the deck,
         as in the deck interpolation.
     """
-    x0, x1 = x_range
-    x, F = axle_x[1:], contact[1:]
-    lost = (x >= x0 - DECK_END_TOLERANCE) & (x <= x1 + DECK_END_TOLERANCE) & (F <= 0.0)
-    if not lost.any():
+    hit = _first_loss(axle_x[1:], contact[1:], x_range)
+    if hit is None:
         return Separation(False)
+    k, axle = hit
+    return Separation(True, float(t[k + 1]), axle + 1)
+
+
+def _first_loss(axle_x: np.ndarray, contact: np.ndarray, x_range: tuple[float, float]) -> tuple[int, int] | None:
+    """``(row, axle)`` (0-based) of the first contact force <= 0 of an axle on the deck, or None."""
+    x0, x1 = x_range
+    lost = (axle_x >= x0 - DECK_END_TOLERANCE) & (axle_x <= x1 + DECK_END_TOLERANCE) & (contact <= 0.0)
+    if not lost.any():
+        return None
     k, axle = np.argwhere(lost)[0]  # row-major: the earliest step, then the leading axle
-    return Separation(True, float(t[k + 1]), int(axle) + 1)
+    return int(k), int(axle)
 
 
 @dataclass(frozen=True)
@@ -184,11 +192,6 @@ class PassageResult:
         every = 1 if self.extremes is None else self.extremes.every
         return {"iterations": self.coupling.iterations[::every]}
 
-    def partial(self, n_steps: int, message: str) -> PassageResult:
-        """The first ``n_steps`` steps of this result, marked partial with ``message``."""
-        n = n_steps + 1
-        return replace(self, t=self.t[:n], responses=self.responses[:n], contact=self.contact[:n],
-                       axle_x=self.axle_x[:n], status="partial", message=message, coupling=None)
 
 
 def _contact_range(axle_x: np.ndarray, contact: np.ndarray, x_range: tuple[float, float]) -> tuple[float, float] | None:
@@ -268,6 +271,15 @@ class HistoryRecorder:
         if m == 0:
             return
         contact, axle_x = contact[:, : self.n_axles], axle_x[:, : self.n_axles]
+        if self.every > 1:  # every row kept: the result derives its extremes from the rows
+            self._extremes_of(k0, responses, contact, axle_x)
+        keep = np.flatnonzero((k0 + np.arange(m)) % self.every == 0)
+        dst = (k0 + keep) // self.every
+        self.responses[dst], self.contact[dst], self.axle_x[dst] = responses[keep], contact[keep], axle_x[keep]
+        self.n += m
+
+    def _extremes_of(self, k0: int, responses: np.ndarray, contact: np.ndarray, axle_x: np.ndarray) -> None:
+        """Fold rows ``k0, k0 + 1, ...`` into the running extremes and the first separation."""
         np.minimum(self.r_min, responses.min(axis=0), out=self.r_min)
         np.maximum(self.r_max, responses.max(axis=0), out=self.r_max)
         rng = _contact_range(axle_x, contact, self.x_range)
@@ -275,22 +287,17 @@ class HistoryRecorder:
             self.F_lo, self.F_hi = min(self.F_lo, rng[0]), max(self.F_hi, rng[1])
         if not self.separation.occurred:
             first = 1 if k0 == 0 else 0  # row 0 (the static state) is not checked
-            t = (k0 + np.arange(-1, m)) * self.dt  # detect_separation skips its first row
-            rows = slice(first, m)
-            sep = detect_separation(t[first:], np.vstack([axle_x[:1], axle_x[rows]]),
-                                    np.vstack([contact[:1], contact[rows]]), self.x_range)
-            self.separation = sep
-        keep = np.flatnonzero((k0 + np.arange(m)) % self.every == 0)
-        dst = (k0 + keep) // self.every
-        self.responses[dst], self.contact[dst], self.axle_x[dst] = responses[keep], contact[keep], axle_x[keep]
-        self.n += m
+            hit = _first_loss(axle_x[first:], contact[first:], self.x_range)
+            if hit is not None:
+                self.separation = Separation(True, float((k0 + first + hit[0]) * self.dt), hit[1] + 1)
 
     @property
     def n_steps(self) -> int:
         return self.n - 1
 
     def extremes(self) -> Extremes | None:
-        """The :class:`Extremes` of the rows added, None when every row is kept (nothing to add)."""
+        """The :class:`Extremes` of the rows added, None when every row is kept (the result
+        derives them from its rows)."""
         if self.every == 1:
             return None
         contact = None if self.F_lo > self.F_hi else (float(self.F_lo), float(self.F_hi))
