@@ -41,7 +41,6 @@ from . import resources as R
 from . import status_shim
 
 
-
 def _is_pythonfmu(name: str) -> bool:
     return name == "pythonfmu" or name.startswith("pythonfmu.")
 

@@ -60,10 +60,19 @@ class Budget:
 
 
 def estimate(scenario: dict[str, Any]) -> Budget:
-    """The :class:`Budget` of a validated scenario with a ``[train]`` (see module docstring)."""
+    """The :class:`Budget` of a validated scenario (see module docstring).
+
+    Raises
+    ------
+    ScenarioError
+        The scenario has no ``[train]``: there is no run to estimate.
+    """
     from trainbridge.models.presets.paper import MONITORED_CABLES
 
     from .factory import make_structure, make_train
+
+    if "train" not in scenario:
+        raise ScenarioError("train", "<missing>", "a [train] table for a run")
 
     structure = make_structure(scenario["bridge"])
     train = make_train(scenario)

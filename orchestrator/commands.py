@@ -164,14 +164,16 @@ def study(source: str, out: Path, *, quick: bool = False, workers: int | None = 
           allow_large: bool = False) -> int:
     """``trainbridge study``: input checked, then the folder checked and locked, then resumed in place."""
     from .outdir import FolderLock, check_out, mark
-    from .study import resolve_study, run_study
+    from .study import check_workers, resolve_study, run_study
 
     folder = check_out(out)
-    check_study_budget(resolve_study(source), quick=quick, allow_large=allow_large)  # bad input: nothing written
+    check_workers(workers)
+    scenario = resolve_study(source)
+    check_study_budget(scenario, quick=quick, allow_large=allow_large)  # bad input: nothing written
     with FolderLock(folder):
         folder.mkdir(parents=True, exist_ok=True)
         mark(folder)
-        return run_study(source, folder, quick=quick, workers=workers, scheduler=scheduler, fmu_dir=fmu_cache())
+        return run_study(scenario, folder, quick=quick, workers=workers, scheduler=scheduler, fmu_dir=fmu_cache())
 
 
 def build_fmus(source: str, out: Path) -> int:

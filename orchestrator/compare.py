@@ -11,7 +11,6 @@ from typing import Any
 import numpy as np
 
 from . import budget
-from .errors import ScenarioError
 from .io import atomic_write_bytes, atomic_write_text
 from .progress import RunProgress
 from .report.figures import agg_figure, plain_text, png_bytes
@@ -34,8 +33,6 @@ def compare_methods(scenario: dict[str, Any], out: Path, methods=("coupled", "it
     limits of :mod:`.budget`, checked before the first run.
     """
     out = Path(out)
-    if "train" not in scenario:
-        raise ScenarioError("train", "<missing>", "a [train] table for a comparison")
     budget.check(scenario, budget.estimate(scenario), allow_large)
     runs = {}
     for m in methods:

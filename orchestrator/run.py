@@ -176,8 +176,6 @@ def run_scenario(scenario: dict[str, Any], out: Path, method: str | None = None,
     ``summary.json`` with ``status = "failed"`` (and the steps computed, ``history.partial.csv``).
     """
     method = method or scenario["solver"]["method"]
-    if "train" not in scenario:
-        raise ScenarioError("train", "<missing>", "a [train] table for a run")
     need = budget.estimate(scenario)
     budget.check(scenario, need, allow_large)  # before the folder is touched
     log.info("run: %s", budget.describe(need))

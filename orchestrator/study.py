@@ -27,7 +27,8 @@ from typing import Any
 
 from .errors import RunFailed, ScenarioError, classify
 from .executors import DaskCluster, LocalProcesses, StudyProgress
-from .io import atomic_write_text, sha256_file
+from .inputs import input_digests
+from .io import atomic_write_text
 from .scenario import load
 
 log = logging.getLogger(__name__)
@@ -79,7 +80,7 @@ def run_id(scenario: dict, spec: dict, digests: dict[str, str] | None = None) ->
 
     That is the run's whole resolved scenario (what the worker receives: bridge, train, track,
     solver, output points and cables, ``[fmus]`` with resolved paths, ...), the static step, and
-    the SHA-256 of every file the run reads (:func:`input_digests`). Only the names that do not
+    the SHA-256 of every file the run reads (:func:`.inputs.input_digests`). Only the names that do not
     change a number are left out.
 
     Parameters
@@ -89,7 +90,7 @@ def run_id(scenario: dict, spec: dict, digests: dict[str, str] | None = None) ->
     spec : dict
         One grid point (speed in km/h, damping case, train, model, method, dt in s).
     digests : dict, optional
-        :func:`input_digests` of the scenario, when the caller already has them.
+        :func:`.inputs.input_digests` of the scenario, when the caller already has them.
     """
     run = run_scenario_of(scenario, spec)
     run.pop("name", None)  # renaming a study does not change its runs
@@ -97,54 +98,6 @@ def run_id(scenario: dict, spec: dict, digests: dict[str, str] | None = None) ->
     blob = json.dumps({"run": run, "spec": spec, "static_step": scenario["study"]["static_step"], "files": files},
                       sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
-
-
-def input_files(scenario: dict) -> dict[str, str]:
-    """The files a study's runs read, by scenario key: the irregularity profile and user FMUs."""
-    files = {}
-    irr = scenario["track"]["irregularity"]
-    if irr.get("kind") == "file":
-        files["track.irregularity.path"] = irr["path"]
-    for model, path in sorted(((scenario.get("fmus") or {}).get("vehicles") or {}).items()):
-        files[f"fmus.vehicles.{model}"] = path
-    return files
-
-
-def input_digests(scenario: dict) -> dict[str, str]:
-    """SHA-256 (hex) of the contents of every file of :func:`input_files`, by path.
-
-    Raises
-    ------
-    ScenarioError
-        A file cannot be read.
-    """
-    out = {}
-    for key, path in input_files(scenario).items():
-        try:
-            out[path] = _sha256_of(path)
-        except OSError as exc:
-            raise ScenarioError(key, path, f"a readable file ({exc.strerror or exc})") from None
-    return out
-
-
-#: Digests already computed in this process, by (path, size, mtime, inode): a file is read once
-#: per study even though several steps (budget check, expansion) need the run ids.
-_DIGESTS: dict[tuple, str] = {}
-
-#: A file modified less than this long ago (ns) is hashed again each time: its next edit may
-#: keep the same size and mtime (timestamps are as coarse as the kernel's clock tick).
-_RACY_NS = 2_000_000_000
-
-
-def _sha256_of(path: str) -> str:
-    st = os.stat(path)
-    key = (path, st.st_size, st.st_mtime_ns, st.st_ino)
-    if key in _DIGESTS:
-        return _DIGESTS[key]
-    digest = sha256_file(path)
-    if time.time_ns() - st.st_mtime_ns > _RACY_NS:
-        _DIGESTS[key] = digest
-    return digest
 
 
 def run_scenario_of(scenario: dict, spec: dict) -> dict:
@@ -476,11 +429,19 @@ def failure_summary(failures: list[dict], n_runs: int, out: Path, shown: int = 3
             + "; ".join(why))
 
 
-def run_study(source: str, out: Path, *, quick: bool = False, workers: int | None = None, scheduler: str | None = None,
-              fmu_dir: Path | None = None) -> int:
+def check_workers(workers: int | None) -> None:
+    """``--workers``: None (one per CPU) or 1 to 256 processes."""
+    if workers is not None and not (1 <= workers <= 256):
+        raise ScenarioError("--workers", workers, "an integer in [1, 256]")
+
+
+def run_study(source: str | dict, out: Path, *, quick: bool = False, workers: int | None = None,
+              scheduler: str | None = None, fmu_dir: Path | None = None) -> int:
     """``trainbridge study``: compute (or resume) the study and write its tables, figures and report.
 
-    ``fmu_dir`` is the FMU build cache of co-simulation runs.
+    ``source`` is a study file or shipped name, or a scenario :func:`resolve_study` returned
+    (so a caller that has checked it does not load it again); ``fmu_dir`` is the FMU build
+    cache of co-simulation runs.
 
     Raises
     ------
@@ -491,9 +452,8 @@ def run_study(source: str, out: Path, *, quick: bool = False, workers: int | Non
     """
     from .report import write_report
 
-    if workers is not None and not (1 <= workers <= 256):
-        raise ScenarioError("--workers", workers, "an integer in [1, 256]")
-    scenario = resolve_study(source)
+    check_workers(workers)
+    scenario = source if isinstance(source, dict) else resolve_study(source)
     out = Path(out)
     runs = expand(scenario, quick=quick)
     t0 = time.perf_counter()

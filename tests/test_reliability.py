@@ -465,3 +465,10 @@ def test_a_study_folder_another_study_is_writing_is_refused(tmp_path, capsys, mo
     with FolderLock(out):
         assert main(["study", str(Path(__file__).parent / "data" / "small_study.toml"), "--out", str(out)]) == 2
     assert "locked" in capsys.readouterr().err
+
+
+def test_a_bad_worker_count_writes_no_study_folder(tmp_path, capsys):
+    out = tmp_path / "study"
+    assert main(["study", str(Path(__file__).parent / "data" / "small_study.toml"), "--workers", "0",
+                 "--out", str(out)]) == 2
+    assert "--workers" in capsys.readouterr().err and not out.exists()
