@@ -80,12 +80,18 @@ _FMI_STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 
 
 
 class FMUError(RunFailed):
-    """An FMU call failed; the message names the instance, the call, the step, the time and the status."""
+    """An FMU call failed; the message names the instance, the call, the step, the time and the status.
+
+    ``bad_input``: the FMU file is at fault (missing, unsafe, unreadable, lacking what the master
+    needs), found before any result: exit code 2 (see :attr:`RunFailed.bad_input`).
+    """
 
     def __init__(self, instance: str, call: str, status: int | str, step: int | None = None,
-                 time_s: float | None = None, detail: str = ""):
+                 time_s: float | None = None, detail: str = "", bad_input: bool = False):
         self.instance, self.call, self.status, self.step, self.time_s = instance, call, status, step, time_s
         self.detail = detail
+        if bad_input:
+            self.bad_input = True
         where = f" at step {step} (t = {time_s:.4f} s)" if step is not None else ""
         st = _FMI_STATUS.get(status, status) if isinstance(status, int) else status
         super().__init__(f"FMU instance '{instance}': {call} failed{where} with status {st}"

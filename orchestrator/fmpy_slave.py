@@ -80,8 +80,8 @@ def check_unpacked(fmu: Path, folder: Path, instance: str = "") -> CheckedFMU:
         md = read_model_description(str(folder))
     except Exception as exc:  # fmpy raises bare Exceptions and ValidationErrors for bad XML
         text = "; ".join(line.strip(" -") for line in str(exc).splitlines() if line.strip())  # one line
-        raise _bad_input(FMUError(instance, "load", "error",
-                                  detail=f"FMU file '{fmu}': modelDescription.xml: {text}")) from None
+        raise FMUError(instance, "load", "error", detail=f"FMU file '{fmu}': modelDescription.xml: {text}",
+                       bad_input=True) from None
     raise_first(identifier_problems(md), fmu, instance)
     library, problems = library_path(folder, md.coSimulation.modelIdentifier, platform, sharedLibraryExtension)
     raise_first(problems, fmu, instance)
@@ -121,12 +121,11 @@ class FmpyLoader:
         name = instance.name
         fmu = None if instance.fmu is None else Path(instance.fmu)
         if fmu is None or not fmu.is_file():
-            raise _bad_input(FMUError(name, "load", "missing", detail=f"no FMU file at {fmu}"))
+            raise FMUError(name, "load", "missing", detail=f"no FMU file at {fmu}", bad_input=True)
         try:
             folder = self.lease.unpack(fmu)
         except RunFailed as exc:  # an unsafe or oversized archive: the file's fault
-            err = FMUError(name, "load", "rejected", detail=str(exc))
-            raise (_bad_input(err) if exc.bad_input else err) from None
+            raise FMUError(name, "load", "rejected", detail=str(exc), bad_input=exc.bad_input) from None
         except OSError as exc:
             raise FMUError(name, "load", "error", detail=f"FMU file '{fmu}': {exc}") from None
         checked = self._checked.get(folder)
@@ -336,9 +335,3 @@ class FmpySlave:
             self.fmu.component = self._component = None
         except Exception:  # closing after a failure must not hide the failure
             log.debug("closing %s failed", self.name, exc_info=True)
-
-
-def _bad_input(err: FMUError) -> FMUError:
-    """``err`` marked as the input's fault (exit 2, nothing written): the FMU file, not a computation."""
-    err.bad_input = True
-    return err

@@ -395,11 +395,10 @@ class Master:
             slaves.append(factory(inst, work))
         for s in slaves:
             if self.coupling.iterates and not s.can_roll_back:
-                err = FMUError(s.name, "fmi2GetFMUstate", "unsupported",
+                # the FMU's declared capabilities, known before anything runs: bad input
+                raise FMUError(s.name, "fmi2GetFMUstate", "unsupported", bad_input=True,
                                detail="the FMU does not declare canGetAndSetFMUstate; an iterating master must "
                                       "roll back (use method = 'explicit' for such FMUs)")
-                err.bad_input = True  # the FMU's declared capabilities, known before anything runs
-                raise err
         for s in slaves:
             s.start(0.0)
         return _Exchange(self.system, slaves[0], slaves[1:])
