@@ -10,8 +10,8 @@ import time
 
 import numpy as np
 
-from trainbridge.models.coupled import KERNELS, CoupledOptions, solve_coupled
-from trainbridge.models.partitioned import BridgeOperator
+from trainbridge.models.bridge.operator import BridgeOperator
+from trainbridge.models.solvers.coupled import KERNELS, CoupledOptions, solve_coupled
 from trainbridge.orchestrator import factory, scenario
 
 

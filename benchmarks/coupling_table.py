@@ -12,8 +12,8 @@ import tempfile
 from pathlib import Path
 
 from trainbridge.orchestrator import scenario
-from trainbridge.orchestrator.coupling import CouplingError
 from trainbridge.orchestrator.cosim import run_cosimulation
+from trainbridge.orchestrator.coupling import CouplingError
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "master"
 CASES = {"sprung mass": DATA / "sprung.toml", "heavy moving mass": DATA / "heavy_mass.toml",

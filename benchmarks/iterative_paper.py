@@ -18,8 +18,8 @@ import time
 import numpy as np
 
 from trainbridge.orchestrator import fmpy_slave, master, scenario
-from trainbridge.orchestrator.coupling import engine
 from trainbridge.orchestrator.cosim import run_cosimulation
+from trainbridge.orchestrator.coupling import engine
 from trainbridge.orchestrator.run import simulate
 
 #: (class, method, phase): what ``--phases`` times. The bridge and vehicle halves include their

@@ -1,8 +1,8 @@
 """Build the trainbridge FMUs and the SSP system of a train on a bridge (PythonFMU).
 
-The builder takes model objects, never a scenario: a :class:`~trainbridge.models.bridge.LinearBridge`
+The builder takes model objects, never a scenario: a :class:`~trainbridge.models.bridge.linear.LinearBridge`
 with its monitored responses and rail irregularity for the bridge FMU, the train's
-:class:`~trainbridge.models.vehicle_specs.VehicleSpec` list and :class:`~trainbridge.models.trains.Train`
+:class:`~trainbridge.models.presets.vehicle_specs.VehicleSpec` list and :class:`~trainbridge.models.vehicles.trains.Train`
 for the vehicle instances, all in one :class:`SystemInputs` for a whole system. (The orchestrator
 translates a scenario into these, ``trainbridge.orchestrator.fmu_inputs``.)
 
@@ -35,11 +35,11 @@ from typing import Any
 
 import numpy as np
 
-from trainbridge.models.bridge import LinearBridge
-from trainbridge.models.modal_bridge import Reduction
-from trainbridge.models.responses import Response
-from trainbridge.models.trains import Train
-from trainbridge.models.vehicle_specs import VehicleSpec
+from trainbridge.models.bridge.linear import LinearBridge
+from trainbridge.models.bridge.modal_bridge import Reduction
+from trainbridge.models.bridge.responses import Response
+from trainbridge.models.presets.vehicle_specs import VehicleSpec
+from trainbridge.models.vehicles.trains import Train
 
 from . import interface as I
 from . import resources as R
@@ -150,7 +150,7 @@ def build_bridge_fmu(bridge: LinearBridge, responses: Sequence[Response], irregu
         Monitored responses (outputs of the FMU, in this order).
     irregularity : mapping
         Resolved rail irregularity specification (``kind`` and its parameters, as
-        ``models.track.make_irregularity`` takes it); a ``"file"`` profile is embedded.
+        ``models.track.registry.make_irregularity`` takes it); a ``"file"`` profile is embedded.
     n_slots : int
         Number of contact slots K (at least the number of axles of the train).
     dt : float

@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from trainbridge.models.trains import Train, train_from_vehicles
-from trainbridge.models.vehicle_specs import VehicleSpec
+from trainbridge.models.presets.vehicle_specs import VehicleSpec
+from trainbridge.models.vehicles.trains import Train, train_from_vehicles
 
 from . import interface as I
 

@@ -71,7 +71,7 @@ value of every ``x[k]`` is :data:`OFF_DECK_X`, so unused slots can simply be lef
 
 The bridge is the full FE model, or its lowest natural modes, by the fixed parameters
 :data:`REDUCTION_PARAMETERS` (``reduction``, ``modes``, ``cutoff_hz``, ``static_correction``;
-``trainbridge.models.modal_bridge``); the outputs keep their meaning either way.
+``trainbridge.models.bridge.modal_bridge``); the outputs keep their meaning either way.
 
 Unilateral contact (``contact = 1``): in each ``doStep`` the bridge decides, for the ``F`` it is
 given, which wheels are in the air (from the last step's set, each wheel switching at most once: a
@@ -86,7 +86,7 @@ Step semantics
 --------------
 Inputs set before ``doStep(t, h)`` are the values at the **end** of the step, ``t + h``; outputs
 read after it are at ``t + h``. Both FMUs integrate with Newmark's average-acceleration rule
-(the same scheme and step as :func:`trainbridge.models.coupled.solve_coupled`):
+(the same scheme and step as :func:`trainbridge.models.solvers.coupled.solve_coupled`):
 
 * the vehicle FMU takes the wheel motion ``z, zd`` at ``t + h`` and returns ``F`` (and
   ``x``, ``v``) at ``t + h``;
@@ -266,7 +266,7 @@ _MOVING_MASS = (
 _MOVING_FORCE = (_p("force", 56407.5, "N", "constant downward force (compression positive)"),)
 
 
-#: The bridge FMU's representation of the bridge (``models.modal_bridge.Reduction``).
+#: The bridge FMU's representation of the bridge (``models.bridge.modal_bridge.Reduction``).
 REDUCTION_PARAMETERS = (
     _p("reduction", 0, None, "0 the full FE model, 1 its lowest natural modes (modal)", "Integer"),
     _p("modes", 0, None, "modal: number of modes kept; 0 all modes up to cutoff_hz", "Integer"),
@@ -277,7 +277,7 @@ REDUCTION_PARAMETERS = (
 )
 
 
-#: The bridge FMU's contact law (``models.contact.CONTACT_LAWS``) by its code.
+#: The bridge FMU's contact law (``models.contact.laws.CONTACT_LAWS``) by its code.
 CONTACT_CODES = {"bilateral": 0, "unilateral": 1}
 CONTACT_PARAMETER = _p("contact", 0, None, "0 bilateral (every wheel follows the rail), 1 unilateral (a wheel may "
                        "leave the rail and fly)", "Integer")
@@ -459,7 +459,7 @@ def bridge_parameter_values(dt: float, wheel_masses: Sequence[float], n_slots: i
     """Parameter values of a bridge FMU instance: ``dt`` (s) and each slot's wheelset mass ``m_w[k]``
     (kg); slot ``k`` carries the train's axle ``k``, slots beyond the train's axles are massless.
 
-    ``reduction``: the fields of a ``models.modal_bridge.Reduction`` (``kind``, ``modes``,
+    ``reduction``: the fields of a ``models.bridge.modal_bridge.Reduction`` (``kind``, ``modes``,
     ``cutoff_hz``, ``static_correction``); a modal one sets the :data:`REDUCTION_PARAMETERS`.
     ``contact``: a key of :data:`CONTACT_CODES`; unilateral sets ``contact`` (bilateral is its default).
     """
@@ -477,7 +477,7 @@ def bridge_parameter_values(dt: float, wheel_masses: Sequence[float], n_slots: i
 
 
 def reduction_fields(p: Mapping[str, object]) -> dict[str, object]:
-    """The fields of a ``models.modal_bridge.Reduction`` (which checks them) from a bridge FMU's
+    """The fields of a ``models.bridge.modal_bridge.Reduction`` (which checks them) from a bridge FMU's
     parameter values ``p``: the inverse of :func:`bridge_parameter_values`."""
     kind = {0: "none", 1: "modal"}.get(p["reduction"])
     if kind is None:

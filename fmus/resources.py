@@ -140,7 +140,7 @@ def read_bridge(path: Path, models: Any) -> Any:
         ``bridge`` modules hold the dataclasses to rebuild.
     """
     classes = {}
-    for mod in (models.structure, models.bridge):
+    for mod in (models.bridge.structure, models.bridge.linear):
         classes.update({n: c for n, c in vars(mod).items() if isinstance(c, type) and dataclasses.is_dataclass(c)})
     with np.load(Path(path), allow_pickle=False) as z:
         arrays = {k: z[k] for k in z.files}

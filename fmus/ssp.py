@@ -191,7 +191,8 @@ def fmpy_parameter_set(ssp_path: Path):
     FMPy's :func:`~fmpy.ssp.simulation.simulate_ssp` does not apply the SSD's bindings itself;
     it takes a parameter set whose names are ``<component>.<variable>``.
     """
-    from fmpy.ssp.ssd import Parameter as FmpyParameter, ParameterSet, read_ssd
+    from fmpy.ssp.ssd import Parameter as FmpyParameter
+    from fmpy.ssp.ssd import ParameterSet, read_ssd
 
     ssd = read_ssd(str(ssp_path))
     out = ParameterSet(name="bindings")

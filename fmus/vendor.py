@@ -36,9 +36,8 @@ from typing import Any
 from trainbridge import models as _models_pkg
 
 from . import interface as I
-from . import native
+from . import native, status_shim
 from . import resources as R
-from . import status_shim
 
 
 def _is_pythonfmu(name: str) -> bool:

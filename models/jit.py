@@ -2,7 +2,8 @@
 from __future__ import annotations
 
 try:  # numba is a dependency; without it (a platform it does not support yet) numpy steps
-    from numba import njit, uintp as u
+    from numba import njit
+    from numba import uintp as u
 except ImportError:  # pragma: no cover - exercised only where numba is missing
     njit = None
     u = int

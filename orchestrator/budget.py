@@ -107,7 +107,7 @@ def _count(steps: float) -> int:
 
 
 def _psd_work(irr: dict[str, Any], length: float) -> float:
-    """Components x nodes of a PSD profile (as :class:`~trainbridge.models.track_psd.PSDIrregularity`)."""
+    """Components x nodes of a PSD profile (as :class:`~trainbridge.models.track.psd.PSDIrregularity`)."""
     if irr["kind"] != "psd":
         return 0.0
     lam_min, lam_max = irr["wavelength_min"], irr["wavelength_max"]

@@ -13,7 +13,12 @@ import numpy as np
 
 from trainbridge.fmus.build import bridge_start, build_fmus
 from trainbridge.fmus.interface import RAIL_SIGNALS, response_output_name
-from trainbridge.models.results import CouplingStats, Extremes, HistoryRecorder, PassageResult
+from trainbridge.models.solvers.results import (
+    CouplingStats,
+    Extremes,
+    HistoryRecorder,
+    PassageResult,
+)
 
 from .coupling import CouplingConfig
 from .errors import RunFailed, ScenarioError
@@ -140,7 +145,7 @@ def _bridge_model(bridge, reduction) -> dict | None:
     here too), for the run's summary; None for the full model."""
     if not reduction.modal:
         return None
-    from trainbridge.models.modal_bridge import ModalBasis
+    from trainbridge.models.bridge.modal_bridge import ModalBasis
 
     return ModalBasis.of(bridge, reduction).summary(reduction.static_correction)
 

@@ -6,13 +6,13 @@ from typing import Any
 
 import numpy as np
 
-from trainbridge.models.bridge import Damping, LinearBridge, build_bridge
-from trainbridge.models.modal_bridge import Reduction
+from trainbridge.models.bridge.linear import Damping, LinearBridge, build_bridge
+from trainbridge.models.bridge.modal_bridge import Reduction
+from trainbridge.models.bridge.responses import Response, cable_response, section_responses
+from trainbridge.models.bridge.statics import DeadLoadState, StaticsError, StaticsOptions
+from trainbridge.models.bridge.structure import MonitorPoint, Structure
 from trainbridge.models.presets.beams import continuous_beam, simple_beam
-from trainbridge.models.presets.paper import MONITORED_CABLES, paper_bridge
-from trainbridge.models.responses import Response, cable_response, section_responses
-from trainbridge.models.statics import DeadLoadState, StaticsError, StaticsOptions
-from trainbridge.models.structure import MonitorPoint, Structure
+from trainbridge.models.presets.paper import MONITORED_CABLES, paper_bridge, paper_damping
 
 from .errors import RunFailed, ScenarioError
 
@@ -56,7 +56,7 @@ def make_reduction(bridge: dict[str, Any]) -> Reduction:
 def make_damping(bridge: dict[str, Any]) -> Damping:
     d = bridge["damping"]
     if "damping_case" in d:
-        return Damping.paper_case(d["damping_case"])
+        return paper_damping(d["damping_case"])
     if "damping_ratios" in d:
         return Damping(ratios=tuple(d["damping_ratios"]))
     return Damping(rayleigh=(d["rayleigh_alpha"], d["rayleigh_beta"]))
@@ -112,7 +112,7 @@ def monitored_responses(scenario: dict[str, Any], bridge: LinearBridge) -> list[
 
 def make_vehicle(spec: dict[str, Any], g: float, path: str = "train.vehicles"):
     """One vehicle from a resolved vehicle table."""
-    from trainbridge.models.vehicle_specs import VehicleSpec, vehicle_from_spec
+    from trainbridge.models.presets.vehicle_specs import VehicleSpec, vehicle_from_spec
 
     try:
         return vehicle_from_spec(VehicleSpec.from_table(spec, g))
@@ -122,8 +122,8 @@ def make_vehicle(spec: dict[str, Any], g: float, path: str = "train.vehicles"):
 
 def train_specs(scenario: dict[str, Any]):
     """The vehicle specifications (:class:`VehicleSpec`) of a resolved ``[train]``, front to back."""
-    from trainbridge.models.trains import PAPER_N_CARRIAGES
-    from trainbridge.models.vehicle_specs import VehicleSpec, paper_train_specs
+    from trainbridge.models.presets.vehicle_specs import VehicleSpec, paper_train_specs
+    from trainbridge.models.vehicles.trains import PAPER_N_CARRIAGES
 
     t = scenario["train"]
     g = scenario["gravity"]
@@ -137,15 +137,15 @@ def train_specs(scenario: dict[str, Any]):
 
 def make_train(scenario: dict[str, Any]):
     """The train of a resolved ``[train]`` table."""
-    from trainbridge.models.trains import train_from_vehicles
-    from trainbridge.models.vehicle_specs import train_from_specs
+    from trainbridge.models.presets.vehicle_specs import train_from_specs
+    from trainbridge.models.vehicles.trains import train_from_vehicles
 
     t = scenario["train"]
     if "vehicles" in t:  # one vehicle at a time, so a bad one is named by its index
         g = scenario["gravity"]
         return train_from_vehicles([make_vehicle(v, g, f"train.vehicles[{k}]") for k, v in enumerate(t["vehicles"])])
     if t["preset"].startswith("hslm_"):
-        from trainbridge.models.presets.hslm import hslm_vehicle
+        from trainbridge.models.eurocode.hslm import hslm_vehicle
 
         dims = (t["hslm_b"]["n"], t["hslm_b"]["d"]) if "hslm_b" in t else None  # HSLM-B's N and d
         return train_from_vehicles([hslm_vehicle(t["preset"], t["model"], scenario["gravity"], dims)])
@@ -154,7 +154,7 @@ def make_train(scenario: dict[str, Any]):
 
 def make_track(scenario: dict[str, Any], bridge: LinearBridge):
     """The rail irregularity on the deck of ``bridge``."""
-    from trainbridge.models.track import make_irregularity
+    from trainbridge.models.track.registry import make_irregularity
 
     spec = dict(scenario["track"]["irregularity"])
     x0, x1 = bridge.x_range
@@ -165,7 +165,7 @@ def make_track(scenario: dict[str, Any], bridge: LinearBridge):
 
 
 def make_passage(scenario: dict[str, Any]):
-    from trainbridge.models.kinematics import Passage
+    from trainbridge.models.solvers.kinematics import Passage
 
     t = scenario["train"]
     return Passage(speed=t["speed_kmh"] / 3.6, start_x=t["start_x"], tail=scenario["solver"]["tail"])

@@ -24,8 +24,15 @@ import numpy as np
 
 from .archive import UNPACKED, UnpackLease
 from .errors import FMUError, RunFailed
-from .fmu_checks import (Problem, Requirements, description_size_problems, identifier_problems,
-                         library_path, raise_first, variable_problems)
+from .fmu_checks import (
+    Problem,
+    Requirements,
+    description_size_problems,
+    identifier_problems,
+    library_path,
+    raise_first,
+    variable_problems,
+)
 
 log = logging.getLogger(__name__)
 

@@ -28,8 +28,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from trainbridge.fmus.interface import (AIRBORNE_SIGNAL, BRIDGE_JACOBIAN, CONTACT_CODES, CONTACT_SIGNAL, RAIL_SIGNALS,
-                                        VEHICLE_JACOBIAN, WHEEL_SIGNALS, jacobian_names, signal_names)
+from trainbridge.fmus.interface import (
+    AIRBORNE_SIGNAL,
+    BRIDGE_JACOBIAN,
+    CONTACT_CODES,
+    CONTACT_SIGNAL,
+    RAIL_SIGNALS,
+    VEHICLE_JACOBIAN,
+    WHEEL_SIGNALS,
+    jacobian_names,
+    signal_names,
+)
 
 from .errors import FMUError, RunFailed
 

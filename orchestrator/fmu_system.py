@@ -10,9 +10,9 @@ from __future__ import annotations
 from typing import Any
 
 from trainbridge.fmus.build import SystemInputs
-from trainbridge.models.bridge import LinearBridge
-from trainbridge.models.responses import Response
-from trainbridge.models.trains import Train
+from trainbridge.models.bridge.linear import LinearBridge
+from trainbridge.models.bridge.responses import Response
+from trainbridge.models.vehicles.trains import Train
 
 from .factory import make_bridge, make_passage, make_reduction, make_train, monitored_responses, train_specs
 

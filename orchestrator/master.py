@@ -11,7 +11,7 @@ communication step ``k`` (time ``t = k h``, integer counter):
    -> doStep -> get outputs, for the bridge (forces -> rail motion) and the vehicles (rail motion
    -> forces), until the convergence measure holds;
 4. record the responses, the contact forces and the iteration count (with unilateral contact,
-   the bridge's ``airborne`` flags too: the flights of :class:`~trainbridge.models.contact.ContactEvents`).
+   the bridge's ``airborne`` flags too: the flights of :class:`~trainbridge.models.contact.laws.ContactEvents`).
 
 Slaves are anything that implements :class:`Slave`: the fmpy adapter
 (:class:`~trainbridge.orchestrator.fmpy_slave.FmpySlave`) and the in-process test subsystems.
@@ -33,10 +33,19 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from trainbridge.fmus.interface import (AIRBORNE_SIGNAL, BRIDGE_JACOBIAN, CONTACT_CODES, CONTACT_PARAMETER,
-                                        CONTACT_SIGNAL, RAIL_SIGNALS, VEHICLE_JACOBIAN, WHEEL_SIGNALS, jacobian_names,
-                                        signal_names)
-from trainbridge.models.contact import ContactEventRecorder
+from trainbridge.fmus.interface import (
+    AIRBORNE_SIGNAL,
+    BRIDGE_JACOBIAN,
+    CONTACT_CODES,
+    CONTACT_PARAMETER,
+    CONTACT_SIGNAL,
+    RAIL_SIGNALS,
+    VEHICLE_JACOBIAN,
+    WHEEL_SIGNALS,
+    jacobian_names,
+    signal_names,
+)
+from trainbridge.models.contact.laws import ContactEventRecorder
 
 from .coupling import CouplingConfig, CouplingEngine, extrapolate
 from .errors import FMUError, RunFailed

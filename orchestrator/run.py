@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from trainbridge.models.coupled import CoupledOptions, SolverDivergedError, solve_coupled
-from trainbridge.models.results import PassageResult
+from trainbridge.models.solvers.coupled import CoupledOptions, SolverDivergedError, solve_coupled
+from trainbridge.models.solvers.results import PassageResult
 
 from . import budget
 from .errors import RunFailed, ScenarioError, classify
@@ -180,7 +180,7 @@ def plot_history(history: PassageResult, path: Path, title: str) -> None:
 @plain_text
 def plot_deck_acceleration(acc, path: Path, title: str) -> None:
     """A PNG of the largest vertical acceleration along the deck, with the EN 1990 A2 limits."""
-    from trainbridge.models.deck_acceleration import LIMITS_M_S2
+    from trainbridge.models.solvers.deck_acceleration import LIMITS_M_S2
 
     from .io import atomic_write_bytes
     from .report.figures import agg_figure, png_bytes

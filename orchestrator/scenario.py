@@ -18,11 +18,11 @@ from .errors import ScenarioError
 from .schema import (
     ACCELERATIONS,
     BRIDGE_PRESETS,
-    HSLM_MODELS,
-    HSLM_PRESETS,
     CAR_KEYS,
     CAR_PRESETS,
     CONTACTS,
+    HSLM_MODELS,
+    HSLM_PRESETS,
     INTEGRATORS,
     INTERPOLATIONS,
     IRREGULARITY_KINDS,
@@ -213,7 +213,7 @@ def _train(t: Table, bridge: dict) -> dict:
 
 def _hslm_b(t: Table, bridge: dict) -> dict:
     """HSLM-B's ``{n, d}``: ``[train] hslm_b = { n, d }``, or Figure E.4 at a simple span it labels."""
-    from trainbridge.models.presets.hslm import HSLM_B_COUNTS, HSLM_B_SPACINGS, hslm_b_of_span
+    from trainbridge.models.eurocode.hslm import HSLM_B_COUNTS, HSLM_B_SPACINGS, hslm_b_of_span
 
     if t.has("hslm_b"):
         h = t.table("hslm_b")

@@ -10,8 +10,13 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from trainbridge.models import contact, integrators, modal_bridge, track, vehicle_specs, vehicles
-from trainbridge.models.presets import hslm
+from trainbridge.models import integrators
+from trainbridge.models.bridge import modal_bridge
+from trainbridge.models.contact import laws as contact
+from trainbridge.models.eurocode import hslm
+from trainbridge.models.presets import vehicle_specs
+from trainbridge.models.track import registry as track
+from trainbridge.models.vehicles import registry as vehicles
 
 from . import coupling
 from .errors import ScenarioError

@@ -141,8 +141,9 @@ def _static_of(key: str):
     ``key`` is the JSON of the run scenario's parts they depend on: not the speed, the method or
     the solver, so every speed of a configuration finds them here.
     """
+    from trainbridge.models.eurocode.impact import static_envelope
+
     from .factory import make_train, monitored_responses
-    from trainbridge.models.impact import static_envelope
 
     s = json.loads(key)
     bridge = _bridge_of(json.dumps({"bridge": s["bridge"], "gravity": s["gravity"]}, sort_keys=True))
@@ -163,7 +164,8 @@ def run_one(scenario: dict, spec: dict, fmu_dir: str | None = None) -> dict:
     """Compute one study run (in a worker process): impact factors of every monitored response."""
     import numpy as np
 
-    from trainbridge.models.impact import impact_factors
+    from trainbridge.models.eurocode.impact import impact_factors
+
     from .run import simulate
 
     bridge, responses, env = _static(scenario, spec)
@@ -199,8 +201,8 @@ def run_one(scenario: dict, spec: dict, fmu_dir: str | None = None) -> dict:
 def code_factors_of(scenario: dict, bridge, speed_kmh: float) -> dict:
     """EN 1991-2 factors of one run: Phi_2, Phi_3 of the determinant length and the Annex C factor
     ``1 + phi' + 0.5 phi''`` of the speed and the bridge's first frequency."""
-    from trainbridge.models import code_factors as cf
-    from trainbridge.models.modal_bridge import first_bending_hz
+    from trainbridge.models.bridge.modal_bridge import first_bending_hz
+    from trainbridge.models.eurocode import code_factors as cf
 
     from .factory import bridge_spans
 

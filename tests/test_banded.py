@@ -5,7 +5,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from trainbridge.models.banded import BandCholesky, band_storage, factor_spd
+from trainbridge.models.bridge.banded import BandCholesky, band_storage, factor_spd
 
 
 def _spd_band(n: int, kd: int, seed: int) -> sp.csr_matrix:
@@ -47,7 +47,7 @@ def test_an_indefinite_matrix_falls_back_to_sparse_lu():
 
 
 def test_the_paper_bridge_effective_matrix_is_banded_and_solved_like_superlu():
-    from trainbridge.models.partitioned import BridgeOperator
+    from trainbridge.models.bridge.operator import BridgeOperator
     from trainbridge.orchestrator import factory, scenario
 
     bridge, _ = factory.make_bridge(scenario.load("paper"))

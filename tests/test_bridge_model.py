@@ -6,20 +6,31 @@ import pytest
 import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
-from trainbridge.models.assembly import assemble_mass, assemble_stiffness, constraint_map, gravity_load, reduce
-from trainbridge.models.bridge import Damping, build_bridge, linearise
-from trainbridge.models.elements import (
+from trainbridge.models.bridge.assembly import (
+    assemble_mass,
+    assemble_stiffness,
+    constraint_map,
+    gravity_load,
+    reduce,
+)
+from trainbridge.models.bridge.elements import (
     beam_geometric_stiffness,
     corotational_beam,
     ernst_modulus,
     sagging_cable_force,
 )
-from trainbridge.models.modal import natural_modes, rayleigh_from_modes, rayleigh_ratio
+from trainbridge.models.bridge.linear import build_bridge, linearise
+from trainbridge.models.bridge.modal import natural_modes, rayleigh_from_modes, rayleigh_ratio
+from trainbridge.models.bridge.responses import (
+    Response,
+    influence_lines,
+    response_matrix,
+    section_responses,
+)
+from trainbridge.models.bridge.statics import StaticsError, StaticsOptions, solve_dead_load
+from trainbridge.models.bridge.structure import Structure, Support
 from trainbridge.models.presets.beams import continuous_beam, simple_beam
-from trainbridge.models.presets.paper import paper_bridge
-from trainbridge.models.responses import Response, influence_lines, response_matrix, section_responses
-from trainbridge.models.statics import StaticsError, StaticsOptions, solve_dead_load
-from trainbridge.models.structure import Structure, Support
+from trainbridge.models.presets.paper import paper_bridge, paper_damping
 
 E, I, A, m = 2.0e11, 4.0e-4, 5.0e-2, 400.0
 
@@ -199,7 +210,7 @@ def test_paper_bridge_counts_tensions_and_frequencies():
         xb = s.coords[s.conn[b], 0]
         np.testing.assert_allclose(np.sort(xa), np.sort(750.0 - xb), atol=1e-9)
         assert s.A[a] == s.A[b]
-    b, state = build_bridge(s, Damping.paper_case(1))
+    b, state = build_bridge(s, paper_damping(1))
     T = np.array(list(state.cable_tension(s).values()))
     assert len(T) == 88 and T.min() > 0
     # the reconstruction's calibration check (README): lowest two near 0.52 and 0.59 Hz
@@ -231,7 +242,7 @@ def test_natural_modes_reject_mechanisms():
 
 def test_deck_end_rounding_is_on_the_deck_for_bridge_and_track():
     """A wheel a rounding error past the deck end counts as on it, for the deck and the rail alike."""
-    from trainbridge.models.track import make_irregularity
+    from trainbridge.models.track.registry import make_irregularity
 
     s = simple_beam(10.0, 4, E, I, A, m)
     b = linearise(s, None)
@@ -246,8 +257,8 @@ def test_deck_end_rounding_is_on_the_deck_for_bridge_and_track():
 def test_deck_table_gives_the_shape_functions_of_deck_interpolation():
     """The per-step interpolation of a partitioned bridge (``deck_table``) against the reference
     ``deck_interpolation``: inside elements, at nodes, at the deck ends, off the deck."""
-    from trainbridge.models.deck_table import DeckTable
-    from trainbridge.models.partitioned import BridgeOperator
+    from trainbridge.models.bridge.deck_table import DeckTable
+    from trainbridge.models.bridge.operator import BridgeOperator
 
     b = linearise(continuous_beam((12.0, 18.0, 12.0), 5, 3.0e10, 2.0, 1.0, 1.0e4), None)
     op = BridgeOperator(b, 0.005)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trainbridge.models import code_factors as cf
+from trainbridge.models.eurocode import code_factors as cf
 
 
 @pytest.mark.parametrize("L, expected2, expected3", [

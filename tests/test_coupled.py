@@ -5,13 +5,18 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from trainbridge.models.bridge import linearise
-from trainbridge.models.coupled import CoupledOptions, Passage, SolverDivergedError, solve_coupled
+from trainbridge.models.bridge.linear import linearise
+from trainbridge.models.bridge.responses import Response, point_load_correction, section_responses
 from trainbridge.models.presets.beams import simple_beam
-from trainbridge.models.responses import Response, point_load_correction, section_responses
-from trainbridge.models.track import make_irregularity
-from trainbridge.models.trains import train_from_vehicles
-from trainbridge.models.vehicles import moving_force, moving_mass, sprung_mass
+from trainbridge.models.solvers.coupled import (
+    CoupledOptions,
+    Passage,
+    SolverDivergedError,
+    solve_coupled,
+)
+from trainbridge.models.track.registry import make_irregularity
+from trainbridge.models.vehicles.registry import moving_force, moving_mass, sprung_mass
+from trainbridge.models.vehicles.trains import train_from_vehicles
 
 # Yang & Yau (1997) / Biggs (1964) bridge and vehicle
 L, E, I, m = 25.0, 2.87e9, 2.9, 2303.0
@@ -86,7 +91,7 @@ def test_sprung_mass_against_modal_solution(beam):
 
 
 def damped_beam(ratio=0.05):
-    from trainbridge.models.bridge import Damping
+    from trainbridge.models.bridge.linear import Damping
 
     s = simple_beam(L, 20, E, I, 1.0e3, m)
     return s, linearise(s, None, Damping(ratios=(ratio, ratio)))
@@ -113,7 +118,7 @@ def test_newmark_is_second_order_on_a_moving_mass():
     high bending modes of the mesh from polluting the comparison; undamped, those modes make
     the ratio wander between 2 and 4 at these steps.
     """
-    from trainbridge.models.bridge import Damping
+    from trainbridge.models.bridge.linear import Damping
 
     s = simple_beam(L, 20, E, I, 1.0e3, m)
     b = linearise(s, None, Damping(rayleigh=(0.0, 1e-3)))
@@ -152,8 +157,9 @@ def test_separation_is_detected_and_run_continues(beam):
 
 def test_divergence_is_caught(beam):
     s, b = beam
-    from trainbridge.models.bridge import LinearBridge
     import dataclasses
+
+    from trainbridge.models.bridge.linear import LinearBridge
 
     bad = dataclasses.replace(b, C=(-50.0 * b.M).tocsc())  # negative damping
     with pytest.raises(SolverDivergedError, match="diverged at step"):
@@ -319,10 +325,10 @@ def test_divergence_names_the_first_step_beyond_the_bound(beam):
 
 def test_the_solve_is_logged_with_its_step_count(beam, caplog):
     s, b = beam
-    with caplog.at_level("INFO", logger="trainbridge.models.coupled"):
+    with caplog.at_level("INFO", logger="trainbridge.models.solvers.coupled"):
         h = solve_coupled(b, train_from_vehicles([moving_force(1e5)]), make_irregularity({"kind": "none"}, 0, L),
                           Passage(V), section_responses(s.section("mid"), ("deflection",)), CoupledOptions(dt=1e-3))
-    line = next(r.getMessage() for r in caplog.records if r.name == "trainbridge.models.coupled")
+    line = next(r.getMessage() for r in caplog.records if r.name == "trainbridge.models.solvers.coupled")
     assert line.startswith(f"coupled solve: {h.n_steps} steps of 0.001 s in ") and line.endswith(" us/step)")
     per_step = float(line.rsplit("(", 1)[1].split()[0])
     assert per_step == pytest.approx(1e6 * h.wall_time_s / h.n_steps, rel=0.01, abs=0.1)

@@ -4,15 +4,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trainbridge.models.bridge import Damping, linearise
-from trainbridge.models.coupled import CoupledOptions, Passage, solve_coupled
-from trainbridge.models.deck_acceleration import LIMITS_M_S2
-from trainbridge.models.modal_bridge import Reduction
+from trainbridge.models.bridge.linear import Damping, linearise
+from trainbridge.models.bridge.modal_bridge import Reduction
+from trainbridge.models.bridge.responses import section_responses
 from trainbridge.models.presets.beams import simple_beam
-from trainbridge.models.responses import section_responses
-from trainbridge.models.track import make_irregularity
-from trainbridge.models.trains import train_from_vehicles
-from trainbridge.models.vehicles import moving_force
+from trainbridge.models.solvers.coupled import CoupledOptions, Passage, solve_coupled
+from trainbridge.models.solvers.deck_acceleration import LIMITS_M_S2
+from trainbridge.models.track.registry import make_irregularity
+from trainbridge.models.vehicles.registry import moving_force
+from trainbridge.models.vehicles.trains import train_from_vehicles
 
 L, EI, m, P, D, N_FORCES = 20.0, 3.0e10, 15000.0, 170e3, 18.0, 10
 

@@ -8,7 +8,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from fmu_sources import build_script_fmu  # tests/fmu_sources.py
 
 pytestmark = pytest.mark.integration
@@ -141,8 +140,8 @@ def test_fmu_without_state_support_is_refused(tmp_path, faulty):
 
 
 def test_missing_fmu_file(tmp_path):
-    from trainbridge.orchestrator.master import FMUError, Instance, Master, MasterOptions, System
     from trainbridge.orchestrator.coupling import CouplingConfig
+    from trainbridge.orchestrator.master import FMUError, Instance, Master, MasterOptions, System
 
     system = System(Instance("bridge", tmp_path / "nope.fmu"), [], [], [])
     with pytest.raises(FMUError, match="FMU instance 'bridge': load failed .*no FMU file"):

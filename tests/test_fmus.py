@@ -20,6 +20,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from fmu_sources import build_script_fmu, third_party_sprung_mass  # tests/fmu_sources.py
 
 from trainbridge.fmus import build as B
 from trainbridge.fmus import instances as IN
@@ -27,20 +28,26 @@ from trainbridge.fmus import interface as I
 from trainbridge.fmus import resources as RS
 from trainbridge.fmus import ssp as S
 from trainbridge.fmus import vendor
-from trainbridge.models import vehicles as V
-from trainbridge.models.coupled import CoupledOptions, solve_coupled
-from trainbridge.models.partitioned import BridgeOperator, BridgeStepper, VehicleBlocks, VehicleStepper
-from trainbridge.models.responses import PointLoadCorrection, response_matrix
-from trainbridge.models.trains import train_from_vehicles, train_matrices
-from trainbridge.models.vehicle_specs import VehicleSpec, vehicle_from_spec
+from trainbridge.models.bridge.operator import BridgeOperator
+from trainbridge.models.bridge.responses import PointLoadCorrection, response_matrix
+from trainbridge.models.presets.vehicle_specs import VehicleSpec, vehicle_from_spec
+from trainbridge.models.solvers.coupled import CoupledOptions, solve_coupled
+from trainbridge.models.solvers.partitioned import BridgeStepper
+from trainbridge.models.presets.paper import carriage
+from trainbridge.models.vehicles import registry as V
+from trainbridge.models.vehicles.stepper import VehicleBlocks, VehicleStepper
+from trainbridge.models.vehicles.trains import train_from_vehicles, train_matrices
 from trainbridge.orchestrator import scenario as sc
-from trainbridge.orchestrator.factory import (make_bridge, make_passage, make_track, make_train,
-                                              monitored_responses)
-from trainbridge.orchestrator.factory import train_specs
 from trainbridge.orchestrator.cosim import run_cosimulation
+from trainbridge.orchestrator.factory import (
+    make_bridge,
+    make_passage,
+    make_track,
+    make_train,
+    monitored_responses,
+    train_specs,
+)
 from trainbridge.orchestrator.fmu_system import scenario_system
-
-from fmu_sources import build_script_fmu, third_party_sprung_mass  # tests/fmu_sources.py
 
 log = logging.getLogger(__name__)
 
@@ -76,8 +83,12 @@ def coupled_reference(scenario: dict):
 # ------------------------------------------------------------------------------ FMPy helpers
 def _capturing_callbacks(sink: list):
     from fmpy import calloc, free
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                           fmi2CallbackLoggerTYPE)
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
     from fmpy.logging import addLoggerProxy
 
     def logger(component, instance, status, category, message):
@@ -467,8 +478,8 @@ def test_builds_are_cached(built, tmp_path):
 def test_an_iterative_run_builds_the_bridge_and_the_train_once(built, monkeypatch):
     """One linearisation (and dead-load solve, if any) and one vehicle build per run; the FMUs of a run
     are role-free (the master binds every parameter), so a run at another speed builds nothing."""
-    import trainbridge.models.bridge as MB
-    import trainbridge.models.vehicle_specs as MV
+    import trainbridge.models.bridge.linear as MB
+    import trainbridge.models.presets.vehicle_specs as MV
     from trainbridge.orchestrator.cosim import run_cosimulation
 
     calls = {"solve_dead_load": 0, "linearise": 0, "vehicle_from_spec": 0}
@@ -581,7 +592,7 @@ def test_nine_instances_keep_independent_state(built, open_fmu):
 def test_consist_steps_bitwise_like_single_car_fmus(built, open_fmu):
     p = {"preset": 2, "damping_case": 2, "x0": 40.0, "speed": SPEED}
     consist = open_fmu(built.consist, "consist", p)
-    car = V.carriage(2)
+    car = carriage(2)
     offsets = train_from_vehicles([V.build_vehicle("car_10dof", car)] * 3).axle_offsets
     singles = [open_fmu(built.vehicles["car_10dof"], f"car{c}", dict(p, x0=40.0 - offsets[4 * c])) for c in range(3)]
     ref = VehicleStepper(VehicleBlocks.of(train_matrices(train_from_vehicles([V.build_vehicle("car_10dof", car)] * 3))), H)
@@ -614,7 +625,8 @@ def test_consist_steps_bitwise_like_single_car_fmus(built, open_fmu):
 
 def _paper_master(scenario: dict, system: B.SystemInputs, out: Path, consist: bool, n_steps: int):
     from trainbridge.orchestrator.cosim import coupling_config
-    from trainbridge.orchestrator.master import Instance as MInstance, Master, MasterOptions, System
+    from trainbridge.orchestrator.master import Instance as MInstance
+    from trainbridge.orchestrator.master import Master, MasterOptions, System
 
     fmus = B.build_fmus(system, out, consist=consist)
     master = System(bridge=MInstance("bridge", fmus.bridge,
@@ -681,7 +693,7 @@ def _vehicle_of(model: str, p: dict):
         return V.moving_mass(p["mass"])
     if model == "moving_force":
         return V.moving_force(p["force"])
-    return V.build_vehicle(model, V.carriage(p["damping_case"]))
+    return V.build_vehicle(model, carriage(p["damping_case"]))
 
 
 _PARAMS = {"sprung_mass": {"mass": 4000.0, "wheel_mass": 500.0, "stiffness": 2e6, "damping": 3e4},

@@ -5,13 +5,13 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from trainbridge.models.bridge import Damping, linearise
-from trainbridge.models.coupled import CoupledOptions, Passage, solve_coupled
+from trainbridge.models.bridge.linear import Damping, linearise
+from trainbridge.models.bridge.responses import section_responses
+from trainbridge.models.eurocode.hslm import HSLM_PRESETS, hslm_axles, hslm_vehicle
 from trainbridge.models.presets.beams import simple_beam
-from trainbridge.models.presets.hslm import HSLM_PRESETS, hslm_axles, hslm_vehicle
-from trainbridge.models.responses import section_responses
-from trainbridge.models.track import make_irregularity
-from trainbridge.models.trains import train_from_vehicles, train_matrices
+from trainbridge.models.solvers.coupled import CoupledOptions, Passage, solve_coupled
+from trainbridge.models.track.registry import make_irregularity
+from trainbridge.models.vehicles.trains import train_from_vehicles, train_matrices
 
 # EN 1991-2 Table E.1, typed from the standard: N, D (m), d (m), P (kN)
 TABLE_E1 = {1: (18, 18, 2.0, 170), 2: (17, 19, 3.5, 200), 3: (16, 20, 2.0, 180), 4: (15, 21, 3.0, 190),
@@ -97,7 +97,7 @@ def test_an_hslm_study_reports_the_envelope_code_factors_and_deck_acceleration(t
     check and the HSLM envelope."""
     import csv
 
-    from trainbridge.models import code_factors as cf
+    from trainbridge.models.eurocode import code_factors as cf
     from trainbridge.orchestrator.cli import main
 
     path = tmp_path / "hslm.toml"
@@ -143,7 +143,7 @@ def test_compare_refuses_an_hslm_train_before_running_anything(tmp_path, capsys)
 
 # ----------------------------------------------------------------------------------- HSLM-B
 def test_hslm_b_is_n_forces_of_170_kn_at_a_uniform_spacing():
-    from trainbridge.models.presets.hslm import FIGURE_E4, hslm_b_axles, hslm_b_of_span
+    from trainbridge.models.eurocode.hslm import FIGURE_E4, hslm_b_axles, hslm_b_of_span
 
     x, P = hslm_b_axles(15, 3.25)
     np.testing.assert_allclose(x, 3.25 * np.arange(15)) and np.testing.assert_array_equal(P, 170e3)
@@ -166,7 +166,7 @@ def test_hslm_b_is_n_forces_of_170_kn_at_a_uniform_spacing():
 def test_hslm_b_at_resonance_on_a_short_span_against_a_modal_solution():
     """HSLM-B of a 5.5 m span (Figure E.4: ten forces every 2.5 m) at v = n0 d, the first resonance
     of its spacing: the midspan deflection against the beam's own modes, to 1 %."""
-    from trainbridge.models.presets.hslm import hslm_b_axles, hslm_b_of_span
+    from trainbridge.models.eurocode.hslm import hslm_b_axles, hslm_b_of_span
 
     L, EI, m = 5.5, 4.0e9, 8000.0
     s = simple_beam(L, 20, EI, 1.0, 1.0e3, m)

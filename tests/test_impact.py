@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from trainbridge.models.bridge import linearise
-from trainbridge.models.impact import StaticEnvelope, impact_factors, static_envelope
+from trainbridge.models.bridge.linear import linearise
+from trainbridge.models.bridge.responses import Response
+from trainbridge.models.bridge.structure import Support
+from trainbridge.models.eurocode.impact import StaticEnvelope, impact_factors, static_envelope
 from trainbridge.models.presets.beams import simple_beam
-from trainbridge.models.responses import Response
-from trainbridge.models.structure import Support
-from trainbridge.models.trains import train_from_vehicles
-from trainbridge.models.vehicles import moving_force
+from trainbridge.models.vehicles.registry import moving_force
+from trainbridge.models.vehicles.trains import train_from_vehicles
 
 L, NE, E, I = 25.0, 20, 3.0e10, 2.0
 XS = L / 4  # node 5: the end of element 4

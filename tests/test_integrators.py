@@ -14,7 +14,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trainbridge.models.integrators import INTEGRATORS, Newmark, WilsonTheta, integrate_linear, make_integrator
+from trainbridge.models.integrators import (
+    INTEGRATORS,
+    Newmark,
+    WilsonTheta,
+    integrate_linear,
+    make_integrator,
+)
 
 # SDOF: 1 Hz, 5 % damping, harmonic load at 0.6 of the natural frequency, nonzero initial state
 M1, W1, ZETA = 2.0, 2.0 * np.pi, 0.05

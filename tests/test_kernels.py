@@ -5,15 +5,20 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from trainbridge.models import kernels
-from trainbridge.models.bridge import linearise
-from trainbridge.models.coupled import CoupledOptions, CoupledSolver, Passage, solve_coupled
-from trainbridge.models.banded import factor_spd
+from trainbridge.models.bridge.banded import factor_spd
+from trainbridge.models.bridge.linear import linearise
+from trainbridge.models.bridge.responses import section_responses
 from trainbridge.models.presets.beams import simple_beam
-from trainbridge.models.responses import section_responses
-from trainbridge.models.track import make_irregularity
-from trainbridge.models.trains import train_from_vehicles
-from trainbridge.models.vehicles import car_10dof, moving_force, moving_mass, sprung_mass
+from trainbridge.models.solvers import coupled_kernels as kernels
+from trainbridge.models.solvers.coupled import (
+    CoupledOptions,
+    CoupledSolver,
+    Passage,
+    solve_coupled,
+)
+from trainbridge.models.track.registry import make_irregularity
+from trainbridge.models.vehicles.registry import car_10dof, moving_force, moving_mass, sprung_mass
+from trainbridge.models.vehicles.trains import train_from_vehicles
 from trainbridge.orchestrator import factory, scenario
 
 pytestmark = pytest.mark.skipif(not kernels.available(), reason="numba is not installed")

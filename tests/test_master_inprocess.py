@@ -7,15 +7,16 @@ import ctypes
 import numpy as np
 import pytest
 
-from trainbridge.models.bridge import linearise
-from trainbridge.models.coupled import CoupledOptions, Passage, solve_coupled
-from trainbridge.models.partitioned import BridgeOperator, BridgeStepper, VehicleBlocks, VehicleStepper
+from trainbridge.models.bridge.linear import linearise
+from trainbridge.models.bridge.operator import BridgeOperator
+from trainbridge.models.bridge.responses import section_responses
 from trainbridge.models.presets.beams import simple_beam
-from trainbridge.models.responses import section_responses
-from trainbridge.models.track import make_irregularity
-from trainbridge.models.trains import train_from_vehicles
-from trainbridge.models.vehicles import moving_mass, sprung_mass
-from trainbridge.models.coupled import ResponseRecorder
+from trainbridge.models.solvers.coupled import CoupledOptions, Passage, ResponseRecorder, solve_coupled
+from trainbridge.models.solvers.partitioned import BridgeStepper
+from trainbridge.models.track.registry import make_irregularity
+from trainbridge.models.vehicles.registry import moving_mass, sprung_mass
+from trainbridge.models.vehicles.stepper import VehicleBlocks, VehicleStepper
+from trainbridge.models.vehicles.trains import train_from_vehicles
 from trainbridge.orchestrator.coupling import CouplingConfig
 from trainbridge.orchestrator.master import Instance, Master, MasterOptions, System
 

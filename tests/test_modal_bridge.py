@@ -4,14 +4,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trainbridge.models.bridge import linearise
-from trainbridge.models.coupled import CoupledOptions, Passage, solve_coupled
-from trainbridge.models.modal_bridge import ModalBasis, Reduction, eurocode_cutoff_hz
+from trainbridge.models.bridge.linear import linearise
+from trainbridge.models.bridge.modal_bridge import ModalBasis, Reduction, eurocode_cutoff_hz
+from trainbridge.models.bridge.responses import section_responses
 from trainbridge.models.presets.beams import simple_beam
-from trainbridge.models.responses import section_responses
-from trainbridge.models.track import make_irregularity
-from trainbridge.models.trains import train_from_vehicles
-from trainbridge.models.vehicles import moving_force
+from trainbridge.models.solvers.coupled import CoupledOptions, Passage, solve_coupled
+from trainbridge.models.track.registry import make_irregularity
+from trainbridge.models.vehicles.registry import moving_force
+from trainbridge.models.vehicles.trains import train_from_vehicles
 from trainbridge.orchestrator import factory, scenario
 
 # the Yang & Yau (1997) beam
@@ -30,7 +30,7 @@ def test_eurocode_cutoff_is_the_greatest_of_30_hz_one_and_a_half_f0_and_f3(freqs
 def test_axial_modes_do_not_count_as_f0_or_f3():
     """A planar beam of A = 1 m^2 has an axial mode at 11 Hz between its bending modes 1 (4.8 Hz)
     and 2 (19 Hz): f3 is the third bending mode (43 Hz), and n0 the first."""
-    from trainbridge.models.modal_bridge import first_bending_hz, vertical_modes
+    from trainbridge.models.bridge.modal_bridge import first_bending_hz, vertical_modes
 
     b = linearise(simple_beam(25.0, 20, 2.87e9, 2.9, 1.0, 2303.0), None)
     basis = ModalBasis.of(b, Reduction("modal"))

@@ -8,14 +8,14 @@ from dataclasses import asdict
 
 import numpy as np
 import pytest
-
 import test_fmus as FM  # tests/test_fmus.py: the FMPy instance helpers
-from cli_runs import run_summary  # tests/cli_runs.py
 import test_master_fmu as MF  # tests/test_master_fmu.py: the iterative master against the coupled solver
+from cli_runs import run_summary  # tests/cli_runs.py
+
 from trainbridge.fmus import build as B
 from trainbridge.fmus import interface as I
-from trainbridge.models.coupled import ResponseRecorder
-from trainbridge.models.modal_bridge import Reduction, make_operator
+from trainbridge.models.bridge.modal_bridge import Reduction, make_operator
+from trainbridge.models.solvers.coupled import ResponseRecorder
 from trainbridge.orchestrator import factory
 from trainbridge.orchestrator import scenario as sc
 from trainbridge.orchestrator.fmu_system import scenario_system

@@ -357,7 +357,7 @@ def test_progress_is_silent_for_short_runs_and_shown_for_long_ones(tty):
 # ----------------------------------------------------------------------------- profile interpolation
 def test_a_profile_given_by_its_corners_is_interpolated_linearly(tmp_path):
     """A 10 mm ramp from L/3 to L/2 on a 25 m beam, 4 points: linear gives the ramp exactly, no overshoot."""
-    from trainbridge.models.track_file import FileIrregularity
+    from trainbridge.models.track.measured import FileIrregularity
 
     L = 25.0
     path = tmp_path / "ramp.csv"
@@ -380,7 +380,11 @@ def test_a_profile_given_by_its_corners_is_interpolated_linearly(tmp_path):
 def test_the_recorder_keeps_every_kth_row_and_the_extremes_of_all():
     """Blocks of random rows with a separation in the third block: rows, extremes and the first
     separation equal those computed from all rows at once."""
-    from trainbridge.models.results import HistoryRecorder, _contact_range, detect_separation
+    from trainbridge.models.solvers.results import (
+        HistoryRecorder,
+        _contact_range,
+        detect_separation,
+    )
 
     rng = np.random.default_rng(3)
     n_steps, every, dt, x_range = 1000, 7, 0.01, (0.0, 50.0)
@@ -436,7 +440,7 @@ def test_the_solvers_hold_only_the_rows_asked_for(tmp_path, method):
 
 
 def test_a_profile_file_too_large_or_too_long_is_refused_before_parsing(tmp_path, monkeypatch):
-    from trainbridge.models import track_file
+    from trainbridge.models.track import measured as track_file
 
     path = tmp_path / "p.csv"
     path.write_text("x,r\n" + "".join(f"{k},0\n" for k in range(100)))

@@ -6,9 +6,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from trainbridge.models.bridge import linearise
-from trainbridge.models.presets.beams import simple_beam
-from trainbridge.models.responses import (
+from trainbridge.models.bridge.linear import linearise
+from trainbridge.models.bridge.responses import (
     PointLoadCorrection,
     Response,
     cable_response,
@@ -18,7 +17,8 @@ from trainbridge.models.responses import (
     response_row,
     section_responses,
 )
-from trainbridge.models.structure import MonitorPoint, Structure, Support
+from trainbridge.models.bridge.structure import MonitorPoint, Structure, Support
+from trainbridge.models.presets.beams import simple_beam
 
 L, NE, E, I, A, m = 20.0, 10, 3.0e10, 0.8, 2.0, 1.0e4
 EC, AC, H = 1.9e11, 4.0e-3, 8.0  # a vertical hanger from midspan to a fixed anchor H above

@@ -26,12 +26,12 @@ def read_csv(path: Path) -> list[dict]:
 
 def test_static_envelope_of_a_moving_force_is_the_closed_form():
     """R_s of a single moving force at midspan of a simple beam: P L / 4 and P L^3 / (48 EI)."""
-    from trainbridge.models.bridge import linearise
+    from trainbridge.models.bridge.linear import linearise
+    from trainbridge.models.bridge.responses import section_responses
+    from trainbridge.models.eurocode.impact import impact_factors, static_envelope
     from trainbridge.models.presets.beams import simple_beam
-    from trainbridge.models.responses import section_responses
-    from trainbridge.models.trains import train_from_vehicles
-    from trainbridge.models.vehicles import moving_force
-    from trainbridge.models.impact import impact_factors, static_envelope
+    from trainbridge.models.vehicles.registry import moving_force
+    from trainbridge.models.vehicles.trains import train_from_vehicles
 
     L, E, I, P = 30.0, 3.5e10, 3.0, 2.0e5
     s = simple_beam(L, 12, E, I, 5.0, 1.5e4)
@@ -114,7 +114,7 @@ def test_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
 
 
 def test_a_study_run_keeping_only_extremes_gives_the_impact_factors_of_every_step():
-    from trainbridge.models.impact import impact_factors
+    from trainbridge.models.eurocode.impact import impact_factors
     from trainbridge.orchestrator.run import simulate
     from trainbridge.orchestrator.study import _static, run_scenario_of
 

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trainbridge.models.coupled import SolverDivergedError
-from trainbridge.models.statics import StaticsError
+from trainbridge.models.bridge.statics import StaticsError
+from trainbridge.models.solvers.coupled import SolverDivergedError
 from trainbridge.orchestrator.archive import UnsafeArchiveError
 from trainbridge.orchestrator.cli import main
 from trainbridge.orchestrator.coupling.errors import CouplingDivergedError, CouplingError

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from trainbridge.models.kinematics import rail_motion
-from trainbridge.models.track import SPECTRA, make_irregularity
+from trainbridge.models.contact.rail import rail_motion
+from trainbridge.models.track.registry import SPECTRA, make_irregularity
 
 X0, X1 = 0.0, 750.0
 

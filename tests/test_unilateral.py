@@ -15,13 +15,19 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from trainbridge.models import kernels
-from trainbridge.models.bridge import linearise
-from trainbridge.models.coupled import CoupledOptions, CoupledSolver, Passage, solve_coupled, step_block
+from trainbridge.models.bridge.linear import linearise
+from trainbridge.models.bridge.responses import section_responses
 from trainbridge.models.presets.beams import simple_beam
-from trainbridge.models.responses import section_responses
-from trainbridge.models.trains import train_from_vehicles
-from trainbridge.models.vehicles import car_10dof, moving_mass, sprung_mass
+from trainbridge.models.solvers import coupled_kernels as kernels
+from trainbridge.models.solvers.coupled import (
+    CoupledOptions,
+    CoupledSolver,
+    Passage,
+    solve_coupled,
+    step_block,
+)
+from trainbridge.models.vehicles.registry import car_10dof, moving_mass, sprung_mass
+from trainbridge.models.vehicles.trains import train_from_vehicles
 
 G = 9.81
 M_S, M_W, K_S = 5000.0, 1000.0, 1.0e6  # kg, kg, N/m
@@ -228,10 +234,10 @@ def _one_wheel_step(kernel: str, start, m=1000.0, h=1e-3):
     """A wheel over a flat rail at rest (z = 0: no bridge, no irregularity) with a car's law
     ``F = F0 + A_z z + A_zd zd + m zdd``; ``start = (air, z, zd, zdd)`` of the wheel. Returns
     ``(F, (z, zd), air)`` at the end of the step."""
-    from trainbridge.models.contact import active_set_solve
-    from trainbridge.models.contact_kernels import active_set_step
-    from trainbridge.models.coupled import ContactCoefficients
+    from trainbridge.models.contact.compiled import active_set_step
+    from trainbridge.models.contact.laws import active_set_solve
     from trainbridge.models.integrators import make_integrator
+    from trainbridge.models.solvers.coupled import ContactCoefficients
 
     nm = make_integrator("newmark")
     ca, cv = nm.coefficients(h)
@@ -282,7 +288,7 @@ def test_a_wheel_below_the_rail_lands_only_when_coming_down(kernel):
 
 
 def test_flights_are_counted_across_blocks_and_left_open_at_the_end():
-    from trainbridge.models.contact import ContactEventRecorder
+    from trainbridge.models.contact.laws import ContactEventRecorder
 
     air = np.zeros((12, 2), dtype=bool)
     air[1:4, 0] = True   # steps 2-4 in the air, back on the rail at step 5

@@ -9,21 +9,22 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
 import test_fmus as FM  # tests/test_fmus.py: the FMPy instance helpers
 import test_master_fmu as MF  # tests/test_master_fmu.py: the iterative master's FMU folder
+from scipy.integrate import solve_ivp
+
 from trainbridge.fmus import build as B
 from trainbridge.fmus import interface as I
-from trainbridge.models.bridge import linearise
-from trainbridge.models.partitioned import BridgeOperator, BridgeStepper
+from trainbridge.models.bridge.linear import linearise
+from trainbridge.models.bridge.operator import BridgeOperator
+from trainbridge.models.contact.partitioned import resting_wheels
 from trainbridge.models.presets.beams import simple_beam
-from trainbridge.models.track import make_irregularity
-from trainbridge.models.wheelsets import resting_wheels
+from trainbridge.models.solvers.partitioned import BridgeStepper
+from trainbridge.models.track.registry import make_irregularity
 from trainbridge.orchestrator import master as M
 from trainbridge.orchestrator import scenario as sc
-from trainbridge.orchestrator.coupling import CouplingConfig, CouplingEngine
 from trainbridge.orchestrator.cosim import run_cosimulation
+from trainbridge.orchestrator.coupling import CouplingConfig, CouplingEngine
 from trainbridge.orchestrator.fmpy_slave import FmpyLoader
 from trainbridge.orchestrator.fmu_system import scenario_system
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from cli_runs import run_summary
+
 from trainbridge.orchestrator import scenario as sc
 from trainbridge.orchestrator import study
 from trainbridge.orchestrator.cli import main

@@ -13,16 +13,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmu_sources import build_script_fmu, third_party_sprung_mass  # tests/fmu_sources.py
 
 from trainbridge.orchestrator import archive, fmpy_slave
 from trainbridge.orchestrator import scenario as sc
 from trainbridge.orchestrator.archive import UnpackCache, declared_size
 from trainbridge.orchestrator.cosim import run_cosimulation
 from trainbridge.orchestrator.errors import FMUError, classify
-from trainbridge.orchestrator.fmu_checks import (FMUCheckError, library_path, variable_problems,
-                                                 vehicle_requirements)
-
-from fmu_sources import build_script_fmu, third_party_sprung_mass  # tests/fmu_sources.py
+from trainbridge.orchestrator.fmu_checks import FMUCheckError, library_path, variable_problems, vehicle_requirements
 
 DATA = Path(__file__).parent / "data" / "master"
 pytestmark = pytest.mark.integration

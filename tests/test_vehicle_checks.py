@@ -16,13 +16,14 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from trainbridge.models import simple_vehicles, vehicles
-from trainbridge.models.vehicles import (
+from trainbridge.models.presets.paper import locomotive
+from trainbridge.models.vehicles import registry as vehicles
+from trainbridge.models.vehicles import simple as simple_vehicles
+from trainbridge.models.vehicles.registry import (
     CarParameters,
     Vehicle,
     car_10dof,
     contact_force,
-    locomotive,
     moving_force,
     moving_force_4axle,
     moving_mass,
@@ -375,7 +376,7 @@ def test_car_dof_names_defaults_and_options():
 
 
 def test_car_logs_when_rayleigh_replaces_a_dashpot(caplog):
-    logger = "trainbridge.models.car10dof"
+    logger = "trainbridge.models.vehicles.car10dof"
     with caplog.at_level(logging.INFO, logger=logger):
         car_10dof(**{**CAR, "c_1": 0.0}, rayleigh_beta=0.002, name="loco")
     assert [r.getMessage() for r in caplog.records if r.name == logger] == [

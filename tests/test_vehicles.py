@@ -11,15 +11,21 @@ import math
 import numpy as np
 import pytest
 
-from trainbridge.models import kinematics, trains, vehicles
-from trainbridge.models.vehicle_specs import VehicleSpec, paper_train_specs, train_from_specs, vehicle_from_spec
-from trainbridge.models.vehicles import (
+from trainbridge.models.presets.paper import carriage, locomotive, table3_rayleigh
+from trainbridge.models.presets.vehicle_specs import (
+    VehicleSpec,
+    paper_train_specs,
+    train_from_specs,
+    vehicle_from_spec,
+)
+from trainbridge.models.solvers import kinematics
+from trainbridge.models.vehicles import registry as vehicles
+from trainbridge.models.vehicles import trains
+from trainbridge.models.vehicles.registry import (
     CarParameters,
     Vehicle,
     car_10dof,
-    carriage,
     contact_force,
-    locomotive,
     moving_force,
     moving_force_4axle,
     moving_mass,
@@ -28,7 +34,6 @@ from trainbridge.models.vehicles import (
     sprung_2axle,
     sprung_4axle,
     sprung_mass,
-    table3_rayleigh,
 )
 
 G = 9.81

@@ -5,8 +5,8 @@ the contact forces ``Fc[k]`` (the wheelsets, masses ``m_w[k]``, ride with the br
 and the monitored responses at the end of the step. The bridge (M, C, K, deck interpolation,
 structure for the response rows), the responses and the irregularity are resources of the FMU.
 The parameters ``reduction, modes, cutoff_hz, static_correction`` choose the full FE model or its
-lowest modes (``models.modal_bridge.make_operator``); the state is then modal. ``contact = 1``
-(unilateral) lets wheels leave the rail (``models.wheelsets``): the wheels' state (``airborne`` and
+lowest modes (``models.bridge.modal_bridge.make_operator``); the state is then modal. ``contact = 1``
+(unilateral) lets wheels leave the rail (``models.contact.partitioned``): the wheels' state (``airborne`` and
 their own ``z, zd, zdd``) is then part of the state dict, and ``airborne[k]`` says which fly.
 """
 from __future__ import annotations
@@ -15,7 +15,6 @@ import math
 
 import numpy as np
 from pythonfmu.enums import Fmi2Status
-
 from tb_resources import read_bridge
 from tb_slavebase import TrainbridgeSlave, all_finite, frozen
 from tb_store import remember
@@ -41,8 +40,8 @@ class TrainbridgeBridge(TrainbridgeSlave):
         spec = dict(cfg["irregularity"])
         if spec.get("kind") == "file":
             spec["path"] = str(self.res / spec["path"])
-        self.irregularity = models.track.make_irregularity(spec, *self.bridge.x_range)
-        responses = [models.responses.Response(r["quantity"], r["name"], int(r["element"]), float(r["xi"]))
+        self.irregularity = models.track.registry.make_irregularity(spec, *self.bridge.x_range)
+        responses = [models.bridge.responses.Response(r["quantity"], r["name"], int(r["element"]), float(r["xi"]))
                      for r in cfg["responses"]]
         self._responses = responses
         self.lazy_from = self.vr[cfg["responses"][0]["output"]] if responses else len(self.variables)
@@ -51,12 +50,12 @@ class TrainbridgeBridge(TrainbridgeSlave):
         dt = p["dt"]
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt = {dt!r}: expected a positive step in s")
-        self._reduction = models.modal_bridge.Reduction(**self.interface.reduction_fields(p))
+        self._reduction = models.bridge.modal_bridge.Reduction(**self.interface.reduction_fields(p))
         op, _ = self.operator(dt)
         # responses = R d + C(x) F (C: point-load correction of the section forces at element ends,
         # non-zero only for wheels on their deck elements); modal: R Phi eta plus the truncated
         # modes' static response (the mode shapes are the same for every step size)
-        self._recorder = models.coupled.ResponseRecorder(self.bridge, responses, op)
+        self._recorder = models.solvers.coupled.ResponseRecorder(self.bridge, responses, op)
         u = op.initial_state()
         K = int(cfg["n_slots"])
         if [self.vr[f"{b}[1]"] for b in ("x", "v", "F", "z", "zd", "zdd", "Fc")] != [k * K for k in range(7)]:
@@ -79,24 +78,24 @@ class TrainbridgeBridge(TrainbridgeSlave):
         x, v, F = self.inputs("x", "v", "F")
         self.finite("slot inputs x, v, F", x, v, F)
         pts = self.bridge.deck_interpolation(x)
-        kin = models.kinematics.wheel_kinematics(pts, *(op.physical(a) for a in u), v, self.irregularity.evaluate(x))
+        kin = models.contact.rail.wheel_kinematics(pts, *(op.physical(a) for a in u), v, self.irregularity.evaluate(x))
         frozen(*u, x, F)  # at rest: the contact force is the wheelset force (no inertia yet)
         self.state.update(u=u, hist=None, hist_h=dt, resp_x=x, resp_F=F, lazy=True, pending=False, wheels=None)
         self._map = None  # (history, h, positions and speeds, A, b): the step's affine map, see step
         if self._unilateral:  # every wheel at rest on the rail
-            wheels = models.wheelsets.resting_wheels(*kin)
+            wheels = models.contact.partitioned.resting_wheels(*kin)
             frozen(*wheels)
             self.state["wheels"] = wheels
         self._outputs(kin, F)
 
     def operator(self, h: float):
         """``(operator, BridgeStepper)`` for step ``h`` (factorised once per step size); the operator
-        of the full model or of its modes (``models.modal_bridge.make_operator``)."""
+        of the full model or of its modes (``models.bridge.modal_bridge.make_operator``)."""
         pair = self._operators.get(h)
         if pair is None:
             models = self.models()
-            op = models.modal_bridge.make_operator(self.bridge, h, "newmark", self._reduction)
-            pair = (op, models.partitioned.BridgeStepper(op, self.irregularity))
+            op = models.bridge.modal_bridge.make_operator(self.bridge, h, "newmark", self._reduction)
+            pair = (op, models.solvers.partitioned.BridgeStepper(op, self.irregularity))
             remember(self._operators, h, pair)
         return pair
 
@@ -167,7 +166,7 @@ class TrainbridgeBridge(TrainbridgeSlave):
         st["resp_x"], st["resp_F"], st["lazy"] = x, F_c, True
 
     def _unilateral_step(self, hist, h: float, key: bytes) -> np.ndarray:
-        """The outputs of a step with unilateral contact (``models.wheelsets.settle``); returns the
+        """The outputs of a step with unilateral contact (``models.contact.partitioned.settle``); returns the
         map's ``A`` of the set chosen, whose ``z, zd`` rows are the step Jacobian.
 
         The maps by active set are made once per history, step size, slot positions and speeds and
@@ -181,7 +180,7 @@ class TrainbridgeBridge(TrainbridgeSlave):
             _, stepper = self.operator(h)
             maps = stepper.contact_maps(hist, w[:K], w[K : 2 * K], self._m_w, wheels)
             cached = self._map = (hist, h, key, wheels, maps)  # holds hist and wheels: their ids are not reused
-        airborne, A, y = self.models().wheelsets.settle(cached[4], w[2 * K :], wheels[0], self._m_w, w[:K])
+        airborne, A, y = self.models().contact.partitioned.settle(cached[4], w[2 * K :], wheels[0], self._m_w, w[:K])
         self._out[:] = y
         self._air_out[:] = airborne
         new = (airborne, y[:K].copy(), y[K : 2 * K].copy(), y[2 * K : 3 * K].copy())
@@ -197,11 +196,11 @@ class TrainbridgeBridge(TrainbridgeSlave):
 
     def refresh(self) -> None:
         """Responses at the current time: ``R d`` plus the point-load correction of the contact forces
-        (``models.coupled.ResponseRecorder``, as the coupled solver records them).
+        (``models.solvers.coupled.ResponseRecorder``, as the coupled solver records them).
 
         Evaluated on the first ``getReal`` of a response after a step (a master iterating within
         a step reads them once, not per iteration). Only wheels on the deck elements of corrected
-        section forces enter the correction (``models.responses.PointLoadCorrection``).
+        section forces enter the correction (``models.bridge.responses.PointLoadCorrection``).
         """
         st = self.state
         n = len(self._responses)

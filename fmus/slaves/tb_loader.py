@@ -15,8 +15,8 @@ from pathlib import Path
 
 
 def _load(name: str, location: Path, package: Path | None = None):
-    """Import ``location`` as ``name`` (a package from folder ``package``, all its top-level
-    modules at once); on failure nothing of ``name`` stays in ``sys.modules``."""
+    """Import ``location`` as ``name`` (a package from folder ``package``, all its
+    modules, subpackages included, at once); on failure nothing of ``name`` stays in ``sys.modules``."""
     if name in sys.modules:
         return sys.modules[name]
     extra = {"submodule_search_locations": [str(package)]} if package is not None else {}
@@ -27,9 +27,12 @@ def _load(name: str, location: Path, package: Path | None = None):
     sys.modules[name] = module
     try:
         spec.loader.exec_module(module)
-        for f in sorted(package.glob("*.py")) if package is not None else ():
-            if f.stem != "__init__":
-                importlib.import_module(f"{name}.{f.stem}")
+        for f in sorted(package.rglob("*.py")) if package is not None else ():
+            parts = f.relative_to(package).with_suffix("").parts
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            if parts and "__pycache__" not in parts:
+                importlib.import_module(".".join((name,) + parts))
     except BaseException:
         for key in [k for k in sys.modules if k == name or k.startswith(name + ".")]:
             sys.modules.pop(key, None)

@@ -36,11 +36,9 @@ from xml.etree.ElementTree import Element, SubElement
 import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
-
 from tb_loader import load_module, load_package
 from tb_resources import MANIFEST, decode, encode
 from tb_store import VariableStore
-
 
 _incref = ctypes.pythonapi.Py_IncRef
 _incref.argtypes = [ctypes.py_object]

@@ -1,7 +1,7 @@
 """Vehicle FMU ``moving_mass_4axle``: a car as four moving masses (Figure 13c).
 
 Thin wrapper: the vehicle is built from the FMU parameters through the vendored
-``models.vehicle_specs`` and stepped by ``models.partitioned.VehicleStepper`` (see
+``models.presets.vehicle_specs`` and stepped by ``models.vehicles.stepper.VehicleStepper`` (see
 ``tb_vehiclebase.TrainbridgeVehicle``).
 """
 from __future__ import annotations

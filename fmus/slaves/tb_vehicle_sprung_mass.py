@@ -1,7 +1,7 @@
 """Vehicle FMU ``sprung_mass``: a single-axle sprung mass on a spring-damper over a wheel mass.
 
 Thin wrapper: the vehicle is built from the FMU parameters through the vendored
-``models.vehicle_specs`` and stepped by ``models.partitioned.VehicleStepper`` (see
+``models.presets.vehicle_specs`` and stepped by ``models.vehicles.stepper.VehicleStepper`` (see
 ``tb_vehiclebase.TrainbridgeVehicle``).
 """
 from __future__ import annotations

@@ -2,16 +2,15 @@
 
 Copied into every FMU (as ``_tb_vehiclebase_<hash>``). A vehicle slave script only names its
 model (:attr:`TrainbridgeVehicle.MODEL`): the car is built from the FMU parameters through the
-vendored ``models.vehicle_specs`` (``interface.spec_fields`` maps the parameters to a
+vendored ``models.presets.vehicle_specs`` (``interface.spec_fields`` maps the parameters to a
 ``VehicleSpec``, the same description the builder derived them from), and stepped with the
-map probed from ``models.partitioned.VehicleStepper``.
+map probed from ``models.vehicles.stepper.VehicleStepper``.
 """
 from __future__ import annotations
 
 import dataclasses
 
 import numpy as np
-
 from tb_slavebase import TrainbridgeSlave, all_finite
 from tb_store import remember
 
@@ -21,11 +20,11 @@ class TrainbridgeVehicle(TrainbridgeSlave):
 
     Subclasses set :attr:`MODEL` (a key of ``interface.VEHICLE_KINDS``); :meth:`make_vehicle`
     builds one car from the parameters. The consist size is a build option (``n_cars`` in
-    the manifest); the cars are coupled as :func:`models.trains.train_from_vehicles` couples them.
+    the manifest); the cars are coupled as :func:`models.vehicles.trains.train_from_vehicles` couples them.
 
     Stepping: a Newmark (or any linear one-step) step of a car is affine in its state at ``t``
     and its wheel motion at ``t + h``. The map is probed once per step size from
-    ``models.partitioned.VehicleStepper`` (unit states and inputs, static loads apart) and every
+    ``models.vehicles.stepper.VehicleStepper`` (unit states and inputs, static loads apart) and every
     ``doStep`` is one matrix product for all cars::
 
         [F | q, qd, qdd](t + h) = [q, qd, qdd (t) | z, zd (t + h) | 1] @ T
@@ -66,8 +65,8 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         return self.interface.vehicle_variables(self.MODEL, self.manifest.get("defaults"), self.n_cars)
 
     def make_vehicle(self, models, p: dict):
-        """One car from the parameter values ``p``, through ``models.vehicle_specs``."""
-        S = models.vehicle_specs
+        """One car from the parameter values ``p``, through ``models.presets.vehicle_specs``."""
+        S = models.presets.vehicle_specs
         return S.vehicle_from_spec(S.VehicleSpec(**self.interface.spec_fields(self.MODEL, p)))
 
     # --- the affine step map -----------------------------------------------------------------
@@ -80,7 +79,7 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         return T
 
     def _probe(self, h: float) -> np.ndarray:
-        P = self.models().partitioned
+        P = self.models().vehicles.stepper
         b = self._blocks
         st = P.VehicleStepper(dataclasses.replace(b, static_loads=np.zeros_like(b.static_loads)), h, "newmark")
         nu, na = self._nu, self._na
@@ -117,15 +116,15 @@ class TrainbridgeVehicle(TrainbridgeSlave):
             self.finite(key, np.array(p[key]))
         if p["dt"] <= 0:
             raise ValueError(f"dt = {p['dt']!r}: expected a positive step in s")
-        consist = models.trains.train_from_vehicles([car] * n)  # axle offsets behind the leading axle
+        consist = models.vehicles.trains.train_from_vehicles([car] * n)  # axle offsets behind the leading axle
         self._offsets = np.array(consist.axle_offsets, dtype=float)
-        self._blocks = models.partitioned.VehicleBlocks.of(car)
+        self._blocks = models.vehicles.stepper.VehicleBlocks.of(car)
         self._nu, self._na, self._n = car.n_upper, na, n
         self._x0, self._speed = p["x0"], p["speed"]
         self._maps = {}
         self.step_map(p["dt"])
         # state at rest in static equilibrium; wheelset forces of the start inputs (eq. 9 less m_w z'')
-        st = models.partitioned.VehicleStepper(self._blocks, p["dt"], "newmark")
+        st = models.vehicles.stepper.VehicleStepper(self._blocks, p["dt"], "newmark")
         q0 = st.initial_state()
         z, zd = (w.reshape(n, na) for w in self.inputs("z", "zd"))
         F = np.concatenate([st.contact_force(q0, z[c], zd[c], np.zeros(na)) for c in range(n)])

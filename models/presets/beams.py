@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..structure import MonitorPoint, Structure, Support
+from ..bridge.structure import MonitorPoint, Structure, Support
 
 
 def _check_positive(name: str, value: float) -> float:

@@ -14,8 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from ..bridge.linear import Damping
+from ..bridge.structure import MonitorPoint, Structure, Support, Tie
 from ..checks import positive
-from ..structure import MonitorPoint, Structure, Support, Tie
+from ..constants import G_DEFAULT
 
 # --- piers and towers along the deck (m), public span arrangement of Kap Shui Mun Bridge
 X_PIER_A, X_PIER_B, X_TOWER_C, X_TOWER_D, X_PIER_E, X_PIER_F = 0.0, 80.0, 160.0, 590.0, 670.0, 750.0
@@ -207,9 +209,6 @@ def paper_bridge() -> Structure:
 
 # --- the train and the damping: Tables 2 and 3
 
-#: Gravitational acceleration, m/s^2: the project default unless a scenario sets another value.
-G_DEFAULT = 9.81
-
 #: Table 2, the locomotive in SI: t -> kg, t m^2 -> kg m^2, kN/m -> N/m (x 1000). The paper gives
 #: no suspension damping coefficients (``c_1 = c_2 = 0``): the cars have Rayleigh damping (Table 3).
 TABLE2_LOCOMOTIVE = MappingProxyType({
@@ -273,7 +272,7 @@ def locomotive(damping_case: int = 1, g: float = G_DEFAULT) -> dict[str, Any]:
     Returns
     -------
     dict
-        Keyword arguments of :func:`~trainbridge.models.vehicles.car_10dof` (also accepted by the
+        Keyword arguments of :func:`~trainbridge.models.vehicles.registry.car_10dof` (also accepted by the
         simplified models).
     """
     return _paper_car("locomotive", damping_case, g)
@@ -321,3 +320,11 @@ TABLE5_MAX_IMPACT: dict[str, tuple[tuple[str, float], ...]] = {
     "tension:cable33": (("0.03", 100), ("0.22", 100)),
     "tension:cable44": (("0.02", 90), ("0.08", 90)),
 }
+
+
+def paper_damping(case: int) -> Damping:
+    """Bridge damping of section 5.1's damping case: 1 = Table 3, 2 = half of it, 3 = none."""
+    if case not in DAMPING_FACTOR:
+        raise ValueError(f"damping_case must be 1, 2 or 3, got {case!r}")
+    a, b = TABLE3_BRIDGE_RAYLEIGH
+    return Damping(rayleigh=(a * DAMPING_FACTOR[case], b * DAMPING_FACTOR[case]))

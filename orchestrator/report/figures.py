@@ -18,8 +18,20 @@ import numpy as np
 
 from ..io import atomic_write_bytes
 from .data import StudyData
-from .layout import (ALONG_FILE, DECK_ORDER, FIGURES, METHOD_MARKERS, METHODS_FILE, REFERENCE_MODEL, SYMBOLS,
-                     TOWER_SECTIONS, TRAIN_LABELS, FigureSpec, Series, describe)
+from .layout import (
+    ALONG_FILE,
+    DECK_ORDER,
+    FIGURES,
+    METHOD_MARKERS,
+    METHODS_FILE,
+    REFERENCE_MODEL,
+    SYMBOLS,
+    TOWER_SECTIONS,
+    TRAIN_LABELS,
+    FigureSpec,
+    Series,
+    describe,
+)
 
 if TYPE_CHECKING:  # matplotlib is imported when a figure is drawn, not with the report
     from matplotlib.figure import Figure

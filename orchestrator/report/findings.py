@@ -13,8 +13,21 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .data import Peak, StudyData, peak_ratio
-from .layout import (CASE_SERIES, CASES, MAIN_SPAN, MODEL_RESPONSES, MODEL_SERIES, PAPER, SHORT_CABLES, SIDE_SPAN,
-                     TABLE4_PAPER, TABLE5_PAPER, TOWER, TRAIN_SERIES, Series)
+from .layout import (
+    CASE_SERIES,
+    CASES,
+    MAIN_SPAN,
+    MODEL_RESPONSES,
+    MODEL_SERIES,
+    PAPER,
+    SHORT_CABLES,
+    SIDE_SPAN,
+    TABLE4_PAPER,
+    TABLE5_PAPER,
+    TOWER,
+    TRAIN_SERIES,
+    Series,
+)
 
 if TYPE_CHECKING:
     from .tables import Table

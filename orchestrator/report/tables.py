@@ -14,8 +14,20 @@ from typing import Any
 import numpy as np
 
 from .data import Peak, StudyData, peak_ratio
-from .layout import (CASE_SERIES, CASES, METHODS_TABLE, MISSING, MODEL_RESPONSES, MODEL_SERIES, SEPARATION_MARK,
-                     TABLE4_PAPER, TABLE5_PAPER, TRAIN_SERIES, Series, describe)
+from .layout import (
+    CASE_SERIES,
+    CASES,
+    METHODS_TABLE,
+    MISSING,
+    MODEL_RESPONSES,
+    MODEL_SERIES,
+    SEPARATION_MARK,
+    TABLE4_PAPER,
+    TABLE5_PAPER,
+    TRAIN_SERIES,
+    Series,
+    describe,
+)
 
 
 # ----------------------------------------------------------------------------- formatting
@@ -246,7 +258,7 @@ def _record(key: str, p: Peak, **extra: Any) -> dict:
 
 def table_code(data: StudyData, method: str | None, quick: bool) -> Table:
     """Per configuration: the largest 1 + I beside EN 1991-2's factors, and the deck acceleration."""
-    from trainbridge.models.deck_acceleration import LIMITS_M_S2
+    from trainbridge.models.solvers.deck_acceleration import LIMITS_M_S2
 
     t = Table("en1991_check", "Computed dynamic factors beside EN 1991-2, and the deck acceleration",
               ["configuration", "largest 1 + I (response @ km/h)", "Phi_2", "Phi_3", "1 + phi' + 0.5 phi'' there",

@@ -13,13 +13,18 @@ import numpy as np
 
 
 def cases():
-    from trainbridge.models.bridge import linearise
-    from trainbridge.models.coupled import CoupledOptions, Passage, solve_coupled
+    from trainbridge.models.bridge.linear import linearise
+    from trainbridge.models.bridge.responses import section_responses
     from trainbridge.models.presets.beams import simple_beam
-    from trainbridge.models.responses import section_responses
-    from trainbridge.models.track import make_irregularity
-    from trainbridge.models.trains import train_from_vehicles
-    from trainbridge.models.vehicles import car_10dof, moving_force, moving_mass, sprung_mass
+    from trainbridge.models.solvers.coupled import CoupledOptions, Passage, solve_coupled
+    from trainbridge.models.track.registry import make_irregularity
+    from trainbridge.models.vehicles.registry import (
+        car_10dof,
+        moving_force,
+        moving_mass,
+        sprung_mass,
+    )
+    from trainbridge.models.vehicles.trains import train_from_vehicles
     from trainbridge.orchestrator import factory, scenario
 
     s = simple_beam(25.0, 20, 2.87e9, 2.9, 1.0e3, 2303.0)

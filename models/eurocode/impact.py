@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bridge import LinearBridge
-from .responses import Response, influence_lines
-from .trains import Train
+from ..bridge.linear import LinearBridge
+from ..bridge.responses import Response, influence_lines
+from ..vehicles.trains import Train
 
 
 @dataclass(frozen=True)

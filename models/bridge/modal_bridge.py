@@ -28,11 +28,11 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .bridge import LinearBridge
-from .integrators import make_integrator
-from .kinematics import deck_space
+from ..integrators import make_integrator
+from .deck_table import deck_space
+from .linear import LinearBridge
 from .modal import natural_modes
-from .partitioned import BridgeOperator
+from .operator import BridgeOperator
 
 log = logging.getLogger(__name__)
 
@@ -197,7 +197,7 @@ class _DiagonalFactor:
 class ModalOperator:
     """The effective modal matrix and the deck-space compliance of a modal bridge.
 
-    The interface of :class:`~trainbridge.models.partitioned.BridgeOperator` over modal
+    The interface of :class:`~trainbridge.models.solvers.partitioned.BridgeOperator` over modal
     coordinates: states are ``(eta, eta', eta'')``, ``Zfull`` is ``Keff_m^-1 Phi_dd^T``
     (N, n_dd + 1), ``Zdd`` the deck compliance and :meth:`deck_values` the deck values of modal
     vectors.

@@ -1,9 +1,9 @@
 """Vehicle specifications: the one way from "model name + preset or parameters" to a Vehicle.
 
-A :class:`VehicleSpec` names a model of the registry :data:`~trainbridge.models.vehicles.VEHICLE_MODELS`
+A :class:`VehicleSpec` names a model of the registry :data:`~trainbridge.models.vehicles.registry.VEHICLE_MODELS`
 and either one of the paper's cars (Table 2, ``"locomotive"`` or ``"carriage"``, with its damping
 case of Table 3) or the model's explicit parameters. :func:`vehicle_from_spec` builds the
-:class:`~trainbridge.models.vehicles.Vehicle`, :func:`train_from_specs` a whole train, and
+:class:`~trainbridge.models.vehicles.registry.Vehicle`, :func:`train_from_specs` a whole train, and
 :func:`paper_train_specs` gives the specs of the paper's train (a locomotive and seven carriages,
 or the solitary locomotive).
 """
@@ -13,9 +13,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .trains import PAPER_N_CARRIAGES, Train, train_from_vehicles
-from .presets.paper import G_DEFAULT, carriage, locomotive
-from .vehicles import CAR_MODELS, VEHICLE_MODELS, Vehicle, build_vehicle
+from ..constants import G_DEFAULT
+from ..vehicles.registry import CAR_MODELS, VEHICLE_MODELS, Vehicle, build_vehicle
+from ..vehicles.trains import PAPER_N_CARRIAGES, Train, train_from_vehicles
+from .paper import carriage, locomotive
 
 __all__ = ["VehicleSpec", "PAPER_CARS", "vehicle_from_spec", "train_from_specs", "paper_train_specs"]
 
@@ -30,7 +31,7 @@ class VehicleSpec:
     Parameters
     ----------
     model : str
-        Key of :data:`~trainbridge.models.vehicles.VEHICLE_MODELS`, e.g. ``"car_10dof"``.
+        Key of :data:`~trainbridge.models.vehicles.registry.VEHICLE_MODELS`, e.g. ``"car_10dof"``.
     preset : {"locomotive", "carriage"} or None
         One of the paper's cars (Table 2) for a car model; None for explicit parameters.
     damping_case : {1, 2, 3}
@@ -111,7 +112,7 @@ def paper_train_specs(
     Parameters
     ----------
     model : str, default "car_10dof"
-        Car model of every vehicle (one of :data:`~trainbridge.models.vehicles.CAR_MODELS`).
+        Car model of every vehicle (one of :data:`~trainbridge.models.vehicles.registry.CAR_MODELS`).
     damping_case : {1, 2, 3}
         Table 3 Rayleigh constants, half of them, or zero.
     n_carriages : int, default 7

@@ -1,12 +1,13 @@
 """The compiled contact system of a step: elimination, and the active set of unilateral contact.
 
-See :mod:`~trainbridge.models.contact` for the law and
-:func:`~trainbridge.models.contact.active_set_solve` for the same algebra written with numpy
+See :mod:`~trainbridge.models.contact.laws` for the law and
+:func:`~trainbridge.models.contact.laws.active_set_solve` for the same algebra written with numpy
 (the reference the tests hold this one to).
 """
 from __future__ import annotations
 
-from .jit import jit as _jit, u as _u
+from ..jit import jit as _jit
+from ..jit import u as _u
 
 
 @_jit
@@ -133,14 +134,14 @@ def active_set_step(Bsp, A_z, A_zd, m_w, coef, F0, r, r1, r2, Q, P3, air, wst, p
     m_w : ndarray (na,)
         Wheel masses, kg.
     coef : ndarray (9,)
-        As in :func:`~trainbridge.models.kernels.newmark_block` (``ca, cv, speed`` and the
+        As in :func:`~trainbridge.models.solvers.coupled_kernels.newmark_block` (``ca, cv, speed`` and the
         history coefficients).
     F0 : ndarray (na,)
         State part of the contact law, N.
     r, r1, r2 : ndarray (na,)
         Irregularity under the wheels (m, -, 1/m).
     Q, P3 : ndarray (3, na, na), (3, na, 3)
-        As in :func:`~trainbridge.models.contact.active_set_solve`.
+        As in :func:`~trainbridge.models.contact.laws.active_set_solve`.
     air : ndarray of int8 (na,)
         Wheels in the air at the start of the step; overwritten with those over it.
     passes : int

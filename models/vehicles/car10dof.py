@@ -1,7 +1,7 @@
 """The paper's 4-axle, 10-DOF car (Figure 1, Appendix A: eqs. A20-A39).
 
 :class:`CarParameters` holds the Table 2 symbols; :func:`car_10dof` builds the
-:class:`~trainbridge.models.vehicle_base.Vehicle` with the mass matrices A32-A33 and the suspension
+:class:`~trainbridge.models.vehicles.base.Vehicle` with the mass matrices A32-A33 and the suspension
 matrices A34-A39. The paper's locomotive and carriage data are in
 :mod:`trainbridge.models.presets.paper`.
 """
@@ -15,9 +15,10 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from .checks import nonnegative as _nonnegative, positive as _positive
-from .presets.paper import G_DEFAULT
-from .vehicle_base import Vehicle
+from ..checks import nonnegative as _nonnegative
+from ..checks import positive as _positive
+from ..constants import G_DEFAULT
+from .base import Vehicle
 
 __all__ = ["CarParameters", "car_10dof", "car_10dof_from"]
 

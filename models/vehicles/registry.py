@@ -1,15 +1,15 @@
 """Vehicle models: the registry of every model of a rail vehicle, and its public names.
 
 The generic :class:`Vehicle` and the contact force of eq. (9) are in
-:mod:`~trainbridge.models.vehicle_base`; the models are built by
+:mod:`~trainbridge.models.vehicles.base`; the models are built by
 
-* :func:`car_10dof` -- the paper's 4-axle, 10-DOF car (:mod:`~trainbridge.models.car10dof`,
-  Appendix A), with the presets :func:`locomotive` and :func:`carriage` (Tables 2 and 3,
+* :func:`car_10dof` -- the paper's 4-axle, 10-DOF car (:mod:`~trainbridge.models.vehicles.car10dof`,
+  Appendix A; the paper's locomotive and carriage, Tables 2 and 3, are in
   :mod:`~trainbridge.models.presets.paper`);
 * :func:`sprung_mass`, :func:`moving_mass`, :func:`moving_force` -- single-axle models, and
   :func:`sprung_4axle`, :func:`sprung_2axle`, :func:`moving_mass_4axle`,
   :func:`moving_force_4axle` -- the simplified models of section 5.3 (Figure 13)
-  (:mod:`~trainbridge.models.simple_vehicles`).
+  (:mod:`~trainbridge.models.vehicles.simple`).
 
 :data:`CAR_MODELS` and :data:`VEHICLE_MODELS` map model keys to factories; :func:`build_vehicle`
 builds one from its key and parameters.
@@ -19,9 +19,10 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Any, Union
 
+from ..constants import G_DEFAULT
+from .base import Vehicle, contact_force, natural_frequencies, wheel_force
 from .car10dof import CarParameters, car_10dof, car_10dof_from
-from .presets.paper import G_DEFAULT, carriage, locomotive, table3_rayleigh
-from .simple_vehicles import (
+from .simple import (
     moving_force,
     moving_force_4axle,
     moving_mass,
@@ -30,7 +31,6 @@ from .simple_vehicles import (
     sprung_4axle,
     sprung_mass,
 )
-from .vehicle_base import Vehicle, contact_force, natural_frequencies, wheel_force
 
 __all__ = [
     "Vehicle",
@@ -39,9 +39,6 @@ __all__ = [
     "wheel_force",
     "natural_frequencies",
     "car_10dof",
-    "locomotive",
-    "carriage",
-    "table3_rayleigh",
     "sprung_mass",
     "moving_mass",
     "moving_force",

@@ -1,9 +1,9 @@
 """Wheelsets that may leave the rail: unilateral contact on the bridge's side of a partitioned step.
 
-With the wheelsets riding on the bridge (:meth:`~trainbridge.models.partitioned.BridgeStepper.wheel_map`)
+With the wheelsets riding on the bridge (:meth:`~trainbridge.models.solvers.partitioned.BridgeStepper.wheel_map`)
 the vehicles put forces ``F`` (N, compression positive) on the wheelsets and the bridge returns
 the wheelsets' motion and the contact forces, an affine map of ``F`` within a step. With
-unilateral contact (:mod:`~trainbridge.models.contact`) each wheel is either
+unilateral contact (:mod:`~trainbridge.models.contact.laws`) each wheel is either
 
 * **on the rail**: it follows the rail (eqs. 17-19) and ``F_c = F + m_w z''``, or
 * **in the air**: ``F_c = 0`` and it moves under the car's force alone, ``m_w z'' = -F``, with the
@@ -20,7 +20,7 @@ on the rail solve the contact system among themselves, the others put no load on
 :func:`settle` chooses the set for the ``F`` it is given: from the previous step's set, release
 the wheels on the rail whose contact force comes out tensile and put back the wheels in the air
 that come out below the rail while coming down onto it, each wheel at most once a step, until
-neither happens, at most :data:`~trainbridge.models.contact.MAX_ACTIVE_SET_PASSES` solves (the
+neither happens, at most :data:`~trainbridge.models.contact.laws.MAX_ACTIVE_SET_PASSES` solves (the
 last one is kept).
 
 A wheel's state (:data:`WheelSet`) is a plain tuple passed in and returned, as the bridge's.
@@ -30,9 +30,10 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from scipy.linalg.lapack import dgetrf as _dgetrf, dgetri as _dgetri
+from scipy.linalg.lapack import dgetrf as _dgetrf
+from scipy.linalg.lapack import dgetri as _dgetri
 
-from .contact import MAX_ACTIVE_SET_PASSES
+from .laws import MAX_ACTIVE_SET_PASSES
 
 #: ``(airborne, z, zd, zdd)``: per wheel whether it is in the air (bool) and its displacement
 #: (m, upward), velocity (m/s) and acceleration (m/s^2) at the end of the last step.
@@ -173,7 +174,7 @@ def settle(maps: Callable[[np.ndarray], ContactMap], F: np.ndarray, airborne: np
     positions (m, for messages). Each wheel switches at most once: at a jump of the rail's
     curvature (the edge of a dip) a wheel released in a step may come out below the rail, whose
     position has barely moved yet; it is settled in the next step. After
-    :data:`~trainbridge.models.contact.MAX_ACTIVE_SET_PASSES` solves the last one is kept.
+    :data:`~trainbridge.models.contact.laws.MAX_ACTIVE_SET_PASSES` solves the last one is kept.
 
     Returns ``(airborne, A, y)``: the set kept, its map's ``A`` and ``y = A F + b``
     (``[z; zd; zdd; F_c]``).

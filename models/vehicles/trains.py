@@ -1,7 +1,7 @@
 """Trains: ordered sequences of vehicles, their axle layout and their assembled matrices.
 
 Convention (DESIGN.md section 3): the train moves in +x; at t = 0 its **leading axle** is at
-``x_front0`` (0 by default, the bridge entrance; see :mod:`~trainbridge.models.kinematics`).
+``x_front0`` (0 by default, the bridge entrance; see :mod:`~trainbridge.models.solvers.kinematics`).
 Axle positions are therefore expressed by
 :attr:`Train.axle_offsets`, the distance of every axle behind the leading axle
 (``axle_offsets[0] == 0``). The distance of the leading axle behind the train's front end is
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .vehicles import Vehicle
+from .registry import Vehicle
 
 __all__ = [
     "Train",

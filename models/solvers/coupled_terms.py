@@ -1,6 +1,6 @@
 """The wheel-side terms of a coupled step: the contact law's coefficients and the deck under the
 wheels of a block of steps (eqs. 15, 17-19), shared by the numpy and compiled steps of
-:mod:`~trainbridge.models.coupled`.
+:mod:`~trainbridge.models.solvers.coupled`.
 """
 from __future__ import annotations
 
@@ -8,9 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bridge import DECK_END_TOLERANCE, LinearBridge
-from .kinematics import deck_window
-from .partitioned import BridgeOperator, VehicleStepper
+from ..bridge.deck_table import deck_window
+from ..bridge.linear import DECK_END_TOLERANCE, LinearBridge
+from ..bridge.operator import BridgeOperator
+from ..vehicles.stepper import VehicleStepper
 
 
 @dataclass(frozen=True)
@@ -96,7 +97,7 @@ def step_block(bridge: LinearBridge, op: BridgeOperator, veh: VehicleStepper, sp
     """Precompute the deck interpolation of a block of steps with axle positions ``x`` (m, na).
 
     ``dense``: the numpy step's form (with the window matrices ``W``); otherwise the compiled
-    step's (:func:`~trainbridge.models.kernels.deck_block`).
+    step's (:func:`~trainbridge.models.solvers.coupled_kernels.deck_block`).
     """
     m, na = x.shape
     shp = (m, na, 4)
@@ -107,7 +108,7 @@ def step_block(bridge: LinearBridge, op: BridgeOperator, veh: VehicleStepper, sp
         lo, hi = deck_window(dd, ok)
         S = np.stack([np.where(ok, arr.reshape(shp), 0.0) for arr in (pts.N, pts.dN, pts.d2N)], axis=1)
     else:  # the compiled step's own pass over the wheels (the same eq. 15)
-        from . import kernels
+        from . import coupled_kernels as kernels
 
         dd, S, window = np.empty(shp, dtype=np.int64), np.empty((m, 3, na, 4)), np.empty((m, 2), dtype=np.int64)
         kernels.deck_block(np.ascontiguousarray(x), bridge.deck_ends, bridge.deck_index.astype(np.int64),

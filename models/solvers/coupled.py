@@ -34,17 +34,23 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg.lapack import dgesv as _dgesv
 
-from .bridge import LinearBridge
-from .contact import MAX_ACTIVE_SET_PASSES, ContactEventRecorder, active_set_solve, check_contact
+from ..bridge.linear import LinearBridge
+from ..bridge.modal_bridge import Reduction, make_operator, residual_responses
+from ..bridge.responses import PointLoadCorrection, Response, response_matrix
+from ..contact.laws import (
+    MAX_ACTIVE_SET_PASSES,
+    ContactEventRecorder,
+    active_set_solve,
+    check_contact,
+)
+from ..contact.rail import wheel_kinematics
+from ..integrators import make_integrator
+from ..vehicles.stepper import VehicleBlocks, VehicleStepper
+from ..vehicles.trains import Train, train_matrices
+from .coupled_terms import ContactCoefficients, StepBlock, step_block
 from .deck_acceleration import DeckAccelerationMeter
-from .integrators import make_integrator
-from .kinematics import Passage, wheel_kinematics
-from .modal_bridge import Reduction, make_operator, residual_responses
-from .partitioned import VehicleBlocks, VehicleStepper
-from .responses import PointLoadCorrection, Response, response_matrix
+from .kinematics import Passage
 from .results import HistoryRecorder, PassageResult
-from .trains import Train, train_matrices
-from .wheel_terms import ContactCoefficients, StepBlock, step_block
 
 __all__ = ["CoupledOptions", "CoupledSolver", "ContactCoefficients", "Passage", "ResponseRecorder",
            "SolverDivergedError", "StepBlock", "solve_coupled", "step_block"]
@@ -85,18 +91,18 @@ class CoupledOptions:
         A bridge displacement beyond this (m) is treated as divergence.
     kernel : str
         ``"compiled"`` (default): blocks of Newmark steps in compiled loops
-        (:mod:`~trainbridge.models.kernels`); ``"numpy"``: :meth:`CoupledSolver.step`, the
+        (:mod:`~trainbridge.models.solvers.coupled_kernels`); ``"numpy"``: :meth:`CoupledSolver.step`, the
         reference. Wilson's method, a bridge matrix without a band factor, or a machine without
         numba step with numpy whatever is asked.
     reduction : Reduction
         The full FE model (default) or its lowest modes
-        (:mod:`~trainbridge.models.modal_bridge`).
+        (:mod:`~trainbridge.models.bridge.modal_bridge`).
     deck_acceleration : bool
         Track the largest vertical acceleration of every deck node (modes up to the Eurocode
-        cutoff, :mod:`~trainbridge.models.deck_acceleration`).
+        cutoff, :mod:`~trainbridge.models.solvers.deck_acceleration`).
     contact : str
         ``"bilateral"`` (the paper's, default) or ``"unilateral"``: a wheel leaves the rail
-        rather than be pulled down (:mod:`~trainbridge.models.contact`; Newmark only).
+        rather than be pulled down (:mod:`~trainbridge.models.contact.laws`; Newmark only).
     record_every : int
         Keep every k-th step of the histories (the extremes and the separation are still those
         of every step): memory grows with the steps kept, not with the steps.
@@ -223,11 +229,11 @@ class CoupledSolver:
         self._compiled = self._compiled_arguments() if options.kernel == "compiled" else None
 
     def _compiled_arguments(self):
-        """The constant arguments of :func:`~trainbridge.models.kernels.newmark_block`, or None
+        """The constant arguments of :func:`~trainbridge.models.solvers.coupled_kernels.newmark_block`, or None
         where the compiled step does not apply (Wilson, no band factor, no numba)."""
-        from . import kernels  # numba is imported only by a solver that uses it
-        from .banded import BandCholesky
-        from .integrators import Newmark
+        from ..bridge.banded import BandCholesky
+        from ..integrators import Newmark
+        from . import coupled_kernels as kernels  # numba is imported only by a solver that uses it
 
         op, veh, b = self.op, self.veh, self.veh.b
         if not (kernels.available() and isinstance(self.scheme, Newmark) and (op.modal or isinstance(op.lu, BandCholesky))):
@@ -273,7 +279,7 @@ class CoupledSolver:
         return bstate, vstate, F
 
     def step_unilateral(self, bstate, vstate, wheels, blk: StepBlock, c: int, k: int):
-        """:meth:`step` with unilateral contact (:func:`~trainbridge.models.contact.active_set_solve`).
+        """:meth:`step` with unilateral contact (:func:`~trainbridge.models.contact.laws.active_set_solve`).
 
         Parameters
         ----------

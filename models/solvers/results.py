@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .bridge import DECK_END_TOLERANCE
+from ..bridge.linear import DECK_END_TOLERANCE
 
 #: What a result can be: a whole passage, or the part computed before a failure.
 STATUSES = ("complete", "partial")
@@ -138,7 +138,7 @@ class PassageResult:
         step only (:class:`HistoryRecorder`); None when they hold every step.
     contact_events : ContactEvents or None
         The wheels' flights of a run with unilateral contact
-        (:mod:`~trainbridge.models.contact`); None with bilateral contact.
+        (:mod:`~trainbridge.models.contact.laws`); None with bilateral contact.
     """
 
     t: np.ndarray

@@ -15,8 +15,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .bridge import LinearBridge
 from .elements import hermite, rotation
+from .linear import LinearBridge
 from .structure import MonitorPoint
 
 QUANTITIES = {"deflection": "m", "moment": "N m", "shear": "N", "axial": "N", "tension": "N"}
@@ -224,7 +224,7 @@ class PointLoadCorrection:
 
 def _hermite_column(xi: np.ndarray, L: np.ndarray, column: np.ndarray) -> np.ndarray:
     """Column ``column`` of the Hermite functions ``N`` at ``xi`` (arrays that broadcast), as
-    :func:`~trainbridge.models.elements.hermite` evaluates it."""
+    :func:`~trainbridge.models.bridge.elements.hermite` evaluates it."""
     x2 = xi * xi
     x3 = x2 * xi
     return np.choose(column, (1 - 3 * x2 + 2 * x3, L * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3, L * (x3 - x2)))

@@ -4,17 +4,17 @@ Every irregularity evaluates ``(r, dr/dx, d2r/dx2)`` (m, -, 1/m), vectorised ove
 shape, and is exactly zero outside its active range (the bridge ``[x_start, x_end]``, or the part
 of it covered by a measured file): off the bridge the rail is rigid and smooth (DESIGN.md s. 3).
 The wheel sees ``z = y_b + r`` and the total derivatives ``v r'`` and ``v^2 r''`` (eqs. 17-19 of
-Au, Wang & Cheung 2001; :func:`trainbridge.models.kinematics.rail_motion`).
+Au, Wang & Cheung 2001; :func:`trainbridge.models.contact.rail.rail_motion`).
 
 Kinds (registry :data:`IRREGULARITIES`, factory :func:`make_irregularity`):
 
 * ``none`` -- smooth rail;
 * ``sine`` -- ``r = A sin(2 pi x / L + phase)`` (the paper: A = 0.005 m, L = 11.5 m);
-  both in :mod:`~trainbridge.models.irregularity`;
+  both in :mod:`~trainbridge.models.track.irregularity`;
 * ``psd``  -- a random profile from a published one-sided PSD by the spectral representation
-  method with seeded random phases (spectra in :data:`SPECTRA`, :mod:`~trainbridge.models.track_psd`);
+  method with seeded random phases (spectra in :data:`SPECTRA`, :mod:`~trainbridge.models.track.psd`);
 * ``file`` -- a measured profile (two columns x, r in m), interpolated by a cubic spline or linearly
-  (:mod:`~trainbridge.models.track_file`).
+  (:mod:`~trainbridge.models.track.measured`).
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from dataclasses import MISSING, fields
 from typing import Any
 
 from .irregularity import Irregularity, NoIrregularity, SineIrregularity
-from .track_file import INTERPOLATIONS, FileIrregularity, read_profile
-from .track_psd import SPECTRA, PSDIrregularity, TrackSpectrum, fra_psd, german_psd
+from .measured import INTERPOLATIONS, FileIrregularity, read_profile
+from .psd import SPECTRA, PSDIrregularity, TrackSpectrum, fra_psd, german_psd
 
 __all__ = [
     "Irregularity",

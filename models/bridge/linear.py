@@ -15,7 +15,6 @@ import scipy.sparse as sp
 from .assembly import assemble_mass, constraint_map, reduce
 from .elements import hermite
 from .modal import natural_modes, rayleigh_from_modes
-from .presets.paper import DAMPING_FACTOR, TABLE3_BRIDGE_RAYLEIGH
 from .statics import DeadLoadState, StaticsOptions, solve_dead_load, tangent_stiffness
 from .structure import Structure
 
@@ -35,14 +34,6 @@ class Damping:
 
     rayleigh: tuple[float, float] | None = None
     ratios: tuple[float, float] | None = None
-
-    @staticmethod
-    def paper_case(case: int) -> "Damping":
-        """Damping case of section 5.1: 1 = Table 3, 2 = half of it, 3 = none."""
-        if case not in DAMPING_FACTOR:
-            raise ValueError(f"damping_case must be 1, 2 or 3, got {case!r}")
-        a, b = TABLE3_BRIDGE_RAYLEIGH
-        return Damping(rayleigh=(a * DAMPING_FACTOR[case], b * DAMPING_FACTOR[case]))
 
     def constants(self, freq_hz: np.ndarray) -> tuple[float, float]:
         """Rayleigh ``(alpha, beta)``, resolving ratios against the two lowest frequencies (Hz)."""

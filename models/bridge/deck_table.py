@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bridge import DECK_END_TOLERANCE, LinearBridge
+from .linear import DECK_END_TOLERANCE, LinearBridge
 
 #: Coefficients of ``1, xi, xi^2, xi^3`` (rows) of the Hermite functions of a unit-length
 #: element: ``N`` (columns 0-3), ``dN/dxi`` (4-7) and ``d2N/dxi^2`` (8-11), eq. (15).
@@ -58,7 +58,7 @@ class DeckTable:
     """Per deck element: ends, scaled Hermite coefficients and deck-space DOFs.
 
     Build with :meth:`of`; ``dmap`` maps a reduced DOF to its deck-space index (``n_dd`` for
-    restrained DOFs, as in :class:`~trainbridge.models.partitioned.BridgeOperator`).
+    restrained DOFs, as in :class:`~trainbridge.models.solvers.partitioned.BridgeOperator`).
     """
 
     x_range: tuple[float, float]
@@ -117,3 +117,45 @@ class DeckTable:
 
 
 _POWERS = np.arange(4.0)
+
+
+def deck_window(dd: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The window ``[lo, hi)`` of deck-space DOFs that the wheels touch.
+
+    Deck space orders the deck's DOFs along x, so the DOFs under a train form a contiguous window;
+    loads and rail motion need only those columns of the bridge's inverse.
+
+    Parameters
+    ----------
+    dd : ndarray of int, shape (..., na, 4)
+        Deck-space index of each wheel's four element DOFs.
+    valid : ndarray of bool, same shape
+        False for restrained DOFs and wheels off the deck.
+
+    Returns
+    -------
+    lo, hi : ndarray of int, shape (...)
+        First and one-past-last deck-space index; ``(0, 1)`` where no DOF is touched.
+    """
+    big = np.iinfo(dd.dtype).max
+    lo = np.where(valid, dd, big).min(axis=(-2, -1))
+    hi = np.where(valid, dd, -1).max(axis=(-2, -1)) + 1
+    empty = hi <= 0
+    return np.where(empty, 0, lo), np.where(empty, 1, hi)
+
+
+def deck_space(bridge) -> tuple[np.ndarray, np.ndarray]:
+    """``(deck_dofs, dmap)``: the deck's reduced DOFs in order of first appearance along x, and the
+    map of a reduced DOF (or the pad ``n``) to its deck-space index (``n_dd`` if not on the deck).
+
+    Deck space orders the deck's DOFs along x so that the DOFs under a train form a contiguous
+    window (:func:`deck_window`).
+    """
+    n = bridge.n
+    seq = bridge.deck_index.ravel()
+    seq = seq[seq < n]
+    _, first = np.unique(seq, return_index=True)
+    dd = seq[np.sort(first)]
+    dmap = np.full(n + 1, len(dd), dtype=int)
+    dmap[dd] = np.arange(len(dd))
+    return dd, dmap

@@ -1,6 +1,6 @@
 """The coupled solver's step as compiled loops (numba): a block of Newmark steps in one call.
 
-The algebra is that of :meth:`trainbridge.models.coupled.CoupledSolver.step` (which stays as the
+The algebra is that of :meth:`trainbridge.models.solvers.coupled.CoupledSolver.step` (which stays as the
 reference written with numpy), done without temporaries or Python calls per step:
 
 * the history right-hand side ``-(M ha + C hv)`` as one CSR product;
@@ -22,8 +22,11 @@ import logging
 
 import numpy as np
 
-from .contact_kernels import active_set_step, gauss_solve as _gauss_solve
-from .jit import available, jit as _jit, u as _u
+from ..contact.compiled import active_set_step
+from ..contact.compiled import gauss_solve as _gauss_solve
+from ..jit import available
+from ..jit import jit as _jit
+from ..jit import u as _u
 
 log = logging.getLogger(__name__)
 
@@ -217,7 +220,7 @@ def _meter_step(meter, coef, u, lo, hi, acc):
 @_jit
 def deck_block(x, ends, deck_index, dmap, n, tol, dd, S, window):
     """The deck under the wheels of a block of steps, as :meth:`LinearBridge.deck_interpolation`
-    (eq. 15) and :func:`~trainbridge.models.kinematics.deck_window` compute it, in one pass.
+    (eq. 15) and :func:`~trainbridge.models.bridge.deck_table.deck_window` compute it, in one pass.
 
     ``x`` (m, na) axle positions, m; ``ends`` (n_deck, 2) element ends, ascending; ``deck_index``
     (n_deck, 4) reduced DOFs (``n`` if restrained); ``dmap`` reduced DOF -> deck space. Fills
@@ -366,7 +369,7 @@ def newmark_block(state, vstate, coef, mc, band, Zdd, ZT, Dmap, Bsp, veh, blk, F
         Their accelerations at the end of each step, 1/s^2 (mass-normalised).
     contact : tuple (unilateral, A_z, r2, air, wheels, passes, h, air_out)
         ``unilateral`` 0: bilateral contact, the other entries unused. 1: the active set of
-        :func:`~trainbridge.models.contact_kernels.active_set_step` with the contact law's
+        :func:`~trainbridge.models.contact.compiled.active_set_step` with the contact law's
         ``A_z`` (na, na), the irregularity's curvature (m, na), the wheels in the air (int8, na)
         and every wheel's ``z, zd, zdd`` (3, na), both overwritten, the passes allowed, the step
         (s) and the wheels in the air over each step (int8, m, na).

@@ -3,7 +3,7 @@
 * :func:`sprung_mass`, :func:`moving_mass`, :func:`moving_force` -- single-axle models.
 * :func:`sprung_4axle`, :func:`sprung_2axle`, :func:`moving_mass_4axle`,
   :func:`moving_force_4axle` -- derived from a car's parameters
-  (:class:`~trainbridge.models.car10dof.CarParameters`) by spreading its mass, stiffness and
+  (:class:`~trainbridge.models.vehicles.car10dof.CarParameters`) by spreading its mass, stiffness and
   damping evenly over the axles.
 
 All quantities are SI (kg, N/m, N s/m, m, N).
@@ -16,10 +16,12 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from ..checks import nonnegative as _nonnegative
+from ..checks import positive as _positive
+from ..checks import real as _real
+from ..constants import G_DEFAULT
+from .base import Vehicle
 from .car10dof import CarParameters
-from .checks import nonnegative as _nonnegative, positive as _positive, real as _real
-from .presets.paper import G_DEFAULT
-from .vehicle_base import Vehicle
 
 __all__ = [
     "sprung_mass", "moving_mass", "moving_force",

@@ -9,14 +9,13 @@ the full model (``Phi_v`` the mode shapes at the deck nodes' vertical DOFs) and
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import logging
+from dataclasses import dataclass
 
 import numpy as np
 
-from .bridge import LinearBridge
-from .modal_bridge import ModalBasis, Reduction
+from ..bridge.linear import LinearBridge
+from ..bridge.modal_bridge import ModalBasis, Reduction
 
 log = logging.getLogger(__name__)
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .checks import positive as _positive
+from ..checks import positive as _positive
 from .irregularity import Triple, _check_range, _OnBridge, _Piecewise, _quintic_hermite
 
 __all__ = ["fra_psd", "german_psd", "TrackSpectrum", "SPECTRA", "PSDIrregularity"]

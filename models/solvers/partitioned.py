@@ -1,169 +1,22 @@
-"""The two subsystems of the train-bridge problem, each stepped on its own.
+"""The bridge's side of a partitioned train-bridge step.
 
-* :class:`VehicleStepper`: vehicles driven by the rail motion under their wheels
-  (``z, zd, zdd`` at the end of the step) return the contact forces (eq. 9 with A20-A29).
-* :class:`BridgeStepper`: the bridge loaded by the contact forces at the end of the step returns
+:class:`BridgeStepper`: the bridge loaded by the contact forces at the end of the step returns
   the rail motion under each wheel (eqs. 17-19); with the wheelsets on its side, bilateral
   (:meth:`~BridgeStepper.step_with_wheels`) or unilateral contact
-  (:meth:`~BridgeStepper.step_unilateral`: wheels may leave the rail, :mod:`.wheelsets`).
+  (:meth:`~BridgeStepper.step_unilateral`: wheels may leave the rail, :mod:`~trainbridge.models.contact.partitioned`).
 
-Both use the same integrator and step, so iterating the two to a fixed point within a step gives
-exactly the monolithic solution of :mod:`trainbridge.models.coupled`. The FMUs wrap these classes.
+The vehicles' side is :class:`~trainbridge.models.vehicles.stepper.VehicleStepper`. Both use the
+same integrator and step, so iterating the two to a fixed point within a step gives
+exactly the monolithic solution of :mod:`trainbridge.models.solvers.coupled`. The FMUs wrap these classes.
 States are plain tuples of arrays, passed in and returned: nothing is stored between steps.
 """
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
-from .banded import factor_spd
-from .bridge import LinearBridge
-from .deck_table import DeckTable, WheelPoints
-from .integrators import make_integrator
-from .kinematics import deck_space, rail_motion
-from .trains import TrainMatrices
-from .vehicle_base import wheel_force
-from .wheelsets import ContactMaps, RailParts, WheelSet, settle, small_inverse
-
-
-#: The blocks of eq. (8) for one vehicle or a whole train (block-diagonal), SI units.
-VehicleBlocks = TrainMatrices
-
-
-class VehicleStepper:
-    """Step vehicles whose wheels follow a prescribed vertical motion.
-
-    With the wheel motion at the evaluation point of the step the upper DOFs solve
-    ``(K_uu + ca M_uu + cv C_uu) q = -M_uu ha - C_uu hv - C_ul zd - K_ul z`` and the contact force is
-    affine in the wheel motion: ``F = F0 + A_z z + A_zd zd + m_w zdd``.
-
-    Parameters
-    ----------
-    blocks : VehicleBlocks
-    h : float
-        Step, s.
-    integrator : str or object
-        ``"newmark"`` (default) or ``"wilson"`` or an integrator instance.
-    """
-
-    def __init__(self, blocks: VehicleBlocks, h: float, integrator="newmark"):
-        self.b = blocks
-        self.h = float(h)
-        self.scheme = make_integrator(integrator)
-        ca, cv = self.scheme.coefficients(self.h)
-        self.ca, self.cv = ca, cv
-        nu = blocks.M_uu.shape[0]
-        if nu:
-            Ku = blocks.K_uu + ca * blocks.M_uu + cv * blocks.C_uu
-            self.Ku_inv = np.linalg.inv(Ku)
-        else:
-            self.Ku_inv = np.zeros((0, 0))
-        self.P = (cv * blocks.C_lu + blocks.K_lu) @ self.Ku_inv  # (na, nu)
-        self.A_z = blocks.K_ll - self.P @ blocks.K_ul
-        self.A_zd = blocks.C_ll - self.P @ blocks.C_ul
-        self.n_upper, self.n_axles = nu, len(blocks.m_w)
-
-    def initial_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """At rest in static equilibrium on rigid smooth track."""
-        z = np.zeros(self.n_upper)
-        return z, z.copy(), z.copy()
-
-    def affine(self, state) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(F0, hu, hv, ha)``: the state-dependent part of the contact force and the histories."""
-        q, qd, qdd = state
-        hv, ha = self.scheme.history(q, qd, qdd, self.h)
-        hu = -(self.b.M_uu @ ha + self.b.C_uu @ hv)
-        F0 = self.b.static_loads + self.b.C_lu @ hv + self.P @ hu
-        return F0, hu, hv, ha
-
-    def step(self, state, z, zd, zdd):
-        """Advance one step with the wheel motion at the evaluation point; return ``(state, F)``.
-
-        ``F`` (N, compression positive) is the contact force at the evaluation point.
-        """
-        F0, hu, hv, ha = self.affine(state)
-        F = F0 + self.A_z @ z + self.A_zd @ zd + self.b.m_w * zdd
-        q_t = self.Ku_inv @ (hu - self.b.C_ul @ zd - self.b.K_ul @ z)
-        new = self.scheme.finish(*state, q_t, self.cv * q_t + hv, self.ca * q_t + ha, self.h)
-        return new, F
-
-    def contact_force(self, state, z, zd, zdd) -> np.ndarray:
-        """Contact force (N) of a state with the given wheel motion (eq. 9)."""
-        q, qd, _ = state
-        return wheel_force(self.b, q, qd, z, zd, zdd)
-
-
-class BridgeOperator:
-    """Prefactored effective bridge matrix and its inverse restricted to the deck's DOFs.
-
-    The full FE model; :class:`~trainbridge.models.modal_bridge.ModalOperator` is the same
-    interface over modal coordinates.
-
-    ``Zfull = Keff^-1[:, deck]`` and ``Zdd = Keff^-1[deck, deck]`` are computed once so that a wheel
-    load costs a gather and a small product, not a solve (DESIGN section 9). Deck-space arrays are
-    padded with one zero entry (index ``n_dd``) standing for restrained DOFs.
-    """
-
-    modal = False
-
-    def __init__(self, bridge: LinearBridge, h: float, integrator="newmark"):
-        self.bridge = bridge
-        self.h = float(h)
-        self.scheme = make_integrator(integrator)
-        self.ca, self.cv = self.scheme.coefficients(self.h)
-        Keff = bridge.K + self.ca * bridge.M + self.cv * bridge.C
-        self.lu = factor_spd(Keff)  # band Cholesky after reordering (SuperLU if not SPD)
-        n = bridge.n
-        dd, self.dmap = deck_space(bridge)
-        self.n_dd = len(dd)
-        self.deck_dofs = dd
-        E = np.zeros((n, self.n_dd), order="F")
-        E[dd, np.arange(self.n_dd)] = 1.0
-        Z = self.lu.solve(E)
-        self.Zfull = np.hstack([Z, np.zeros((n, 1))])  # (n, n_dd + 1)
-        self.Zdd = np.vstack([self.Zfull[dd], np.zeros((1, self.n_dd + 1))])  # (n_dd + 1, n_dd + 1)
-        self.M, self.C = bridge.M.tocsr(), bridge.C.tocsr()
-        self._MC = sp.hstack([bridge.M, bridge.C]).tocsr()  # M ha + C hv as one product
-
-    def history(self, state):
-        """``(hv, ha, d_star)``: histories and the displacement under no contact force."""
-        d, v, a = state
-        hv, ha = self.scheme.history(d, v, a, self.h)
-        rhs = self._MC @ np.concatenate((ha, hv))
-        np.negative(rhs, out=rhs)
-        d_star = self.lu.solve(rhs)
-        return hv, ha, d_star
-
-    @property
-    def n(self) -> int:
-        return self.bridge.n
-
-    def deck_values(self, X: np.ndarray, lo: int, hi: int) -> np.ndarray:
-        """Deck-space values ``[lo, hi)`` of state vectors ``X`` (n,) or (n, k): a gather."""
-        return X[self.deck_dofs[lo:hi]]
-
-    def deck_map(self) -> sp.csr_matrix:
-        """Deck-space values from the state, (n_dd + 1, n): one unit entry a deck DOF."""
-        return sp.csr_matrix((np.ones(self.n_dd), (np.arange(self.n_dd), self.deck_dofs)), shape=(self.n_dd + 1, self.n))
-
-    @staticmethod
-    def describe() -> None:
-        """The full model needs no description."""
-        return None
-
-    @staticmethod
-    def within(d: np.ndarray, bound: float) -> np.ndarray:
-        """Whether every displacement of each state (rows of ``d``) is finite and below ``bound`` (m)."""
-        return np.all(np.abs(d) < bound, axis=1)
-
-    @staticmethod
-    def physical(d: np.ndarray) -> np.ndarray:
-        """Bridge displacements of states (the state is the displacement)."""
-        return d
-
-    def initial_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        z = np.zeros(self.bridge.n)
-        return z, z.copy(), z.copy()
+from ..bridge.deck_table import DeckTable, WheelPoints
+from ..contact.partitioned import ContactMaps, RailParts, WheelSet, settle, small_inverse
+from ..contact.rail import rail_motion
 
 
 class BridgeStepper:
@@ -172,14 +25,14 @@ class BridgeStepper:
     Parameters
     ----------
     op : BridgeOperator or ModalOperator
-        The full FE model, or its modes (:mod:`~trainbridge.models.modal_bridge`): states are
+        The full FE model, or its modes (:mod:`~trainbridge.models.bridge.modal_bridge`): states are
         then modal and reach the deck only through ``op.deck_values``.
     irregularity : object
         With ``evaluate(x) -> (r, r', r'')``.
 
     Notes
     -----
-    The deck under the wheels (:class:`~trainbridge.models.deck_table.WheelPoints`), the
+    The deck under the wheels (:class:`~trainbridge.models.bridge.deck_table.WheelPoints`), the
     irregularity there and the wheel-mass terms are kept for the last positions seen: a
     partitioned master steps the bridge several times per step at the same positions. This cache
     is derived data only (a pure function of ``x``), not state.
@@ -377,7 +230,7 @@ class BridgeStepper:
         return Qk, z0, zd0, e
 
     def contact_maps(self, history, x, speed, m_w, wheels: WheelSet) -> ContactMaps:
-        """The step's affine maps of ``F`` by active set (unilateral contact, :mod:`.wheelsets`).
+        """The step's affine maps of ``F`` by active set (unilateral contact, :mod:`~trainbridge.models.contact.partitioned`).
 
         ``wheels`` is the wheelsets' state at the start of the step; the other arguments are
         those of :meth:`wheel_map`. A wheel in the air moves by the integrator applied to its

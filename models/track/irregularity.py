@@ -16,7 +16,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from .checks import positive as _positive, real as _real
+from ..checks import positive as _positive
+from ..checks import real as _real
 
 __all__ = ["Irregularity", "NoIrregularity", "SineIrregularity", "END_TOLERANCE", "Triple"]
 

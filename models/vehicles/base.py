@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from .checks import nonnegative as _nonnegative
+from ..checks import nonnegative as _nonnegative
 
 __all__ = ["Vehicle", "wheel_force", "contact_force", "natural_frequencies"]
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..vehicle_base import Vehicle
+from ..vehicles.base import Vehicle
 
 #: Table E.1: number of intermediate coaches N, coach length D (m), bogie axle spacing d (m),
 #: axle load P (N).
