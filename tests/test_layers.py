@@ -45,6 +45,28 @@ def test_contracts_catch_an_upward_import(tmp_path):
     assert "probe BROKEN" in result.stdout
 
 
+def test_wing_contract_catches_a_reversed_wing(tmp_path):
+    """The wing order inside models is checked: a probe that puts the bridge above the solvers
+    (which import it) must break, while the real contract holds (test_import_contracts_hold)."""
+    config = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
+    config += ('\n[[tool.importlinter.contracts]]\nname = "probe"\ntype = "layers"\n'
+               'containers = ["trainbridge.models"]\nlayers = ["bridge", "solvers"]\n')
+    probe = tmp_path / "pyproject.toml"
+    probe.write_text(config, encoding="utf-8")
+    exe = shutil.which("lint-imports") or str(Path(sys.executable).with_name("lint-imports"))
+    result = subprocess.run([exe, "--config", str(probe), "--no-cache"], cwd=ROOT, capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode != 0
+    assert "probe BROKEN" in result.stdout
+    assert "trainbridge.models.solvers" in result.stdout  # the import that breaks it is named
+
+
+def test_models_top_level_holds_only_shared_modules():
+    """models/ keeps its numerics in wings: at most six modules at its top level."""
+    top = sorted(p.name for p in (ROOT / "models").glob("*.py"))
+    assert len(top) <= 6, top
+
+
 def test_no_dead_code():
     """vulture finds no unused code at 80 % confidence or more in the three packages."""
     if not (ROOT / "pyproject.toml").is_file():
