@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Mutation testing of the numerical core with mutmut 3, in a throwaway clone.
 #
-#   benchmarks/mutation.sh                      # the five modules below, one after the other
-#   benchmarks/mutation.sh trainbridge.models.integrators
+#   benchmarks/mutation.sh                      # every module of models/, one after the other
+#   benchmarks/mutation.sh trainbridge.models.integrators trainbridge.models.bridge.elements
 #
 # The working tree and its installed package are never touched: the script clones the
 # committed HEAD into a scratch folder, builds a venv there and runs mutmut on one core.
@@ -22,10 +22,9 @@ children=${MUTATION_CHILDREN:-1}
 if [ "$#" -gt 0 ]; then
     modules=("$@")
 else
-    # the impact factor lived in the orchestrator before; a module missing from a commit is skipped
-    modules=(trainbridge.models.integrators trainbridge.models.responses trainbridge.orchestrator.impact
-             trainbridge.models.impact trainbridge.models.vehicles trainbridge.models.vehicle_base
-             trainbridge.models.simple_vehicles trainbridge.models.car10dof trainbridge.models.coupled)
+    # every module of the numerical core (mutmut skips decorated, i.e. compiled, functions)
+    mapfile -t modules < <(cd "$here" && find models -name '*.py' ! -name '__init__.py' | sort |
+                           sed -e 's/\.py$//' -e 's#/#.#g' -e 's/^/trainbridge./')
 fi
 
 echo "scratch clone: $work/repo"
