@@ -37,9 +37,9 @@ mv models fmus orchestrator trainbridge/
 if [ ! -x "$work/venv/bin/python" ]; then
     "$python" -m venv "$work/venv"
     # the runtime dependencies from pyproject.toml, plus the test tools; not the package itself
-    deps=$("$work/venv/bin/python" -c 'import tomllib; print(" ".join(tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]))')
-    # shellcheck disable=SC2086
-    "$work/venv/bin/pip" install -q $deps "pytest>=8" "hypothesis>=6.100" "mutmut>=3.3,<4"
+    # (one requirement a line: a requirement may carry an environment marker with spaces)
+    "$work/venv/bin/python" -c 'import tomllib; print("\n".join(tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]))' > "$work/requirements.txt"
+    "$work/venv/bin/pip" install -q -r "$work/requirements.txt" "pytest>=8" "hypothesis>=6.100" "mutmut>=3.3,<4"
 fi
 
 export PYTHONHASHSEED=0
