@@ -10,9 +10,10 @@ import logging
 import sys
 from pathlib import Path
 
+from .errors import EXIT_BAD_INPUT, EXIT_FAILED
+
 log = logging.getLogger("trainbridge")
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 LARGE_HELP = "run beyond the limits on steps, memory and PSD work (see README, Reliability)"
 CONTACT_HELP = ("override [solver].contact: the wheels always on the rail (bilateral, the paper's) or free to leave "
                 "it (unilateral)")

@@ -1,11 +1,22 @@
 """Domain errors and their mapping to exit codes and one-line messages.
 
-This module imports nothing else of the package, so every layer can raise these errors without
-pulling in the models or the scenario schema.
+Exit codes go by class: the project's own input errors (:class:`ScenarioError`, the models'
+:class:`~trainbridge.models.checks.ModelInputError`, a :class:`RunFailed` marked ``bad_input``)
+are bad input, exit code 2; anything else, a ``ValueError`` or ``KeyError`` of the code
+included, is a failed computation, exit code 1. This module imports nothing of the package but
+the models' small argument checks, so every layer can raise these errors without pulling in
+the models or the scenario schema.
 """
 from __future__ import annotations
 
 from typing import Any
+
+from trainbridge.models.checks import ModelInputError
+
+#: Exit code of bad input (the message names what to change).
+EXIT_BAD_INPUT = 2
+#: Exit code of a failed computation.
+EXIT_FAILED = 1
 
 
 class ScenarioError(ValueError):
@@ -99,15 +110,17 @@ class FMUError(RunFailed):
 
 
 def classify(exc: BaseException) -> tuple[int, str]:
-    """Exit code (2 bad input, 1 failed computation) and the message for an exception."""
-    if isinstance(exc, ScenarioError):
-        return 2, str(exc)
+    """Exit code (:data:`EXIT_BAD_INPUT` or :data:`EXIT_FAILED`) and the one-line message for an exception.
+
+    Only the project's input errors are bad input (see module docstring); any other exception is
+    a failure, shown with its class where the message alone would not say what went wrong.
+    """
+    if isinstance(exc, (ScenarioError, ModelInputError)):
+        return EXIT_BAD_INPUT, str(exc)
     if isinstance(exc, RunFailed):
-        return (2 if exc.bad_input else 1), str(exc)
-    if isinstance(exc, (ValueError, KeyError, FileNotFoundError)):
-        return 2, str(exc).strip("'\"")
+        return (EXIT_BAD_INPUT if exc.bad_input else EXIT_FAILED), str(exc)
     if isinstance(exc, OSError):
-        return 1, f"{exc.strerror or exc}: {exc.filename or ''}".strip(": ")
+        return EXIT_FAILED, f"{exc.strerror or exc}: {exc.filename or ''}".strip(": ")
     if isinstance(exc, MemoryError):
-        return 1, "out of memory"
-    return 1, f"internal error ({type(exc).__name__}): {exc}"
+        return EXIT_FAILED, "out of memory"
+    return EXIT_FAILED, f"internal error ({type(exc).__name__}): {str(exc).strip(chr(39) + chr(34))}"

@@ -1,0 +1,97 @@
+"""Exit codes by class: only the project's input errors are bad input (2); any other exception
+is a failed computation (1), with a failed ``summary.json`` and one message, never a traceback."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from trainbridge.models.checks import ModelInputError, positive
+from trainbridge.orchestrator import run as run_module
+from trainbridge.orchestrator.cli import main
+from trainbridge.orchestrator.errors import RunFailed, ScenarioError, classify
+
+BEAM = """
+name = "beam"
+[bridge]
+preset = "simple_beam"
+span = 20.0
+elements = 6
+E = 3.0e10
+I = 2.0
+mass_per_length = 10000.0
+[train]
+speed_kmh = {speed}
+vehicles = [{{ model = "moving_force", force = 1.0e5 }}]
+[solver]
+dt = 0.01
+[output]
+plot = false
+"""
+
+#: Programming errors a solver could raise: none of them is the user's fault.
+CODE_ERRORS = {"ValueError": ValueError("operands could not be broadcast together with shapes (3,) (4,)"),
+               "KeyError": KeyError("deflection:M"), "IndexError": IndexError("index 7 is out of bounds")}
+
+
+def scenario_file(tmp_path: Path, speed: float = 100.0) -> Path:
+    path = tmp_path / "beam.toml"
+    path.write_text(BEAM.format(speed=speed))
+    return path
+
+
+@pytest.mark.parametrize("exc", [ScenarioError("train.speed_kmh", -1.0, "a positive number"),
+                                 ModelInputError("mass = -1.0: expected a number >= 0"),
+                                 RunFailed("an FMU off the interface")], ids=["scenario", "model", "fmu"])
+def test_the_projects_input_errors_are_bad_input(exc):
+    if isinstance(exc, RunFailed):
+        exc.bad_input = True
+    assert classify(exc) == (2, str(exc))
+
+
+@pytest.mark.parametrize("name", list(CODE_ERRORS))
+def test_any_other_exception_is_a_failure_that_names_its_class(name):
+    code, message = classify(CODE_ERRORS[name])
+    assert code == 1 and message.startswith(f"internal error ({name}): ")
+    assert str(CODE_ERRORS[name]).strip("'") in message
+
+
+def test_the_model_checks_raise_the_model_input_error():
+    with pytest.raises(ModelInputError, match="span = -2.0: expected a number > 0"):
+        positive("span", -2.0)
+
+
+@pytest.mark.parametrize("name", list(CODE_ERRORS))
+def test_a_programming_error_in_the_solver_exits_1_with_a_failed_summary(name, tmp_path, monkeypatch, capsys):
+    def broken(*args, **kwargs):
+        raise CODE_ERRORS[name]
+
+    monkeypatch.setattr(run_module, "solve_coupled", broken)
+    out = tmp_path / "out"
+    assert main(["run", str(scenario_file(tmp_path)), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"trainbridge: error: internal error ({name}): ") and err.count("\n") == 1, err
+    assert "Traceback" not in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and summary["message"] == err.split("error: ", 1)[1].strip()
+    assert not (out / "history.csv").exists()
+
+
+def test_a_model_input_error_in_a_run_exits_2_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    def refused(*args, **kwargs):
+        raise ModelInputError("wheel_mass = -1.0: expected a number >= 0")
+
+    monkeypatch.setattr(run_module, "solve_coupled", refused)
+    out = tmp_path / "out"
+    assert main(["run", str(scenario_file(tmp_path)), "--out", str(out)]) == 2
+    assert capsys.readouterr().err == "trainbridge: error: wheel_mass = -1.0: expected a number >= 0\n"
+    assert not out.exists()
+
+
+def test_bad_input_still_exits_2_with_its_message(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", str(scenario_file(tmp_path, speed=-5.0)), "--out", str(out)]) == 2
+    assert capsys.readouterr().err == ("trainbridge: error: scenario key 'train.speed_kmh': got -5.0, "
+                                       "expected a number in (0, 500] (km/h)\n")
+    assert not out.exists()
