@@ -3,17 +3,18 @@
 Small valid inputs can ask for unbounded work: a time step of 1e-7 s, a speed of 0.001 km/h, a
 tail of minutes, a PSD profile down to millimetre wavelengths. :func:`estimate` counts what a
 run will need from the scenario alone (the bridge's geometry and the train, both cheap to
-build; no dead-load analysis), and :func:`check` stops a run beyond the documented
+build, and built once per run: :class:`~.factory.RunModels`; no dead-load analysis), and :func:`check` stops a run beyond the documented
 :data:`LIMITS` with a :class:`ScenarioError` that names the key to change, unless the user
 allows large runs (``--allow-large``).
 """
 from __future__ import annotations
 
-import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from .errors import ScenarioError
+from .spec import Entries, Scenario
 
 #: Limits of a run without ``--allow-large``: name -> (limit, unit, what it bounds).
 LIMITS = {
@@ -59,8 +60,11 @@ class Budget:
         return self.history_bytes + self.dense_bytes
 
 
-def estimate(scenario: dict[str, Any]) -> Budget:
+def estimate(scenario: Scenario | Mapping[str, Any], models=None) -> Budget:
     """The :class:`Budget` of a validated scenario (see module docstring).
+
+    ``models`` are the run's :class:`~.factory.RunModels` when the caller has built them (a run
+    hands the same ones to the solver); else they are built here.
 
     Raises
     ------
@@ -70,43 +74,53 @@ def estimate(scenario: dict[str, Any]) -> Budget:
     """
     from trainbridge.models.presets.paper import MONITORED_CABLES
 
-    from .factory import HSLM_COUPLED_ONLY, make_structure, make_train
+    from .factory import run_models
 
-    if "train" not in scenario:
-        raise ScenarioError("train", "<missing>", "a [train] table for a run")
-    preset = scenario["train"].get("preset", "")
-    if preset.startswith("hslm_") and scenario["solver"]["method"] != "coupled":
-        raise ScenarioError("train.preset", preset, HSLM_COUPLED_ONLY)
-
-    structure = make_structure(scenario["bridge"])
-    train = make_train(scenario)
-    t, sv = scenario["train"], scenario["solver"]
+    s = Scenario.of(scenario)
+    refuse(s)
+    models = run_models(s) if models is None else models
+    structure, train = models.structure, models.train
     x0, x1 = (float(v) for v in structure.deck_x)
-    speed = t["speed_kmh"] / 3.6
-    duration = (x1 + float(train.wheelbase) - t["start_x"]) / speed + sv["tail"] if speed > 0 else 0.0
-    steps = _count(duration / sv["dt"]) if speed > 0 else 0
+    steps = _count(models, s.solver.dt)
     dofs = 3 * len(structure.coords)
     deck_nodes = len(set(structure.conn[structure.deck_elements].ravel().tolist()))
     deck_dofs = 2 * deck_nodes
-    out = scenario["output"]
-    cables = out["cables"] if out["cables"] is not None else (MONITORED_CABLES if structure.name == "paper" else ())
-    responses = 2 * len(structure.sections) + 2 * len(out["points"]) + len(cables)
+    out = s.output
+    cables = out.cables if out.cables is not None else (MONITORED_CABLES if structure.name == "paper" else ())
+    responses = 2 * len(structure.sections) + 2 * len(out.points) + len(cables)
     axles = int(train.n_axles)
     columns = 1 + responses + 2 * axles
-    history = (8 + _CSV_BYTES) * columns * (steps // out["history_every"] + 1)  # arrays and CSV text
+    history = (8 + _CSV_BYTES) * columns * (steps // out.history_every + 1)  # arrays and CSV text
     return Budget(steps=int(steps), dofs=dofs, deck_dofs=deck_dofs, axles=axles, responses=responses,
                   history_bytes=int(history), dense_bytes=16 * dofs * (deck_dofs + 1),
-                  psd_work=_psd_work(scenario["track"]["irregularity"], x1 - x0))
+                  psd_work=_psd_work(s.irregularity, x1 - x0))
 
 
-def _count(steps: float) -> int:
-    """Steps of a passage as the solvers count them; a huge (even infinite) count stays a number."""
-    if not math.isfinite(steps) or steps > _HUGE:
+def refuse(scenario: Scenario) -> None:
+    """Refuse a scenario that has no run before any model is built.
+
+    Raises
+    ------
+    ScenarioError
+        No ``[train]``, or an HSLM train on the FMUs.
+    """
+    from .factory import HSLM_COUPLED_ONLY, train_of
+
+    t = train_of(scenario)
+    if t.preset is not None and t.preset.startswith("hslm_") and scenario.solver.method != "coupled":
+        raise ScenarioError("train.preset", t.preset, HSLM_COUPLED_ONLY)
+
+
+def _count(models, h: float) -> int:
+    """Steps of the passage as the solvers count them (:meth:`~.factory.RunModels.n_steps`); a
+    huge (even infinite) count stays a number."""
+    try:
+        return min(models.n_steps(h), _HUGE)
+    except OverflowError:  # a speed of 1e-308 km/h: an infinite count
         return _HUGE
-    return math.floor(steps + 1e-9) + 1
 
 
-def _psd_work(irr: dict[str, Any], length: float) -> float:
+def _psd_work(irr: Entries, length: float) -> float:
     """Components x nodes of a PSD profile (as :class:`~trainbridge.models.track.psd.PSDIrregularity`)."""
     if irr["kind"] != "psd":
         return 0.0
@@ -116,33 +130,34 @@ def _psd_work(irr: dict[str, Any], length: float) -> float:
     return components * nodes
 
 
-def check(scenario: dict[str, Any], budget: Budget, allow_large: bool = False) -> None:
+def check(scenario: Scenario | Mapping[str, Any], budget: Budget, allow_large: bool = False) -> None:
     """Raise :class:`ScenarioError` naming the key to change if ``budget`` exceeds :data:`LIMITS`.
 
     Parameters
     ----------
-    scenario : dict
+    scenario : Scenario
         The validated scenario the budget was estimated from (for the keys and values named).
     budget : Budget
     allow_large : bool
         Skip the check (``--allow-large``).
     """
-    t, sv = scenario["train"], scenario["solver"]
+    s = Scenario.of(scenario)
+    t, sv = s.train, s.solver
     if budget.steps >= _HUGE:  # not even --allow-large: no machine runs it
-        key, value = _steps_key(scenario, budget)
-        raise ScenarioError(key, value, f"a passage of a countable number of steps (dt = {sv['dt']:g} s, "
-                                        f"speed {t['speed_kmh']:g} km/h, tail {sv['tail']:g} s)")
+        key, value = _steps_key(s, budget)
+        raise ScenarioError(key, value, f"a passage of a countable number of steps (dt = {sv.dt:g} s, "
+                                        f"speed {t.speed_kmh:g} km/h, tail {sv.tail:g} s)")
     if allow_large:
         return
     hint = "; or --allow-large to run it anyway"
     max_steps = LIMITS["steps"][0]
     if budget.steps > max_steps:
-        key, value = _steps_key(scenario, budget)
+        key, value = _steps_key(s, budget)
         raise ScenarioError(key, value, f"a run of at most {max_steps:,} steps (this one has {budget.steps:,}: "
-                                        f"dt = {sv['dt']:g} s, speed {t['speed_kmh']:g} km/h, tail {sv['tail']:g} s){hint}")
+                                        f"dt = {sv.dt:g} s, speed {t.speed_kmh:g} km/h, tail {sv.tail:g} s){hint}")
     max_psd = LIMITS["psd_work"][0]
     if budget.psd_work > max_psd:
-        irr = scenario["track"]["irregularity"]
+        irr = s.irregularity
         raise ScenarioError("track.irregularity.wavelength_min", irr["wavelength_min"],
                             f"a PSD profile of at most {max_psd:.0e} components x nodes (this one needs "
                             f"{budget.psd_work:.1e}; the work grows as 1 / wavelength_min^2){hint}")
@@ -150,23 +165,24 @@ def check(scenario: dict[str, Any], budget: Budget, allow_large: bool = False) -
     if budget.memory_bytes > max_mem:
         gib = f"{budget.memory_bytes / 2**30:.1f} GiB"
         if budget.dense_bytes > budget.history_bytes:
-            raise ScenarioError("bridge.elements", scenario["bridge"].get("elements", "<preset>"),
+            elements = s.bridge.elements if s.bridge.elements is not None else "<preset>"
+            raise ScenarioError("bridge.elements", elements,
                                 f"a bridge whose dense deck block fits in {max_mem / 2**30:.0f} GiB (this one needs "
                                 f"{gib}: {budget.dofs} DOFs x {budget.deck_dofs} deck DOFs){hint}")
-        key, value = _steps_key(scenario, budget)
+        key, value = _steps_key(s, budget)
         raise ScenarioError(key, value, f"a run whose history fits in {max_mem / 2**30:.0f} GiB (this one needs {gib}: "
                                         f"{budget.steps:,} steps x {budget.responses} responses and "
                                         f"{budget.axles} axles){hint}")
 
 
-def _steps_key(scenario: dict[str, Any], budget: Budget) -> tuple[str, Any]:
+def _steps_key(scenario: Scenario, budget: Budget) -> tuple[str, Any]:
     """The key most responsible for a long run: the tail if it dominates, a crawling train, else dt."""
-    t, sv = scenario["train"], scenario["solver"]
-    if sv["tail"] > 0.5 * budget.steps * sv["dt"]:
-        return "solver.tail", sv["tail"]
-    if t["speed_kmh"] < 1.0:
-        return "train.speed_kmh", t["speed_kmh"]
-    return "solver.dt", sv["dt"]
+    t, sv = scenario.train, scenario.solver
+    if sv.tail > 0.5 * budget.steps * sv.dt:
+        return "solver.tail", sv.tail
+    if t.speed_kmh < 1.0:
+        return "train.speed_kmh", t.speed_kmh
+    return "solver.dt", sv.dt
 
 
 def describe(budget: Budget) -> str:

@@ -5,6 +5,8 @@ import json
 import logging
 import os
 import sys
+from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -14,11 +16,12 @@ from . import scenario as sc
 from .errors import ScenarioError
 from .factory import make_bridge
 from .io import atomic_write_text
+from .spec import Scenario
 
 log = logging.getLogger(__name__)
 
 
-def bridge_summary(scenario: dict[str, Any], count: int = 10) -> dict[str, Any]:
+def bridge_summary(scenario: Scenario | Mapping[str, Any], count: int = 10) -> dict[str, Any]:
     """Dead-load state summary and the lowest ``count`` natural frequencies (Hz)."""
     if not isinstance(count, int) or count < 1 or count > 500:
         raise sc.ScenarioError("--count", count, "an integer in [1, 500]")
@@ -42,7 +45,7 @@ def bridge_summary(scenario: dict[str, Any], count: int = 10) -> dict[str, Any]:
 
 def modes(source: str, count: int = 10) -> int:
     """``trainbridge modes``: print the dead-load summary and frequencies."""
-    scenario = sc.load(source)
+    scenario = sc.read(source)
     s = bridge_summary(scenario, count)
     lines = [f"bridge {s['bridge']}: {s['dofs']} DOFs after constraints"]
     if "max_deck_deflection_m" in s:
@@ -59,7 +62,7 @@ def modes(source: str, count: int = 10) -> int:
     return 0
 
 
-def bridge_as_data(scenario: dict[str, Any]) -> dict[str, Any]:
+def bridge_as_data(scenario: Scenario | Mapping[str, Any]) -> dict[str, Any]:
     """The bridge model and its dead-load state as plain data (the ``bridge export`` format)."""
     bridge, state = make_bridge(scenario, n_modes=20)
     s = bridge.structure
@@ -95,7 +98,7 @@ def bridge_as_data(scenario: dict[str, Any]) -> dict[str, Any]:
 
 def export_bridge(source: str, out: Path) -> int:
     """``trainbridge bridge export``: write the model as JSON (atomically)."""
-    scenario = sc.load(source)
+    scenario = sc.read(source)
     data = bridge_as_data(scenario)
     atomic_write_text(Path(out), json.dumps(data, indent=1))
     log.info("wrote %s", out)
@@ -114,13 +117,13 @@ def run(source: str, out: Path, method: str | None = None, allow_large: bool = F
     from .run import run_scenario
 
     check_out(out)  # before the scenario is even read: a bad --out costs nothing
-    scenario = sc.load(source)
+    scenario = sc.read(source)
     if method is not None:
-        scenario["solver"]["method"] = method
+        scenario = replace(scenario, solver=replace(scenario.solver, method=method))
     if reduction is not None:
-        sc.set_reduction(scenario, reduction)
+        scenario = sc.set_reduction(scenario, reduction)
     if contact is not None:
-        sc.set_contact(scenario, contact)
+        scenario = sc.set_contact(scenario, contact)
     result = run_scenario(scenario, Path(out), fmu_dir=fmu_cache(), allow_large=allow_large)
     s = result.summary
     sep = s["separation"]
@@ -133,7 +136,7 @@ def run(source: str, out: Path, method: str | None = None, allow_large: bool = F
                                      if sep["occurred"] else "none")
     sys.stdout.write(
         f"{s['method']} run: {s['steps']} steps in {s['wall_time_s']:.2f} s; {sep_text}"
-        + f"; wrote {out}/summary.json, history.csv" + (", history.png" if scenario["output"]["plot"] else "")
+        + f"; wrote {out}/summary.json, history.csv" + (", history.png" if scenario.output.plot else "")
         + (", deck_acceleration.png" if (Path(out) / "deck_acceleration.png").is_file() else "") + "\n"
     )
     return 0 if result.success else 1
@@ -144,14 +147,14 @@ def compare(source: str, out: Path, allow_large: bool = False) -> int:
     from .outdir import StagedFolder, check_out
 
     check_out(out)
-    scenario = sc.load(source)
+    scenario = sc.read(source)
     with StagedFolder(Path(out)) as stage:
         compare_methods(scenario, stage.path, fmu_dir=fmu_cache(), allow_large=allow_large)
         stage.commit()
     return 0
 
 
-def check_study_budget(scenario: dict, quick: bool = False, allow_large: bool = False) -> None:
+def check_study_budget(scenario: Scenario, quick: bool = False, allow_large: bool = False) -> None:
     """Every distinct run of a study within the limits of :mod:`.budget`, checked before any worker starts."""
     from . import budget
     from .study import expand, run_scenario_of
@@ -182,9 +185,9 @@ def study(source: str, out: Path, *, quick: bool = False, workers: int | None = 
     check_workers(workers)
     scenario = resolve_study(source)
     if reduction is not None:
-        sc.set_reduction(scenario, reduction)
+        scenario = sc.set_reduction(scenario, reduction)
     if contact is not None:
-        sc.set_contact(scenario, contact)
+        scenario = sc.set_contact(scenario, contact)
     check_study_budget(scenario, quick=quick, allow_large=allow_large)  # bad input: nothing written
     with FolderLock(folder):
         folder.mkdir(parents=True, exist_ok=True)
@@ -197,7 +200,7 @@ def build_fmus(source: str, out: Path) -> int:
 
     from .fmu_system import scenario_system
 
-    ssp = build_system(scenario_system(sc.load(source)), Path(out))
+    ssp = build_system(scenario_system(sc.read(source)), Path(out))
     fmus = sorted(p.name for p in Path(out).glob("*.fmu"))
     sys.stdout.write(f"wrote {ssp} and {len(fmus)} FMUs: {', '.join(fmus)}\n")
     return 0

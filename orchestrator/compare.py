@@ -1,20 +1,22 @@
 """Coupled solver vs the iterative and explicit FMI masters on one scenario."""
 from __future__ import annotations
 
-import copy
 import json
 import logging
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from . import budget
+from .factory import run_models
 from .io import atomic_write_bytes, atomic_write_text
 from .progress import RunProgress
 from .report.figures import agg_figure, plain_text, png_bytes
 from .run import history_csv, simulate
+from .spec import Scenario
 
 log = logging.getLogger(__name__)
 
@@ -25,7 +27,7 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a - b))) / scale if scale > 0 else float(np.max(np.abs(a - b)))
 
 
-def compare_methods(scenario: dict[str, Any], out: Path, methods=("coupled", "iterative", "explicit"),
+def compare_methods(scenario: Scenario | dict[str, Any], out: Path, methods=("coupled", "iterative", "explicit"),
                     fmu_dir: Path | None = None, allow_large: bool = False) -> dict[str, Any]:
     """Run ``scenario`` by each method; write ``comparison.json``, ``comparison.md`` and ``comparison.png``.
 
@@ -33,21 +35,21 @@ def compare_methods(scenario: dict[str, Any], out: Path, methods=("coupled", "it
     limits of :mod:`.budget`, checked before the first run.
     """
     out = Path(out)
-    for m in methods:  # every method's run checked (an HSLM train has no FMUs) before the first starts
-        budget.check(scenario, budget.estimate({**scenario, "solver": {**scenario["solver"], "method": m}}),
-                     allow_large)
+    base = Scenario.of(scenario)
+    models = run_models(base)  # once: the same structure and train for every method
+    by_method = {m: replace(base, solver=replace(base.solver, method=m)) for m in methods}
+    for s in by_method.values():  # every method's run checked (an HSLM train has no FMUs) before the first starts
+        budget.check(s, budget.estimate(s, models), allow_large)
     runs = {}
-    for m in methods:
-        s = copy.deepcopy(scenario)
-        s["solver"]["method"] = m
+    for m, s in by_method.items():
         log.info("compare: running %s", m)
-        progress = RunProgress(f"{scenario['name']} ({m})")
+        progress = RunProgress(f"{base.name} ({m})")
         try:
-            runs[m] = simulate(s, m, progress=progress, fmu_dir=fmu_dir)
+            runs[m] = simulate(s, m, progress=progress, fmu_dir=fmu_dir, models=models)
         finally:
             progress.close()
     ref_h = runs["coupled"]
-    report: dict[str, Any] = {"scenario": scenario["name"], "reference": "coupled", "methods": {}}
+    report: dict[str, Any] = {"scenario": base.name, "reference": "coupled", "methods": {}}
     for m, h in runs.items():
         entry: dict[str, Any] = {"wall_time_s": h.wall_time_s,
                                  "wall_time_ratio_to_coupled": h.wall_time_s / ref_h.wall_time_s}

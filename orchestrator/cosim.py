@@ -6,6 +6,8 @@ The models are built once per run: one dead-load analysis, one train, handed to 
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -22,9 +24,10 @@ from trainbridge.models.solvers.results import (
 
 from .coupling import CouplingConfig
 from .errors import RunFailed, ScenarioError
-from .factory import make_bridge, make_passage, make_train, monitored_responses
+from .factory import RunModels, make_bridge, monitored_responses, run_models
 from .fmu_system import fmu_inputs
 from .master import Instance, Master, MasterOptions, MasterResult, System
+from .spec import Scenario, SolverSpec
 
 log = logging.getLogger(__name__)
 
@@ -36,7 +39,7 @@ DEFAULT_FMU_CACHE = Path.home() / ".cache" / "trainbridge" / "fmus"
 COSIM_METHODS = ("iterative", "explicit")
 
 
-def coupling_config(solver: dict[str, Any], method: str, static_loads: np.ndarray,
+def coupling_config(solver: SolverSpec | Mapping[str, Any], method: str, static_loads: np.ndarray,
                     motion_scale: float) -> CouplingConfig:
     """The coupling parts from a resolved ``[solver]`` table.
 
@@ -45,39 +48,41 @@ def coupling_config(solver: dict[str, Any], method: str, static_loads: np.ndarra
     """
     if method == "explicit":
         return CouplingConfig(scheme="explicit", acceleration="none", max_iterations=1)
-    acc = solver["acceleration"]
+    sv = SolverSpec.of(solver)
+    acc = sv.acceleration
     opts: dict[str, Any] = {}
     if acc == "constant":
-        opts = {"omega": solver["relaxation"]}
+        opts = {"omega": sv.relaxation}
     elif acc == "aitken":
-        opts = {"initial_omega": solver["relaxation"]}
+        opts = {"initial_omega": sv.relaxation}
     elif acc in ("iqn-ils", "iqn-imvj"):
-        opts = {"initial_omega": solver["relaxation"], "reuse": solver["iqn_reuse"]}
+        opts = {"initial_omega": sv.relaxation, "reuse": sv.iqn_reuse}
     # "newton": no options (with FMUs that offer no step Jacobians the master falls back to
     # :func:`fallback_config`)
-    if solver["scheme"] == "jacobi" and acc in ("aitken", "iqn-ils", "iqn-imvj", "constant"):
+    if sv.scheme == "jacobi" and acc in ("aitken", "iqn-ils", "iqn-imvj", "constant"):
         K = len(static_loads)
         opts["scale"] = np.r_[np.full(K, float(np.max(np.abs(static_loads)))),
                               np.full(len(RAIL_SIGNALS) * K, motion_scale)]
-    return CouplingConfig(scheme=solver["scheme"], acceleration=acc, acceleration_options=opts,
-                          relative_tolerance=solver["tolerance"], absolute_tolerance=solver["abs_tolerance"] or None,
-                          max_iterations=solver["max_iterations"], on_nonconvergence=solver["on_nonconvergence"])
+    return CouplingConfig(scheme=sv.scheme, acceleration=acc, acceleration_options=opts,
+                          relative_tolerance=sv.tolerance, absolute_tolerance=sv.abs_tolerance or None,
+                          max_iterations=sv.max_iterations, on_nonconvergence=sv.on_nonconvergence)
 
 
-def fallback_config(solver: dict[str, Any], method: str, static_loads: np.ndarray,
+def fallback_config(solver: SolverSpec | Mapping[str, Any], method: str, static_loads: np.ndarray,
                     motion_scale: float) -> CouplingConfig:
     """What Newton's acceleration falls back to when an FMU offers no step Jacobians: IQN-IMVJ
     with the scenario's relaxation and reuse."""
-    return coupling_config({**solver, "acceleration": "iqn-imvj"}, method, static_loads, motion_scale)
+    return coupling_config(replace(SolverSpec.of(solver), acceleration="iqn-imvj"), method, static_loads, motion_scale)
 
 
-def run_cosimulation(scenario: dict[str, Any], method: str = "iterative", progress=None,
-                     fmu_dir: Path | None = None, record_every: int = 1) -> PassageResult:
+def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iterative", progress=None,
+                     fmu_dir: Path | None = None, record_every: int = 1,
+                     models: RunModels | None = None) -> PassageResult:
     """Run a scenario through the FMUs with the FMI master.
 
     Parameters
     ----------
-    scenario : dict
+    scenario : Scenario
         A resolved scenario with a ``[train]``.
     method : {"iterative", "explicit"}
     progress : callable, optional
@@ -86,6 +91,8 @@ def run_cosimulation(scenario: dict[str, Any], method: str = "iterative", progre
         Build cache of the FMUs (default :data:`DEFAULT_FMU_CACHE`).
     record_every : int
         Keep every k-th step of the histories; extremes and separation are those of every step.
+    models : RunModels, optional
+        The run's structure, train and passage, when the caller built them.
 
     Raises
     ------
@@ -94,14 +101,15 @@ def run_cosimulation(scenario: dict[str, Any], method: str = "iterative", progre
     """
     if method not in COSIM_METHODS:
         raise ValueError(f"method {method!r}: expected one of {COSIM_METHODS} for the FMI master")
-    train = make_train(scenario)
-    user = scenario.get("fmus") or {"vehicles": {}, "parameters": {}}
-    slots = user.get("slots")
+    s = Scenario.of(scenario)
+    models = run_models(s) if models is None else models
+    train, user = models.train, s.fmus
+    slots = user.slots
     if slots is not None and slots < train.n_axles:
         raise ScenarioError("fmus.slots", slots, f"at least the train's {train.n_axles} axles (one contact slot per axle)")
-    bridge, _ = make_bridge(scenario)
-    responses = monitored_responses(scenario, bridge)
-    inputs = fmu_inputs(scenario, bridge, responses, train)
+    bridge, _ = make_bridge(s, structure=models.structure)
+    responses = monitored_responses(s, bridge)
+    inputs = fmu_inputs(s, bridge, responses, train)
     massless = np.flatnonzero(np.asarray(train.m_w) == 0.0) + 1
     if inputs.contact == "unilateral" and massless.size:  # the bridge FMU cannot let such a wheel fly
         log.warning("unilateral contact: axles %s have no wheelset mass in the bridge FMU and cannot leave the rail; "
@@ -110,22 +118,24 @@ def run_cosimulation(scenario: dict[str, Any], method: str = "iterative", progre
     # serves every speed of a sweep
     fmus = build_fmus(inputs, Path(fmu_dir or DEFAULT_FMU_CACHE), n_slots=slots, roles=False)
     names = {v.name for v in fmus.instances}
-    for inst in user.get("parameters", {}):
+    pinned = user.parameters.as_dict()
+    for inst in pinned:
         if inst not in names:
             raise ScenarioError(f"fmus.parameters.{inst}", inst, f"an instance name of this train {sorted(names)}")
-    h = scenario["solver"]["dt"]
+    h = s.solver.dt
+    user_fmus = user.vehicles.as_dict()
     system = System(
         # dt, wheelset masses, the bridge's representation (modal or full) and each slot's wheel at t = 0
         bridge=Instance("bridge", fmus.bridge, {**bridge_start(inputs), **inputs.bridge_parameters(fmus.n_slots)}),
         # a user FMU replaces the shipped one of its model type; extra parameters go to named instances
-        vehicles=[Instance(v.name, Path(user["vehicles"].get(v.model, fmus.fmu(v))),
-                           {**v.parameters, **user.get("parameters", {}).get(v.name, {})}) for v in fmus.instances],
+        vehicles=[Instance(v.name, Path(user_fmus[v.model] if v.model in user_fmus else fmus.fmu(v)),
+                           {**v.parameters, **(pinned[v.name] if v.name in pinned else {})}) for v in fmus.instances],
         axles=[len(v.slots) for v in fmus.instances],
         responses=[response_output_name(r.quantity, r.name) for r in responses])
-    n_steps = int(np.floor(make_passage(scenario).duration(train, bridge.x_range[1]) / h + 1e-9)) + 1  # as coupled
+    n_steps = models.passage.n_steps(train, bridge.x_range[1], h)  # as the coupled solver counts them
     loads = np.r_[train.static_loads, np.zeros(fmus.n_slots - train.n_axles)]
-    cfg = coupling_config(scenario["solver"], method, loads, _motion_scale(bridge, train))
-    fallback = fallback_config(scenario["solver"], method, loads, _motion_scale(bridge, train))
+    cfg = coupling_config(s.solver, method, loads, _motion_scale(bridge, train))
+    fallback = fallback_config(s.solver, method, loads, _motion_scale(bridge, train))
     meta = {"keys": tuple(r.key for r in responses), "units": tuple(r.unit for r in responses),
             "x_range": bridge.x_range, "n_axles": train.n_axles, "method": method, "config": cfg,
             "bridge_model": _bridge_model(bridge, inputs.reduction)}

@@ -1,7 +1,14 @@
-"""Turn a resolved scenario into model objects (structure, linear bridge, train, track, responses)."""
+"""Turn a resolved scenario into model objects (structure, linear bridge, train, track, responses).
+
+Every function takes the typed :class:`~.spec.Scenario` (or the resolved dict, typed here once).
+A run builds its structure and train once (:func:`run_models`) and hands them to the budget
+check and to the solver.
+"""
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -15,6 +22,7 @@ from trainbridge.models.presets.beams import continuous_beam, simple_beam
 from trainbridge.models.presets.paper import MONITORED_CABLES, paper_bridge, paper_damping
 
 from .errors import RunFailed, ScenarioError
+from .spec import BridgeSpec, Scenario, TrainSpec
 
 log = logging.getLogger(__name__)
 
@@ -22,39 +30,69 @@ log = logging.getLogger(__name__)
 HSLM_COUPLED_ONLY = "method = 'coupled' with an HSLM train (it is its axle loads alone: there is no vehicle FMU for it)"
 
 
-def make_structure(bridge: dict[str, Any]) -> Structure:
-    """The bridge structure of a resolved ``[bridge]`` table."""
-    p = bridge["preset"]
+@dataclass(frozen=True)
+class RunModels:
+    """The models of one run built from its scenario before anything is computed.
+
+    Attributes
+    ----------
+    structure : Structure
+        The bridge's geometry and sections (no dead-load analysis yet).
+    train : Train
+        The train.
+    passage : Passage
+        Its speed (m/s), start (m) and tail (s).
+    """
+
+    structure: Structure
+    train: Any
+    passage: Any
+
+    def n_steps(self, h: float) -> int:
+        """Time steps of the passage at step ``h`` (s), as every solver counts them."""
+        return self.passage.n_steps(self.train, float(self.structure.deck_x[1]), h)
+
+
+def run_models(scenario: Scenario | Mapping[str, Any]) -> RunModels:
+    """The structure, train and passage of a scenario with a ``[train]``, each built once."""
+    s = Scenario.of(scenario)
+    return RunModels(make_structure(s.bridge), make_train(s), make_passage(s))
+
+
+def make_structure(bridge: BridgeSpec) -> Structure:
+    """The bridge structure of a ``[bridge]`` table."""
+    p = bridge.preset
     try:
         if p == "paper":
             return paper_bridge()
-        common = {k: bridge[k] for k in ("E", "I", "A", "mass_per_length")}
+        common = {"E": bridge.E, "I": bridge.I, "A": bridge.A, "mass_per_length": bridge.mass_per_length}
         if p == "simple_beam":
-            return simple_beam(bridge["span"], bridge["elements"], **common)
-        return continuous_beam(bridge["spans"], bridge["elements"], **common)
+            return simple_beam(bridge.span, bridge.elements, **common)
+        return continuous_beam(list(bridge.spans), bridge.elements, **common)
     except ValueError as exc:
         raise ScenarioError("bridge", p, f"a buildable bridge ({exc})") from None
 
 
-def bridge_spans(bridge: dict[str, Any]) -> list[float]:
-    """The spans of a resolved ``[bridge]`` table between its vertical supports, m."""
-    if bridge["preset"] == "paper":
+def bridge_spans(bridge: BridgeSpec) -> list[float]:
+    """The spans of a ``[bridge]`` table between its vertical supports, m."""
+    if bridge.preset == "paper":
         from trainbridge.models.presets import paper
 
         x = [paper.X_PIER_A, paper.X_PIER_B, paper.X_TOWER_C, paper.X_TOWER_D, paper.X_PIER_E, paper.X_PIER_F]
         return [b - a for a, b in zip(x, x[1:])]
-    return [bridge["span"]] if bridge["preset"] == "simple_beam" else list(bridge["spans"])
+    return [bridge.span] if bridge.preset == "simple_beam" else list(bridge.spans)
 
 
-def make_reduction(bridge: dict[str, Any]) -> Reduction:
-    """The bridge representation of a resolved ``[bridge]`` table (the full model by default)."""
-    spec = bridge.get("reduction", {"kind": "none"})
-    return Reduction(spec["kind"], modes=spec.get("modes"), cutoff_hz=spec.get("cutoff_hz"),
-                     static_correction=spec.get("static_correction", True))
+def make_reduction(bridge: BridgeSpec) -> Reduction:
+    """The bridge representation of a ``[bridge]`` table (the full model without a reduction)."""
+    r = bridge.reduction
+    if r is None:
+        return Reduction("none")
+    return Reduction(r.kind, modes=r.modes, cutoff_hz=r.cutoff_hz, static_correction=r.static_correction)
 
 
-def make_damping(bridge: dict[str, Any]) -> Damping:
-    d = bridge["damping"]
+def make_damping(bridge: BridgeSpec) -> Damping:
+    d = bridge.damping
     if "damping_case" in d:
         return paper_damping(d["damping_case"])
     if "damping_ratios" in d:
@@ -62,24 +100,32 @@ def make_damping(bridge: dict[str, Any]) -> Damping:
     return Damping(rayleigh=(d["rayleigh_alpha"], d["rayleigh_beta"]))
 
 
-def make_bridge(scenario: dict[str, Any], n_modes: int = 20) -> tuple[LinearBridge, DeadLoadState | None]:
-    """Dead-load state and linearised bridge of a scenario."""
-    structure = make_structure(scenario["bridge"])
-    options = StaticsOptions(g=scenario["gravity"])
+def make_bridge(scenario: Scenario | Mapping[str, Any], n_modes: int = 20,
+                structure: Structure | None = None) -> tuple[LinearBridge, DeadLoadState | None]:
+    """Dead-load state and linearised bridge of a scenario (of ``structure`` when already built)."""
+    s = Scenario.of(scenario)
+    return linear_bridge(s.bridge, s.gravity, n_modes, structure)
+
+
+def linear_bridge(bridge: BridgeSpec, g: float, n_modes: int = 20,
+                  structure: Structure | None = None) -> tuple[LinearBridge, DeadLoadState | None]:
+    """Dead-load state and linearised bridge of a ``[bridge]`` at gravity ``g`` (m/s^2)."""
+    structure = make_structure(bridge) if structure is None else structure
     try:
-        return build_bridge(structure, make_damping(scenario["bridge"]), options=options, n_modes=n_modes)
+        return build_bridge(structure, make_damping(bridge), options=StaticsOptions(g=g), n_modes=n_modes)
     except ValueError as exc:  # a model that cannot be analysed (mechanism, inconsistent damping)
-        raise ScenarioError("bridge", scenario["bridge"]["preset"], f"an analysable bridge ({exc})") from None
+        raise ScenarioError("bridge", bridge.preset, f"an analysable bridge ({exc})") from None
     except StaticsError as exc:  # the dead-load analysis failed: a failed computation, not bad input
         raise RunFailed(str(exc)) from None
 
 
-def monitored_responses(scenario: dict[str, Any], bridge: LinearBridge) -> list[Response]:
+def monitored_responses(scenario: Scenario | Mapping[str, Any], bridge: LinearBridge) -> list[Response]:
     """Default monitored responses plus the user's points.
 
     Every named section gives its deflection and bending moment (towers: moment only), every
     monitored cable its tension; ``[[output.points]]`` add deck points by x.
     """
+    output = Scenario.of(scenario).output
     s = bridge.structure
     out: list[Response] = []
     restrained = np.asarray(abs(bridge.T).sum(axis=1)).ravel() == 0
@@ -89,16 +135,16 @@ def monitored_responses(scenario: dict[str, Any], bridge: LinearBridge) -> list[
         on_support = node is not None and restrained[3 * node + 1]
         # deflection over a support is zero by construction: not monitored
         out += section_responses(sec, ("moment",) if tower or on_support else ("deflection", "moment"))
-    for k, p in enumerate(scenario["output"]["points"]):
+    for k, p in enumerate(output.points):
         try:
-            e, xi = s.locate_on_deck(p["x"])
+            e, xi = s.locate_on_deck(p.x)
         except ValueError:
             x0, x1 = s.deck_x
-            raise ScenarioError(f"output.points[{k}].x", p["x"], f"a position on the deck, {x0:g} <= x <= {x1:g} m") from None
-        if any(r.name == p["name"] for r in out):
-            raise ScenarioError("output.points.name", p["name"], "a name not already used by a built-in section")
-        out += section_responses(MonitorPoint(p["name"], e, xi), ("deflection", "moment"))
-    cables = scenario["output"]["cables"]
+            raise ScenarioError(f"output.points[{k}].x", p.x, f"a position on the deck, {x0:g} <= x <= {x1:g} m") from None
+        if any(r.name == p.name for r in out):
+            raise ScenarioError("output.points.name", p.name, "a name not already used by a built-in section")
+        out += section_responses(MonitorPoint(p.name, e, xi), ("deflection", "moment"))
+    cables = output.cables
     if cables is None:
         cables = list(MONITORED_CABLES) if s.name == "paper" else []
     n_cables = int(s.cable_no.max()) if len(s.cable_no) else 0
@@ -110,62 +156,76 @@ def monitored_responses(scenario: dict[str, Any], bridge: LinearBridge) -> list[
     return out
 
 
-def make_vehicle(spec: dict[str, Any], g: float, path: str = "train.vehicles"):
-    """One vehicle from a resolved vehicle table."""
+def make_vehicle(spec: Mapping[str, Any], g: float, path: str = "train.vehicles"):
+    """One vehicle from a resolved vehicle table (a mapping, or its :class:`~.spec.Entries`)."""
     from trainbridge.models.presets.vehicle_specs import VehicleSpec, vehicle_from_spec
 
     try:
-        return vehicle_from_spec(VehicleSpec.from_table(spec, g))
+        return vehicle_from_spec(VehicleSpec.from_table(_table(spec), g))
     except ValueError as exc:
         raise ScenarioError(path, spec["model"], f"a valid vehicle ({exc})") from None
 
 
-def train_specs(scenario: dict[str, Any]):
+def _table(spec: Mapping[str, Any]) -> dict[str, Any]:
+    """A plain dict of a vehicle or profile table (what the model registries read)."""
+    return spec.as_dict() if hasattr(spec, "as_dict") else dict(spec)
+
+
+def train_of(scenario: Scenario) -> TrainSpec:
+    """The scenario's ``[train]``; bad input without one (a bridge alone has no run)."""
+    if scenario.train is None:
+        raise ScenarioError("train", "<missing>", "a [train] table for a run")
+    return scenario.train
+
+
+def train_specs(scenario: Scenario | Mapping[str, Any]):
     """The vehicle specifications (:class:`VehicleSpec`) of a resolved ``[train]``, front to back."""
     from trainbridge.models.presets.vehicle_specs import VehicleSpec, paper_train_specs
     from trainbridge.models.vehicles.trains import PAPER_N_CARRIAGES
 
-    t = scenario["train"]
-    g = scenario["gravity"]
-    if "vehicles" in t:
-        return tuple(VehicleSpec.from_table(v, g) for v in t["vehicles"])
-    if t["preset"].startswith("hslm_"):  # only the FMU systems ask for specs
-        raise ScenarioError("train.preset", t["preset"], HSLM_COUPLED_ONLY)
-    n_carriages = 0 if t["preset"] == "locomotive" else PAPER_N_CARRIAGES
-    return paper_train_specs(t["model"], t["damping_case"], n_carriages=n_carriages, g=g)
+    s = Scenario.of(scenario)
+    t, g = train_of(s), s.gravity
+    if t.vehicles is not None:
+        return tuple(VehicleSpec.from_table(_table(v), g) for v in t.vehicles)
+    if t.preset.startswith("hslm_"):  # only the FMU systems ask for specs
+        raise ScenarioError("train.preset", t.preset, HSLM_COUPLED_ONLY)
+    n_carriages = 0 if t.preset == "locomotive" else PAPER_N_CARRIAGES
+    return paper_train_specs(t.model, t.damping_case, n_carriages=n_carriages, g=g)
 
 
-def make_train(scenario: dict[str, Any]):
+def make_train(scenario: Scenario | Mapping[str, Any]):
     """The train of a resolved ``[train]`` table."""
     from trainbridge.models.presets.vehicle_specs import train_from_specs
     from trainbridge.models.vehicles.trains import train_from_vehicles
 
-    t = scenario["train"]
-    if "vehicles" in t:  # one vehicle at a time, so a bad one is named by its index
-        g = scenario["gravity"]
-        return train_from_vehicles([make_vehicle(v, g, f"train.vehicles[{k}]") for k, v in enumerate(t["vehicles"])])
-    if t["preset"].startswith("hslm_"):
+    s = Scenario.of(scenario)
+    t = train_of(s)
+    if t.vehicles is not None:  # one vehicle at a time, so a bad one is named by its index
+        return train_from_vehicles([make_vehicle(v, s.gravity, f"train.vehicles[{k}]") for k, v in enumerate(t.vehicles)])
+    if t.preset.startswith("hslm_"):
         from trainbridge.models.eurocode.hslm import hslm_vehicle
 
-        dims = (t["hslm_b"]["n"], t["hslm_b"]["d"]) if "hslm_b" in t else None  # HSLM-B's N and d
-        return train_from_vehicles([hslm_vehicle(t["preset"], t["model"], scenario["gravity"], dims)])
-    return train_from_specs(train_specs(scenario))
+        dims = (t.hslm_b["n"], t.hslm_b["d"]) if t.hslm_b is not None else None  # HSLM-B's N and d
+        return train_from_vehicles([hslm_vehicle(t.preset, t.model, s.gravity, dims)])
+    return train_from_specs(train_specs(s))
 
 
-def make_track(scenario: dict[str, Any], bridge: LinearBridge):
+def make_track(scenario: Scenario | Mapping[str, Any], bridge: LinearBridge):
     """The rail irregularity on the deck of ``bridge``."""
     from trainbridge.models.track.registry import make_irregularity
 
-    spec = dict(scenario["track"]["irregularity"])
+    spec = _table(Scenario.of(scenario).irregularity)
     x0, x1 = bridge.x_range
     try:
         return make_irregularity(spec, x0, x1)
     except (ValueError, OSError) as exc:
-        raise ScenarioError("track.irregularity", spec.get("path", spec["kind"]), f"a usable irregularity ({exc})") from None
+        raise ScenarioError("track.irregularity", spec["path"] if "path" in spec else spec["kind"], f"a usable irregularity ({exc})") from None
 
 
-def make_passage(scenario: dict[str, Any]):
+def make_passage(scenario: Scenario | Mapping[str, Any]):
+    """The passage of a scenario's train: speed (m/s), start (m) and the solver's tail (s)."""
     from trainbridge.models.solvers.kinematics import Passage
 
-    t = scenario["train"]
-    return Passage(speed=t["speed_kmh"] / 3.6, start_x=t["start_x"], tail=scenario["solver"]["tail"])
+    s = Scenario.of(scenario)
+    t = train_of(s)
+    return Passage(speed=t.speed_kmh / 3.6, start_x=t.start_x, tail=s.solver.tail)

@@ -7,6 +7,7 @@ dead-load analysis and one train build in all; :func:`scenario_system` builds th
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 from trainbridge.fmus.build import SystemInputs
@@ -14,15 +15,16 @@ from trainbridge.models.bridge.linear import LinearBridge
 from trainbridge.models.bridge.responses import Response
 from trainbridge.models.vehicles.trains import Train
 
-from .factory import make_bridge, make_passage, make_reduction, make_train, monitored_responses, train_specs
+from .factory import make_bridge, make_passage, make_reduction, make_train, monitored_responses, train_of, train_specs
+from .spec import Scenario
 
 
-def fmu_inputs(scenario: dict[str, Any], bridge: LinearBridge, responses: list[Response], train: Train) -> SystemInputs:
+def fmu_inputs(scenario: Scenario | Mapping[str, Any], bridge: LinearBridge, responses: list[Response], train: Train) -> SystemInputs:
     """The FMU builder's inputs for a resolved scenario whose bridge, responses and train are built.
 
     Parameters
     ----------
-    scenario : dict
+    scenario : Scenario
         A resolved scenario with a ``[train]``.
     bridge : LinearBridge
         ``make_bridge(scenario)[0]``.
@@ -31,20 +33,26 @@ def fmu_inputs(scenario: dict[str, Any], bridge: LinearBridge, responses: list[R
     train : Train
         ``make_train(scenario)``.
     """
-    t = scenario["train"]
-    user = scenario.get("fmus") or {}
+    s = Scenario.of(scenario)
+    t = train_of(s)
     return SystemInputs(
-        name=str(scenario["name"]), bridge=bridge, responses=tuple(responses),
-        irregularity=dict(scenario["track"]["irregularity"]), vehicles=train_specs(scenario), train=train,
-        speed=float(t["speed_kmh"]) / 3.6, start_x=t["start_x"], dt=float(scenario["solver"]["dt"]),
-        duration=make_passage(scenario).duration(train, bridge.x_range[1]),
-        external_models=frozenset(user.get("vehicles") or {}), pinned_names=frozenset(user.get("parameters") or {}),
-        reduction=make_reduction(scenario["bridge"]), contact=scenario["solver"].get("contact", "bilateral"))
+        name=str(s.name), bridge=bridge, responses=tuple(responses),
+        irregularity=s.irregularity.as_dict(), vehicles=train_specs(s), train=train,
+        speed=float(t.speed_kmh) / 3.6, start_x=t.start_x, dt=float(s.solver.dt),
+        duration=make_passage(s).duration(train, bridge.x_range[1]),
+        external_models=frozenset(s.fmus.vehicles.keys()), pinned_names=frozenset(s.fmus.parameters.keys()),
+        reduction=make_reduction(s.bridge), contact=s.solver.contact)
 
 
-def scenario_system(scenario: dict[str, Any]) -> SystemInputs:
-    """Build the bridge, responses and train of a resolved scenario and return :func:`fmu_inputs`."""
-    if "train" not in scenario:
-        raise ValueError("the scenario has no [train]")
-    bridge, _ = make_bridge(scenario)
-    return fmu_inputs(scenario, bridge, monitored_responses(scenario, bridge), make_train(scenario))
+def scenario_system(scenario: Scenario | Mapping[str, Any]) -> SystemInputs:
+    """Build the bridge, responses and train of a resolved scenario and return :func:`fmu_inputs`.
+
+    Raises
+    ------
+    ScenarioError
+        The scenario has no ``[train]``.
+    """
+    s = Scenario.of(scenario)
+    train_of(s)
+    bridge, _ = make_bridge(s)
+    return fmu_inputs(s, bridge, monitored_responses(s, bridge), make_train(s))

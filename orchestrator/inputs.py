@@ -10,20 +10,21 @@ import time
 
 from .errors import ScenarioError
 from .io import sha256_file
+from .spec import Scenario
 
 
-def input_files(scenario: dict) -> dict[str, str]:
+def input_files(scenario: Scenario) -> dict[str, str]:
     """The files a study's runs read, by scenario key: the irregularity profile and user FMUs."""
     files = {}
-    irr = scenario["track"]["irregularity"]
-    if irr.get("kind") == "file":
+    irr = scenario.irregularity
+    if irr["kind"] == "file":
         files["track.irregularity.path"] = irr["path"]
-    for model, path in sorted(((scenario.get("fmus") or {}).get("vehicles") or {}).items()):
+    for model, path in sorted(scenario.fmus.vehicles.items):
         files[f"fmus.vehicles.{model}"] = path
     return files
 
 
-def input_digests(scenario: dict) -> dict[str, str]:
+def input_digests(scenario: Scenario) -> dict[str, str]:
     """SHA-256 (hex) of the contents of every file of :func:`input_files`, by path.
 
     Raises

@@ -14,6 +14,7 @@ import logging
 import time
 import warnings
 from dataclasses import dataclass, field
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -24,11 +25,22 @@ from trainbridge.models.solvers.results import PassageResult
 
 from . import budget
 from .errors import RunFailed, ScenarioError, classify
-from .factory import make_bridge, make_passage, make_reduction, make_track, make_train, monitored_responses
+from .factory import (
+    RunModels,
+    make_bridge,
+    make_passage,
+    make_reduction,
+    make_track,
+    make_train,
+    monitored_responses,
+    run_models,
+    train_of,
+)
 from .io import atomic_write_text
 from .outdir import StagedFolder
 from .progress import RunProgress
 from .report.figures import plain_text
+from .spec import Scenario
 
 log = logging.getLogger(__name__)
 
@@ -43,14 +55,17 @@ class RunResult:
     summary: dict[str, Any] = field(default_factory=dict)
 
 
-def simulate(scenario: dict[str, Any], method: str | None = None, progress=None,
-             bridge=None, fmu_dir: Path | None = None, record_every: int = 1) -> PassageResult:
+def simulate(scenario: Scenario | Mapping[str, Any], method: str | None = None, progress=None,
+             bridge=None, fmu_dir: Path | None = None, record_every: int = 1,
+             models: RunModels | None = None) -> PassageResult:
     """Solve one passage by the scenario's (or the given) method.
 
     ``bridge`` (coupled method only) is the scenario's linear bridge when the caller already
-    built it (a study reuses it for every speed); ``fmu_dir`` is the FMU build cache of the
-    co-simulation methods; ``record_every`` keeps every k-th step of the histories (the
-    extremes and the separation are still those of every step).
+    built it (a study reuses it for every speed); ``models`` the run's structure, train and
+    passage when the caller built them (:func:`run_scenario`, for its budget check);
+    ``fmu_dir`` is the FMU build cache of the co-simulation methods; ``record_every`` keeps
+    every k-th step of the histories (the extremes and the separation are still those of
+    every step).
 
     Raises
     ------
@@ -59,26 +74,25 @@ def simulate(scenario: dict[str, Any], method: str | None = None, progress=None,
     RunFailed
         The integration or the coupling failed (the message names step and time).
     """
-    if "train" not in scenario:
-        raise ScenarioError("train", "<missing>", "a [train] table for a run")
-    method = method or scenario["solver"]["method"]
+    s = Scenario.of(scenario)
+    train_of(s)
+    method = method or s.solver.method
+    if models is None:  # a study's bridge (built once per damping case) carries its structure
+        models = run_models(s) if bridge is None else RunModels(bridge.structure, make_train(s), make_passage(s))
     if method != "coupled":
         from .cosim import run_cosimulation  # the FMI master (iterative / explicit)
 
-        return _logged(run_cosimulation(scenario, method=method, progress=progress, fmu_dir=fmu_dir,
-                                        record_every=record_every))
+        return _logged(run_cosimulation(s, method=method, progress=progress, fmu_dir=fmu_dir,
+                                        record_every=record_every, models=models))
     if bridge is None:
-        bridge, _ = make_bridge(scenario)
-    train = make_train(scenario)
-    irr = make_track(scenario, bridge)
-    responses = monitored_responses(scenario, bridge)
-    passage = make_passage(scenario)
-    sv = scenario["solver"]
-    opts = CoupledOptions(dt=sv["dt"], integrator=sv["integrator"], wilson_theta=sv["wilson_theta"],
-                          record_every=record_every, reduction=make_reduction(scenario["bridge"]),
-                          contact=sv.get("contact", "bilateral"))
+        bridge, _ = make_bridge(s, structure=models.structure)
+    irr = make_track(s, bridge)
+    responses = monitored_responses(s, bridge)
+    sv = s.solver
+    opts = CoupledOptions(dt=sv.dt, integrator=sv.integrator, wilson_theta=sv.wilson_theta,
+                          record_every=record_every, reduction=make_reduction(s.bridge), contact=sv.contact)
     try:
-        return _logged(solve_coupled(bridge, train, irr, passage, responses, opts, progress=progress))
+        return _logged(solve_coupled(bridge, models.train, irr, models.passage, responses, opts, progress=progress))
     except SolverDivergedError as exc:
         raise RunFailed(str(exc)) from None
 
@@ -95,8 +109,8 @@ def _logged(result: PassageResult) -> PassageResult:
     return result
 
 
-def summarise(history: PassageResult, scenario: dict[str, Any]) -> dict[str, Any]:
-    """The ``summary.json`` content of a finished run."""
+def summarise(history: PassageResult, scenario: Scenario) -> dict[str, Any]:
+    """The ``summary.json`` content of a finished run (``"scenario"``: the resolved scenario)."""
     responses = {}
     lo, hi = history.response_range  # over every step, whatever the history keeps
     for j, (key, unit) in enumerate(zip(history.response_keys, history.response_units)):
@@ -110,9 +124,9 @@ def summarise(history: PassageResult, scenario: dict[str, Any]) -> dict[str, Any
                           "note": "total wheel-rail force while on the bridge, compression positive"},
         "separation": history.separation.as_dict(),
         "steps": int(history.n_steps),
-        "dt_s": float(scenario["solver"]["dt"]),
+        "dt_s": float(scenario.solver.dt),
         "wall_time_s": float(history.wall_time_s),
-        "scenario": scenario,
+        "scenario": scenario.as_dict(),
     }
     if history.coupling is not None:
         out["coupling"] = history.coupling.as_dict()
@@ -200,7 +214,7 @@ def plot_deck_acceleration(acc, path: Path, title: str) -> None:
     atomic_write_bytes(path, png_bytes(fig, dpi=110))
 
 
-def run_scenario(scenario: dict[str, Any], out: Path, method: str | None = None,
+def run_scenario(scenario: Scenario | Mapping[str, Any], out: Path, method: str | None = None,
                  fmu_dir: Path | None = None, allow_large: bool = False) -> RunResult:
     """Run a scenario and write its output folder (see module docstring).
 
@@ -209,18 +223,21 @@ def run_scenario(scenario: dict[str, Any], out: Path, method: str | None = None,
     :class:`ScenarioError` and leaves the folder as it was; a failed computation leaves
     ``summary.json`` with ``status = "failed"`` (and the steps computed, ``history.partial.csv``).
     """
-    method = method or scenario["solver"]["method"]
-    need = budget.estimate(scenario)
-    budget.check(scenario, need, allow_large)  # before the folder is touched
+    s = Scenario.of(scenario)
+    method = method or s.solver.method
+    budget.refuse(s)
+    models = run_models(s)  # once: for the budget check and for the solver
+    need = budget.estimate(s, models)
+    budget.check(s, need, allow_large)  # before the folder is touched
     log.info("run: %s", budget.describe(need))
     t0 = time.perf_counter()
     with StagedFolder(Path(out)) as stage:
-        progress = RunProgress(f"{scenario['name']} ({method})")
+        progress = RunProgress(f"{s.name} ({method})")
         try:
             with warnings.catch_warnings():  # divergence is detected and reported as such
                 warnings.simplefilter("ignore", RuntimeWarning)
-                history = simulate(scenario, method, progress=progress, fmu_dir=fmu_dir,
-                                   record_every=scenario["output"]["history_every"])
+                history = simulate(s, method, progress=progress, fmu_dir=fmu_dir,
+                                   record_every=s.output.history_every, models=models)
         except ScenarioError:
             raise
         except Exception as exc:  # the failure is recorded, then reported by the CLI
@@ -229,7 +246,7 @@ def run_scenario(scenario: dict[str, Any], out: Path, method: str | None = None,
                 raise
             partial = exc.partial if isinstance(exc, RunFailed) else None
             summary = {"status": "failed", "method": method, "message": message,
-                       "wall_time_s": time.perf_counter() - t0, "scenario": scenario,
+                       "wall_time_s": time.perf_counter() - t0, "scenario": s.as_dict(),
                        "computed_until_s": getattr(exc, "time_s", getattr(exc, "time", None))}
             atomic_write_text(stage.path / "summary.json", json.dumps(summary, indent=1, default=float))
             if partial is not None:
@@ -238,12 +255,11 @@ def run_scenario(scenario: dict[str, Any], out: Path, method: str | None = None,
             raise RunFailed(message) from None
         finally:
             progress.close()
-        summary = summarise(history, scenario)
-        atomic_write_text(stage.path / "history.csv", history_csv(history, scenario["output"]["history_every"]))
-        if scenario["output"]["plot"]:
+        summary = summarise(history, s)
+        atomic_write_text(stage.path / "history.csv", history_csv(history, s.output.history_every))
+        if s.output.plot:
             try:
-                title = (f"{scenario['name']}: {method}, {scenario['train']['speed_kmh']:g} km/h, "
-                         f"dt = {scenario['solver']['dt']:g} s")
+                title = f"{s.name}: {method}, {s.train.speed_kmh:g} km/h, dt = {s.solver.dt:g} s"
                 plot_history(history, stage.path / "history.png", title)
                 if history.deck_acceleration is not None:
                     plot_deck_acceleration(history.deck_acceleration, stage.path / "deck_acceleration.png", title)

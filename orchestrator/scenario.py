@@ -1,8 +1,9 @@
 """Scenario files (TOML): schema, loading and validation at the boundary.
 
 Every problem is reported as one :class:`ScenarioError` naming the key path, the value and what
-was expected. Validated scenarios are plain nested dicts with every default filled in (the
-*resolved* scenario, written back into each run's ``summary.json``).
+was expected. :func:`validate` resolves a scenario into plain nested dicts with every default
+filled in (the *resolved* scenario, written back into each run's ``summary.json``);
+:func:`read` loads it as the typed :class:`~.spec.Scenario` that the runs and studies use.
 """
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import math
 import stat
 import tomllib
 from collections.abc import Mapping
+from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -36,9 +38,10 @@ from .schema import (
     VEHICLE_MODELS,
     Table,
 )
+from .spec import OutputSpec, ReductionSpec, Scenario, SolverSpec
 from .study_schema import validate_study
 
-__all__ = ["ScenarioError", "METHODS", "validate", "load", "shipped_scenarios"]
+__all__ = ["ScenarioError", "METHODS", "validate", "load", "read", "shipped_scenarios"]
 
 #: Largest scenario file read, bytes.
 MAX_SCENARIO_BYTES = 5_000_000
@@ -104,28 +107,27 @@ def _bridge(t: Table) -> dict:
     return out
 
 
-def set_contact(scenario: dict, law: str) -> None:
-    """``--contact``: the contact law of a run, or of every run of a study, in place."""
+def set_contact(scenario: Scenario | Mapping[str, Any], law: str) -> Scenario:
+    """``--contact``: the scenario with this contact law for its run, or for every run of its study."""
     if law not in CONTACTS:
         raise ScenarioError("--contact", law, f"one of {list(CONTACTS)}")
-    sv = scenario["solver"]
-    sv.pop("contact", None)
-    if law != "bilateral":
-        if sv["integrator"] != "newmark":
-            raise ScenarioError("--contact", law, "integrator = 'newmark' in [solver] (a flying wheel is integrated by "
-                                "Newmark)")
-        sv["contact"] = law
-    for g in scenario.get("study", {}).get("groups", []):
-        g["contacts"] = [law]
+    s = Scenario.of(scenario)
+    if law != "bilateral" and s.solver.integrator != "newmark":
+        raise ScenarioError("--contact", law, "integrator = 'newmark' in [solver] (a flying wheel is integrated by "
+                            "Newmark)")
+    s = replace(s, solver=replace(s.solver, contact=law))
+    if s.study is None:
+        return s
+    groups = tuple(replace(g, contacts=(law,)) for g in s.study.groups)
+    return replace(s, study=replace(s.study, groups=groups))
 
 
-def set_reduction(scenario: dict, kind: str) -> None:
-    """``--reduction``: the full model (``"none"``) or the modal bridge at its default cutoff, in place."""
+def set_reduction(scenario: Scenario | Mapping[str, Any], kind: str) -> Scenario:
+    """``--reduction``: the scenario with the full model (``"none"``) or the modal bridge at its default cutoff."""
     if kind not in REDUCTIONS:
         raise ScenarioError("--reduction", kind, f"one of {list(REDUCTIONS)}")
-    scenario["bridge"].pop("reduction", None)
-    if kind != "none":
-        scenario["bridge"]["reduction"] = {"kind": kind, "modes": None, "cutoff_hz": None, "static_correction": True}
+    s = Scenario.of(scenario)
+    return replace(s, bridge=replace(s.bridge, reduction=None if kind == "none" else ReductionSpec(kind)))
 
 
 def _reduction(t: Table) -> dict:
@@ -256,26 +258,27 @@ def _track(t: Table) -> dict:
 
 
 def _solver(t: Table) -> dict:
+    d = SolverSpec()  # the defaults
     out = {
-        "method": t.choice("method", METHODS, "coupled"),
-        "integrator": t.choice("integrator", INTEGRATORS, "newmark"),
-        "dt": t.number("dt", 0.005, low=0, high=1.0, low_open=True, unit="s"),
-        "tail": t.number("tail", 0.0, low=0, high=600.0, unit="s"),
-        "wilson_theta": t.number("wilson_theta", 1.4, low=1.37, high=2.0),
-        "scheme": t.choice("scheme", SCHEMES, "gauss-seidel"),
-        "acceleration": t.choice("acceleration", ACCELERATIONS, "newton"),
-        "relaxation": t.number("relaxation", 0.5, low=0, high=1.0, low_open=True),
-        "tolerance": t.number("tolerance", 1e-8, low=0, high=1.0, low_open=True),
-        "abs_tolerance": t.number("abs_tolerance", 1e-6, low=0, unit="N"),
-        "max_iterations": t.integer("max_iterations", 50, low=1, high=10000),
-        "on_nonconvergence": t.choice("on_nonconvergence", ("fail", "accept"), "fail"),
-        "iqn_reuse": t.integer("iqn_reuse", 8, low=0, high=100),
+        "method": t.choice("method", METHODS, d.method),
+        "integrator": t.choice("integrator", INTEGRATORS, d.integrator),
+        "dt": t.number("dt", d.dt, low=0, high=1.0, low_open=True, unit="s"),
+        "tail": t.number("tail", d.tail, low=0, high=600.0, unit="s"),
+        "wilson_theta": t.number("wilson_theta", d.wilson_theta, low=1.37, high=2.0),
+        "scheme": t.choice("scheme", SCHEMES, d.scheme),
+        "acceleration": t.choice("acceleration", ACCELERATIONS, d.acceleration),
+        "relaxation": t.number("relaxation", d.relaxation, low=0, high=1.0, low_open=True),
+        "tolerance": t.number("tolerance", d.tolerance, low=0, high=1.0, low_open=True),
+        "abs_tolerance": t.number("abs_tolerance", d.abs_tolerance, low=0, unit="N"),
+        "max_iterations": t.integer("max_iterations", d.max_iterations, low=1, high=10000),
+        "on_nonconvergence": t.choice("on_nonconvergence", ("fail", "accept"), d.on_nonconvergence),
+        "iqn_reuse": t.integer("iqn_reuse", d.iqn_reuse, low=0, high=100),
     }
     if out["acceleration"] == "newton" and out["scheme"] != "gauss-seidel":
         raise ScenarioError(f"{t.path}.acceleration", "newton",
                             "'newton' with scheme 'gauss-seidel' (with 'jacobi' choose e.g. 'iqn-imvj')")
-    contact = t.choice("contact", CONTACTS, "bilateral")
-    if contact != "bilateral":  # bilateral scenarios (and their run ids) stay as they were
+    contact = t.choice("contact", CONTACTS, d.contact)
+    if contact != d.contact:  # bilateral scenarios (and their run ids) stay as they were
         out["contact"] = contact
         if out["integrator"] != "newmark":
             raise ScenarioError(f"{t.path}.integrator", out["integrator"],
@@ -309,8 +312,10 @@ def _output(t: Table, bridge: dict) -> dict:
             raise ScenarioError(f"{t.path}.cables", cables, "a list of cable numbers (positive integers)")
         if len(set(cables)) != len(cables) or len(cables) > MAX_POINTS:
             raise ScenarioError(f"{t.path}.cables", cables, f"distinct cable numbers, at most {MAX_POINTS}")
-    out = {"points": points, "cables": cables, "history_every": t.integer("history_every", 1, low=1, high=100000),
-           "plot": t.boolean("plot", True)}
+    d = OutputSpec()  # the defaults
+    out = {"points": points, "cables": cables,
+           "history_every": t.integer("history_every", d.history_every, low=1, high=100000),
+           "plot": t.boolean("plot", d.plot)}
     t.done()
     return out
 
@@ -395,7 +400,7 @@ def validate(data: Mapping[str, Any], base_dir: Path | None = None) -> dict:
     out["output"] = _output(root.table("output"), out["bridge"])
     out["fmus"] = _fmus(root.table("fmus"), base_dir)
     if root.has("study"):
-        out["study"] = validate_study(root.table("study"), out["solver"].get("contact", "bilateral"))
+        out["study"] = validate_study(root.table("study"), SolverSpec.of(out["solver"]).contact)
         if any("hslm_b" in g["trains"] for g in out["study"]["groups"]):  # N and d of the span, for every run
             tr = out.get("train", {})
             out["study"]["hslm_b"] = tr["hslm_b"] if "hslm_b" in tr else _hslm_b(Table({}, "train"), out["bridge"])
@@ -451,3 +456,14 @@ def load(source: str | Path) -> dict:
     if not data:
         raise ScenarioError("<file>", str(source), "a scenario with at least a [bridge] table")
     return validate(data, base_dir=path.parent)
+
+
+def read(source: str | Path) -> Scenario:
+    """:func:`load` a scenario and type it once (:class:`~.spec.Scenario`): what runs and studies use.
+
+    Raises
+    ------
+    ScenarioError
+        If the file is missing, not TOML, or invalid.
+    """
+    return Scenario.of(load(source))

@@ -11,7 +11,6 @@ its result.
 """
 from __future__ import annotations
 
-import copy
 import functools
 import hashlib
 import itertools
@@ -22,7 +21,8 @@ import pickle
 import sys
 import time
 from collections import Counter, deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +30,8 @@ from .errors import RunFailed, ScenarioError, classify
 from .executors import DaskCluster, LocalProcesses, StudyProgress
 from .inputs import input_digests
 from .io import atomic_write_text
-from .scenario import load
+from .scenario import read
+from .spec import DEFAULT_CONTACT, BridgeSpec, Entries, Scenario, TrainSpec
 from .study_rows import rows_of, write_csv
 
 log = logging.getLogger(__name__)
@@ -43,43 +44,44 @@ RESULT_VERSION = 3  # 2: the largest deck acceleration; 3: the EN 1991-2 factors
 
 
 # ----------------------------------------------------------------------------- runs
-def expand(scenario: dict, quick: bool = False) -> list[dict]:
+def expand(scenario: Scenario | Mapping[str, Any], quick: bool = False) -> list[dict]:
     """The distinct runs of a study, in a stable order (group order, then the grid order)."""
-    study = scenario["study"]
-    digests = input_digests(scenario)  # once per study: FMU files may be large
+    s = Scenario.of(scenario)
+    study = s.study
+    digests = input_digests(s)  # once per study: FMU files may be large
     runs: dict[str, dict] = {}
-    for g in study["groups"]:
-        speeds = g["speeds_kmh"]
+    for g in study.groups:
+        speeds = g.speeds_kmh
         if quick:
-            q = set(study["quick_speeds_kmh"])
+            q = set(study.quick_speeds_kmh)
             speeds = sorted(q | ({0.0} if 0.0 in speeds else set()))
-        for case in g["damping_cases"]:
-            for train in g["trains"]:
-                for model, method, contact in itertools.product(g["models"], g["methods"], g["contacts"]):
+        for case in g.damping_cases:
+            for train in g.trains:
+                for model, method, contact in itertools.product(g.models, g.methods, g.contacts):
                     for v in speeds:
                         spec = {"speed_kmh": float(v), "damping_case": case, "train": train, "model": model,
-                                "method": method, "dt_s": step_of(scenario, float(v))}
-                        if contact != "bilateral":  # bilateral runs keep their ids
+                                "method": method, "dt_s": step_of(s, float(v))}
+                        if contact != DEFAULT_CONTACT:  # bilateral runs keep their ids
                             spec["contact"] = contact
-                        rid = run_id(scenario, spec, digests)
+                        rid = run_id(s, spec, digests)
                         if rid in runs:
-                            runs[rid]["groups"].append(g["name"])
+                            runs[rid]["groups"].append(g.name)
                         else:
-                            runs[rid] = {"run_id": rid, "groups": [g["name"]], **spec}
+                            runs[rid] = {"run_id": rid, "groups": [g.name], **spec}
     return list(runs.values())
 
 
-def step_of(scenario: dict, speed_kmh: float) -> float:
+def step_of(scenario: Scenario, speed_kmh: float) -> float:
     """The time step of a study run at ``speed_kmh`` (s): ``low_speed_dt`` up to its speed, else
     ``[study] dt``, else ``[solver] dt``."""
-    study = scenario["study"]
-    low = study.get("low_speed_dt")
+    study = scenario.study
+    low = study.low_speed_dt
     if low is not None and speed_kmh <= low["up_to_kmh"]:
         return low["dt"]
-    return study["dt"] or scenario["solver"]["dt"]
+    return study.dt or scenario.solver.dt
 
 
-def run_id(scenario: dict, spec: dict, digests: dict[str, str] | None = None) -> str:
+def run_id(scenario: Scenario | Mapping[str, Any], spec: dict, digests: dict[str, str] | None = None) -> str:
     """Content hash of everything that determines a run's numbers.
 
     That is the run's whole resolved scenario (what the worker receives: bridge, train, track,
@@ -89,78 +91,71 @@ def run_id(scenario: dict, spec: dict, digests: dict[str, str] | None = None) ->
 
     Parameters
     ----------
-    scenario : dict
+    scenario : Scenario
         The resolved study scenario.
     spec : dict
         One grid point (speed in km/h, damping case, train, model, method, dt in s).
     digests : dict, optional
         :func:`.inputs.input_digests` of the scenario, when the caller already has them.
     """
-    run = run_scenario_of(scenario, spec)
+    s = Scenario.of(scenario)
+    run = run_scenario_of(s, spec).as_dict()
     run.pop("name", None)  # renaming a study does not change its runs
-    files = input_digests(scenario) if digests is None else digests
-    blob = json.dumps({"run": run, "spec": spec, "static_step": scenario["study"]["static_step"], "files": files,
+    files = input_digests(s) if digests is None else digests
+    blob = json.dumps({"run": run, "spec": spec, "static_step": s.study.static_step, "files": files,
                        "version": RESULT_VERSION}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def run_scenario_of(scenario: dict, spec: dict) -> dict:
-    """The resolved scenario of one study run."""
-    s = copy.deepcopy(scenario)
-    s.pop("study", None)
-    s["bridge"]["damping"] = {"damping_case": spec["damping_case"]} if s["bridge"]["preset"] == "paper" else s["bridge"]["damping"]
-    t = s.setdefault("train", {"start_x": 0.0})
-    t.pop("vehicles", None)
-    t.update(speed_kmh=spec["speed_kmh"], damping_case=spec["damping_case"], preset=spec["train"], model=spec["model"])
-    t.pop("hslm_b", None)
-    if spec["train"] == "hslm_b":
-        t["hslm_b"] = scenario["study"]["hslm_b"]
-    t.setdefault("start_x", 0.0)
-    s["solver"]["method"] = spec["method"]
-    s["solver"]["dt"] = spec["dt_s"]
-    s["solver"].pop("contact", None)
-    if spec.get("contact", "bilateral") != "bilateral":
-        s["solver"]["contact"] = spec["contact"]
-    s["output"]["plot"] = False
-    return s
+def run_scenario_of(scenario: Scenario | Mapping[str, Any], spec: dict) -> Scenario:
+    """The scenario of one study run: the study's, with the grid point's damping, train, model,
+    method, step and contact law (:func:`dataclasses.replace`: nothing is copied)."""
+    s = Scenario.of(scenario)
+    bridge = s.bridge
+    if bridge.preset == "paper":
+        bridge = replace(bridge, damping=Entries.of({"damping_case": spec["damping_case"]}))
+    train = TrainSpec(speed_kmh=spec["speed_kmh"], damping_case=spec["damping_case"],
+                      start_x=s.train.start_x if s.train is not None else TrainSpec.start_x,
+                      preset=spec["train"], model=spec["model"],
+                      hslm_b=s.study.hslm_b if spec["train"] == "hslm_b" else None)
+    contact = spec["contact"] if "contact" in spec else DEFAULT_CONTACT
+    solver = replace(s.solver, method=spec["method"], dt=spec["dt_s"], contact=contact)
+    return replace(s, bridge=bridge, train=train, solver=solver, output=replace(s.output, plot=False), study=None)
 
 
 @functools.lru_cache(maxsize=8)
-def _bridge_of(key: str):
-    """The linear bridge of ``key`` (JSON of ``bridge`` and ``gravity``): shared by every train,
-    model and speed of a damping case, so a worker builds each once."""
-    from .factory import make_bridge
+def _bridge_of(bridge: BridgeSpec, gravity: float):
+    """The linear bridge of a ``[bridge]`` at ``gravity`` (m/s^2): shared by every train, model
+    and speed of a damping case, so a worker builds each once."""
+    from .factory import linear_bridge
 
-    return make_bridge(json.loads(key))[0]
+    return linear_bridge(bridge, gravity)[0]
 
 
 @functools.lru_cache(maxsize=64)
-def _static_of(key: str):
+def _static_of(run: Scenario, static_step: float):
     """Linear bridge, responses and static envelope of a configuration (identical for every speed).
 
-    ``key`` is the JSON of the run scenario's parts they depend on: not the speed, the method or
-    the solver, so every speed of a configuration finds them here.
+    ``run`` is a run's scenario with the speed, the method and the solver of the study's base, so
+    every speed of a configuration finds them here; ``static_step`` is the load step, m.
     """
     from trainbridge.models.eurocode.impact import static_envelope
 
     from .factory import make_train, monitored_responses
 
-    s = json.loads(key)
-    bridge = _bridge_of(json.dumps({"bridge": s["bridge"], "gravity": s["gravity"]}, sort_keys=True))
-    responses = monitored_responses(s, bridge)
-    env = static_envelope(bridge, make_train(s), responses, ds=s["static_step"])
+    bridge = _bridge_of(run.bridge, run.gravity)
+    responses = monitored_responses(run, bridge)
+    env = static_envelope(bridge, make_train(run), responses, ds=static_step)
     return bridge, responses, env
 
 
-def _static(scenario: dict, spec: dict):
-    s = run_scenario_of(scenario, {**spec, "speed_kmh": 100.0})
-    parts = {k: s[k] for k in ("bridge", "gravity", "train", "output")}
-    parts["train"] = {k: v for k, v in parts["train"].items() if k != "speed_kmh"}
-    parts["output"] = {k: v for k, v in parts["output"].items() if k in ("points", "cables")}
-    return _static_of(json.dumps({**parts, "static_step": scenario["study"]["static_step"]}, sort_keys=True))
+def _static(scenario: Scenario | Mapping[str, Any], spec: dict):
+    s = Scenario.of(scenario)
+    run = run_scenario_of(s, {**spec, "speed_kmh": 100.0})
+    return _static_of(replace(run, solver=s.solver), s.study.static_step)
 
 
-def run_one(scenario: dict, spec: dict, fmu_dir: str | None = None) -> dict:
+def run_one(scenario: Scenario | Mapping[str, Any], spec: dict, fmu_dir: str | None = None) -> dict:
     """Compute one study run (in a worker process): impact factors of every monitored response."""
     import numpy as np
 
@@ -168,6 +163,7 @@ def run_one(scenario: dict, spec: dict, fmu_dir: str | None = None) -> dict:
 
     from .run import simulate
 
+    scenario = Scenario.of(scenario)
     bridge, responses, env = _static(scenario, spec)
     t0 = time.perf_counter()
     rows = {}
@@ -181,7 +177,7 @@ def run_one(scenario: dict, spec: dict, fmu_dir: str | None = None) -> dict:
     else:
         run = run_scenario_of(scenario, spec)
         # no history is written: keep only the extremes of every step, not the rows
-        history = simulate(run, bridge=bridge if run["solver"]["method"] == "coupled" else None,
+        history = simulate(run, bridge=bridge if run.solver.method == "coupled" else None,
                            fmu_dir=Path(fmu_dir) if fmu_dir else None, record_every=EXTREMES_ONLY)
         rows = impact_factors(env, np.vstack(history.response_range), list(history.response_keys))
         separation = bool(history.separation.occurred)
@@ -198,7 +194,7 @@ def run_one(scenario: dict, spec: dict, fmu_dir: str | None = None) -> dict:
             "code": code_factors_of(scenario, bridge, spec["speed_kmh"]), "wall_time_s": time.perf_counter() - t0}
 
 
-def code_factors_of(scenario: dict, bridge, speed_kmh: float) -> dict:
+def code_factors_of(scenario: Scenario, bridge, speed_kmh: float) -> dict:
     """EN 1991-2 factors of one run: Phi_2, Phi_3 of the determinant length and the Annex C factor
     ``1 + phi' + 0.5 phi''`` of the speed and the bridge's first frequency."""
     from trainbridge.models.bridge.modal_bridge import first_bending_hz
@@ -206,13 +202,13 @@ def code_factors_of(scenario: dict, bridge, speed_kmh: float) -> dict:
 
     from .factory import bridge_spans
 
-    L = scenario["study"]["determinant_length_m"] or cf.determinant_length(bridge_spans(scenario["bridge"]))
+    L = scenario.study.determinant_length_m or cf.determinant_length(bridge_spans(scenario.bridge))
     n0 = first_bending_hz(bridge)
     return {"L_phi_m": L, "n0_hz": n0, "phi2": float(cf.phi2(L)), "phi3": float(cf.phi3(L)),
             "annex_c": float(cf.real_train_factor(speed_kmh / 3.6, L, n0))}
 
 
-def run_task(task: Callable[[dict, dict, str | None], dict], scenario: dict, spec: dict,
+def run_task(task: Callable[[Scenario, dict, str | None], dict], scenario: Scenario, spec: dict,
              fmu_dir: str | None) -> dict:
     """Worker entry point: ``task(scenario, spec, fmu_dir)``, its failure made safe to send back.
 
@@ -252,15 +248,15 @@ RESULT_KEYS = ("run_id", "speed_kmh", "damping_case", "train", "model", "method"
                "separation", "wall_time_s")
 
 
-def execute(scenario: dict, runs: list[dict], out: Path, workers: int | None = None, scheduler: str | None = None,
-            fmu_dir: Path | None = None, task: Callable[[dict, dict, str | None], dict] = run_one,
-            ) -> tuple[list[dict], list[dict]]:
+def execute(scenario: Scenario | Mapping[str, Any], runs: list[dict], out: Path, workers: int | None = None,
+            scheduler: str | None = None, fmu_dir: Path | None = None,
+            task: Callable[[Scenario, dict, str | None], dict] = run_one) -> tuple[list[dict], list[dict]]:
     """Compute the runs not yet stored under ``out/runs``; returns (results, failures) in run order.
 
     Parameters
     ----------
-    scenario : dict
-        The resolved study scenario.
+    scenario : Scenario
+        The resolved study scenario (what each worker receives).
     runs : list of dict
         The runs of :func:`expand`.
     out : Path
@@ -275,6 +271,7 @@ def execute(scenario: dict, runs: list[dict], out: Path, workers: int | None = N
         What computes one run in a worker, ``task(scenario, spec, fmu_dir) -> result`` (a
         module-level function: it is sent to the worker by name). :func:`run_one` by default.
     """
+    scenario = Scenario.of(scenario)
     store = out / "runs"
     store.mkdir(parents=True, exist_ok=True)
     done = {r["run_id"]: res for r in runs if (res := _stored(store, r["run_id"])) is not None}
@@ -293,7 +290,7 @@ def execute(scenario: dict, runs: list[dict], out: Path, workers: int | None = N
     return results, [failures[r["run_id"]] for r in runs if r["run_id"] in failures]
 
 
-def _compute(ex, task, scenario: dict, todo: list[dict], store: Path, fmu_dir: str | None, results: dict,
+def _compute(ex, task, scenario: Scenario, todo: list[dict], store: Path, fmu_dir: str | None, results: dict,
              failures: dict, progress: StudyProgress) -> None:
     """Run ``todo`` on ``ex``; each outcome goes to ``results`` or ``failures`` (by run id) and to disk.
 
@@ -376,7 +373,7 @@ def _is_result(res: Any, rid: str) -> bool:
                     for k, v in rows.items()))
 
 
-def resolve_study(source: str) -> dict:
+def resolve_study(source: str) -> Scenario:
     """Load a study scenario; the name ``paper`` means the shipped ``paper_study``.
 
     Raises
@@ -386,14 +383,14 @@ def resolve_study(source: str) -> dict:
     """
     if source == "paper" and not Path(source).exists():
         source = "paper_study"
-    scenario = load(source)
-    if "study" not in scenario:
+    scenario = read(source)
+    if scenario.study is None:
         raise ScenarioError("study", "<missing>", "a [study] table with [[study.groups]]")
     check_outputs(scenario)
     return scenario
 
 
-def check_outputs(scenario: dict) -> None:
+def check_outputs(scenario: Scenario) -> None:
     """The study's output points on the deck and its cables on the bridge, checked before any worker starts.
 
     The same check as a single run's (:func:`.factory.monitored_responses`), on the study's
@@ -404,15 +401,14 @@ def check_outputs(scenario: dict) -> None:
     ScenarioError
         ``output.points[k].x`` off the deck, or ``output.cables`` naming a missing cable.
     """
-    out = scenario["output"]
-    if not out["points"] and out["cables"] is None:
+    out = scenario.output
+    if not out.points and out.cables is None:
         return  # only the bridge's own sections: always valid, no need to build it
     from .factory import make_bridge, monitored_responses
 
-    groups = scenario["study"]["groups"]
-    g = groups[0]
-    spec = {"speed_kmh": 100.0, "damping_case": g["damping_cases"][0], "train": g["trains"][0],
-            "model": g["models"][0], "method": "coupled", "dt_s": scenario["solver"]["dt"]}
+    g = scenario.study.groups[0]
+    spec = {"speed_kmh": 100.0, "damping_case": g.damping_cases[0], "train": g.trains[0],
+            "model": g.models[0], "method": "coupled", "dt_s": scenario.solver.dt}
     run = run_scenario_of(scenario, spec)
     bridge, _ = make_bridge(run)
     monitored_responses(run, bridge)
@@ -446,7 +442,7 @@ def check_workers(workers: int | None) -> None:
         raise ScenarioError("--workers", workers, "an integer in [1, 256]")
 
 
-def run_study(source: str | dict, out: Path, *, quick: bool = False, workers: int | None = None,
+def run_study(source: str | Scenario | Mapping[str, Any], out: Path, *, quick: bool = False, workers: int | None = None,
               scheduler: str | None = None, fmu_dir: Path | None = None) -> int:
     """``trainbridge study``: compute (or resume) the study and write its tables, figures and report.
 
@@ -464,14 +460,14 @@ def run_study(source: str | dict, out: Path, *, quick: bool = False, workers: in
     from .report import write_report
 
     check_workers(workers)
-    scenario = source if isinstance(source, dict) else resolve_study(source)
+    scenario = resolve_study(source) if isinstance(source, (str, Path)) else Scenario.of(source)
     out = Path(out)
     runs = expand(scenario, quick=quick)
     t0 = time.perf_counter()
     results, failures = execute(scenario, runs, out, workers=workers, scheduler=scheduler, fmu_dir=fmu_dir)
     rows = rows_of(results)
     write_csv(rows, out / "impact_factors.csv")
-    write_report(rows, out, scenario=scenario, quick=quick, failures=failures, wall_time_s=time.perf_counter() - t0)
+    write_report(rows, out, scenario=scenario.as_dict(), quick=quick, failures=failures, wall_time_s=time.perf_counter() - t0)
     sys.stdout.write(f"study: {len(results)}/{len(runs)} runs; wrote {out}/impact_factors.csv and {out}/report.html\n")
     if failures:
         raise RunFailed(failure_summary(failures, len(runs), out))

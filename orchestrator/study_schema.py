@@ -5,6 +5,7 @@ from typing import Any
 
 from .errors import ScenarioError
 from .schema import CONTACTS, HSLM_MODELS, HSLM_PRESETS, METHODS, TRAIN_MODELS, TRAIN_PRESETS, Table
+from .spec import StudySpec
 
 
 def _speeds(t: Table, key: str, default: Any = ...) -> list[float] | None:
@@ -62,10 +63,11 @@ def _low_speed_dt(t: Table) -> dict | None:
 def validate_study(t: Table, contact: str = "bilateral") -> dict:
     """Validate a ``[study]`` table (called by :func:`scenario.validate`); ``contact`` is the
     scenario's ``[solver] contact``, a group's default ``contacts``."""
+    d = StudySpec(groups=())  # the defaults
     out: dict[str, Any] = {
-        "dt": t.number("dt", None, low=0, high=1.0, low_open=True, unit="s"),
-        "static_step": t.number("static_step", 0.05, low=0, high=10.0, low_open=True, unit="m"),
-        "quick_speeds_kmh": _speeds(t, "quick_speeds_kmh", [20.0 * k for k in range(1, 11)]),
+        "dt": t.number("dt", d.dt, low=0, high=1.0, low_open=True, unit="s"),
+        "static_step": t.number("static_step", d.static_step, low=0, high=10.0, low_open=True, unit="m"),
+        "quick_speeds_kmh": _speeds(t, "quick_speeds_kmh", list(d.quick_speeds_kmh)),
         "low_speed_dt": _low_speed_dt(t),
         # EN 1991-2 Table 6.2; by default the main girders' rule applied to the bridge's spans
         "determinant_length_m": t.number("determinant_length_m", None, low=0, low_open=True, high=5000.0, unit="m"),

@@ -170,7 +170,7 @@ def test_run_id_covers_every_input_and_file_contents(tmp_path):
     scen.write_text(text)
 
     def ids(mutate=lambda s: None):
-        sc = resolve_study(str(scen))
+        sc = resolve_study(str(scen)).as_dict()  # the resolved form, edited key by key
         sc["fmus"]["vehicles"] = {"moving_force_4axle": str(fmu)}
         mutate(sc)
         return [r["run_id"] for r in expand(sc)]

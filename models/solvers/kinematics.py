@@ -9,6 +9,7 @@ the deck's DOFs in order along x are :func:`~trainbridge.models.bridge.deck_tabl
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,6 +50,18 @@ class Passage:
     def duration(self, train: Train, bridge_end: float) -> float:
         """Time until the last axle leaves the deck plus the tail, s."""
         return (bridge_end + train.wheelbase - self.start_x) / self.speed + self.tail
+
+    def n_steps(self, train: Train, bridge_end: float, h: float) -> int:
+        """Time steps of the passage at step ``h`` (s): the last axle ends strictly past the deck end.
+
+        Every solver and every estimate counts the steps of a passage here.
+
+        Raises
+        ------
+        OverflowError
+            The count is infinite (a crawling train, a vanishing step).
+        """
+        return math.floor(self.duration(train, bridge_end) / h + 1e-9) + 1
 
     def positions(self, train: Train, t: float) -> np.ndarray:
         """Position of every axle at time ``t`` (s), m, shape (n_axles,)."""
