@@ -1,0 +1,78 @@
+"""The typed scenario: built once from the resolved dict and giving it back unchanged, frozen,
+shared by a study's runs without copies, with one step count for budget and solvers."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import pickle
+from pathlib import Path
+
+import pytest
+
+from trainbridge.orchestrator import budget
+from trainbridge.orchestrator import scenario as sc
+from trainbridge.orchestrator.factory import run_models
+from trainbridge.orchestrator.run import simulate
+from trainbridge.orchestrator.spec import OutputSpec, Scenario, SolverSpec, StudySpec
+from trainbridge.orchestrator.study import expand, run_scenario_of
+
+DATA = Path(__file__).parent / "data"
+SCENARIOS = sorted(sc.shipped_scenarios().values()) + sorted(DATA.glob("*.toml"))
+BEAM = {"bridge": {"preset": "simple_beam", "span": 20.0, "elements": 6, "E": 3.0e10, "I": 2.0,
+                   "mass_per_length": 1.0e4, "damping": {"damping_ratios": [0.02, 0.02]}},
+        "train": {"speed_kmh": 150.0, "vehicles": [{"model": "moving_force", "force": 1.0e5}]},
+        "solver": {"dt": 0.01, "tail": 0.05}}
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_the_typed_scenario_gives_the_resolved_one_back_key_for_key_and_in_order(path):
+    resolved = sc.load(path)
+    typed = Scenario.of(resolved)
+    assert json.dumps(typed.as_dict()) == json.dumps(resolved)  # what summary.json and the run ids hold
+    assert Scenario.of(typed) is typed
+    assert pickle.loads(pickle.dumps(typed)) == typed and hash(typed) == hash(Scenario.of(resolved))
+
+
+def test_the_typed_scenario_is_frozen():
+    s = sc.read("paper")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.solver.dt = 0.001
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.train.speed_kmh = 1.0
+
+
+def test_the_defaults_are_those_of_the_dataclasses():
+    s = Scenario.of(sc.validate({"bridge": BEAM["bridge"], "study": {"groups": [{"name": "g", "speeds_kmh": [100]}]}}))
+    assert s.solver == SolverSpec() and s.output == OutputSpec()
+    assert dataclasses.replace(s.study, groups=()) == StudySpec(groups=())
+
+
+def test_a_study_run_shares_what_it_does_not_change():
+    study = sc.read(str(DATA / "small_study.toml"))
+    spec = next(r for r in expand(study) if r["speed_kmh"] > 0)
+    run = run_scenario_of(study, spec)
+    assert run.study is None and run.track is study.track and run.fmus is study.fmus  # no copy
+    assert run.output.points is study.output.points and run.output.plot is False
+    assert (run.train.speed_kmh, run.solver.method, run.solver.dt) == (spec["speed_kmh"], spec["method"], spec["dt_s"])
+    assert study.study is not None  # the study's own scenario is untouched
+
+
+def test_set_contact_and_set_reduction_return_a_new_scenario():
+    s = sc.read(str(DATA / "small_study.toml"))
+    uni = sc.set_contact(s, "unilateral")
+    assert uni.solver.contact == "unilateral" and {g.contacts for g in uni.study.groups} == {("unilateral",)}
+    assert s.solver.contact == "bilateral" and "contact" not in s.as_dict()["solver"]
+    modal = sc.set_reduction(s, "modal")
+    assert modal.as_dict()["bridge"]["reduction"] == {"kind": "modal", "modes": None, "cutoff_hz": None,
+                                                     "static_correction": True}
+    assert sc.set_reduction(modal, "none").as_dict() == s.as_dict()
+
+
+def test_one_step_count_for_the_budget_and_the_solver():
+    s = Scenario.of(sc.validate(BEAM))
+    models = run_models(s)
+    steps = models.n_steps(s.solver.dt)
+    # (20 m + 0 m wheelbase) / (150 / 3.6 m/s) + 0.05 s = 0.53 s: 53 steps of 0.01 s, and the last
+    assert steps == 54
+    assert budget.estimate(s, models).steps == steps == budget.estimate(s).steps
+    assert simulate(s, models=models).n_steps == steps
