@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,6 +23,10 @@ from trainbridge.models.presets.paper import MONITORED_CABLES, paper_bridge, pap
 
 from .errors import RunFailed, ScenarioError
 from .spec import BridgeSpec, Scenario, TrainSpec
+
+if TYPE_CHECKING:  # the vehicle and kinematics modules are imported where a train is built
+    from trainbridge.models.solvers.kinematics import Passage
+    from trainbridge.models.vehicles.trains import Train
 
 log = logging.getLogger(__name__)
 
@@ -45,8 +49,8 @@ class RunModels:
     """
 
     structure: Structure
-    train: Any
-    passage: Any
+    train: Train
+    passage: Passage
 
     def n_steps(self, h: float) -> int:
         """Time steps of the passage at step ``h`` (s), as every solver counts them."""

@@ -96,11 +96,6 @@ class BridgeSpec:
     mass_per_length: float | None = None
     reduction: ReductionSpec | None = None
 
-    @property
-    def damping_case(self) -> int | None:
-        """The paper's damping case of the bridge (Table 3), or None for another form."""
-        return self.damping["damping_case"] if "damping_case" in self.damping else None
-
 
 @dataclass(frozen=True)
 class TrainSpec:
@@ -114,13 +109,6 @@ class TrainSpec:
     model: str | None = None
     vehicles: tuple[Entries, ...] | None = None
     hslm_b: Entries | None = None
-
-    @property
-    def models(self) -> set[str]:
-        """The vehicle models the train uses."""
-        if self.vehicles is not None:
-            return {v["model"] for v in self.vehicles}
-        return {self.model} if self.model is not None else set()
 
 
 @dataclass(frozen=True)

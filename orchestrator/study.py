@@ -134,7 +134,7 @@ def _bridge_of(bridge: BridgeSpec, gravity: float):
 
 @functools.lru_cache(maxsize=64)
 def _static_of(run: Scenario, static_step: float):
-    """Linear bridge, responses and static envelope of a configuration (identical for every speed).
+    """Linear bridge, responses, static envelope and train of a configuration (identical for every speed).
 
     ``run`` is a run's scenario with the speed, the method and the solver of the study's base, so
     every speed of a configuration finds them here; ``static_step`` is the load step, m.
@@ -145,8 +145,9 @@ def _static_of(run: Scenario, static_step: float):
 
     bridge = _bridge_of(run.bridge, run.gravity)
     responses = monitored_responses(run, bridge)
-    env = static_envelope(bridge, make_train(run), responses, ds=static_step)
-    return bridge, responses, env
+    train = make_train(run)
+    env = static_envelope(bridge, train, responses, ds=static_step)
+    return bridge, responses, env, train
 
 
 def _static(scenario: Scenario | Mapping[str, Any], spec: dict):
@@ -161,10 +162,11 @@ def run_one(scenario: Scenario | Mapping[str, Any], spec: dict, fmu_dir: str | N
 
     from trainbridge.models.eurocode.impact import impact_factors
 
+    from .factory import RunModels, make_passage
     from .run import simulate
 
     scenario = Scenario.of(scenario)
-    bridge, responses, env = _static(scenario, spec)
+    bridge, responses, env, train = _static(scenario, spec)
     t0 = time.perf_counter()
     rows = {}
     separation = False
@@ -176,8 +178,9 @@ def run_one(scenario: Scenario | Mapping[str, Any], spec: dict, fmu_dir: str | N
             rows[key] = {"R_s": float(env.magnitude[j]), "R_d": float(env.magnitude[j]), "I": 0.0}
     else:
         run = run_scenario_of(scenario, spec)
+        models = RunModels(bridge.structure, train, make_passage(run))  # the configuration's, built once
         # no history is written: keep only the extremes of every step, not the rows
-        history = simulate(run, bridge=bridge if run.solver.method == "coupled" else None,
+        history = simulate(run, bridge=bridge if run.solver.method == "coupled" else None, models=models,
                            fmu_dir=Path(fmu_dir) if fmu_dir else None, record_every=EXTREMES_ONLY)
         rows = impact_factors(env, np.vstack(history.response_range), list(history.response_keys))
         separation = bool(history.separation.occurred)

@@ -76,3 +76,17 @@ def test_one_step_count_for_the_budget_and_the_solver():
     assert steps == 54
     assert budget.estimate(s, models).steps == steps == budget.estimate(s).steps
     assert simulate(s, models=models).n_steps == steps
+
+
+def test_a_run_builds_its_structure_and_train_once(tmp_path, monkeypatch):
+    from trainbridge.orchestrator import factory
+    from trainbridge.orchestrator.run import run_scenario
+
+    calls = {"make_structure": 0, "make_train": 0}
+    for name in calls:
+        def counted(*args, _name=name, _f=getattr(factory, name), **kwargs):
+            calls[_name] += 1
+            return _f(*args, **kwargs)
+        monkeypatch.setattr(factory, name, counted)
+    result = run_scenario(sc.validate(BEAM), tmp_path / "out")
+    assert result.success and calls == {"make_structure": 1, "make_train": 1}  # budget and solver share them
