@@ -156,8 +156,16 @@ def test_corotational_beam_rigid_rotation_and_tangent():
     np.testing.assert_allclose(K, Kfd, rtol=1e-5, atol=1e-6 * np.abs(K).max())
 
 
-def test_rayleigh_constants_reproduce_the_ratios():
-    a, b = rayleigh_from_modes(0.35, 0.60, 0.02, 0.04)
+def test_rayleigh_constants_of_two_ratios_against_hand_values():
+    """zeta = alpha / (2 w) + beta w / 2 at w = 2 and 4 rad/s, both 5 %: alpha = 2 zeta w1 w2 / (w1 + w2)
+    = 0.1 x 8 / 6 = 0.133333 1/s and beta = 2 zeta / (w1 + w2) = 0.1 / 6 = 0.0166667 s (the
+    frequencies are given in Hz, w / 2 pi)."""
+    a, b = rayleigh_from_modes(2.0 / (2 * np.pi), 4.0 / (2 * np.pi), 0.05, 0.05)
+    assert a == pytest.approx(0.1333333, rel=1e-6) and b == pytest.approx(0.01666667, rel=1e-6)
+    # at w = 3 rad/s: 0.133333 / 6 + 0.0166667 x 3 / 2 = 0.0222222 + 0.025; at w = 1: 0.0666667 + 0.0083333
+    np.testing.assert_allclose(rayleigh_ratio(0.1333333, 0.01666667, np.array([3.0, 1.0]) / (2 * np.pi)),
+                               [0.0472222, 0.075], rtol=1e-5)
+    a, b = rayleigh_from_modes(0.35, 0.60, 0.02, 0.04)  # and two different ratios read back
     np.testing.assert_allclose(rayleigh_ratio(a, b, [0.35, 0.60]), [0.02, 0.04])
 
 

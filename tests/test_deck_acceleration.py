@@ -15,12 +15,26 @@ from trainbridge.models.vehicles.registry import moving_force
 from trainbridge.models.vehicles.trains import train_from_vehicles
 
 L, EI, m, P, D, N_FORCES = 20.0, 3.0e10, 15000.0, 170e3, 18.0, 10
+ZETA = 0.01  # the damping ratio asked of modes 1 and 2
+
+
+def omega(n):
+    """Circular frequency of bending mode ``n`` of the simple span, rad/s."""
+    return (n * np.pi / L) ** 2 * np.sqrt(EI / m)
+
+
+def requested_ratio(n):
+    """Damping ratio of mode ``n`` under Rayleigh damping of ZETA at modes 1 and 2, by hand:
+    alpha = 2 zeta w1 w2 / (w1 + w2), beta = 2 zeta / (w1 + w2), zeta_n = alpha / (2 w_n) + beta w_n / 2."""
+    w1, w2 = omega(1), omega(2)
+    alpha, beta = 2 * ZETA * w1 * w2 / (w1 + w2), 2 * ZETA / (w1 + w2)
+    return alpha / (2 * omega(n)) + beta * omega(n) / 2
 
 
 def closed_form_mode(t, n, v, zeta, t_enter):
     """Modal coordinate, velocity and acceleration of mode ``n`` (shape sin(n pi x / L), modal mass
     m L / 2) under one downward force P entering at ``t_enter`` (Fryba 1972; damped, exact)."""
-    w = (n * np.pi / L) ** 2 * np.sqrt(EI / m)
+    w = omega(n)
     wd = w * np.sqrt(1 - zeta ** 2)
     Om = n * np.pi * v / L
     F = 2 * P / (m * L)
@@ -54,7 +68,7 @@ def closed_form_mode(t, n, v, zeta, t_enter):
 @pytest.fixture(scope="module")
 def resonance():
     s = simple_beam(L, 20, EI, 1.0, 1.0e3, m)
-    b = linearise(s, None, Damping(ratios=(0.01, 0.01)))
+    b = linearise(s, None, Damping(ratios=(ZETA, ZETA)))
     n0 = (np.pi / L) ** 2 * np.sqrt(EI / m) / (2 * np.pi)
     v = n0 * D  # the first resonance of a train of forces every D
     train = train_from_vehicles([moving_force(P, length=D) for _ in range(N_FORCES)])
@@ -66,17 +80,15 @@ def resonance():
 def test_deck_acceleration_at_resonance_against_the_closed_form(resonance):
     """Ten forces every 18 m at v = n0 D over a 20 m span (1 % damping): the largest midspan
     acceleration with the modes up to the Eurocode cutoff (here f3: modes 1-3) against the
-    exact modal solution of those modes, to 1 %."""
+    exact modal solution of those modes, to 1 %; each mode's damping from the requested 1 %."""
     b, v, train, args = resonance
     h = solve_coupled(*args, CoupledOptions(dt=2.5e-4))
     acc = h.deck_acceleration
     assert acc.modes == 3 and acc.cutoff_hz == pytest.approx(9 * (np.pi / L) ** 2 * np.sqrt(EI / m) / (2 * np.pi), rel=1e-3)
-    alpha, beta = b.rayleigh
     t = h.t
     a_mid = np.zeros_like(t)
     for n in (1, 2, 3):
-        w = (n * np.pi / L) ** 2 * np.sqrt(EI / m)
-        zeta = alpha / (2 * w) + beta * w / 2
+        zeta = requested_ratio(n)  # 0.01, 0.01, 0.0189
         for x0 in train.axle_offsets:  # axle k enters when the leading axle is x0 past the entrance
             a_mid += np.sin(n * np.pi / 2) * closed_form_mode(t, n, v, zeta, x0 / v)[2]
     expected = np.abs(a_mid).max()

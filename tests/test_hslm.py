@@ -51,10 +51,13 @@ def test_hslm_a1_is_the_published_length_and_runs_as_forces_or_masses():
         hslm_train("hslm_a1", "car_10dof")
 
 
-def _modal_midspan(offsets, P, v, L, EI, m, alpha, beta, t, max_step=5e-4):
-    """Midspan deflection of a simple beam under moving forces by its own sine modes (five)."""
+def _modal_midspan(offsets, P, v, L, EI, m, zeta12, t, max_step=5e-4):
+    """Midspan deflection of a simple beam under moving forces by its own sine modes (five), with
+    Rayleigh damping of ratio ``zeta12`` at modes 1 and 2 (alpha = 2 zeta w1 w2 / (w1 + w2),
+    beta = 2 zeta / (w1 + w2), zeta_n = alpha / (2 w_n) + beta w_n / 2)."""
     n = np.arange(1, 6)
     w = (n * np.pi / L) ** 2 * np.sqrt(EI / m)
+    alpha, beta = 2 * zeta12 * w[0] * w[1] / (w[0] + w[1]), 2 * zeta12 / (w[0] + w[1])
     zeta = alpha / (2 * w) + beta * w / 2
 
     def rhs(time, y):
@@ -75,7 +78,6 @@ def test_hslm_a1_at_resonance_on_a_simple_span_against_a_modal_solution():
     L, EI, m = 20.0, 3.0e10, 15000.0
     s = simple_beam(L, 20, EI / 1.0, 1.0, 1.0e3, m)
     b = linearise(s, None, Damping(ratios=(0.01, 0.01)))
-    alpha, beta = b.rayleigh
     n0 = (np.pi / L) ** 2 * np.sqrt(EI / m) / (2 * np.pi)
     D = 18.0
     v = n0 * D  # 99.97 m/s
@@ -84,7 +86,7 @@ def test_hslm_a1_at_resonance_on_a_simple_span_against_a_modal_solution():
                       section_responses(s.section("mid"), ("deflection",)), CoupledOptions(dt=5e-4))
     offsets, P = hslm_axles(1)
     t_end = h.t[-1]
-    mid = _modal_midspan(offsets, P, v, L, EI, m, alpha, beta, h.t, max_step=2e-3)
+    mid = _modal_midspan(offsets, P, v, L, EI, m, 0.01, h.t, max_step=2e-3)
     peak = np.abs(mid).max()
     assert peak > 3 * np.abs(mid[h.t < 0.5 * t_end][:10]).max()  # a resonance: the response builds up
     assert np.abs(h.responses[:, 0]).max() == pytest.approx(peak, rel=1e-2)
@@ -146,7 +148,8 @@ def test_hslm_b_is_n_forces_of_170_kn_at_a_uniform_spacing():
     from trainbridge.models.eurocode.hslm import FIGURE_E4, hslm_b_axles, hslm_b_of_span
 
     x, P = hslm_b_axles(15, 3.25)
-    np.testing.assert_allclose(x, 3.25 * np.arange(15)) and np.testing.assert_array_equal(P, 170e3)
+    np.testing.assert_allclose(x, 3.25 * np.arange(15))
+    np.testing.assert_array_equal(P, 170e3)
     t = train_from_vehicles([hslm_vehicle("hslm_b", "moving_mass", 9.81, (10, 2.5))])
     assert t.n_axles == 10 and t.wheelbase == pytest.approx(22.5)
     np.testing.assert_allclose(train_matrices(t).m_w, 170e3 / 9.81)
@@ -179,7 +182,7 @@ def test_hslm_b_at_resonance_on_a_short_span_against_a_modal_solution():
                       make_irregularity({"kind": "none"}, 0, L), Passage(v),
                       section_responses(s.section("mid"), ("deflection",)), CoupledOptions(dt=2e-4))
     offsets, P = hslm_b_axles(N, d)
-    mid = _modal_midspan(offsets, P, v, L, EI, m, *b.rayleigh, h.t)
+    mid = _modal_midspan(offsets, P, v, L, EI, m, 0.02, h.t)
     peak = np.abs(mid).max()
     assert peak > 1.5 * np.abs(mid[h.t < offsets[1] / v]).max()  # the forces build the response up
     assert np.abs(h.responses[:, 0]).max() == pytest.approx(peak, rel=1e-2)
