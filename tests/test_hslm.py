@@ -144,6 +144,16 @@ def test_compare_refuses_an_hslm_train_before_running_anything(tmp_path, capsys)
 
 
 # ----------------------------------------------------------------------------------- HSLM-B
+#: EN 1991-2 Annex E, Figure E.4 (HSLM-B for simply supported spans L < 7 m): span L (m) -> (N, d in m).
+#: A reading of the figure's curves at the 13 spans it labels, typed here on its own so that a change
+#: to one entry of the program's table fails; it is a reading of a chart, not a printed table of values.
+FIGURE_E4_READING = {
+    1.0: (10, 3.5), 1.6: (10, 3.0), 2.5: (10, 3.0), 2.8: (15, 3.0), 3.2: (15, 3.0),
+    3.5: (20, 3.0), 3.8: (20, 3.25), 4.2: (20, 3.25), 4.5: (15, 3.5), 4.8: (20, 2.5),
+    5.5: (10, 2.5), 5.8: (15, 3.5), 6.5: (10, 3.5),
+}
+
+
 def test_hslm_b_is_n_forces_of_170_kn_at_a_uniform_spacing():
     from trainbridge.models.eurocode.hslm import FIGURE_E4, hslm_b_axles, hslm_b_of_span
 
@@ -159,9 +169,10 @@ def test_hslm_b_is_n_forces_of_170_kn_at_a_uniform_spacing():
             hslm_b_axles(*bad)
     with pytest.raises(ValueError, match="needs its N and d"):
         hslm_vehicle("hslm_b")
-    # Figure E.4 (spans under 7 m): N from 10 to 20, d from 2.5 to 3.5 m
-    assert all(1.0 <= L < 7.0 and 10 <= n <= 20 and 2.5 <= d <= 3.5 for L, (n, d) in FIGURE_E4.items())
-    assert hslm_b_of_span(5.5) == (10, 2.5)
+    # Figure E.4 (spans under 7 m): N from 10 to 20, d from 2.5 to 3.5 m, at each labelled span
+    assert FIGURE_E4 == FIGURE_E4_READING
+    for L, (n, d) in FIGURE_E4_READING.items():
+        assert hslm_b_of_span(L) == (n, d) and len(hslm_b_axles(n, d)[0]) == n
     with pytest.raises(ValueError, match="span = 5.0 m: Figure E.4 labels N and d at 1, 1.6"):
         hslm_b_of_span(5.0)
 

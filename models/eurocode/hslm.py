@@ -4,7 +4,8 @@ Each train is symmetric: a power car, an end coach, ``N`` intermediate coaches o
 on shared (articulated) bogies of axle spacing ``d``, an end coach and a power car; every axle
 carries ``P`` (Table E.1). The fixed dimensions are those of Figure E.1:
 
-* power car: two bogies of axle spacing 3 m, bogie centres 11 m apart;
+* power car: two bogies of axle spacing 3 m, 11 m from the front bogie's rear axle to the rear
+  bogie's front axle (axles at 0, 3, 14 and 17 m), so bogie centres 14 m apart;
 * 3.525 m from the power car's last axle to the first axle of the end coach's outer bogie;
 * the end coach's bogie centres ``D - 1.7625 - d/2`` apart (so that its inner bogie is the first
   of the articulated ones), then ``N + 1`` articulated bogies every ``D``.
