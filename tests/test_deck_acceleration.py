@@ -106,8 +106,15 @@ def test_the_modal_bridge_gives_the_same_deck_acceleration(resonance):
     np.testing.assert_allclose(modal.peak, fe.peak, rtol=0, atol=1e-3 * fe.peak.max())
 
 
-def test_summary_and_figure_report_the_deck_acceleration_with_its_limits(tmp_path):
+def test_summary_and_figure_report_the_deck_acceleration_with_its_limits(tmp_path, monkeypatch):
+    """The summary carries the peak along the deck; the figure plots it and the two limits."""
     from cli_runs import run_summary  # tests/cli_runs.py
+
+    from trainbridge.orchestrator.report import figures
+
+    drawn = []
+    encode = figures.png_bytes
+    monkeypatch.setattr(figures, "png_bytes", lambda fig, dpi=120: drawn.append(fig) or encode(fig, dpi))
 
     path = tmp_path / "beam.toml"
     path.write_text('[bridge]\npreset = "simple_beam"\nspan = 20.0\nE = 3.0e10\nI = 1.0\nmass_per_length = 15000.0\n'
@@ -116,4 +123,9 @@ def test_summary_and_figure_report_the_deck_acceleration_with_its_limits(tmp_pat
     acc = run_summary(path, tmp_path / "o")["deck_acceleration"]
     assert acc["limits_m_s2"] == LIMITS_M_S2 == {"ballasted": 3.5, "direct_fastening": 5.0}
     assert acc["ballasted_ok"] == (acc["max_m_s2"] <= 3.5) and len(acc["along_deck"]["x_m"]) == 21
-    assert (tmp_path / "o" / "deck_acceleration.png").stat().st_size > 1000
+    assert (tmp_path / "o" / "deck_acceleration.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    (ax,) = next(f for f in drawn if f.axes[0].get_ylabel() == "vertical acceleration (m/s²)").axes
+    peak, *limits = ax.get_lines()
+    assert list(peak.get_xdata()) == acc["along_deck"]["x_m"] and list(peak.get_ydata()) == acc["along_deck"]["max_m_s2"]
+    assert max(peak.get_ydata()) == acc["max_m_s2"]
+    assert [(ln.get_ydata()[0], ln.get_linestyle()) for ln in limits] == [(3.5, "--"), (5.0, ":")]

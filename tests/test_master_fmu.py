@@ -76,7 +76,12 @@ def test_nonconvergence_policy_accept_records_steps(fmu_dir):
 
 
 def test_run_and_compare_commands(tmp_path, monkeypatch, fmu_dir):
+    from trainbridge.orchestrator import compare
     from trainbridge.orchestrator.cli import main
+
+    drawn = []
+    encode = compare.png_bytes
+    monkeypatch.setattr(compare, "png_bytes", lambda fig, dpi=120: drawn.append(fig) or encode(fig, dpi))
 
     monkeypatch.setenv("TRAINBRIDGE_FMU_CACHE", str(fmu_dir))
     out = tmp_path / "it"
@@ -90,7 +95,28 @@ def test_run_and_compare_commands(tmp_path, monkeypatch, fmu_dir):
     assert main(["compare", str(DATA / "sprung.toml"), "--out", str(tmp_path / "cmp")]) == 0
     rep = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
     assert rep["methods"]["iterative"]["max_rel_diff"]["contact_force"] < 1e-6
-    assert (tmp_path / "cmp" / "comparison.png").is_file() and (tmp_path / "cmp" / "comparison.md").is_file()
+    assert (tmp_path / "cmp" / "comparison.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (tmp_path / "cmp" / "comparison.md").is_file()
+    # the figure plots each method's history as its CSV holds it: a deflection, a moment, axle 1's force in kN
+    (fig,) = drawn
+    *panels, contact = fig.axes
+    assert [ax.get_ylabel().split(":")[0] for ax in panels] == ["deflection", "moment"]
+    histories = {}
+    for m in rep["methods"]:
+        with open(tmp_path / "cmp" / f"history_{m}.csv") as fh:
+            names = fh.readline().strip().split(",")
+        histories[m] = dict(zip(names, np.loadtxt(tmp_path / "cmp" / f"history_{m}.csv", delimiter=",", skiprows=1).T))
+    for ax in panels:
+        lines = {ln.get_label(): ln for ln in ax.get_lines()}
+        assert set(lines) == set(rep["methods"])
+        for m, h in histories.items():
+            column = next(v for k, v in h.items() if k.startswith(ax.get_ylabel() + "["))
+            np.testing.assert_allclose(lines[m].get_ydata(), column, rtol=1e-9, atol=1e-12 * np.abs(column).max())
+            np.testing.assert_allclose(lines[m].get_xdata(), h["t_s"], rtol=1e-9)
+    lines = {ln.get_label(): ln for ln in contact.get_lines()}
+    for m, h in histories.items():
+        np.testing.assert_allclose(lines[m].get_ydata(), h["F1[N]"] / 1e3, rtol=1e-9)
+    assert lines["coupled"].get_linestyle() == "-" and lines["iterative"].get_linestyle() == "--"
 
 
 def test_spare_contact_slots_carry_nothing(fmu_dir):

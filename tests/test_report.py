@@ -92,6 +92,33 @@ def fast_png(monkeypatch):
     monkeypatch.setattr(figures, "png_bytes", lambda fig: PNG_SIGNATURE + b"stub")
 
 
+@pytest.fixture
+def drawn(monkeypatch):
+    """The figures a report draws, by the title of their axes, kept instead of rasterised (each
+    file becomes a PNG stub)."""
+    from trainbridge.orchestrator.report import figures
+
+    kept = {}
+
+    def keep(fig, dpi=120):
+        kept[fig.axes[0].get_title()] = fig
+        return PNG_SIGNATURE + b"stub"
+
+    monkeypatch.setattr(figures, "png_bytes", keep)
+    return kept
+
+
+def curve_of_rows(rows, response, case, train, model, contact="bilateral"):
+    """Speeds (km/h, ascending) and I of one series, straight from the study's rows."""
+    pts = sorted((r["speed_kmh"], r["I"]) for r in rows if (r["response"], r["damping_case"], r["train"], r["model"],
+                                                            r.get("contact", "bilateral")) == (response, case, train, model, contact))
+    return [v for v, _ in pts], [i for _, i in pts]
+
+
+def lines_by_label(fig):
+    return {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
+
+
 @pytest.fixture(scope="module")
 def full(tmp_path_factory):
     return report(tmp_path_factory.mktemp("full"), make_rows(baseline()))
@@ -132,6 +159,67 @@ def test_figures_are_png(full):
     for name in PAPER_FIGS + ["impact_along_deck.png"]:
         data = (full / name).read_bytes()
         assert data[:8] == PNG_SIGNATURE and len(data) > 1000, name
+
+
+# Figures 5, 9 and 14 as the paper draws them: a response, and a curve per damping case, train or model
+PLOTTED = {5: ("moment:G", {"damping case 1": (1, "paper", "car_10dof"), "damping case 2": (2, "paper", "car_10dof"),
+                            "damping case 3": (3, "paper", "car_10dof")}),
+           9: ("moment:H", {"train": (2, "paper", "car_10dof"), "solitary locomotive": (2, "locomotive", "car_10dof")}),
+           14: ("moment:G", {"train": (2, "paper", "car_10dof"), "4-axle moving force": (2, "paper", "moving_force_4axle"),
+                             "4-axle moving mass": (2, "paper", "moving_mass_4axle"),
+                             "4-axle 2-d.o.f. vehicles": (2, "paper", "sprung_4axle"),
+                             "2-axle 2-d.o.f. vehicles": (2, "paper", "sprung_2axle")})}
+
+
+def test_figures_plot_the_rows_of_the_study(tmp_path, drawn):
+    """Each curve of Figures 5-17 is the I of its series' rows against their speeds, solid; the
+    along-the-bridge bars are the largest I of each response (case 2, the paper's train, 10-DOF car)."""
+    from trainbridge.orchestrator.report.layout import FIGURES, describe
+
+    rows = make_rows(baseline())
+    report(tmp_path, rows)
+    by_number = {spec.number: spec for spec in FIGURES}
+    for n, (response, series) in PLOTTED.items():
+        spec = by_number[n]
+        assert spec.response == response
+        assert {s.label: (s.case, s.train, s.model) for s in spec.series} == series
+    for spec in FIGURES:
+        lines = lines_by_label(drawn[f"Figure {spec.number}: {describe(spec.response)}"])
+        assert len(lines) == len(spec.series)
+        for s in spec.series:
+            v, i = curve_of_rows(rows, spec.response, s.case, s.train, s.model)
+            assert len(v) == len(SPEEDS)
+            line = lines[s.label]
+            assert list(line.get_xdata()) == v and list(line.get_ydata()) == i, (spec.number, s.label)
+            assert line.get_linestyle() == "-"
+    along = drawn["Maximum impact factor along the bridge (damping case 2, locomotive + 7 carriages, car_10dof)"]
+    bars = [p.get_height() for p in along.axes[0].patches]
+    expected = {key: max(curve_of_rows(rows, key, 2, "paper", "car_10dof")[1]) for key in {r["response"] for r in rows}}
+    assert sorted(bars) == sorted(expected.values())
+
+
+def test_unilateral_runs_are_dashed_beside_the_bilateral_solid(tmp_path, drawn):
+    """Figure 5 with runs of both contact laws: the bilateral curves solid, the unilateral dashed,
+    each drawing its own rows (they differ here by 0.05 in every run)."""
+    from trainbridge.orchestrator.report.data import StudyData
+    from trainbridge.orchestrator.report.figures import write_paper_figure
+    from trainbridge.orchestrator.report.layout import FIGURES
+
+    rows = []
+    for contact, extra in (("bilateral", 0.0), ("unilateral", 0.05)):
+        for r in make_rows({k: a for k, a in baseline().items() if k[1] == "paper" and k[2] == "car_10dof"}):
+            rows.append({**r, "contact": contact, "I": r["I"] + extra, "run_id": contact + r["run_id"]})
+    spec = next(f for f in FIGURES if f.number == 5)
+    out = write_paper_figure(spec, StudyData(rows), "coupled", False, tmp_path, StudyData(rows, contact="unilateral"))
+    assert out.file == "fig05.png" and "Dashed: the same with unilateral contact" in out.caption
+    lines = lines_by_label(drawn["Figure 5: bending moment at Section G of deck"])
+    assert len(lines) == 6
+    for case in (1, 2, 3):
+        for label, contact, style in ((f"damping case {case}", "bilateral", "-"),
+                                      (f"damping case {case}, unilateral", "unilateral", "--")):
+            v, i = curve_of_rows(rows, "moment:G", case, "paper", "car_10dof", contact)
+            assert list(lines[label].get_xdata()) == v and list(lines[label].get_ydata()) == i, label
+            assert lines[label].get_linestyle() == style, label
 
 
 def test_html_links_every_png_and_tables(full):

@@ -110,19 +110,32 @@ def _style_axes(ax, title: str) -> None:
 
 @plain_text
 def plot_curves(curves: Sequence[tuple[str, str, np.ndarray, np.ndarray]], title: str) -> bytes:
-    """PNG of impact factor against speed, black lines with the paper's markers.
-
-    Parameters
-    ----------
-    curves : sequence of (label, marker, speeds, impact factors[, line style])
-        Non-finite points are left out (the line joins its neighbours); the line is solid unless
-        a fifth entry says otherwise (``"--"``: unilateral contact).
-    title : str
+    """PNG of :func:`draw_curves` (the text still shown as written when it is rasterised).
 
     Returns
     -------
     bytes
         The PNG file.
+    """
+    return png_bytes(draw_curves(curves, title))
+
+
+@plain_text
+def draw_curves(curves: Sequence[tuple[str, str, np.ndarray, np.ndarray]], title: str) -> Figure:
+    """Impact factor against speed, black lines with the paper's markers.
+
+    Parameters
+    ----------
+    curves : sequence of (label, marker, speeds, impact factors[, line style])
+        Speeds in km/h, impact factors dimensionless. Non-finite points are left out (the line
+        joins its neighbours); the line is solid unless a fifth entry says otherwise (``"--"``:
+        unilateral contact).
+    title : str
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One axes, one line per curve in the order given, labelled as the curve.
     """
     fig = agg_figure()
     ax = fig.add_subplot()
@@ -135,7 +148,7 @@ def plot_curves(curves: Sequence[tuple[str, str, np.ndarray, np.ndarray]], title
         ax.set_xlim(left=0)
     ax.legend(frameon=False, fontsize=8)
     fig.tight_layout()
-    return png_bytes(fig)
+    return fig
 
 
 @dataclass
@@ -243,7 +256,26 @@ def along_values(data: StudyData, s: Series, method: str | None) -> list[tuple[s
 
 @plain_text
 def plot_along(values: Sequence[tuple[str, str, float]], title: str, code: tuple[float, float] | None = None) -> bytes:
-    """PNG bar chart of max impact factor per section and cable, grouped and shaded by kind."""
+    """PNG of :func:`draw_along` (the text still shown as written when it is rasterised)."""
+    return png_bytes(draw_along(values, title, code))
+
+
+@plain_text
+def draw_along(values: Sequence[tuple[str, str, float]], title: str, code: tuple[float, float] | None = None) -> Figure:
+    """Bar chart of max impact factor per section and cable, grouped and shaded by kind.
+
+    Parameters
+    ----------
+    values : sequence of (response, group label, max I)
+        One bar each, in the order given (impact factor dimensionless).
+    title : str
+    code : (float, float), optional
+        EN 1991-2's ``Phi_2`` and ``Phi_3``, drawn as the lines ``Phi - 1`` (dashed and dotted).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     from matplotlib.patches import Patch
 
     shades = ["0.15", "0.55", "0.35", "1.0", "0.8", "0.7"]
@@ -267,7 +299,7 @@ def plot_along(values: Sequence[tuple[str, str, float]], title: str, code: tuple
             handles.append(ax.axhline(phi - 1.0, color="black", ls=style, lw=0.9, label=f"{name}: {phi - 1:.3f}"))
     ax.legend(handles=handles, frameon=False, fontsize=8)
     fig.tight_layout()
-    return png_bytes(fig)
+    return fig
 
 
 def write_along(data: StudyData, method: str | None, quick: bool, out: Path) -> FigureOut:
