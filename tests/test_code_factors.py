@@ -31,6 +31,9 @@ def test_phi2_and_phi3(L, expected2, expected3):
     # L = 10 m, n0 = 12 Hz: K = v / 240; exp(-1) = 0.367879, exp(-0.25) = 0.778801, L n0 / 80 - 1 = 0.5
     (30.0, 10.0, 12.0, 0.142817, 0.400713),   # K = 0.125: 0.125 / (0.875 + 0.000244); (20.60124 + 19.47002) / 100
     (200.0, 10.0, 12.0, 1.325, 0.400713),     # K = 0.833 >= 0.76: phi' = 1.325; alpha = 1
+    # either side of the branch point K = 0.76 (L = 10 m, n0 = 12 Hz, so v = 240 K)
+    (180.0, 10.0, 12.0, 1.324138, 0.400713),  # K = 0.75 < 0.76: 0.75 / (0.25 + 0.31640625) = 0.75 / 0.56640625
+    (187.2, 10.0, 12.0, 1.325, 0.400713),     # K = 0.78 >= 0.76: 1.325, not 0.78 / (0.22 + 0.37015056) = 1.321697
 ])
 def test_annex_c_real_train_factors(v, L, n0, expected_prime, expected_double):
     assert cf.phi_prime(v, L, n0) == pytest.approx(expected_prime, rel=2e-5)
@@ -63,3 +66,7 @@ def test_determinant_length_of_table_6_2():
     assert cf.determinant_length([30.0, 40.0, 30.0]) == pytest.approx(43.333333)  # 1.3 x 33.33 > 40
     assert cf.determinant_length([10.0, 50.0, 10.0]) == 50.0  # 1.3 x 23.3 = 30.3 < the longest span
     assert cf.determinant_length([80.0, 80.0, 430.0, 80.0, 80.0]) == 430.0  # the paper bridge: 1.5 x 150 < 430
+    assert cf.determinant_length([20.0, 20.0, 20.0, 20.0]) == pytest.approx(28.0)  # four spans: 1.4 x 20
+    assert cf.determinant_length([20.0] * 5) == pytest.approx(30.0)  # five spans: 1.5 x 20
+    assert cf.determinant_length([20.0] * 7) == pytest.approx(30.0)  # more than five: still 1.5 x 20
+    assert cf.determinant_length([10.0, 30.0, 30.0, 10.0]) == pytest.approx(30.0)  # 1.4 x 20 = 28 < 30, the longest

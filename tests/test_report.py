@@ -12,6 +12,9 @@ from trainbridge.orchestrator.study import rows_of
 
 SPEEDS = [float(v) for v in range(0, 201, 5)]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+PAPER_FINDINGS = ("side_spans_high", "tower_moderate", "short_cables", "deflection_small", "damping_reduces",
+                  "peak_speed", "separation", "locomotive_higher", "train_higher_at_H", "force_mass_lower",
+                  "two_axle_higher", "four_axle_closest")
 PAPER_FIGS = [f"fig{n:02d}.png" for n in (5, 6, 7, 8, 9, 10, 11, 12, 14, 15, 16, 17)]
 MODEL_FACTORS = {"car_10dof": 1.0, "moving_force_4axle": 0.4, "moving_mass_4axle": 0.5, "sprung_4axle": 0.9,
                  "sprung_2axle": 1.3}
@@ -235,6 +238,8 @@ def test_html_links_every_png_and_tables(full):
 
 
 def test_baseline_findings_agree(full):
+    """The paper's own Table 4 and 5 values meet the paper's statements (the rules read the paper as
+    it reads itself); the rules' edges are tested on numbers of their own below."""
     v = findings(full)
     for fid in ("side_spans_high", "tower_moderate", "short_cables", "deflection_small", "damping_reduces",
                 "peak_speed", "locomotive_higher", "train_higher_at_H", "force_mass_lower", "two_axle_higher",
@@ -365,3 +370,95 @@ def test_iterative_only_is_used_and_named(tmp_path, fast_png):
     out = report(tmp_path, make_rows(baseline(), method="iterative"))
     assert "Method: iterative." in (out / "table4.md").read_text()
     assert re.search(r"method: iterative", (out / "report.html").read_text())
+
+
+def test_en1991_check_states_each_verdict_against_the_limits(tmp_path, fast_png):
+    """The deck acceleration against EN 1990 A2.4.4.2.1's 3.5 m/s2 (ballasted) and 5 m/s2 (direct
+    fastening): below both, between them, above both; equal to a limit is within it. Phi_2 and Phi_3
+    of a 20 m span by hand: 1.44 / (sqrt(20) - 0.2) + 0.82 = 1.157068, 2.16 / 4.272136 + 0.73 = 1.235602."""
+    peak_acc = {1: 3.0, 2: 4.2, 3: 5.5, 4: 3.5}  # damping case -> largest deck acceleration, m/s2
+    amp = {(c, "hslm_a1", "moving_force", "moment:mid"): (0.1 * c, 200.0) for c in peak_acc}
+    rows = make_rows(amp, speeds=[100.0, 200.0, 300.0])
+    for r in rows:
+        acc = peak_acc[r["damping_case"]] * (1.0 if r["speed_kmh"] == 300.0 else 0.5)
+        r.update(phi2=1.157068, phi3=1.235602, annex_c=1.2, deck_acc_m_s2=acc)
+    out = report(tmp_path, rows)
+    table = md_rows(out / "en1991_check.md")
+    verdicts = {c: table[f"case {c}, hslm_a1, moving_force"] for c in peak_acc}
+    assert [verdicts[c][6] for c in (1, 2, 3, 4)] == ["ok/ok", "exceeded/ok", "exceeded/exceeded", "ok/ok"]
+    assert [verdicts[c][5] for c in (1, 2, 3, 4)] == ["3.00 @ 300", "4.20 @ 300", "5.50 @ 300", "3.50 @ 300"]
+    for c in peak_acc:  # the largest 1 + I at the speed of its peak, and the code's factors beside it
+        assert verdicts[c][1] == f"{1 + 0.1 * c:.3f} (moment:mid @ 200)"
+        assert verdicts[c][2:5] == ["1.157", "1.236", "1.200"]
+
+
+# ----------------------------------------------------------------------------- findings at their edges
+CASE_FACTOR = {1: 0.5, 2: 0.75, 3: 1.0}  # full, half and no damping
+CASE3 = {"moment:G": 0.60, "moment:B": 0.60, "moment:H": 0.60, "moment:S": 0.20, "moment:M": 0.20,
+         "moment:R": 0.40, "moment:S_tower": 0.40, "tension:cable22": 0.30, "tension:cable23": 0.30,
+         "tension:cable1": 0.29, "tension:cable7": 0.29, "tension:cable33": 0.29, "tension:cable44": 0.29,
+         "deflection:M": 0.099}
+# case 2 of the train is 0.75 x CASE3: M, S 0.15; R 0.30; cable23 0.225; cable33, cable44 0.2175; H 0.45
+LOCOMOTIVE = {"moment:M": 0.16, "moment:S": 0.16, "moment:R": 0.31, "tension:cable23": 0.23,
+              "tension:cable33": 0.20, "tension:cable44": 0.20, "moment:H": CASE3["moment:H"] * CASE_FACTOR[2],
+              "moment:G": 0.45, "deflection:M": 0.05}  # H: equal to the train's
+# the 10-DOF car's case 2: G 0.45, H 0.45, R 0.30, cable22 0.225
+MODELS = {"moving_force_4axle": (0.44, 0.44, 0.29, 0.30), "moving_mass_4axle": (0.44, 0.44, 0.29, 0.30),
+          "sprung_2axle": (0.50, 0.50, 0.35, 0.20), "sprung_4axle": (0.46, 0.44, 0.31, 0.235)}
+
+
+def edge_amplitudes() -> dict[tuple, tuple[float, float]]:
+    """(case, train, model, response) -> (max I, its speed), hand-set so that every rule of the
+    findings holds by the smallest margin the values allow: all maxima at 95 km/h."""
+    amp = {(c, "paper", "car_10dof", k): (f * a, 95.0) for c, f in CASE_FACTOR.items() for k, a in CASE3.items()}
+    amp.update({(2, "locomotive", "car_10dof", k): (a, 95.0) for k, a in LOCOMOTIVE.items()})
+    for model, values in MODELS.items():
+        amp.update({(2, "paper", model, k): (a, 95.0) for k, a in zip(MODEL_RESPONSES, values)})
+    return amp
+
+
+def test_findings_at_the_edges_of_their_rules(tmp_path, fast_png):
+    """Numbers of our own, each finding worked by hand at the edge of its rule:
+
+    * side spans 0.60 f vs main span 0.20 f, tower 0.40 f between them (f = 0.5, 0.75, 1 by case);
+    * cables 22, 23 at 0.30 f above the others at 0.29 f; deflection 0.099 < 0.1;
+    * mean over Table 4 decreasing with damping; every maximum at 95 km/h, within 90-100;
+    * separation in one case-3 run, none in case 2;
+    * the locomotive above the train in 4 of the 6 Table 5 responses other than H (more than half),
+      equal to it at H (the train 'at least' the locomotive);
+    * moving force and mass below the 10-DOF car in 3 of 4 responses, the 2-axle model above it in 3
+      of 4; mean |difference| 0.01 for the 4-axle model against 0.02625 and 0.04375 for the others.
+
+    Then each rule is crossed at its edge (equal where the rule is strict, half where it asks for
+    more than half): every verdict turns to 'differs'."""
+    sep = lambda cfg, v: cfg[0] == 3 and v == 95.0  # noqa: E731
+    agree = findings(report(tmp_path / "agree", make_rows(edge_amplitudes(), separation=sep)))
+    assert agree == dict.fromkeys(PAPER_FINDINGS, "agrees")
+
+    amp = edge_amplitudes()
+    train = lambda c, k, a, v=95.0: amp.__setitem__((c, "paper", "car_10dof", k), (a, v))  # noqa: E731
+    for c in (1, 2, 3):  # the main span as high as the side spans, the tower at the side spans
+        for k in ("moment:S", "moment:M", "moment:R", "moment:S_tower"):
+            train(c, k, 0.60 * CASE_FACTOR[c])
+    for k in CASE3:  # case 2 damps no more than case 3: the mean no longer strictly decreases
+        train(2, k, amp[(3, "paper", "car_10dof", k)][0])
+    for c in (2, 3):
+        train(c, "tension:cable7", 0.30)  # another cable as high as cables 22 and 23
+        train(c, "deflection:M", 0.1)  # no longer below 0.1
+    del amp[(1, "paper", "car_10dof", "tension:cable1")]  # 38 Table 4 maxima left
+    for c in (1, 2, 3):  # 19 of them moved to 105 km/h: 19 within 90-100, half, not more than half
+        for k in [k for k in CASE3 if k.startswith("tension:")] + (["moment:B"] if c < 3 else []):
+            if (c, "paper", "car_10dof", k) in amp:
+                train(c, k, amp[(c, "paper", "car_10dof", k)][0], 105.0)
+    # the train's case 2 is now M, S, R 0.60, cable23 0.30, cable33 and cable44 0.29, H 0.60
+    amp.update({(2, "locomotive", "car_10dof", k): (a, 95.0) for k, a in {
+        "moment:M": 0.61, "moment:S": 0.61, "moment:R": 0.61, "tension:cable23": 0.30, "tension:cable33": 0.29,
+        "tension:cable44": 0.29, "moment:H": 0.601}.items()})  # higher in 3 of 6 (half), and at H
+    # the 10-DOF car's case 2 is now G, H 0.60, R 0.60, cable22 0.30
+    car = {k: amp[(2, "paper", "car_10dof", k)][0] for k in MODEL_RESPONSES}
+    for model, (g, h) in {"moving_force_4axle": (0.59, 0.59), "moving_mass_4axle": (0.59, 0.59),
+                          "sprung_2axle": (0.61, 0.61), "sprung_4axle": (0.62, 0.58)}.items():
+        amp.update({(2, "paper", model, k): (a, 95.0) for k, a in {**car, "moment:G": g, "moment:H": h}.items()})
+    # below / above in 2 of 4 (half); mean |difference| 0.01 for the 4-axle model, 0.005 for the others
+    differ = findings(report(tmp_path / "differ", make_rows(amp, separation=lambda cfg, v: cfg[0] in (2, 3))))
+    assert differ == dict.fromkeys(PAPER_FINDINGS, "differs")
