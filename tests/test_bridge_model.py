@@ -156,6 +156,11 @@ def test_corotational_beam_rigid_rotation_and_tangent():
     np.testing.assert_allclose(K, Kfd, rtol=1e-5, atol=1e-6 * np.abs(K).max())
 
 
+#: Regression pin: the three lowest frequencies (Hz) of the reconstructed paper bridge under its dead
+#: load, as computed on 2026-12-24 (the README's ``modes paper`` table); not a verified value.
+PAPER_BRIDGE_HZ = (0.523753, 0.589245, 1.129902)
+
+
 def test_rayleigh_constants_of_two_ratios_against_hand_values():
     """zeta = alpha / (2 w) + beta w / 2 at w = 2 and 4 rad/s, both 5 %: alpha = 2 zeta w1 w2 / (w1 + w2)
     = 0.1 x 8 / 6 = 0.133333 1/s and beta = 2 zeta / (w1 + w2) = 0.1 / 6 = 0.0166667 s (the
@@ -221,8 +226,29 @@ def test_paper_bridge_counts_tensions_and_frequencies():
     b, state = build_bridge(s, paper_damping(1))
     T = np.array(list(state.cable_tension(s).values()))
     assert len(T) == 88 and T.min() > 0
-    # the reconstruction's calibration check (README): lowest two near 0.52 and 0.59 Hz
-    assert 0.45 < b.frequencies_hz[0] < 0.65 and 0.5 < b.frequencies_hz[1] < 0.7
+    # regression pin (not verification): the reconstruction's lowest modes
+    np.testing.assert_allclose(b.frequencies_hz[:3], PAPER_BRIDGE_HZ, rtol=1e-5)
+    # against the paper (Table 3, the two lowest frequencies): the second within 2 %; the first is
+    # 1.50 times the paper's 0.35 Hz, a known difference of the reconstruction (README)
+    assert b.frequencies_hz[1] == pytest.approx(0.60, rel=0.02)
+    assert b.frequencies_hz[0] / 0.35 == pytest.approx(1.496, abs=1e-3)
+
+
+def test_modes_paper_prints_the_dead_load_the_damping_and_the_modes(capsys):
+    """``trainbridge modes paper``: the damping of case 2, half of Table 3's bridge constants
+    (alpha = 0.0040 / 2 1/s, beta = 0.0200 / 2 s); the modes and cable tensions of the
+    reconstruction (regression pins, as the README's table prints them); periods 1 / f."""
+    from trainbridge.orchestrator.cli import main
+
+    assert main(["modes", "paper", "--count", "3"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert "Rayleigh damping: alpha = 0.002 1/s, beta = 0.01 s" in lines
+    assert "  cable tensions       5.80 .. 21.20 MN" in lines  # regression pin
+    table = lines[lines.index("mode  frequency (Hz)  period (s)") + 1:]
+    rows = [[float(x) for x in line.split()] for line in table]
+    assert [r[0] for r in rows] == [1, 2, 3]
+    np.testing.assert_allclose([r[1] for r in rows], PAPER_BRIDGE_HZ, atol=5e-5)  # printed to 4 decimals
+    np.testing.assert_allclose([r[2] for r in rows], 1 / np.array(PAPER_BRIDGE_HZ), atol=5e-4)
 
 
 def test_slack_cable_is_a_clear_error():

@@ -98,3 +98,45 @@ def test_impact_factor_is_relative_excess_of_the_dynamic_peak_in_the_static_sens
     assert out["d"]["I"] == pytest.approx(0.3)
     # no static effect: the factor is undefined, not an error
     assert out["z"]["R_s"] == 0.0 and math.isnan(out["z"]["I"])
+
+
+def test_impact_of_one_moving_force_grows_with_speed_as_the_modal_solution():
+    """One undamped force crossing a simple span at speed parameters alpha = v / (2 f1 L) of 0.1
+    to 0.5: the impact factor of the midspan deflection, the program's against the span's own five
+    sine modes solved here (Fryba 1972, a moving force), to 0.5 % of 1 + I. From alpha = 0.2 on it
+    grows with speed (below, the phase of the free vibration the force leaves makes no such rule:
+    alpha = 0.1 gives 0.096, 0.2 gives 0.065)."""
+    from scipy.integrate import solve_ivp
+
+    from trainbridge.models.bridge.responses import section_responses
+    from trainbridge.models.solvers.coupled import CoupledOptions, Passage, solve_coupled
+    from trainbridge.models.track.registry import make_irregularity
+
+    m, P = 1.0e4, 1.0e5
+    s = simple_beam(L, NE, E, I, 5.0, m)
+    b = linearise(s, None)
+    resp = section_responses(s.section("mid"), ("deflection",))
+    train = train_from_vehicles([moving_force(P)])
+    env = static_envelope(b, train, resp)
+    n = np.arange(1, 6)
+    w = (n * np.pi / L) ** 2 * np.sqrt(E * I / m)
+    f1 = w[0] / (2 * np.pi)
+    static = P * L ** 3 / (48 * E * I)
+    got, expected = [], []
+    for alpha in (0.1, 0.2, 0.3, 0.4, 0.5):
+        v = 2 * alpha * f1 * L
+        h = solve_coupled(b, train, make_irregularity({"kind": "none"}, 0, L), Passage(v, tail=0.2), resp,
+                          CoupledOptions(dt=1e-4))
+        got.append(impact_factors(env, h.responses, [r.key for r in resp])["deflection:mid"]["I"])
+
+        def rhs(t, y):
+            x = v * t
+            f = -2.0 * P / (m * L) * np.sin(n * np.pi * x / L) * (x <= L)
+            return np.concatenate([y[5:], f - w ** 2 * y[:5]])
+
+        sol = solve_ivp(rhs, (0, h.t[-1]), np.zeros(10), t_eval=h.t, rtol=1e-10, atol=1e-14, method="DOP853",
+                        max_step=L / v / 200)
+        expected.append(np.abs(np.sin(n * np.pi / 2) @ sol.y[:5]).max() / static - 1.0)
+    np.testing.assert_allclose(1 + np.array(got), 1 + np.array(expected), rtol=5e-3)
+    assert np.all(np.diff(got[1:]) > 0.05), got  # grows with speed, by more than 0.05 a step
+    assert expected[-1] > 0.5  # alpha = 0.5: a dynamic increment of more than half the static deflection
