@@ -46,11 +46,10 @@ def test_an_indefinite_matrix_falls_back_to_sparse_lu():
     np.testing.assert_allclose(A @ f.solve(b), b, atol=1e-10)
 
 
-def test_the_paper_bridge_effective_matrix_is_banded_and_solved_like_superlu():
+def test_the_paper_bridge_effective_matrix_is_banded_and_solved_like_superlu(paper_bridge_model):
     from trainbridge.models.bridge.operator import BridgeOperator
-    from trainbridge.orchestrator import factory, scenario
 
-    bridge, _ = factory.make_bridge(scenario.load("paper"))
+    bridge, _ = paper_bridge_model
     op = BridgeOperator(bridge, 0.0025)
     assert isinstance(op.lu, BandCholesky) and op.lu.bandwidth <= 40
     Keff = (bridge.K + op.ca * bridge.M + op.cv * bridge.C).tocsc()

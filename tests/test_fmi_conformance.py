@@ -37,8 +37,8 @@ def _scenario(name: str, train: dict) -> dict:
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    out = tmp_path_factory.mktemp("conformance")
+def built(fmu_cache):
+    out = fmu_cache  # the session's FMU builds (tests/conftest.py)
     paper = scenario_system(_scenario("paper_train", {"preset": "paper", "model": "car_10dof", "damping_case": 2}))
     points = scenario_system(_scenario("points", {"vehicles": POINTS}))
     train, single = B.build_fmus(paper, out), B.build_fmus(points, out)
@@ -71,12 +71,10 @@ def _fmutool_check(fmu: Path) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=300)
 
 
-def test_every_fmu_passes_fmpy_validation(built):
-    from fmpy.validation import validate_fmu
-
+def test_every_fmu_passes_fmpy_validation(built, fmu_problems):
     assert set(built.fmus) == {"bridge", "car", "consist", "car alone", "sprung_mass", "moving_mass", "moving_force"}
     for name, fmu in built.fmus.items():
-        assert validate_fmu(str(fmu)) == [], name
+        assert fmu_problems(fmu) == [], name
 
 
 def test_every_fmu_passes_fmutool_check(built):

@@ -405,8 +405,8 @@ def test_consists_group_only_identical_coupled_cars():
 
 # ------------------------------------------------------------------------------ built FMUs
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
+def built(fmu_cache):
+    out = fmu_cache  # the session's FMU builds (tests/conftest.py)
     scenario = beam_scenario()
     system = scenario_system(scenario)
     ssp = B.build_system(system, out)
@@ -440,13 +440,12 @@ def wheel(built):
 
 
 @pytest.mark.integration
-def test_every_fmu_validates(built):
+def test_every_fmu_validates(built, fmu_problems):
     from fmpy import read_model_description
-    from fmpy.validation import validate_fmu
 
     fmus = [built.bridge, built.bridge4, built.paper, built.consist, *built.vehicles.values()]
     for fmu in fmus:
-        assert validate_fmu(str(fmu)) == [], fmu.name
+        assert fmu_problems(fmu) == [], fmu.name
         cs = read_model_description(str(fmu)).coSimulation
         assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
     md = read_model_description(str(built.paper))

@@ -35,14 +35,29 @@ def bench():
     return _benchmark()
 
 
+@pytest.fixture(scope="module")
+def exported(fmu_cache):
+    """``exported(case)``: the coupled solution of a benchmark case (dt = 5 ms) and its system's SSP,
+    built once per case into the session's FMU builds (tests/conftest.py) for both masters."""
+    done = {}
+
+    def of(case: str):
+        if case not in done:
+            s = sc.load(DATA / f"{case}.toml")
+            s["solver"]["dt"] = 0.005
+            out = fmu_cache / f"generic_{case}"
+            out.mkdir(exist_ok=True)
+            done[case] = simulate(s, "coupled"), build_system(scenario_system(s), out)
+        return done[case]
+
+    return of
+
+
 @pytest.mark.parametrize("case", ["loco_beam25", "moving_mass20t"])
 @pytest.mark.parametrize("tool", ["libcosimpy", "FMPy"])
-def test_generic_master_runs_to_the_end(case, tool, bench, tmp_path):
-    s = sc.load(DATA / f"{case}.toml")
-    s["solver"]["dt"] = 0.005
-    ref = simulate(s, "coupled")
+def test_generic_master_runs_to_the_end(case, tool, bench, exported):
+    ref, ssp = exported(case)
     n, na = ref.n_steps, ref.contact.shape[1]
-    ssp = build_system(scenario_system(s), tmp_path)
     run = bench.run_libcosim if tool == "libcosimpy" else bench.run_fmpy
     R, F = run(ssp, 0.005, n, response_output_name("deflection", "mid"), na)
     assert len(R) == n and np.all(np.isfinite(R)) and np.all(np.isfinite(F))
@@ -52,12 +67,12 @@ def test_generic_master_runs_to_the_end(case, tool, bench, tmp_path):
     assert abs(peak) < 0.03 and force < 0.5
 
 
-def test_explicit_method_completes_and_compare_reports_it(tmp_path, monkeypatch):
+def test_explicit_method_completes_and_compare_reports_it(tmp_path, monkeypatch, fmu_cache):
     """The locomotive with two carriages (heavy wheelsets): `run --method explicit` completes,
     and `compare` reports the explicit master's error against the coupled solver."""
     from trainbridge.orchestrator.cli import main
 
-    monkeypatch.setenv("TRAINBRIDGE_FMU_CACHE", str(tmp_path / "fmus"))
+    monkeypatch.setenv("TRAINBRIDGE_FMU_CACHE", str(fmu_cache))
     s = sc.load(DATA / "loco2_beam25.toml")
     path = tmp_path / "loco2.toml"
     path.write_text((DATA / "loco2_beam25.toml").read_text().replace("dt = 0.001", "dt = 0.005"))

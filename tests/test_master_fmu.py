@@ -15,8 +15,8 @@ pytestmark = pytest.mark.integration
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    return tmp_path_factory.mktemp("fmus")
+def fmu_dir(fmu_cache):
+    return fmu_cache  # the session's FMU builds (tests/conftest.py)
 
 
 def rel_diff(a, b):

@@ -129,9 +129,9 @@ def _args(beam):
 
 
 @pytest.fixture(scope="module")
-def paper_runs():
+def paper_runs(paper_bridge_model):
     sc = scenario.load("paper")
-    bridge, _ = factory.make_bridge(sc)
+    bridge, _ = paper_bridge_model
     args = (bridge, factory.make_train(sc), factory.make_track(sc, bridge), factory.make_passage(sc),
             factory.monitored_responses(sc, bridge))
     fe = solve_coupled(*args, CoupledOptions(dt=sc["solver"]["dt"]))
