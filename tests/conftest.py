@@ -1,4 +1,4 @@
-"""Fixtures shared by the whole test session.
+"""Fixtures shared by the whole test run.
 
 * ``fmu_cache``: one folder of FMU builds. A build is named by a key of its content (bridge,
   responses, slots, role), so the modules that use this folder build each distinct FMU once.
@@ -17,7 +17,7 @@ import pytest
 
 @pytest.fixture(scope="session")
 def fmu_cache(tmp_path_factory) -> Path:
-    """The session's folder of FMU builds."""
+    """The folder of FMU builds of the whole test run."""
     return tmp_path_factory.mktemp("fmu_cache")
 
 

@@ -126,6 +126,7 @@ def test_summary_and_figure_report_the_deck_acceleration_with_its_limits(tmp_pat
     assert (tmp_path / "o" / "deck_acceleration.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     (ax,) = next(f for f in drawn if f.axes[0].get_ylabel() == "vertical acceleration (m/s²)").axes
     peak, *limits = ax.get_lines()
-    assert list(peak.get_xdata()) == acc["along_deck"]["x_m"] and list(peak.get_ydata()) == acc["along_deck"]["max_m_s2"]
+    along = acc["along_deck"]
+    assert list(peak.get_xdata()) == along["x_m"] and list(peak.get_ydata()) == along["max_m_s2"]
     assert max(peak.get_ydata()) == acc["max_m_s2"]
     assert [(ln.get_ydata()[0], ln.get_linestyle()) for ln in limits] == [(3.5, "--"), (5.0, ":")]

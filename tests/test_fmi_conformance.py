@@ -38,7 +38,7 @@ def _scenario(name: str, train: dict) -> dict:
 
 @pytest.fixture(scope="module")
 def built(fmu_cache):
-    out = fmu_cache  # the session's FMU builds (tests/conftest.py)
+    out = fmu_cache  # the FMU builds shared by the test run (tests/conftest.py)
     paper = scenario_system(_scenario("paper_train", {"preset": "paper", "model": "car_10dof", "damping_case": 2}))
     points = scenario_system(_scenario("points", {"vehicles": POINTS}))
     train, single = B.build_fmus(paper, out), B.build_fmus(points, out)

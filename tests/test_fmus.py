@@ -406,7 +406,7 @@ def test_consists_group_only_identical_coupled_cars():
 # ------------------------------------------------------------------------------ built FMUs
 @pytest.fixture(scope="module")
 def built(fmu_cache):
-    out = fmu_cache  # the session's FMU builds (tests/conftest.py)
+    out = fmu_cache  # the FMU builds shared by the test run (tests/conftest.py)
     scenario = beam_scenario()
     system = scenario_system(scenario)
     ssp = B.build_system(system, out)

@@ -38,7 +38,8 @@ def bench():
 @pytest.fixture(scope="module")
 def exported(fmu_cache):
     """``exported(case)``: the coupled solution of a benchmark case (dt = 5 ms) and its system's SSP,
-    built once per case into the session's FMU builds (tests/conftest.py) for both masters."""
+    built once per case, for both masters, into the FMU builds shared by the test run
+    (tests/conftest.py)."""
     done = {}
 
     def of(case: str):

@@ -16,7 +16,7 @@ pytestmark = pytest.mark.integration
 
 @pytest.fixture(scope="module")
 def fmu_dir(fmu_cache):
-    return fmu_cache  # the session's FMU builds (tests/conftest.py)
+    return fmu_cache  # the FMU builds shared by the test run (tests/conftest.py)
 
 
 def rel_diff(a, b):

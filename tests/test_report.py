@@ -113,8 +113,9 @@ def drawn(monkeypatch):
 
 def curve_of_rows(rows, response, case, train, model, contact="bilateral"):
     """Speeds (km/h, ascending) and I of one series, straight from the study's rows."""
-    pts = sorted((r["speed_kmh"], r["I"]) for r in rows if (r["response"], r["damping_case"], r["train"], r["model"],
-                                                            r.get("contact", "bilateral")) == (response, case, train, model, contact))
+    wanted = (response, case, train, model, contact)
+    pts = sorted((r["speed_kmh"], r["I"]) for r in rows
+                 if (r["response"], r["damping_case"], r["train"], r["model"], r.get("contact", "bilateral")) == wanted)
     return [v for v, _ in pts], [i for _, i in pts]
 
 
@@ -168,7 +169,8 @@ def test_figures_are_png(full):
 PLOTTED = {5: ("moment:G", {"damping case 1": (1, "paper", "car_10dof"), "damping case 2": (2, "paper", "car_10dof"),
                             "damping case 3": (3, "paper", "car_10dof")}),
            9: ("moment:H", {"train": (2, "paper", "car_10dof"), "solitary locomotive": (2, "locomotive", "car_10dof")}),
-           14: ("moment:G", {"train": (2, "paper", "car_10dof"), "4-axle moving force": (2, "paper", "moving_force_4axle"),
+           14: ("moment:G", {"train": (2, "paper", "car_10dof"),
+                             "4-axle moving force": (2, "paper", "moving_force_4axle"),
                              "4-axle moving mass": (2, "paper", "moving_mass_4axle"),
                              "4-axle 2-d.o.f. vehicles": (2, "paper", "sprung_4axle"),
                              "2-axle 2-d.o.f. vehicles": (2, "paper", "sprung_2axle")})}
