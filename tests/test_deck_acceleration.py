@@ -15,12 +15,26 @@ from trainbridge.models.vehicles.registry import moving_force
 from trainbridge.models.vehicles.trains import train_from_vehicles
 
 L, EI, m, P, D, N_FORCES = 20.0, 3.0e10, 15000.0, 170e3, 18.0, 10
+ZETA = 0.01  # the damping ratio asked of modes 1 and 2
+
+
+def omega(n):
+    """Circular frequency of bending mode ``n`` of the simple span, rad/s."""
+    return (n * np.pi / L) ** 2 * np.sqrt(EI / m)
+
+
+def requested_ratio(n):
+    """Damping ratio of mode ``n`` under Rayleigh damping of ZETA at modes 1 and 2, by hand:
+    alpha = 2 zeta w1 w2 / (w1 + w2), beta = 2 zeta / (w1 + w2), zeta_n = alpha / (2 w_n) + beta w_n / 2."""
+    w1, w2 = omega(1), omega(2)
+    alpha, beta = 2 * ZETA * w1 * w2 / (w1 + w2), 2 * ZETA / (w1 + w2)
+    return alpha / (2 * omega(n)) + beta * omega(n) / 2
 
 
 def closed_form_mode(t, n, v, zeta, t_enter):
     """Modal coordinate, velocity and acceleration of mode ``n`` (shape sin(n pi x / L), modal mass
     m L / 2) under one downward force P entering at ``t_enter`` (Fryba 1972; damped, exact)."""
-    w = (n * np.pi / L) ** 2 * np.sqrt(EI / m)
+    w = omega(n)
     wd = w * np.sqrt(1 - zeta ** 2)
     Om = n * np.pi * v / L
     F = 2 * P / (m * L)
@@ -54,7 +68,7 @@ def closed_form_mode(t, n, v, zeta, t_enter):
 @pytest.fixture(scope="module")
 def resonance():
     s = simple_beam(L, 20, EI, 1.0, 1.0e3, m)
-    b = linearise(s, None, Damping(ratios=(0.01, 0.01)))
+    b = linearise(s, None, Damping(ratios=(ZETA, ZETA)))
     n0 = (np.pi / L) ** 2 * np.sqrt(EI / m) / (2 * np.pi)
     v = n0 * D  # the first resonance of a train of forces every D
     train = train_from_vehicles([moving_force(P, length=D) for _ in range(N_FORCES)])
@@ -66,17 +80,15 @@ def resonance():
 def test_deck_acceleration_at_resonance_against_the_closed_form(resonance):
     """Ten forces every 18 m at v = n0 D over a 20 m span (1 % damping): the largest midspan
     acceleration with the modes up to the Eurocode cutoff (here f3: modes 1-3) against the
-    exact modal solution of those modes, to 1 %."""
+    exact modal solution of those modes, to 1 %; each mode's damping from the requested 1 %."""
     b, v, train, args = resonance
     h = solve_coupled(*args, CoupledOptions(dt=2.5e-4))
     acc = h.deck_acceleration
     assert acc.modes == 3 and acc.cutoff_hz == pytest.approx(9 * (np.pi / L) ** 2 * np.sqrt(EI / m) / (2 * np.pi), rel=1e-3)
-    alpha, beta = b.rayleigh
     t = h.t
     a_mid = np.zeros_like(t)
     for n in (1, 2, 3):
-        w = (n * np.pi / L) ** 2 * np.sqrt(EI / m)
-        zeta = alpha / (2 * w) + beta * w / 2
+        zeta = requested_ratio(n)  # 0.01, 0.01, 0.0189
         for x0 in train.axle_offsets:  # axle k enters when the leading axle is x0 past the entrance
             a_mid += np.sin(n * np.pi / 2) * closed_form_mode(t, n, v, zeta, x0 / v)[2]
     expected = np.abs(a_mid).max()
@@ -94,8 +106,15 @@ def test_the_modal_bridge_gives_the_same_deck_acceleration(resonance):
     np.testing.assert_allclose(modal.peak, fe.peak, rtol=0, atol=1e-3 * fe.peak.max())
 
 
-def test_summary_and_figure_report_the_deck_acceleration_with_its_limits(tmp_path):
+def test_summary_and_figure_report_the_deck_acceleration_with_its_limits(tmp_path, monkeypatch):
+    """The summary carries the peak along the deck; the figure plots it and the two limits."""
     from cli_runs import run_summary  # tests/cli_runs.py
+
+    from trainbridge.orchestrator.report import figures
+
+    drawn = []
+    encode = figures.png_bytes
+    monkeypatch.setattr(figures, "png_bytes", lambda fig, dpi=120: drawn.append(fig) or encode(fig, dpi))
 
     path = tmp_path / "beam.toml"
     path.write_text('[bridge]\npreset = "simple_beam"\nspan = 20.0\nE = 3.0e10\nI = 1.0\nmass_per_length = 15000.0\n'
@@ -104,4 +123,10 @@ def test_summary_and_figure_report_the_deck_acceleration_with_its_limits(tmp_pat
     acc = run_summary(path, tmp_path / "o")["deck_acceleration"]
     assert acc["limits_m_s2"] == LIMITS_M_S2 == {"ballasted": 3.5, "direct_fastening": 5.0}
     assert acc["ballasted_ok"] == (acc["max_m_s2"] <= 3.5) and len(acc["along_deck"]["x_m"]) == 21
-    assert (tmp_path / "o" / "deck_acceleration.png").stat().st_size > 1000
+    assert (tmp_path / "o" / "deck_acceleration.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    (ax,) = next(f for f in drawn if f.axes[0].get_ylabel() == "vertical acceleration (m/s²)").axes
+    peak, *limits = ax.get_lines()
+    along = acc["along_deck"]
+    assert list(peak.get_xdata()) == along["x_m"] and list(peak.get_ydata()) == along["max_m_s2"]
+    assert max(peak.get_ydata()) == acc["max_m_s2"]
+    assert [(ln.get_ydata()[0], ln.get_linestyle()) for ln in limits] == [(3.5, "--"), (5.0, ":")]
