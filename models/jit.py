@@ -1,11 +1,15 @@
 """The compiler settings shared by the compiled steps (numba, optional at import)."""
 from __future__ import annotations
 
+import functools
+
 try:  # numba is a dependency; without it (a platform it does not support yet) numpy steps
     from numba import njit
     from numba import uintp as u
+    from numba.extending import overload
 except ImportError:  # pragma: no cover - exercised only where numba is missing
     njit = None
+    overload = None
     u = int
 
 #: Reassociation and contraction let the compiler vectorise the sums; no assumptions about NaN
@@ -27,3 +31,21 @@ def jit(fn):
     the loops vectorise.
     """
     return njit(cache=True, nogil=True, fastmath=FASTMATH)(fn) if njit is not None else fn
+
+
+def rule(fn):
+    """``fn`` as it is for Python callers, and compiled into the compiled steps that call it.
+
+    A rule written once (an active-set decision, a rail term) is a plain function that numpy code
+    calls on arrays or scalars; a compiled function that calls it gets it compiled and inlined
+    (numba's ``overload``), so both paths run the same lines. ``fn`` must use only operations
+    that numba supports on scalars and that numpy applies elementwise (comparisons, ``&``, ``|``,
+    arithmetic).
+    """
+    if overload is not None:
+        @functools.wraps(fn)  # the same signature, which numba checks against the implementation
+        def typing(*args):
+            return fn
+
+        overload(fn, jit_options={"fastmath": FASTMATH}, inline="always")(typing)
+    return fn

@@ -148,7 +148,7 @@ class TrainbridgeBridge(TrainbridgeSlave):
         key = w[: 2 * K].tobytes()
         out = self._out
         if self._unilateral:
-            A = self._unilateral_step(hist, h, key)
+            A = self._unilateral_step(hist, h, key, t)
         else:
             cached = self._map
             if cached is None or cached[0] is not hist or cached[1] != h or cached[2] != key:
@@ -165,9 +165,10 @@ class TrainbridgeBridge(TrainbridgeSlave):
         st["hist"], st["hist_h"], st["t"], st["pending"] = hist, h, t + h, True
         st["resp_x"], st["resp_F"], st["lazy"] = x, F_c, True
 
-    def _unilateral_step(self, hist, h: float, key: bytes) -> np.ndarray:
-        """The outputs of a step with unilateral contact (``models.contact.partitioned.settle``); returns the
-        map's ``A`` of the set chosen, whose ``z, zd`` rows are the step Jacobian.
+    def _unilateral_step(self, hist, h: float, key: bytes, t: float) -> np.ndarray:
+        """The outputs of the step from ``t`` (s) with unilateral contact (``models.contact.partitioned.settle``);
+        returns the map's ``A`` of the set chosen, whose ``z, zd`` rows are the step Jacobian. A set
+        that did not settle is logged as a warning (the last solve is kept, as the coupled solver does).
 
         The maps by active set are made once per history, step size, slot positions and speeds and
         start-of-step wheel state; the wheels' end-of-step state replaces ``wheels`` in the state.
@@ -180,7 +181,12 @@ class TrainbridgeBridge(TrainbridgeSlave):
             _, stepper = self.operator(h)
             maps = stepper.contact_maps(hist, w[:K], w[K : 2 * K], self._m_w, wheels)
             cached = self._map = (hist, h, key, wheels, maps)  # holds hist and wheels: their ids are not reused
-        airborne, A, y = self.models().contact.partitioned.settle(cached[4], w[2 * K :], wheels[0], self._m_w, w[:K])
+        contact = self.models().contact
+        airborne, A, y, unsettled = contact.partitioned.settle(cached[4], w[2 * K :], wheels[0], self._m_w, w[:K])
+        if unsettled:
+            self.log(f"{self.instance_name}: step ending at t = {t + h:.6g} s: the wheels in the air did not settle "
+                     f"within {contact.laws.MAX_ACTIVE_SET_PASSES} solves; the last one is kept", Fmi2Status.warning,
+                     "logStatusWarning")
         self._out[:] = y
         self._air_out[:] = airborne
         new = (airborne, y[:K].copy(), y[K : 2 * K].copy(), y[2 * K : 3 * K].copy())

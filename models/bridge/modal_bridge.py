@@ -236,6 +236,11 @@ class ModalOperator:
         self._shape_max = np.abs(basis.shapes).max(axis=0)  # largest displacement of each mode, m per unit
 
     @property
+    def history_matrix(self) -> sp.csr_matrix:
+        """``[M C]`` (n, 2n): the history load ``M ha + C hv`` as one product with ``[ha; hv]``."""
+        return self._MC
+
+    @property
     def n(self) -> int:
         return len(self.keff)
 

@@ -58,6 +58,11 @@ class BridgeOperator:
         return hv, ha, d_star
 
     @property
+    def history_matrix(self) -> sp.csr_matrix:
+        """``[M C]`` (n, 2n): the history load ``M ha + C hv`` as one product with ``[ha; hv]``."""
+        return self._MC
+
+    @property
     def n(self) -> int:
         return self.bridge.n
 

@@ -2,12 +2,134 @@
 
 See :mod:`~trainbridge.models.contact.laws` for the law and
 :func:`~trainbridge.models.contact.laws.active_set_solve` for the same algebra written with numpy
-(the reference the tests hold this one to).
+(the reference the tests hold this one to). The active-set policy is
+:mod:`~trainbridge.models.contact.rules`'s and the rail terms are
+:mod:`~trainbridge.models.contact.rail`'s, the same functions the numpy steps call. The kernels
+take their arguments as named tuples (numba compiles attribute access on them).
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import numpy as np
+
 from ..jit import jit as _jit
 from ..jit import u as _u
+from .laws import MAX_ACTIVE_SET_PASSES
+from .rail import rail_acceleration, rail_elevation, rail_velocity
+from .rules import asks_to_switch, landing_factor, landing_impulse_rate
+
+#: What :func:`active_set_step` returns.
+SETTLED, UNSETTLED, SINGULAR = 0, 1, -1
+
+
+class CSR(NamedTuple):
+    """A sparse matrix in compressed rows: ``indptr`` (rows + 1,), ``indices``, ``data``."""
+
+    indptr: np.ndarray
+    indices: np.ndarray
+    data: np.ndarray
+
+
+class StepCoefficients(NamedTuple):
+    """The constants of every step of a run.
+
+    With the integrator's ``d' = cv d + hv``, ``d'' = ca d + ha`` at the end of the step and the
+    history of the start-of-step state ``ha = a_d d + a_v v + a_a a``, ``hv = v_d d + v_v v +
+    v_a a``.
+
+    Attributes
+    ----------
+    ca, cv : float
+        1/s^2, 1/s.
+    speed : float
+        Train speed, m/s.
+    h : float
+        Step, s.
+    a_d, a_v, a_a, v_d, v_v, v_a : float
+        The history's coefficients (1/s^2, 1/s, - and 1/s, -, s).
+    """
+
+    ca: float
+    cv: float
+    speed: float
+    h: float
+    a_d: float
+    a_v: float
+    a_a: float
+    v_d: float
+    v_v: float
+    v_a: float
+
+
+class ContactLaw(NamedTuple):
+    """The vehicles' contact law condensed on the wheels, ``F = F0 + A_z z + A_zd zd + m_w zdd``.
+
+    Attributes
+    ----------
+    B : CSR
+        ``[on_N, on_dN, on_d2N]`` (na, 3 na; N/m, N, N m): the law applied to the rows ``N_b,
+        N_b', N_b''`` of the rail motion (the contact coefficients of the step).
+    A_z, A_zd : ndarray (na, na)
+        N/m, N s/m.
+    m_w : ndarray (na,)
+        Wheel masses, kg.
+    """
+
+    B: CSR
+    A_z: np.ndarray
+    A_zd: np.ndarray
+    m_w: np.ndarray
+
+
+class StepContact(NamedTuple):
+    """One step's terms of the contact system.
+
+    Attributes
+    ----------
+    F0 : ndarray (na,)
+        State part of the contact law, N.
+    r, r1, r2 : ndarray (na,)
+        Irregularity under the wheels (m, -, 1/m).
+    Q : ndarray (3, na, na)
+        ``N_b, N_b', N_b''`` rows of ``Keff^-1 N_b^T`` (m/N, 1/N, 1/(m N)).
+    P3 : ndarray (3, na, 3)
+        The same rows applied to ``d*``, ``hv`` and ``ha`` of the step.
+    """
+
+    F0: np.ndarray
+    r: np.ndarray
+    r1: np.ndarray
+    r2: np.ndarray
+    Q: np.ndarray
+    P3: np.ndarray
+
+
+class ActiveSetWork(NamedTuple):
+    """Work space of :func:`active_set_step` (``na`` wheels): the solves allowed per step, the
+    system ``S X = rhs`` and per wheel its flight history ``hv, ha``, the rail's ``z, zd, zdd``
+    under it and the flags."""
+
+    passes: int
+    S: np.ndarray
+    rhs: np.ndarray
+    X: np.ndarray
+    hv: np.ndarray
+    ha: np.ndarray
+    z_rail: np.ndarray
+    zd_rail: np.ndarray
+    zdd_rail: np.ndarray
+    flip: np.ndarray
+    switched: np.ndarray
+    landing: np.ndarray
+
+
+@_jit
+def active_set_work(na, passes=MAX_ACTIVE_SET_PASSES):
+    """An :class:`ActiveSetWork` for ``na`` wheels, at most ``passes`` solves a step."""
+    v = np.zeros((9, na))
+    return ActiveSetWork(passes, np.empty((na, na)), np.empty(na), np.empty(na), v[0], v[1], v[2], v[3], v[4], v[5], v[6],
+                         v[7])
 
 
 @_jit
@@ -45,7 +167,7 @@ def gauss_solve(S, rhs, F):
 
 
 @_jit
-def _unilateral_system(Bsp, A_z, A_zd, m_w, V, F0, r, r1, r2, Q, P3, air, hvw, haw, S, rhs):
+def _unilateral_system(law, coef, step, air, work):
     """``S X = rhs`` with ``X`` a contact wheel's force or a flying wheel's displacement.
 
     The contact law ``F = F0 + A_z z + A_zd zd + m_w zdd`` with the rail motion (eqs. 17-19 under
@@ -54,16 +176,19 @@ def _unilateral_system(Bsp, A_z, A_zd, m_w, V, F0, r, r1, r2, Q, P3, air, hvw, h
     ``B = [on_N, on_dN, on_d2N]`` touch only the rail motion of wheels in contact, and a flying
     wheel's column is ``-on_N``. With no wheel in the air it is the bilateral system.
     """
-    na = F0.shape[0]
-    indptr, indices, data = Bsp
+    S, rhs, P3, Q = work.S, work.rhs, step.P3, step.Q
+    ca, cv, V = coef.ca, coef.cv, coef.speed
+    na = step.F0.shape[0]
+    indptr, indices, data = law.B.indptr, law.B.indices, law.B.data
     for ai in range(na):
         for b in range(na):
             S[ai, _u(b)] = 0.0
         if air[ai]:
-            s = F0[ai] + m_w[ai] * haw[ai]
-        else:
+            s = step.F0[ai] + law.m_w[ai] * work.ha[ai]
+        else:  # the rail's acceleration under no contact force, d*'s part apart (in B below)
             S[ai, ai] = 1.0
-            s = F0[ai] + m_w[ai] * (P3[0, ai, 2] + 2.0 * V * P3[1, ai, 1] + V * V * r2[ai])
+            s = step.F0[ai] + law.m_w[ai] * rail_acceleration(ca, cv, 0.0, 0.0, 0.0, P3[1, ai, 1], P3[0, ai, 2], V,
+                                                              step.r2[ai])
         for p in range(indptr[ai], indptr[ai + 1]):
             col = indices[p]
             qq = col // na
@@ -78,128 +203,132 @@ def _unilateral_system(Bsp, A_z, A_zd, m_w, V, F0, r, r1, r2, Q, P3, air, hvw, h
                     if not air[b]:
                         S[ai, _u(b)] += val * Q[qq, k, _u(b)]
         for b in range(na):
+            bu = _u(b)
             if air[b]:
-                s += A_zd[ai, _u(b)] * hvw[_u(b)]
+                s += law.A_zd[ai, bu] * work.hv[bu]
             else:
-                s += A_zd[ai, _u(b)] * (P3[0, _u(b), 1] + V * r1[_u(b)]) + A_z[ai, _u(b)] * r[_u(b)]
+                s += (law.A_zd[ai, bu] * rail_velocity(cv, 0.0, 0.0, P3[0, bu, 1], V, step.r1[bu])
+                      + law.A_z[ai, bu] * rail_elevation(0.0, step.r[bu]))
         rhs[ai] = s
 
 
 @_jit
-def _landing_rows(m_w, h, ca, cv, V, r1, r2, Q, P3, air, landing, hvw, haw, S, rhs):
+def _landing_rows(law, coef, step, air, work):
     """The landing impulse in the rows of wheels back on the rail in this step.
 
     A plastic impact gives the wheel the rail's velocity, so its contact force carries
     ``m_w (zd_rail - v) / h`` beyond the law, the impulse the rail receives; ``v`` is its free
     flight under the vehicle's force ``F_car`` of the same solution, ``cv (-F_car / m_w - ha) / ca
     + hv``. The row becomes ``F = g F_car + m_w zdd + (m_w / h)(zd_rail - hv + cv ha / ca)`` with
-    ``g = 1 + cv / (h ca)``: of the law's row, ``F_car``'s part scaled by ``g``.
+    ``g`` the :func:`~trainbridge.models.contact.rules.landing_factor`: of the law's row,
+    ``F_car``'s part scaled by ``g``.
     """
+    S, rhs, P3, Q, m_w = work.S, work.rhs, step.P3, step.Q, law.m_w
+    ca, cv, V, h = coef.ca, coef.cv, coef.speed, coef.h
     na = rhs.shape[0]
-    g = 1.0 + cv / (h * ca)
     for ai in range(na):
-        if landing[ai] != 0.0 and m_w[ai] > 0.0:  # a massless wheel carries no impulse
-            lam = m_w[ai] / h
+        if work.landing[ai] != 0.0:
+            g = landing_factor(m_w[ai], h, ca, cv)
+            lam = landing_impulse_rate(m_w[ai], h)
             for b in range(na):
                 bu = _u(b)
                 if air[b]:
                     S[ai, bu] *= g
                 else:
                     d = 1.0 if b == ai else 0.0
-                    gzdd = ca * Q[0, ai, bu] + 2.0 * V * cv * Q[1, ai, bu] + V * V * Q[2, ai, bu]
-                    gzd = cv * Q[0, ai, bu] + V * Q[1, ai, bu]
+                    gzdd = rail_acceleration(ca, cv, Q[0, ai, bu], Q[1, ai, bu], Q[2, ai, bu], 0.0, 0.0, V, 0.0)
+                    gzd = rail_velocity(cv, Q[0, ai, bu], Q[1, ai, bu], 0.0, V, 0.0)
                     S[ai, bu] = d + g * (S[ai, bu] - d) - (g - 1.0) * m_w[ai] * gzdd + lam * gzd
-            zd0 = cv * P3[0, ai, 0] + V * P3[1, ai, 0] + P3[0, ai, 1] + V * r1[ai]
-            zdd0 = (ca * P3[0, ai, 0] + P3[0, ai, 2] + 2.0 * V * (cv * P3[1, ai, 0] + P3[1, ai, 1])
-                    + V * V * (P3[2, ai, 0] + r2[ai]))
-            rhs[ai] = g * rhs[ai] - (g - 1.0) * m_w[ai] * zdd0 + lam * (zd0 - hvw[ai] + cv * haw[ai] / ca)
+            zd0 = rail_velocity(cv, P3[0, ai, 0], P3[1, ai, 0], P3[0, ai, 1], V, step.r1[ai])
+            zdd0 = rail_acceleration(ca, cv, P3[0, ai, 0], P3[1, ai, 0], P3[2, ai, 0], P3[1, ai, 1], P3[0, ai, 2], V,
+                                     step.r2[ai])
+            rhs[ai] = g * rhs[ai] - (g - 1.0) * m_w[ai] * zdd0 + lam * (zd0 - work.hv[ai] + cv * work.ha[ai] / ca)
 
 
 @_jit
-def active_set_step(Bsp, A_z, A_zd, m_w, coef, F0, r, r1, r2, Q, P3, air, wst, passes, h, S, rhs, X, F, z, zd,
-                    work):
+def _rail_under_wheels(coef, step, F, work):
+    """The rail under every wheel (eqs. 17-19 with ``d = d* - Keff^-1 N_b^T F``) into ``work``."""
+    P3, Q = step.P3, step.Q
+    na = F.shape[0]
+    for ai in range(na):
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for b in range(na):
+            bu = _u(b)
+            s0 += Q[0, ai, bu] * F[bu]
+            s1 += Q[1, ai, bu] * F[bu]
+            s2 += Q[2, ai, bu] * F[bu]
+        w0, w1, w2 = P3[0, ai, 0] - s0, P3[1, ai, 0] - s1, P3[2, ai, 0] - s2
+        work.z_rail[ai] = rail_elevation(w0, step.r[ai])
+        work.zd_rail[ai] = rail_velocity(coef.cv, w0, w1, P3[0, ai, 1], coef.speed, step.r1[ai])
+        work.zdd_rail[ai] = rail_acceleration(coef.ca, coef.cv, w0, w1, w2, P3[1, ai, 1], P3[0, ai, 2], coef.speed,
+                                              step.r2[ai])
+
+
+@_jit
+def active_set_step(law, coef, step, air, motion, work, F, z, zd):
     """The contact forces and wheel motions of one step with unilateral contact.
 
-    Starting from the set of flying wheels ``air`` (int8, na; updated), solve
-    :func:`_unilateral_system`, then release wheels in contact whose force came out tensile and
-    put back flying wheels that came out below the rail while coming down onto it, each wheel at
-    most once, until the set holds (at most ``passes`` solves; the last one is kept).
+    Starting from the set of flying wheels ``air``, solve :func:`_unilateral_system` (with the
+    landing rows of :func:`_landing_rows`), then switch the wheels that
+    :func:`~trainbridge.models.contact.rules.asks_to_switch` names (a tensile wheel leaves the
+    rail, a flying one below the rail and coming down onto it lands, each at most once), until
+    none does, at most ``work.passes`` solves
+    (:data:`~trainbridge.models.contact.laws.MAX_ACTIVE_SET_PASSES`; the last one is kept).
 
     Parameters
     ----------
-    Bsp : tuple (indptr, indices, data)
-        CSR of ``[on_N, on_dN, on_d2N]`` (na, 3 na; N/m, N, N m).
-    A_z, A_zd : ndarray (na, na)
-        The condensed contact law's stiffness (N/m) and damping (N s/m).
-    m_w : ndarray (na,)
-        Wheel masses, kg.
-    coef : ndarray (9,)
-        As in :func:`~trainbridge.models.solvers.coupled_kernels.newmark_block` (``ca, cv, speed`` and the
-        history coefficients).
-    F0 : ndarray (na,)
-        State part of the contact law, N.
-    r, r1, r2 : ndarray (na,)
-        Irregularity under the wheels (m, -, 1/m).
-    Q, P3 : ndarray (3, na, na), (3, na, 3)
-        As in :func:`~trainbridge.models.contact.laws.active_set_solve`.
+    law : ContactLaw
+        The vehicles' condensed contact law.
+    coef : StepCoefficients
+        The integrator's coefficients, the speed and the step.
+    step : StepContact
+        The step's ``F0``, irregularity, ``Q`` and ``P3``.
     air : ndarray of int8 (na,)
         Wheels in the air at the start of the step; overwritten with those over it.
-    passes : int
-        Solves at most.
-    wst : ndarray (3, na)
+    motion : ndarray (3, na)
         Each wheel's ``z, zd, zdd`` at the start of the step, overwritten with the end (m, m/s,
         m/s^2): the rail's for a wheel in contact, its own in the air.
+    work : ActiveSetWork
+        Work space (:func:`active_set_work`).
     F, z, zd : ndarray (na,)
         Out: contact forces (N; 0 in the air) and the wheel motion the vehicles' upper DOFs see.
-    h : float
-        Step, s (the landing impulse of :func:`_landing_rows` is spread over it).
-    S, rhs, X : work space (na, na), (na,), (na,); ``work`` (8, na).
 
     Returns
     -------
-    bool
-        False if a contact system was singular.
+    int
+        :data:`SETTLED`; :data:`UNSETTLED` if a wheel still asked to switch after the last
+        solve allowed; :data:`SINGULAR` if a contact system was singular.
     """
-    ca, cv, V = coef[0], coef[1], coef[2]
-    na = F0.shape[0]
-    hvw, haw, zr, zdr, zddr = work[0], work[1], work[2], work[3], work[4]
-    flip, switched, landing = work[5], work[6], work[7]
+    ca, cv = coef.ca, coef.cv
+    na = step.F0.shape[0]
+    X, flip, switched, landing = work.X, work.flip, work.switched, work.landing
     for ai in range(na):
         switched[ai] = 0.0
         landing[ai] = 0.0
-        haw[ai] = coef[3] * wst[0, ai] + coef[4] * wst[1, ai] + coef[5] * wst[2, ai]
-        hvw[ai] = coef[6] * wst[0, ai] + coef[7] * wst[1, ai] + coef[8] * wst[2, ai]
-    for it in range(passes):
-        _unilateral_system(Bsp, A_z, A_zd, m_w, V, F0, r, r1, r2, Q, P3, air, hvw, haw, S, rhs)
-        _landing_rows(m_w, h, ca, cv, V, r1, r2, Q, P3, air, landing, hvw, haw, S, rhs)
-        if not gauss_solve(S, rhs, X):
-            return False
+        work.ha[ai] = coef.a_d * motion[0, ai] + coef.a_v * motion[1, ai] + coef.a_a * motion[2, ai]
+        work.hv[ai] = coef.v_d * motion[0, ai] + coef.v_v * motion[1, ai] + coef.v_a * motion[2, ai]
+    status = UNSETTLED
+    for it in range(work.passes):
+        _unilateral_system(law, coef, step, air, work)
+        _landing_rows(law, coef, step, air, work)
+        if not gauss_solve(work.S, work.rhs, X):
+            return SINGULAR
         for ai in range(na):
             F[ai] = 0.0 if air[ai] else X[ai]
+        _rail_under_wheels(coef, step, F, work)
         changed = False
-        for ai in range(na):  # the rail under every wheel, eqs. 17-19 with d = d* - Keff^-1 N_b^T F
-            s0 = 0.0
-            s1 = 0.0
-            s2 = 0.0
-            for b in range(na):
-                bu = _u(b)
-                s0 += Q[0, ai, bu] * F[bu]
-                s1 += Q[1, ai, bu] * F[bu]
-                s2 += Q[2, ai, bu] * F[bu]
-            zr[ai] = P3[0, ai, 0] + r[ai] - s0
-            zdr[ai] = cv * (P3[0, ai, 0] - s0) + V * (P3[1, ai, 0] - s1) + P3[0, ai, 1] + V * r1[ai]
-            zddr[ai] = (ca * (P3[0, ai, 0] - s0) + P3[0, ai, 2] + 2.0 * V * (cv * (P3[1, ai, 0] - s1) + P3[1, ai, 1])
-                        + V * V * (P3[2, ai, 0] - s2 + r2[ai]))
-            if switched[ai] != 0.0:
-                flip[ai] = 0.0
-            elif air[ai]:  # below the rail and coming down onto it: it has landed
-                flip[ai] = 1.0 if X[ai] < zr[ai] and cv * X[ai] + hvw[ai] < zdr[ai] else 0.0
-            else:  # tensile: it leaves the rail
-                flip[ai] = 1.0 if X[ai] < 0.0 else 0.0
+        for ai in range(na):
+            own_z = X[ai] if air[ai] else work.z_rail[ai]
+            own_zd = cv * X[ai] + work.hv[ai] if air[ai] else work.zd_rail[ai]
+            flip[ai] = 1.0 if asks_to_switch(air[ai], switched[ai], F[ai], own_z, own_zd, work.z_rail[ai],
+                                             work.zd_rail[ai]) else 0.0
             changed = changed or flip[ai] != 0.0
         if not changed:
+            status = SETTLED
             break
-        if it < passes - 1:
+        if it < work.passes - 1:
             for ai in range(na):
                 if flip[ai] != 0.0:
                     if air[ai]:  # it lands
@@ -209,8 +338,8 @@ def active_set_step(Bsp, A_z, A_zd, m_w, coef, F0, r, r1, r2, Q, P3, air, wst, p
     for ai in range(na):
         if air[ai]:
             zeta = X[ai]
-            wst[0, ai], wst[1, ai], wst[2, ai] = zeta, cv * zeta + hvw[ai], ca * zeta + haw[ai]
+            motion[0, ai], motion[1, ai], motion[2, ai] = zeta, cv * zeta + work.hv[ai], ca * zeta + work.ha[ai]
         else:
-            wst[0, ai], wst[1, ai], wst[2, ai] = zr[ai], zdr[ai], zddr[ai]
-        z[ai], zd[ai] = wst[0, ai], wst[1, ai]
-    return True
+            motion[0, ai], motion[1, ai], motion[2, ai] = work.z_rail[ai], work.zd_rail[ai], work.zdd_rail[ai]
+        z[ai], zd[ai] = motion[0, ai], motion[1, ai]
+    return status

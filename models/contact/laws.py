@@ -19,10 +19,16 @@ that into flights.
 """
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from .rail import rail_acceleration, rail_elevation, rail_velocity
+from .rules import asks_to_switch, landing_factor, landing_impulse_rate
+
+log = logging.getLogger(__name__)
 
 #: The contact laws, default first.
 CONTACT_LAWS = ("bilateral", "unilateral")
@@ -88,6 +94,9 @@ class ContactEvents:
         In the order they started.
     steps_in_air : tuple of int
         Steps each axle spent in the air.
+    unsettled_steps : tuple of int
+        Steps (1-based, step ``k`` ends at ``k dt``) whose active set had not settled after
+        :data:`MAX_ACTIVE_SET_PASSES` solves (the last one was kept).
     """
 
     law: str
@@ -95,6 +104,7 @@ class ContactEvents:
     dt: float
     flights: tuple[Flight, ...]
     steps_in_air: tuple[int, ...]
+    unsettled_steps: tuple[int, ...] = ()
 
     @property
     def occurred(self) -> bool:
@@ -125,6 +135,7 @@ class ContactEvents:
             d["landing_impulse_kNs"] = None if f.landing_force_n is None else f.landing_force_n * self.dt / 1e3
             flights.append(d)
         return {"law": self.law, "lift_off": self.occurred, "dt_s": self.dt,
+                "unsettled_steps": list(self.unsettled_steps),
                 "units": {"time": "s", "force": "kN", "impulse": "kN s"},
                 "note": "rigid contact: a landing is a plastic impact, its force the impulse spread over one step "
                         "(landing_impulse_kNs = force x dt, the step's ordinary contact force included)",
@@ -149,9 +160,10 @@ class ContactEventRecorder:
         self._since = np.zeros(self.n_axles, dtype=np.int64)
         self._steps = np.zeros(self.n_axles, dtype=np.int64)
         self._flights: list[Flight] = []
+        self._unsettled: list[int] = []
         self._k = 0  # steps seen
 
-    def add(self, airborne: np.ndarray, contact: np.ndarray) -> None:
+    def add(self, airborne: np.ndarray, contact: np.ndarray, unsettled: np.ndarray | None = None) -> None:
         """Take the next ``m`` steps of the passage.
 
         Parameters
@@ -160,9 +172,18 @@ class ContactEventRecorder:
             Whether each wheel was in the air over each step.
         contact : ndarray (m, na)
             Contact forces at the end of each step, N.
+        unsettled : ndarray of bool (m,), optional
+            Steps whose active set had not settled within :data:`MAX_ACTIVE_SET_PASSES` solves:
+            each is logged as a warning and counted.
 
         Further columns (spare slots of a co-simulation) are ignored.
         """
+        if unsettled is not None:
+            for c in np.flatnonzero(unsettled):
+                k = self._k + int(c) + 1
+                self._unsettled.append(k)
+                log.warning("step %d (t = %.6g s): the wheels in the air did not settle within %d solves; the last "
+                            "one is kept", k, k * self.dt, MAX_ACTIVE_SET_PASSES)
         air = np.asarray(airborne, dtype=bool)[:, : self.n_axles]
         F = np.asarray(contact, dtype=float)[:, : self.n_axles]
         prev = np.vstack((self._air[None, :], air))
@@ -180,7 +201,8 @@ class ContactEventRecorder:
         """The flights so far (those still on end with ``landing_s = None``), by lift-off time."""
         open_ = [Flight(int(a) + 1, float(self._since[a] * self.dt), None, None) for a in np.flatnonzero(self._air)]
         flights = sorted(self._flights + open_, key=lambda f: (f.lift_off_s, f.axle))
-        return ContactEvents(self.law, self.n_axles, self.dt, tuple(flights), tuple(int(s) for s in self._steps))
+        return ContactEvents(self.law, self.n_axles, self.dt, tuple(flights), tuple(int(s) for s in self._steps),
+                             tuple(self._unsettled))
 
 
 def active_set_solve(coef, A_z, A_zd, m_w, ca: float, cv: float, speed: float, h: float, F0, r, r1, r2, Q, P3,
@@ -227,25 +249,28 @@ def active_set_solve(coef, A_z, A_zd, m_w, ca: float, cv: float, speed: float, h
 
     Returns
     -------
-    F, (z, zd, zdd), air
-        Contact forces (N), each wheel's motion at the end of the step (m, m/s, m/s^2) and the
-        wheels in the air over the step.
+    F, (z, zd, zdd), air, unsettled
+        Contact forces (N), each wheel's motion at the end of the step (m, m/s, m/s^2), the
+        wheels in the air over the step, and whether a wheel still asked to switch after
+        ``passes`` solves (the last one is kept; the caller reports it).
     """
     hv, ha = hw
-    V = speed
-    z0 = P3[0, :, 0] + r
-    zd0 = cv * P3[0, :, 0] + V * P3[1, :, 0] + P3[0, :, 1] + V * r1
-    zdd0 = ca * P3[0, :, 0] + P3[0, :, 2] + 2 * V * (cv * P3[1, :, 0] + P3[1, :, 1]) + V * V * (P3[2, :, 0] + r2)
-    Gz, Gzd, Gzdd = Q[0], cv * Q[0] + V * Q[1], ca * Q[0] + 2 * V * cv * Q[1] + V * V * Q[2]
+    V, zeros = speed, np.zeros_like(Q[0])
+    P0, P1, P2 = P3[0, :, 0], P3[1, :, 0], P3[2, :, 0]  # N_b, N_b', N_b'' of d*
+    z0 = rail_elevation(P0, r)  # the rail under no contact force
+    zd0 = rail_velocity(cv, P0, P1, P3[0, :, 1], V, r1)
+    zdd0 = rail_acceleration(ca, cv, P0, P1, P2, P3[1, :, 1], P3[0, :, 2], V, r2)
+    Gz = Q[0]  # and per unit contact force of each wheel
+    Gzd = rail_velocity(cv, Q[0], Q[1], zeros, V, zeros)
+    Gzdd = rail_acceleration(ca, cv, Q[0], Q[1], Q[2], zeros, zeros, V, zeros)
     air = np.array(air, dtype=bool)
     switched = np.zeros_like(air)
-    start = air.copy()
+    start, unsettled = air.copy(), False
     for it in range(passes):
         o, a = (~air).astype(float), air.astype(float)
         landing = start & ~air
-        lam = np.where(landing, m_w / h, 0.0)
-        g = np.where(landing & (m_w > 0), 1.0 + cv / (h * ca), 1.0)  # the landing rows' F_car (a massless
-        # wheel carries no impulse: its law is unchanged)
+        lam = np.where(landing, landing_impulse_rate(m_w, h), 0.0)
+        g = np.where(landing, landing_factor(m_w, h, ca, cv), 1.0)  # the landing rows' F_car
         car = A_z @ (o[:, None] * Gz) + A_zd @ (o[:, None] * Gzd)
         T = g[:, None] * car + (m_w * o)[:, None] * Gzdd + lam[:, None] * Gzd
         own = g[:, None] * (coef.on_N - ca * np.diag(m_w)) + ca * np.diag(m_w)  # flying columns: -on_N
@@ -255,10 +280,12 @@ def active_set_solve(coef, A_z, A_zd, m_w, ca: float, cv: float, speed: float, h
         X = np.linalg.solve(S, rhs)
         F = o * X
         rail = (z0 - Gz @ F, zd0 - Gzd @ F, zdd0 - Gzdd @ F)
-        landed = air & (X < rail[0]) & (cv * X + hv < rail[1])  # below the rail, coming down onto it
-        flip = (landed | (~air & (X < 0))) & ~switched
-        if not flip.any() or it == passes - 1:
+        flip = asks_to_switch(air, switched, F, X, cv * X + hv, rail[0], rail[1])
+        if not flip.any():
+            break
+        if it == passes - 1:
+            unsettled = True
             break
         air, switched = air ^ flip, switched | flip
     own = (X, cv * X + hv, ca * X + ha)
-    return F, tuple(np.where(air, w, rl) for w, rl in zip(own, rail)), air
+    return F, tuple(np.where(air, w, rl) for w, rl in zip(own, rail)), air, unsettled

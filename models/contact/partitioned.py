@@ -34,6 +34,7 @@ from scipy.linalg.lapack import dgetrf as _dgetrf
 from scipy.linalg.lapack import dgetri as _dgetri
 
 from .laws import MAX_ACTIVE_SET_PASSES
+from .rules import asks_to_switch, landing_factor, landing_impulse_rate
 
 #: ``(airborne, z, zd, zdd)``: per wheel whether it is in the air (bool) and its displacement
 #: (m, upward), velocity (m/s) and acceleration (m/s^2) at the end of the last step.
@@ -101,12 +102,12 @@ def restricted_map(parts: RailParts, m_w: np.ndarray, airborne: np.ndarray, land
     b = np.concatenate((z0, zd0, e, np.zeros(na)))
     if on.size:
         Qon = Qk[:, on]  # every wheel's rail motion per unit contact force of a wheel on the rail
-        lam = np.where(landing[on], m_w[on] / h, 0.0)
+        lam = np.where(landing[on], landing_impulse_rate(m_w[on], h), 0.0)
         S = m_w[on, None] * Qon[2 * na + on] + lam[:, None] * Qon[na + on]
         S += np.eye(on.size)
         S_inv = small_inverse(S)
         # the free flight's v = -cv F / (m_w ca) + hv - cv ha / ca, so lam v brings cv / (h ca) F
-        D = S_inv * np.where(landing[on], 1.0 + cv / (h * ca), 1.0)  # S^-1 diag(D)
+        D = S_inv * np.where(landing[on], landing_factor(m_w[on], h, ca, cv), 1.0)  # S^-1 diag(D)
         c = S_inv @ (m_w[on] * e[on] + lam * (zd0[on] - hv[on] + cv * ha[on] / ca))
         A[: 3 * na, on] = -(Qon @ D)
         b[: 3 * na] -= Qon @ c
@@ -148,36 +149,38 @@ class ContactMaps:
         return hit
 
 
-def _pass(maps: Callable[[np.ndarray], ContactMap], F: np.ndarray, airborne: np.ndarray, m_w: np.ndarray,
-          x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One solve with the set ``airborne``: ``(A, y, change)``, ``change`` the wheels that ask to switch."""
+def _pass(maps: Callable[[np.ndarray], ContactMap], F: np.ndarray, airborne: np.ndarray, switched: np.ndarray,
+          m_w: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One solve with the set ``airborne``: ``(A, y, change)``, ``change`` the wheels that ask to
+    switch and have not switched yet in the step (``switched``)."""
     na = len(m_w)
     A, b, R, r = maps(airborne)
     y = A @ F + b
-    leave = ~airborne & (y[3 * na :] < 0.0)
-    massless = leave & (m_w == 0.0)
+    rail = R @ F + r
+    change = asks_to_switch(airborne, switched, y[3 * na :], y[:na], y[na : 2 * na], rail[:na], rail[na:])
+    massless = change & ~airborne & (m_w == 0.0)
     if massless.any():
         k = int(np.flatnonzero(massless)[0])
         raise ValueError(f"slot {k + 1} at x = {x[k]:.6g} m: its contact force {y[3 * na + k]:.6g} N turns tensile, "
                          "but a massless wheelset cannot leave the rail: unilateral contact needs the wheelset's "
                          f"mass in the bridge FMU (m_w[{k + 1}] > 0)")
-    rail = R @ F + r
-    land = airborne & (y[:na] < rail[:na]) & (y[na : 2 * na] < rail[na:])  # below the rail, coming down onto it
-    return A, y, leave | land
+    return A, y, change
 
 
 def settle(maps: Callable[[np.ndarray], ContactMap], F: np.ndarray, airborne: np.ndarray, m_w: np.ndarray,
-           x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+           x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
     """The active set for wheelset forces ``F`` (N) from the previous step's ``airborne``.
 
     ``maps`` gives the :data:`ContactMap` of a set (a :class:`ContactMaps`), ``x`` the wheel
-    positions (m, for messages). Each wheel switches at most once: at a jump of the rail's
-    curvature (the edge of a dip) a wheel released in a step may come out below the rail, whose
-    position has barely moved yet; it is settled in the next step. After
-    :data:`~trainbridge.models.contact.laws.MAX_ACTIVE_SET_PASSES` solves the last one is kept.
+    positions (m, for messages). The policy is :mod:`~trainbridge.models.contact.rules`'s: each
+    wheel switches at most once (at a jump of the rail's curvature, the edge of a dip, a wheel
+    released in a step may come out below the rail, whose position has barely moved yet; it is
+    settled in the next step). After :data:`~trainbridge.models.contact.laws.MAX_ACTIVE_SET_PASSES`
+    solves the last one is kept.
 
-    Returns ``(airborne, A, y)``: the set kept, its map's ``A`` and ``y = A F + b``
-    (``[z; zd; zdd; F_c]``).
+    Returns ``(airborne, A, y, unsettled)``: the set kept, its map's ``A``, ``y = A F + b``
+    (``[z; zd; zdd; F_c]``), and whether a wheel still asked to switch after the last solve
+    (the caller reports it).
 
     Raises
     ------
@@ -186,11 +189,11 @@ def settle(maps: Callable[[np.ndarray], ContactMap], F: np.ndarray, airborne: np
         fly on the bridge's side (its motion would depend on the vehicle).
     """
     switched = np.zeros_like(airborne)
-    for _ in range(MAX_ACTIVE_SET_PASSES - 1):
-        A, y, change = _pass(maps, F, airborne, m_w, x)
-        change &= ~switched
+    for it in range(MAX_ACTIVE_SET_PASSES):
+        A, y, change = _pass(maps, F, airborne, switched, m_w, x)
         if not change.any():
-            return airborne, A, y
+            return airborne, A, y, False
+        if it == MAX_ACTIVE_SET_PASSES - 1:
+            break
         airborne, switched = airborne ^ change, switched | change
-    A, y, _ = _pass(maps, F, airborne, m_w, x)
-    return airborne, A, y
+    return airborne, A, y, True

@@ -37,18 +37,15 @@ from scipy.linalg.lapack import dgesv as _dgesv
 from ..bridge.linear import LinearBridge
 from ..bridge.modal_bridge import Reduction, make_operator, residual_responses
 from ..bridge.responses import PointLoadCorrection, Response, response_matrix
-from ..contact.laws import (
-    MAX_ACTIVE_SET_PASSES,
-    ContactEventRecorder,
-    active_set_solve,
-    check_contact,
-)
-from ..contact.rail import wheel_kinematics
+from ..contact.compiled import CSR, ContactLaw, StepCoefficients
+from ..contact.laws import ContactEventRecorder, active_set_solve, check_contact
+from ..contact.rail import rail_acceleration, rail_elevation, rail_velocity, wheel_kinematics
 from ..integrators import make_integrator
 from ..vehicles.stepper import VehicleBlocks, VehicleStepper
 from ..vehicles.trains import Train, train_matrices
 from .coupled_terms import ContactCoefficients, StepBlock, step_block
 from .deck_acceleration import DeckAccelerationMeter
+from .kernel_args import BlockOut, BridgeArrays, Meter, Motion, StepRows, VehicleArrays, Wheels
 from .kinematics import Passage
 from .results import HistoryRecorder, PassageResult
 
@@ -188,11 +185,11 @@ class StepTerms(NamedTuple):
     P3: np.ndarray
 
 
-def _csr_arrays(A) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(indptr, indices, data)`` of ``A`` (dense or sparse) without its zeros, for the kernels."""
+def _csr_arrays(A) -> CSR:
+    """``A`` (dense or sparse) without its zeros as the kernels' :class:`CSR`."""
     A = sp.csr_matrix(A, dtype=float)
     A.eliminate_zeros()
-    return A.indptr.astype(np.int64), A.indices.astype(np.int64), np.ascontiguousarray(A.data)
+    return CSR(A.indptr.astype(np.int64), A.indices.astype(np.int64), np.ascontiguousarray(A.data))
 
 
 class CoupledSolver:
@@ -229,8 +226,10 @@ class CoupledSolver:
         self._compiled = self._compiled_arguments() if options.kernel == "compiled" else None
 
     def _compiled_arguments(self):
-        """The constant arguments of :func:`~trainbridge.models.solvers.coupled_kernels.newmark_block`, or None
-        where the compiled step does not apply (Wilson, no band factor, no numba)."""
+        """The constant arguments of the compiled step
+        (:func:`~trainbridge.models.solvers.coupled_kernels.bilateral_block` and
+        :func:`~trainbridge.models.solvers.coupled_kernels.unilateral_block`), or None where it does
+        not apply (Wilson, no band factor, no numba)."""
         from ..bridge.banded import BandCholesky
         from ..integrators import Newmark
         from . import coupled_kernels as kernels  # numba is imported only by a solver that uses it
@@ -240,41 +239,45 @@ class CoupledSolver:
             log.debug("coupled step: numpy (the compiled step needs numba, Newmark and a band factor)")
             return None
         if op.modal:  # a diagonal effective matrix: a band of width zero
-            band = (np.sqrt(op.keff)[:, None].copy(), np.arange(op.n, dtype=np.int64))
+            band, perm = np.sqrt(op.keff)[:, None].copy(), np.arange(op.n, dtype=np.int64)
         else:
-            band = (np.ascontiguousarray(op.lu.factor.T), op.lu.perm.astype(np.int64))
+            band, perm = np.ascontiguousarray(op.lu.factor.T), op.lu.perm.astype(np.int64)
         # the integrator's history is linear in (d, v, a): its coefficients from unit states
         one, zero = np.ones(1), np.zeros(1)
         cols = [self.scheme.history(*(one if i == j else zero for j in range(3)), self.h) for i in range(3)]
-        coef = np.array([op.ca, op.cv, self.passage.speed] + [float(c[1][0]) for c in cols]
-                        + [float(c[0][0]) for c in cols])
+        coef = StepCoefficients(float(op.ca), float(op.cv), float(self.passage.speed), self.h,
+                                *(float(c[1][0]) for c in cols), *(float(c[0][0]) for c in cols))
         f = np.ascontiguousarray
+        bridge = BridgeArrays(_csr_arrays(op.history_matrix), band, perm, f(op.Zdd), f(op.Zfull[:, : op.n_dd].T),
+                              _csr_arrays(op.deck_map()))
+        law = ContactLaw(_csr_arrays(self._B), f(veh.A_z, dtype=float), f(veh.A_zd, dtype=float),
+                         f(b.m_w, dtype=float))
         csr = _csr_arrays  # the vehicle blocks are block diagonal, one block per vehicle
-        vehicle = (f(b.static_loads, dtype=float), csr(b.M_uu), csr(b.C_uu), csr(b.C_lu), csr(veh.P),
-                   f(veh.A_zd, dtype=float), f(b.m_w, dtype=float), csr(veh.Ku_inv), csr(b.C_ul), csr(b.K_ul))
-        return (kernels, coef, csr(op._MC),
-                band, f(op.Zdd), f(op.Zfull[:, : op.n_dd].T), csr(op.deck_map()),
-                csr(self._B), vehicle)
+        vehicles = VehicleArrays(f(b.static_loads, dtype=float), csr(b.M_uu), csr(b.C_uu), csr(b.C_lu), csr(veh.P),
+                                 csr(veh.Ku_inv), csr(b.C_ul), csr(b.K_ul))
+        return kernels, coef, bridge, law, vehicles
 
     def step(self, bstate, vstate, blk: StepBlock, c: int, k: int):
         """Advance bridge and vehicles over step ``k`` (row ``c`` of ``blk``); return ``(bstate, vstate, F)``.
 
         ``F`` is the contact force at the evaluation point, N.
         """
-        veh, V, cv = self.veh, self.passage.speed, self.op.cv
+        veh, V, cv, ca = self.veh, self.passage.speed, self.op.cv, self.op.ca
         t = self._wheel_terms(bstate, vstate, blk, c)
         Q, P3 = t.Q, t.P3
         # eqs. 17-19 with d = d* - Keff^-1 N_b^T F in the contact law give S F = rhs
         S = self._eye + self._B @ Q.reshape(3 * len(t.F0), len(t.F0))
-        z_star = P3[0, :, 0] + blk.r[c]
-        zd_star = cv * P3[0, :, 0] + V * P3[1, :, 0] + P3[0, :, 1] + V * blk.r1[c]
-        rhs = (t.F0 + self._B @ P3[:, :, 0].ravel() + veh.A_zd @ P3[0, :, 1]
-               + veh.b.m_w * (P3[0, :, 2] + 2 * V * P3[1, :, 1]) + blk.load[c])
+        P0, P1 = P3[0, :, 0], P3[1, :, 0]  # the rail under no contact force (d = d*)
+        z_star = rail_elevation(P0, blk.r[c])
+        zd_star = rail_velocity(cv, P0, P1, P3[0, :, 1], V, blk.r1[c])
+        # the history part of the rail's acceleration (d*'s and the irregularity's are in B and load)
+        e_hist = rail_acceleration(ca, cv, 0.0, 0.0, 0.0, P3[1, :, 1], P3[0, :, 2], V, 0.0)
+        rhs = (t.F0 + self._B @ P3[:, :, 0].ravel() + veh.A_zd @ P3[0, :, 1] + veh.b.m_w * e_hist + blk.load[c])
         _, _, F, info = _dgesv(S, rhs)
         if info != 0:
             raise SolverDivergedError(k + 1, (k + 1) * self.h, "singular contact system")
         z = z_star - Q[0] @ F
-        zd = zd_star - (cv * Q[0] + V * Q[1]) @ F
+        zd = zd_star - rail_velocity(cv, Q[0], Q[1], 0.0, V, 0.0) @ F
         bstate, vstate = self._advance(bstate, vstate, t, F, z, zd)
         return bstate, vstate, F
 
@@ -285,29 +288,31 @@ class CoupledSolver:
         ----------
         bstate, vstate : tuple
             Bridge and vehicle states at the start of the step.
-        wheels : (ndarray, ndarray)
+        wheels : (ndarray, ndarray, ...)
             The wheels in the air (bool or int8, na) and every wheel's ``z, zd, zdd`` (3, na; m,
-            m/s, m/s^2) at the start of the step.
+            m/s, m/s^2) at the start of the step (further entries are ignored: the step's own
+            result can be passed on).
         blk : StepBlock
         c, k : int
             Row of ``blk`` and step number.
 
         Returns
         -------
-        bstate, vstate, F, wheels
-            At the end of the step; ``F`` the contact forces (N, 0 in the air).
+        bstate, vstate, F, (air, motion, unsettled)
+            At the end of the step; ``F`` the contact forces (N, 0 in the air); ``unsettled``:
+            a wheel still asked to switch after the last solve allowed.
         """
         veh, cv, ca = self.veh, self.op.cv, self.op.ca
         t = self._wheel_terms(bstate, vstate, blk, c)
-        air, wst = wheels
+        air, wst = wheels[0], wheels[1]
         try:
-            F, motion, air = active_set_solve(self.coef, veh.A_z, veh.A_zd, veh.b.m_w, ca, cv, self.passage.speed,
-                                              self.h, t.F0, blk.r[c], blk.r1[c], blk.r2[c], t.Q, t.P3, air,
-                                              self.scheme.history(*wst, self.h))
+            F, motion, air, unsettled = active_set_solve(self.coef, veh.A_z, veh.A_zd, veh.b.m_w, ca, cv, self.passage.speed,
+                                                         self.h, t.F0, blk.r[c], blk.r1[c], blk.r2[c], t.Q, t.P3,
+                                                         air, self.scheme.history(*wst, self.h))
         except np.linalg.LinAlgError:
             raise SolverDivergedError(k + 1, (k + 1) * self.h, "singular contact system") from None
         bstate, vstate = self._advance(bstate, vstate, t, F, motion[0], motion[1])
-        return bstate, vstate, F, (air, motion)
+        return bstate, vstate, F, (air, motion, unsettled)
 
     def _wheel_terms(self, bstate, vstate, blk: StepBlock, c: int) -> StepTerms:
         """What both contact laws' steps start from (:class:`StepTerms`)."""
@@ -336,29 +341,26 @@ class CoupledSolver:
         vstate = self.scheme.finish(*vstate, q_t, cv * q_t + t.hv_q, ca * q_t + t.ha_q, self.h)
         return bstate, vstate
 
-    def _compiled_block(self, bstate, vstate, blk: StepBlock, k0: int, F_out, d_out, meter, acc_out, wheels):
+    def _compiled_block(self, bstate, vstate, blk: StepBlock, k0: int, out: BlockOut, meter: Meter, wheels):
         """The steps of one block by the compiled kernel; returns the states after it.
 
-        ``wheels``: ``(air, motion, air_out)`` of unilateral contact (updated in place), or None.
+        ``wheels``: the :class:`~trainbridge.models.solvers.kernel_args.Wheels` of unilateral
+        contact (updated in place), or None.
         """
-        kernels, coef, mc, band, Zdd, ZT, deck, Bsp, vehicle = self._compiled
-        state = tuple(np.array(x, dtype=float) for x in bstate)  # the kernel writes in place
-        vst = tuple(np.array(x, dtype=float) for x in vstate)
+        kernels, coef, bridge, law, vehicles = self._compiled
+        state = Motion(*(np.array(x, dtype=float) for x in bstate))  # the kernel writes in place
+        vst = Motion(*(np.array(x, dtype=float) for x in vstate))
         window = np.stack((blk.lo, blk.lo + blk.width), axis=1).astype(np.int64)
-        blk_args = (np.asarray(blk.dd, dtype=np.int64), window, np.ascontiguousarray(blk.S), np.ascontiguousarray(blk.r),
-                    np.ascontiguousarray(blk.r1), np.ascontiguousarray(blk.load))
-        if wheels is None:  # the arrays' types only: the kernel does not read them
-            na = F_out.shape[1]
-            contact = (0, self._eye, blk.r2, np.zeros(na, dtype=np.int8), np.zeros((3, na)), 1, self.h,
-                       np.zeros(F_out.shape, dtype=np.int8))
+        f = np.ascontiguousarray
+        rows = StepRows(np.asarray(blk.dd, dtype=np.int64), window, f(blk.S), f(blk.r), f(blk.r1), f(blk.r2),
+                        f(blk.load))
+        if wheels is None:
+            bad = kernels.bilateral_block(state, vst, coef, bridge, law, vehicles, rows, meter, out)
         else:
-            contact = (1, np.ascontiguousarray(self.veh.A_z, dtype=float), np.ascontiguousarray(blk.r2)) + wheels[:2] \
-                + (MAX_ACTIVE_SET_PASSES, self.h, wheels[2])
-        bad = kernels.newmark_block(state, vst, coef, mc, band, Zdd, ZT, deck, Bsp, vehicle, blk_args, F_out, d_out,
-                                    meter, acc_out, contact)
+            bad = kernels.unilateral_block(state, vst, coef, bridge, law, vehicles, rows, meter, out, wheels)
         if bad >= 0:
             raise SolverDivergedError(k0 + bad + 1, (k0 + bad + 1) * self.h, "singular contact system")
-        return state, vst
+        return tuple(state), tuple(vst)
 
     def _end_of_step_force(self, vstate, bstate, t1: float) -> tuple[np.ndarray, np.ndarray]:
         """Positions and contact forces at the end of a step whose evaluation point lies beyond it (Wilson)."""
@@ -420,16 +422,17 @@ class CoupledSolver:
             blk = step_block(self.bridge, self.op, self.veh, self.passage.speed, xs, self.irregularity,
                              dense=self._compiled is None)
             if self._compiled is not None:
-                bstate, vstate = self._compiled_block(bstate, vstate, blk, k0, F_buf[:m], d_buf[:m],
-                                                      followed + mstate, acc_buf[:m], wheels)
+                bstate, vstate = self._compiled_block(bstate, vstate, blk, k0, BlockOut(F_buf[:m], d_buf[:m], acc_buf[:m]),
+                                                      Meter(*followed, *mstate), wheels)
                 x_buf[:m] = xs
             else:
                 for c, k in enumerate(range(k0, k1)):
                     if wheels is None:
                         bstate, vstate, F = self.step(bstate, vstate, blk, c, k)
                     else:
-                        bstate, vstate, F, (air, motion) = self.step_unilateral(bstate, vstate, wheels[:2], blk, c, k)
-                        wheels[0][:], wheels[1][:], wheels[2][c] = air, motion, air
+                        bstate, vstate, F, (air, motion, unsettled) = self.step_unilateral(
+                            bstate, vstate, (wheels.air, wheels.motion), blk, c, k)
+                        wheels.air[:], wheels.motion[:], wheels.air_out[c], wheels.unsettled[c] = air, motion, air, unsettled
                     x = xs[c]
                     if tau != 1.0:  # Wilson: forces at the end of the step, not at t + theta h
                         x, F = self._end_of_step_force(vstate, bstate, (k + 1) * h)
@@ -443,7 +446,7 @@ class CoupledSolver:
             finite = finite and bool(np.all(np.isfinite(r)))
             rec.add(r, F_buf[:m], x_buf[:m])
             if events is not None:
-                events.add(wheels[2][:m], F_buf[:m])
+                events.add(wheels.air_out[:m], F_buf[:m], wheels.unsettled[:m])
             if progress is not None:
                 progress(k1, n_steps)
         if not finite or not self.op.within(bstate[0][None, :], self.options.divergence_bound)[0]:
@@ -461,12 +464,14 @@ class CoupledSolver:
                              contact_events=None if events is None else events.result())
 
     def _wheels_at_rest(self, x0: np.ndarray):
-        """``(air, motion, air_out)`` of unilateral contact at t = 0: every wheel on the rail of the
-        bridge at rest (``z = r``, ``zd = v r'``, ``zdd = v^2 r''``), a buffer for a block's flags."""
+        """``(air, motion, air_out, unsettled_out)`` of unilateral contact at t = 0: every wheel on the
+        rail of the bridge at rest (``z = r``, ``zd = v r'``, ``zdd = v^2 r''``), buffers for a
+        block's flags (the wheels in the air, and the steps whose active set did not settle)."""
         V = self.passage.speed
         r, r1, r2 = (np.asarray(a, dtype=float) for a in self.irregularity.evaluate(x0))
         motion = np.ascontiguousarray(np.stack((r, V * r1, V * V * r2)))
-        return np.zeros(len(x0), dtype=np.int8), motion, np.zeros((BLOCK_STEPS, len(x0)), dtype=np.int8)
+        return Wheels(np.zeros(len(x0), dtype=np.int8), motion, np.zeros((BLOCK_STEPS, len(x0)), dtype=np.int8),
+                      np.zeros(BLOCK_STEPS, dtype=np.int8))
 
 
 def solve_coupled(bridge: LinearBridge, train: Train, irregularity, passage: Passage, responses: list[Response],

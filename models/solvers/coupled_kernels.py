@@ -1,20 +1,26 @@
 """The coupled solver's step as compiled loops (numba): a block of Newmark steps in one call.
 
-The algebra is that of :meth:`trainbridge.models.solvers.coupled.CoupledSolver.step` (which stays as the
+The algebra is that of :meth:`trainbridge.models.solvers.coupled.CoupledSolver.step` and
+:meth:`~trainbridge.models.solvers.coupled.CoupledSolver.step_unilateral` (which stay as the
 reference written with numpy), done without temporaries or Python calls per step:
 
-* the history right-hand side ``-(M ha + C hv)`` as one CSR product;
-* ``d* = Keff^-1 rhs`` and ``Keff^-1 N_b^T F`` by the band Cholesky factor (two triangular band
-  sweeps each) instead of a dense block of ``Keff^-1``;
-* the contact compliance on the wheels, ``N_b^q Keff^-1 N_b^T``, from the 4 x 4 entries of the
-  deck-restricted inverse that each pair of wheels touches (16 products per pair, not a product
-  over the whole window);
+* the history right-hand side ``-(M ha + C hv)`` as one CSR product, and ``d* = Keff^-1 rhs`` by
+  the band Cholesky factor of ``Keff`` (two triangular band sweeps; a modal bridge's is diagonal);
+* the contact compliance on the wheels, ``N_b^q Keff^-1 N_b^T``, from the precomputed inverse on
+  deck space, ``Zdd``: each wheel's column ``Keff^-1 N_b^T`` on the window of deck DOFs under the
+  train combines four rows of ``Zdd``, and each wheel's rows gather four entries of those columns
+  (:func:`_wheel_compliance`);
+* the bridge's correction ``Keff^-1 N_b^T F`` as the wheel loads gathered per deck DOF times those
+  rows of the precomputed ``Keff^-1`` from deck space to every DOF, ``ZT`` (:func:`_deck_correction`);
 * the contact law's coefficient blocks as a sparse matrix (a car's axles couple only among
   themselves);
-* the small contact system by Gaussian elimination with partial pivoting.
+* the small contact system by Gaussian elimination with partial pivoting, or with unilateral
+  contact the active set of :func:`~trainbridge.models.contact.compiled.active_set_step`.
 
-Only Newmark-family schemes (whose end state is the evaluation point itself) are compiled;
-Wilson's method goes through the numpy step.
+Two entry points, :func:`bilateral_block` and :func:`unilateral_block`, share the start and the end
+of a step; their arguments are the named tuples below. The rail terms (eqs. 17-19) are
+:mod:`~trainbridge.models.contact.rail`'s. Only Newmark-family schemes (whose end state is the
+evaluation point itself) are compiled; Wilson's method goes through the numpy step.
 """
 from __future__ import annotations
 
@@ -22,15 +28,18 @@ import logging
 
 import numpy as np
 
-from ..contact.compiled import active_set_step
+from ..contact.compiled import CSR, StepContact, active_set_step, active_set_work
 from ..contact.compiled import gauss_solve as _gauss_solve
+from ..contact.rail import rail_acceleration, rail_elevation, rail_velocity
 from ..jit import available
 from ..jit import jit as _jit
 from ..jit import u as _u
+from .kernel_args import BlockOut, BlockWork, BridgeArrays, Meter, Motion, StepRows, VehicleArrays, Wheels
 
 log = logging.getLogger(__name__)
 
-__all__ = ["available", "deck_block", "newmark_block"]
+__all__ = ["BlockOut", "BridgeArrays", "Meter", "Motion", "StepRows", "VehicleArrays", "Wheels", "available",
+           "bilateral_block", "deck_block", "unilateral_block"]
 
 
 @_jit
@@ -61,8 +70,8 @@ def _band_solve(abT, perm, b, x, y):
 
 @_jit
 def _csr_matvec(A, x, out, scale, accumulate):
-    """``out (+)= scale * A x`` with ``A = (indptr, indices, data)`` in CSR."""
-    indptr, indices, data = A
+    """``out (+)= scale * A x`` with ``A`` a :class:`~trainbridge.models.contact.compiled.CSR`."""
+    indptr, indices, data = A.indptr, A.indices, A.data
     for i in range(len(indptr) - 1):
         s = 0.0
         for p in range(indptr[i], indptr[i + 1]):
@@ -72,10 +81,11 @@ def _csr_matvec(A, x, out, scale, accumulate):
 
 @_jit
 def _history(coef, d, v, a, ha, hv):
-    """The integrator's ``ha``, ``hv`` of the start-of-step state (see :func:`newmark_block`)."""
+    """The integrator's ``ha``, ``hv`` of the start-of-step state (``coef``:
+    :class:`~trainbridge.models.contact.compiled.StepCoefficients`)."""
     for i in range(d.shape[0]):
-        ha[i] = coef[3] * d[i] + coef[4] * v[i] + coef[5] * a[i]
-        hv[i] = coef[6] * d[i] + coef[7] * v[i] + coef[8] * a[i]
+        ha[i] = coef.a_d * d[i] + coef.a_v * v[i] + coef.a_a * a[i]
+        hv[i] = coef.v_d * d[i] + coef.v_v * v[i] + coef.v_a * a[i]
 
 
 @_jit
@@ -116,7 +126,7 @@ def _wheel_compliance(dd, Sh, lo, hi, Zdd, Y, Yt, Q):
 def _deck_values(Dmap, lo, hi, d_star, hv, ha, dv):
     """``dv[e] = (d*, hv, ha)`` at deck-space DOF ``e`` of the window ``[lo, hi)``; ``Dmap`` (CSR,
     n_dd + 1 rows) gives a deck value from the state (a unit entry, or a row of mode shapes)."""
-    indptr, indices, data = Dmap
+    indptr, indices, data = Dmap.indptr, Dmap.indices, Dmap.data
     for e in range(lo, hi):
         s0 = 0.0
         s1 = 0.0
@@ -154,15 +164,18 @@ def _wheel_rows(dd, Sh, dv, P3):
 
 
 @_jit
-def _contact_system(Bsp, A_zd, m_w, V, F0, load, Q, P3, S, rhsF):
+def _contact_system(law, coef, step, load, S, rhsF):
     """``S = I + B Q`` and its right-hand side (eqs. 17-19 with ``d = d* - Keff^-1 N_b^T F``)."""
-    na = F0.shape[0]
-    indptr, indices, data = Bsp
+    P3, Q = step.P3, step.Q
+    na = step.F0.shape[0]
+    indptr, indices, data = law.B.indptr, law.B.indices, law.B.data
     for ai in range(na):
         for b in range(na):
             S[ai, _u(b)] = 0.0
         S[ai, ai] = 1.0
-        s = F0[ai] + load[ai] + m_w[ai] * (P3[0, ai, 2] + 2.0 * V * P3[1, ai, 1])
+        # the history part of the rail's acceleration (d*'s and the irregularity's are in B and load)
+        e_hist = rail_acceleration(coef.ca, coef.cv, 0.0, 0.0, 0.0, P3[1, ai, 1], P3[0, ai, 2], coef.speed, 0.0)
+        s = step.F0[ai] + load[ai] + law.m_w[ai] * e_hist
         for p in range(indptr[ai], indptr[ai + 1]):
             col = indices[p]
             qq = col // na
@@ -172,7 +185,7 @@ def _contact_system(Bsp, A_zd, m_w, V, F0, load, Q, P3, S, rhsF):
             for b in range(na):
                 S[ai, _u(b)] += val * Q[qq, k, _u(b)]
         for b in range(na):
-            s += A_zd[ai, _u(b)] * P3[0, _u(b), 1]
+            s += law.A_zd[ai, _u(b)] * P3[0, _u(b), 1]
         rhsF[ai] = s
 
 
@@ -202,11 +215,11 @@ def _deck_correction(dd, S0, F, lo, hi, ZT, u, corr):
 def _meter_step(meter, coef, u, lo, hi, acc):
     """One Newmark step of the modes a deck-acceleration meter follows, under the wheel loads
     ``-N_b^T F`` gathered per deck DOF of the window (``u``); their accelerations into ``acc``."""
-    PhiT, keff, damping, q, qd, qdd = meter
-    ca, cv = coef[0], coef[1]
+    PhiT, keff, damping, q, qd, qdd = meter.shapes, meter.keff, meter.damping, meter.q, meter.qd, meter.qdd
+    ca, cv = coef.ca, coef.cv
     for i in range(q.shape[0]):
-        ha = coef[3] * q[i] + coef[4] * qd[i] + coef[5] * qdd[i]
-        hv = coef[6] * q[i] + coef[7] * qd[i] + coef[8] * qdd[i]
+        ha = coef.a_d * q[i] + coef.a_v * qd[i] + coef.a_a * qdd[i]
+        hv = coef.v_d * q[i] + coef.v_v * qd[i] + coef.v_a * qdd[i]
         f = 0.0
         for e in range(lo, hi):
             f += u[_u(e)] * PhiT[i, _u(e)]
@@ -264,34 +277,34 @@ def deck_block(x, ends, deck_index, dmap, n, tol, dd, S, window):
 
 
 @_jit
-def _vehicle_law(coef, vstate, veh, haq, hvq, hu, F0):
+def _vehicle_law(coef, vstate, veh, w):
     """The vehicles' histories and the state part of the contact law, ``F0 = R + C_lu hv + P hu``
     (``hu = -(M_uu ha + C_uu hv)``)."""
-    q, qd, qdd = vstate
-    static, M_uu, C_uu, C_lu, P = veh[0], veh[1], veh[2], veh[3], veh[4]
-    _history(coef, q, qd, qdd, haq, hvq)
-    _csr_matvec(M_uu, haq, hu, -1.0, False)
-    _csr_matvec(C_uu, hvq, hu, -1.0, True)
-    F0[:] = static
-    _csr_matvec(C_lu, hvq, F0, 1.0, True)
-    _csr_matvec(P, hu, F0, 1.0, True)
+    _history(coef, vstate.d, vstate.v, vstate.a, w.haq, w.hvq)
+    _csr_matvec(veh.M_uu, w.haq, w.hu, -1.0, False)
+    _csr_matvec(veh.C_uu, w.hvq, w.hu, -1.0, True)
+    w.F0[:] = veh.static
+    _csr_matvec(veh.C_lu, w.hvq, w.F0, 1.0, True)
+    _csr_matvec(veh.P, w.hu, w.F0, 1.0, True)
 
 
 @_jit
-def _finish(cv, ca, d_star, corr, hv, ha, d, v, a, d_row):
-    """The bridge state at the end of the step from ``d = d* - Keff^-1 N_b^T F`` (``corr``)."""
+def _finish(coef, w, state, d_row):
+    """The bridge state at the end of the step from ``d = d* - Keff^-1 N_b^T F`` (``w.corr``)."""
+    d, v, a = state.d, state.v, state.a
     for i in range(d.shape[0]):
-        dt_i = d_star[i] - corr[i]
+        dt_i = w.d_star[i] - w.corr[i]
         d[i] = dt_i
-        v[i] = cv * dt_i + hv[i]
-        a[i] = ca * dt_i + ha[i]
+        v[i] = coef.cv * dt_i + w.hv[i]
+        a[i] = coef.ca * dt_i + w.ha[i]
         d_row[i] = dt_i
 
 
 @_jit
-def _rail_motion(cv, V, Q, P3, r, r1, F, z, zd, F_row):
-    """The rail motion under the wheels (eqs. 17-18 with ``d = d* - Keff^-1 N_b^T F``), and the
-    forces into their output row."""
+def _rail_motion(coef, step, F, z, zd):
+    """The rail motion under the wheels (eqs. 17-18 with ``d = d* - Keff^-1 N_b^T F``): the rail
+    under no contact force less its compliance times ``F``."""
+    P3, Q, cv, V = step.P3, step.Q, coef.cv, coef.speed
     na = F.shape[0]
     for ai in range(na):
         s0 = 0.0
@@ -299,149 +312,118 @@ def _rail_motion(cv, V, Q, P3, r, r1, F, z, zd, F_row):
         for b in range(na):
             bu = _u(b)
             s0 += Q[0, ai, bu] * F[bu]
-            s1 += (cv * Q[0, ai, bu] + V * Q[1, ai, bu]) * F[bu]
-        z[ai] = P3[0, ai, 0] + r[ai] - s0
-        zd[ai] = cv * P3[0, ai, 0] + V * P3[1, ai, 0] + P3[0, ai, 1] + V * r1[ai] - s1
-        F_row[ai] = F[ai]
+            s1 += rail_velocity(cv, Q[0, ai, bu], Q[1, ai, bu], 0.0, V, 0.0) * F[bu]
+        z[ai] = rail_elevation(P3[0, ai, 0], step.r[ai]) - s0
+        zd[ai] = rail_velocity(cv, P3[0, ai, 0], P3[1, ai, 0], P3[0, ai, 1], V, step.r1[ai]) - s1
 
 
 @_jit
-def _upper_dofs(cv, ca, veh, hu, zd, z, haq, hvq, q, qd, qdd):
-    """The vehicles' upper DOFs from the wheel motion (eqs. 23, 26): ``q = Ku^-1 (hu - C_ul zd -
-    K_ul z)`` (``hu`` overwritten)."""
-    Ku_inv, C_ul, K_ul = veh[7], veh[8], veh[9]
-    _csr_matvec(C_ul, zd, hu, -1.0, True)
-    _csr_matvec(K_ul, z, hu, -1.0, True)
-    _csr_matvec(Ku_inv, hu, q, 1.0, False)
+def _upper_dofs(coef, veh, w, vstate):
+    """The vehicles' upper DOFs from the wheel motion ``w.z, w.zd`` (eqs. 23, 26): ``q = Ku^-1 (hu
+    - C_ul zd - K_ul z)`` (``w.hu`` overwritten)."""
+    q = vstate.d
+    _csr_matvec(veh.C_ul, w.zd, w.hu, -1.0, True)
+    _csr_matvec(veh.K_ul, w.z, w.hu, -1.0, True)
+    _csr_matvec(veh.Ku_inv, w.hu, q, 1.0, False)
     for i in range(q.shape[0]):
-        qd[i] = cv * q[i] + hvq[i]
-        qdd[i] = ca * q[i] + haq[i]
+        vstate.v[i] = coef.cv * q[i] + w.hvq[i]
+        vstate.a[i] = coef.ca * q[i] + w.haq[i]
 
 
 @_jit
-def newmark_block(state, vstate, coef, mc, band, Zdd, ZT, Dmap, Bsp, veh, blk, F_out, d_out, meter, acc_out, contact):
-    """Advance bridge and vehicles over the steps of one block, in place.
+def _block_work(n, na, nu, n_dd):
+    """A :class:`~trainbridge.models.solvers.kernel_args.BlockWork` for ``n`` bridge DOFs, ``na``
+    wheels, ``nu`` upper vehicle DOFs and ``n_dd`` deck-space DOFs."""
+    hah = np.empty(2 * n)  # [ha, hv]: one product with [M C]
+    hqq = np.empty(2 * nu)
+    return BlockWork(hah, hah[:n], hah[n:], np.empty(n), np.empty(n), np.empty(n), np.empty(n), hqq[:nu], hqq[nu:],
+                     np.empty(nu), np.empty(na), np.empty((na, n_dd + 1)), np.empty((n_dd + 1, na)),
+                     np.empty(n_dd + 1), np.empty((3, na, na)), np.empty((3, na, 3)), np.empty((n_dd + 1, 3)),
+                     np.empty((na, na)), np.empty(na), np.empty(na), np.empty(na), np.empty(na))
+
+
+@_jit
+def _step_start(c, state, vstate, coef, bridge, veh, rows, w):
+    """Step ``c`` up to its contact system: the histories, ``d* = -Keff^-1 (M ha + C hv)``, the
+    contact law's ``F0``, and the wheels' rows ``Q``, ``P3`` on the step's deck window."""
+    _history(coef, state.d, state.v, state.a, w.ha, w.hv)
+    _csr_matvec(bridge.mc, w.hah, w.rhs, -1.0, False)
+    _band_solve(bridge.band, bridge.perm, w.rhs, w.d_star, w.work)
+    _vehicle_law(coef, vstate, veh, w)
+    lo, hi = rows.window[c, 0], rows.window[c, 1]
+    _wheel_compliance(rows.dd[c], rows.S[c], lo, hi, bridge.Zdd, w.Y, w.Yt, w.Q)
+    _deck_values(bridge.deck, lo, hi, w.d_star, w.hv, w.ha, w.dv)
+    _wheel_rows(rows.dd[c], rows.S[c], w.dv, w.P3)
+
+
+@_jit
+def _step_end(c, state, vstate, coef, bridge, veh, rows, meter, out, w):
+    """Step ``c`` from its contact forces ``w.F`` and wheel motion ``w.z, w.zd``: the bridge
+    (``d = d* - Keff^-1 N_b^T F``), the meter's modes, the vehicles' upper DOFs, the outputs."""
+    lo, hi = rows.window[c, 0], rows.window[c, 1]
+    _deck_correction(rows.dd[c], rows.S[c, 0], w.F, lo, hi, bridge.ZT, w.u, w.corr)
+    _finish(coef, w, state, out.d[c])
+    _meter_step(meter, coef, w.u, lo, hi, out.acc[c])
+    out.F[c, :] = w.F
+    _upper_dofs(coef, veh, w, vstate)
+
+
+@_jit
+def bilateral_block(state, vstate, coef, bridge, law, veh, rows, meter, out):
+    """Advance bridge and vehicles over the steps of one block with bilateral contact, in place.
 
     Parameters
     ----------
-    state : tuple (d, v, a)
-        Bridge state (n,), overwritten with the state after the block.
-    vstate : tuple (q, qd, qdd)
-        The vehicles' upper DOFs (nu,), overwritten likewise.
-    coef : ndarray (9,)
-        ``ca, cv, speed, hd, hv, ha, gd, gv, ga``: the integrator's ``d' = cv d + hv``,
-        ``d'' = ca d + ha`` with ``ha = hd d + hv v + ha a`` and ``hv = gd d + gv v + ga a`` of
-        the start-of-step state, and the train speed (m/s).
-    mc : tuple (indptr, indices, data)
-        CSR of ``[M C]`` (n, 2n).
-    band : tuple (abT, perm)
-        Band Cholesky factor of the permuted ``Keff`` (row j: column j of LAPACK's storage; a
-        modal bridge's is diagonal, one column).
-    Zdd : ndarray (n_dd + 1, n_dd + 1)
-        ``Keff^-1`` on deck space, padded with a zero row and column.
-    ZT : ndarray (n_dd, n)
-        ``Keff^-1`` from deck space to every DOF, one deck DOF a row.
-    Dmap : tuple (indptr, indices, data)
-        CSR (n_dd + 1, n) of the deck-space values of a state: a unit entry a row for the full
-        model, the mode shapes for a modal bridge (whose state is modal and ``n`` its modes).
-    Bsp : tuple (indptr, indices, data)
-        CSR of ``[on_N, on_dN, on_d2N]`` (na, 3 na).
-    veh : tuple
-        ``(static, M_uu, C_uu, C_lu, P, A_zd, m_w, Ku_inv, C_ul, K_ul)``: the static wheel
-        loads (na,), ``A_zd`` dense (na, na), ``m_w`` (na,), the others as CSR tuples (block
-        diagonal: one block per vehicle).
-    blk : tuple (dd, window, S, r, r1, load)
-        Per step: deck-space index of each wheel's DOFs (m, na, 4; ``n_dd`` if restrained or
-        off the deck), the window ``[lo, hi)`` of deck space they lie in (m, 2), ``N_b, N_b', N_b''`` there (m, 3, na, 4; zero where not valid),
-        irregularity and slope (m, na), irregularity load (m, na).
-    F_out : ndarray (m, na)
-        Contact forces at the end of each step, N.
-    d_out : ndarray (m, n)
-        Bridge displacement at the end of each step, m (of the modes, for a modal bridge).
-    meter : tuple (PhiT, keff, damping, eta, eta', eta'')
-        The modes a deck-acceleration meter follows (Nm of them, possibly none): their shapes on
-        deck space (Nm, n_dd + 1; zero pad column), effective stiffness ``w^2 + ca + cv c`` and
-        ``c = 2 zeta w``, and their state, overwritten. With classical damping the modal
-        coordinates of the bridge obey their own Newmark steps under the wheel loads
-        ``-N_b^T F``, exactly, so they cost a few products per step, not a projection of the
-        whole state.
-    acc_out : ndarray (m, Nm)
-        Their accelerations at the end of each step, 1/s^2 (mass-normalised).
-    contact : tuple (unilateral, A_z, r2, air, wheels, passes, h, air_out)
-        ``unilateral`` 0: bilateral contact, the other entries unused. 1: the active set of
-        :func:`~trainbridge.models.contact.compiled.active_set_step` with the contact law's
-        ``A_z`` (na, na), the irregularity's curvature (m, na), the wheels in the air (int8, na)
-        and every wheel's ``z, zd, zdd`` (3, na), both overwritten, the passes allowed, the step
-        (s) and the wheels in the air over each step (int8, m, na).
+    state, vstate : Motion
+        The bridge's state (n,; of the modes for a modal bridge) and the vehicles' upper DOFs
+        (nu,), overwritten with the states after the block.
+    coef : StepCoefficients
+    bridge : BridgeArrays
+    law : ContactLaw
+    veh : VehicleArrays
+    rows : StepRows
+        The block's steps, one row each.
+    meter : Meter
+        The modes a deck-acceleration meter follows (possibly none); their state is overwritten.
+    out : BlockOut
+        Contact forces, bridge displacements and the meter's accelerations at the end of each step.
 
     Returns
     -------
     int
         The row of the first step whose contact system was singular, or -1.
     """
-    d, v, a = state
-    q, qd, qdd = vstate
-    ca, cv, V = coef[0], coef[1], coef[2]
-    abT, perm = band
-    A_zd, m_w = veh[5], veh[6]
-    dd, window, Sh, r, r1, load = blk
-    uni, A_z, r2, air, wst, passes, h, air_out = contact
-    n = d.shape[0]
-    na = m_w.shape[0]
-    nu = q.shape[0]
-    n_dd = Zdd.shape[0] - 1
-    hah = np.empty(2 * n)  # [ha, hv]
-    ha, hv = hah[:n], hah[n:]
-    rhs = np.empty(n)
-    d_star = np.empty(n)
-    corr = np.empty(n)
-    work = np.empty(n)
-    hqq = np.empty(2 * nu)
-    haq, hvq = hqq[:nu], hqq[nu:]
-    hu = np.empty(nu)
-    F0 = np.empty(na)
-    Y = np.empty((na, n_dd + 1))
-    Yt = np.empty((n_dd + 1, na))
-    u = np.empty(n_dd + 1)
-    Q = np.empty((3, na, na))
-    P3 = np.empty((3, na, 3))
-    dv = np.empty((n_dd + 1, 3))
-    S = np.empty((na, na))
-    rhsF = np.empty(na)
-    F = np.empty(na)
-    z = np.empty(na)
-    zd = np.empty(na)
-    X = np.empty(na)
-    cwork = np.empty((8, na))
-    for c in range(dd.shape[0]):
-        # bridge: history and the displacement under no contact force, d* = -Keff^-1 (M ha + C hv)
-        _history(coef, d, v, a, ha, hv)
-        _csr_matvec(mc, hah, rhs, -1.0, False)
-        _band_solve(abT, perm, rhs, d_star, work)
-        _vehicle_law(coef, vstate, veh, haq, hvq, hu, F0)
-        # the contact system on the wheels
-        lo, hi = window[c, 0], window[c, 1]
-        _wheel_compliance(dd[c], Sh[c], lo, hi, Zdd, Y, Yt, Q)
-        _deck_values(Dmap, lo, hi, d_star, hv, ha, dv)
-        _wheel_rows(dd[c], Sh[c], dv, P3)
-        if uni:
-            if not active_set_step(Bsp, A_z, A_zd, m_w, coef, F0, r[c], r1[c], r2[c], Q, P3, air, wst, passes, h, S,
-                                   rhsF, X, F, z, zd, cwork):
-                return c
-        else:
-            _contact_system(Bsp, A_zd, m_w, V, F0, load[c], Q, P3, S, rhsF)
-            if not _gauss_solve(S, rhsF, F):
-                return c
-        # the bridge under the contact forces: d = d* - Keff^-1 N_b^T F
-        _deck_correction(dd[c], Sh[c, 0], F, lo, hi, ZT, u, corr)
-        _finish(cv, ca, d_star, corr, hv, ha, d, v, a, d_out[c])
-        _meter_step(meter, coef, u, lo, hi, acc_out[c])
-        # the rail motion under the wheels and the vehicles' upper DOFs (eqs. 23, 26)
-        if uni:  # z, zd are the wheels' own motion already
-            for ai in range(na):
-                F_out[c, ai] = F[ai]
-                air_out[c, ai] = air[ai]
-        else:
-            _rail_motion(cv, V, Q, P3, r[c], r1[c], F, z, zd, F_out[c])
-        _upper_dofs(cv, ca, veh, hu, zd, z, haq, hvq, q, qd, qdd)
+    w = _block_work(state.d.shape[0], law.m_w.shape[0], vstate.d.shape[0], bridge.Zdd.shape[0] - 1)
+    for c in range(rows.dd.shape[0]):
+        _step_start(c, state, vstate, coef, bridge, veh, rows, w)
+        step = StepContact(w.F0, rows.r[c], rows.r1[c], rows.r2[c], w.Q, w.P3)
+        _contact_system(law, coef, step, rows.load[c], w.S, w.rhsF)
+        if not _gauss_solve(w.S, w.rhsF, w.F):
+            return c
+        _rail_motion(coef, step, w.F, w.z, w.zd)
+        _step_end(c, state, vstate, coef, bridge, veh, rows, meter, out, w)
+    return -1
+
+
+@_jit
+def unilateral_block(state, vstate, coef, bridge, law, veh, rows, meter, out, wheels):
+    """:func:`bilateral_block` with unilateral contact: each step's active set by
+    :func:`~trainbridge.models.contact.compiled.active_set_step`.
+
+    ``wheels`` (:class:`~trainbridge.models.solvers.kernel_args.Wheels`): the wheels in the air and
+    every wheel's ``z, zd, zdd``, overwritten step by step, and per step of the block the wheels
+    in the air and whether the active set did not settle. Returns as :func:`bilateral_block`.
+    """
+    na = law.m_w.shape[0]
+    w = _block_work(state.d.shape[0], na, vstate.d.shape[0], bridge.Zdd.shape[0] - 1)
+    aw = active_set_work(na)
+    for c in range(rows.dd.shape[0]):
+        _step_start(c, state, vstate, coef, bridge, veh, rows, w)
+        step = StepContact(w.F0, rows.r[c], rows.r1[c], rows.r2[c], w.Q, w.P3)
+        status = active_set_step(law, coef, step, wheels.air, wheels.motion, aw, w.F, w.z, w.zd)
+        if status < 0:
+            return c
+        wheels.unsettled[c] = status
+        wheels.air_out[c, :] = wheels.air
+        _step_end(c, state, vstate, coef, bridge, veh, rows, meter, out, w)
     return -1

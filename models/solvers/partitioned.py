@@ -12,12 +12,16 @@ States are plain tuples of arrays, passed in and returned: nothing is stored bet
 """
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from ..bridge.deck_table import DeckTable, WheelPoints
+from ..contact.laws import MAX_ACTIVE_SET_PASSES
 from ..contact.partitioned import ContactMaps, RailParts, WheelSet, settle, small_inverse
-from ..contact.rail import rail_motion
+from ..contact.rail import rail_acceleration, rail_elevation, rail_motion, rail_velocity
 
+log = logging.getLogger(__name__)
 
 class BridgeStepper:
     """Step the bridge under given contact forces; return the rail motion under the wheels.
@@ -211,22 +215,14 @@ class BridgeStepper:
         pts, (r, r1, r2) = self._points(np.asarray(x, dtype=float))
         W, Q = self._wheel_terms(pts)
         P = W @ self._deck(pts, d_star, hv, ha)  # (3 na, 3): N_b, N_b', N_b'' of d*, hv, ha
-        v = float(V[0])
-        if V.min() == v == V.max():  # one speed (a train): the rows combine with scalars
-            C3 = np.array([[1.0, 0.0, 0.0], [op.cv, v, 0.0], [op.ca, 2 * op.cv * v, v * v]])
-            Qk = (C3 @ Q.reshape(3, -1)).reshape(3 * na, na)  # z, zd, zdd rows of the compliance
-            G = (C3 @ P.reshape(3, -1)).reshape(3, na, 3)
-            z0 = G[0, :, 0] + r
-            zd0 = G[1, :, 0] + P[:na, 1] + v * r1
-            e = G[2, :, 0] + P[:na, 2] + (2 * v) * P[na : 2 * na, 1] + (v * v) * r2
-        else:
-            Q0, Q1, Q2 = Q[:na], Q[na : 2 * na], Q[2 * na :]
-            Vc = V[:, None]
-            Qk = np.concatenate((Q0, op.cv * Q0 + Vc * Q1, op.ca * Q0 + (2 * op.cv) * (Vc * Q1) + (Vc * Vc) * Q2))
-            z0 = P[:na, 0] + r
-            zd0 = op.cv * P[:na, 0] + P[:na, 1] + V * (P[na : 2 * na, 0] + r1)
-            e = (op.ca * P[:na, 0] + (2 * op.cv) * V * P[na : 2 * na, 0] + (V * V) * (P[2 * na :, 0] + r2)
-                 + P[:na, 2] + (2 * V) * P[na : 2 * na, 1])
+        P0, P1, P2 = P[:na, 0], P[na : 2 * na, 0], P[2 * na :, 0]  # N_b, N_b', N_b'' of d*
+        z0 = rail_elevation(P0, r)
+        zd0 = rail_velocity(op.cv, P0, P1, P[:na, 1], V, r1)
+        e = rail_acceleration(op.ca, op.cv, P0, P1, P2, P[na : 2 * na, 1], P[:na, 2], V, r2)
+        Q0, Q1, Q2 = Q[:na], Q[na : 2 * na], Q[2 * na :]  # per unit contact force: no history, no irregularity
+        Vc, zeros = V[:, None], np.zeros_like(Q0)
+        Qk = np.concatenate((Q0, rail_velocity(op.cv, Q0, Q1, zeros, Vc, zeros),
+                             rail_acceleration(op.ca, op.cv, Q0, Q1, Q2, zeros, zeros, Vc, zeros)))
         return Qk, z0, zd0, e
 
     def contact_maps(self, history, x, speed, m_w, wheels: WheelSet) -> ContactMaps:
@@ -247,8 +243,10 @@ class BridgeStepper:
     def step_unilateral(self, state, history, x, speed, F, m_w, wheels: WheelSet):
         """:meth:`step_with_wheels` with unilateral contact: a wheel may leave the rail and fly.
 
-        ``wheels`` (:data:`~.wheelsets.WheelSet`) is the wheelsets' state at the start of the
-        step; the active set is chosen for ``F`` by :func:`~.wheelsets.settle`.
+        ``wheels`` (:data:`~trainbridge.models.contact.partitioned.WheelSet`) is the wheelsets'
+        state at the start of the step; the active set is chosen for ``F`` by
+        :func:`~trainbridge.models.contact.partitioned.settle`; a set that did not settle is logged
+        as a warning.
 
         Returns
         -------
@@ -261,7 +259,10 @@ class BridgeStepper:
         F = np.asarray(F, dtype=float)
         x = np.asarray(x, dtype=float)
         maps = self.contact_maps(history, x, speed, m_w, wheels)
-        airborne, _, y = settle(maps, F, wheels[0], maps.m_w, x)
+        airborne, _, y, unsettled = settle(maps, F, wheels[0], maps.m_w, x)
+        if unsettled:
+            log.warning("bridge step with the wheels at x = %s m: the wheels in the air did not settle within %d "
+                        "solves; the last one is kept", np.array2string(x, precision=4), MAX_ACTIVE_SET_PASSES)
         z, zd, zdd, F_c = np.split(y, 4)
         return self.finish(state, history, x, F_c), (z, zd, zdd), F_c, (airborne, z, zd, zdd)
 
