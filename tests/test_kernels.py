@@ -8,6 +8,8 @@ import scipy.sparse as sp
 from trainbridge.models.bridge.banded import factor_spd
 from trainbridge.models.bridge.linear import linearise
 from trainbridge.models.bridge.responses import section_responses
+from trainbridge.models.contact.compiled import CSR
+from trainbridge.models.contact.rail import rail_acceleration, rail_velocity, wheel_kinematics
 from trainbridge.models.presets.beams import simple_beam
 from trainbridge.models.solvers import coupled_kernels as kernels
 from trainbridge.models.solvers.coupled import (
@@ -54,12 +56,63 @@ def test_csr_product_accumulates_and_scales():
     rng = np.random.default_rng(5)
     A = sp.random(9, 6, density=0.4, random_state=6, format="csr")
     x, out = rng.standard_normal(6), rng.standard_normal(9)
-    arrays = (A.indptr.astype(np.int64), A.indices.astype(np.int64), A.data)
+    arrays = CSR(A.indptr.astype(np.int64), A.indices.astype(np.int64), A.data)
     expected = out - 2.0 * (A @ x)
     kernels._csr_matvec(arrays, x, out, -2.0, True)
     np.testing.assert_allclose(out, expected, rtol=1e-14)
     kernels._csr_matvec(arrays, x, out, 1.0, False)
     np.testing.assert_allclose(out, A @ x, rtol=1e-14)
+
+
+def _moving_wheel(beam, d0, v0, a0, x0, V, irr, t):
+    """The rail under a wheel at ``x0 + V t`` over a beam whose state is ``d0 + v0 t + a0 t^2 / 2``:
+    eq. (17) itself, ``N(x) d + r(x)``, evaluated at each time ``t``."""
+    out = []
+    for ti in t:
+        x = np.array([x0 + V * ti])
+        pts = beam.deck_interpolation(x)
+        d = np.append(d0 + v0 * ti + a0 * ti * ti / 2, 0.0)[pts.index]
+        out.append(float(np.einsum("ak,ak->a", pts.N, d)[0] + irr.evaluate(x)[0][0]))
+    return np.array(out)
+
+
+@pytest.fixture(scope="module")
+def rough_beam():
+    s = simple_beam(25.0, 20, 2.87e9, 2.9, 1.0e3, 2303.0)
+    return linearise(s, None), make_irregularity({"kind": "sine", "amplitude": 0.002, "wavelength": 7.0}, 0, 25.0)
+
+
+def test_the_rail_terms_are_the_time_derivatives_of_the_rail_under_a_moving_wheel(rough_beam):
+    """Eqs. (18)-(19) against central differences of eq. (17) along the wheel's path, in both forms:
+    for a given state (``cv = ca = 0``) and within a step (``v = cv d + hv``, ``a = ca d + ha``),
+    the latter also compiled."""
+    beam, irr = rough_beam
+    rng = np.random.default_rng(8)
+    d0, hv, ha = (rng.standard_normal(beam.n) * s for s in (1e-3, 1e-2, 1e-1))
+    ca, cv = 4 / 1e-6, 2 / 1e-3
+    v0, a0 = cv * d0 + hv, ca * d0 + ha
+    x0, V, dt = 11.3, 40.0, 1e-7
+    z = _moving_wheel(beam, d0, v0, a0, x0, V, irr, [-dt, 0.0, dt])
+    zd_fd, zdd_fd = (z[2] - z[0]) / (2 * dt), (z[2] - 2 * z[1] + z[0]) / dt**2
+    pts = beam.deck_interpolation(np.array([x0]))
+    rs = irr.evaluate(np.array([x0]))
+    _, zd, zdd = wheel_kinematics(pts, d0, v0, a0, V, rs)
+    assert zd[0] == pytest.approx(zd_fd, rel=1e-7) and zdd[0] == pytest.approx(zdd_fd, rel=1e-5)
+    rows = [float(np.einsum("ak,ak->a", S, np.append(x, 0.0)[pts.index])[0]) for S, x in
+            ((pts.N, d0), (pts.dN, d0), (pts.d2N, d0), (pts.N, hv), (pts.dN, hv), (pts.N, ha))]
+    w, w1, w2, n_hv, n1_hv, n_ha = rows
+    r1, r2 = float(rs[1][0]), float(rs[2][0])
+    in_step = (rail_velocity(cv, w, w1, n_hv, V, r1), rail_acceleration(ca, cv, w, w1, w2, n1_hv, n_ha, V, r2))
+    assert in_step[0] == pytest.approx(zd_fd, rel=1e-7) and in_step[1] == pytest.approx(zdd_fd, rel=1e-5)
+
+    from numba import njit
+
+    @njit
+    def compiled(a):
+        return (rail_velocity(a[0], a[2], a[3], a[5], a[8], a[9]),
+                rail_acceleration(a[1], a[0], a[2], a[3], a[4], a[6], a[7], a[8], a[10]))
+
+    assert compiled(np.array([cv, ca, w, w1, w2, n_hv, n1_hv, n_ha, V, r1, r2])) == in_step
 
 
 def _agree(a, b, rel):

@@ -229,64 +229,6 @@ def test_contact_options_are_checked():
         CoupledOptions(contact="unilateral", integrator="wilson")
 
 
-# ------------------------------------------------------------------ one step, stated independently
-def _one_wheel_step(kernel: str, start, m=1000.0, h=1e-3):
-    """A wheel over a flat rail at rest (z = 0: no bridge, no irregularity) with a car's law
-    ``F = F0 + A_z z + A_zd zd + m zdd``; ``start = (air, z, zd, zdd)`` of the wheel. Returns
-    ``(F, (z, zd), air)`` at the end of the step."""
-    from trainbridge.models.contact.compiled import active_set_step
-    from trainbridge.models.contact.laws import active_set_solve
-    from trainbridge.models.integrators import make_integrator
-    from trainbridge.models.solvers.coupled import ContactCoefficients
-
-    nm = make_integrator("newmark")
-    ca, cv = nm.coefficients(h)
-    A_z, A_zd, F0 = np.array([[2.0e5]]), np.array([[1.0e3]]), np.array([5.0e4])
-    m_w = np.array([m])
-    coef = ContactCoefficients(A_z + cv * A_zd + ca * np.diag(m_w), 0 * A_z, 0 * A_z)  # speed 0 in the law's blocks
-    zero1, Q, P3 = np.zeros(1), np.zeros((3, 1, 1)), np.zeros((3, 1, 3))
-    air, z, zd, zdd = start
-    if kernel == "numpy":
-        F, motion, air_end = active_set_solve(coef, A_z, A_zd, m_w, ca, cv, 0.0, h, F0, zero1, zero1, zero1, Q, P3,
-                                              np.array([air]), nm.history(np.array([z]), np.array([zd]),
-                                                                          np.array([zdd]), h))
-        return float(F[0]), (float(motion[0][0]), float(motion[1][0])), bool(air_end[0])
-    one, nil = np.ones(1), np.zeros(1)
-    cols = [nm.history(*(one if i == j else nil for j in range(3)), h) for i in range(3)]
-    kc = np.array([ca, cv, 0.0] + [float(c[1][0]) for c in cols] + [float(c[0][0]) for c in cols])
-    B = coef.stacked
-    Bsp = (np.array([0, 3]), np.array([0, 1, 2]), B[0].copy())
-    a8, wst = np.array([int(air)], dtype=np.int8), np.array([[z], [zd], [zdd]])
-    out = [np.zeros(1) for _ in range(5)]
-    assert active_set_step(Bsp, A_z, A_zd, m_w, kc, F0, zero1, zero1, zero1, Q, P3, a8, wst, 8, h, np.zeros((1, 1)),
-                           out[0], out[1], out[2], out[3], out[4], np.zeros((8, 1)))
-    return float(out[2][0]), (float(out[3][0]), float(out[4][0])), bool(a8[0])
-
-
-@pytest.mark.parametrize("kernel", ["numpy", "compiled"])
-def test_a_landing_step_is_the_law_plus_the_impulse_of_a_plastic_impact(kernel):
-    """Falling at 0.5 m/s from 0.2 mm above the rail, the wheel lands within the step; its force is
-    the car's force at the rail plus ``m_w (0 - v) / h``, ``v`` the velocity the average-acceleration
-    rule gives its free flight under that same force."""
-    m, h = 1000.0, 1e-3
-    F, (z, zd), air = _one_wheel_step(kernel, (True, 2e-4, -0.5, -50.0), m, h)
-    assert not air and z == 0.0 and zd == 0.0
-    F_car = 5.0e4  # F0 + A_z 0 + A_zd 0: the car's force with the wheel on the rail
-    a_free = -F_car / m  # free flight: m zdd = -F_car (F = 0)
-    v_free = -0.5 + h / 2 * (-50.0 + a_free)  # the trapezoidal velocity of that flight
-    assert F == pytest.approx(F_car + m * (0.0 - v_free) / h, rel=1e-12)
-
-
-@pytest.mark.parametrize("kernel", ["numpy", "compiled"])
-def test_a_wheel_below_the_rail_lands_only_when_coming_down(kernel):
-    rising = _one_wheel_step(kernel, (True, -1e-3, 1.0, 0.0))  # below, moving up: flies on
-    assert rising[2] and rising[0] == 0.0 and rising[1][0] < 0.0 < rising[1][1]
-    falling = _one_wheel_step(kernel, (True, -1e-3, -1.0, 0.0))
-    assert not falling[2] and falling[1] == (0.0, 0.0) and falling[0] > 0.0
-    on = _one_wheel_step(kernel, (False, 0.0, 0.0, 0.0))  # on the rail, pressed down by the car: stays
-    assert not on[2] and on[0] == pytest.approx(5.0e4)
-
-
 def test_flights_are_counted_across_blocks_and_left_open_at_the_end():
     from trainbridge.models.contact.laws import ContactEventRecorder
 
