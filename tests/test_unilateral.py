@@ -9,6 +9,7 @@ dip 10 mm; a landing's impulse moves it at 1e-6 m/s: a light deck would ring und
 """
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -202,10 +203,7 @@ def test_unilateral_contact_without_lift_off_is_the_bilateral_run(kernel):
     assert np.abs(uni.responses - bi.responses).max() < 1e-10 * np.abs(bi.responses).max()
 
 
-def test_bilateral_runs_are_unchanged_to_the_last_digit():
-    """Against the runs of the version before unilateral contact was added
-    (tests/data/bilateral_reference.py): bit for bit on the CPU they were recorded on."""
-    data = np.load(Path(__file__).parent / "data" / "bilateral_reference.npz")
+def _reference_script():
     import importlib.util
     import sys
 
@@ -213,13 +211,38 @@ def test_bilateral_runs_are_unchanged_to_the_last_digit():
     ref = importlib.util.module_from_spec(spec)
     sys.modules.setdefault("bilateral_reference", ref)
     spec.loader.exec_module(ref)
-    same_cpu = kernels.available() and str(data["cpu"]) == ref.target_cpu()
-    now = ref.cases()
-    for key, value in now.items():
-        if same_cpu or "numpy" in key:
+    return ref
+
+
+def test_bilateral_runs_are_unchanged_to_the_last_digit():
+    """Against the runs of the version before unilateral contact was added
+    (tests/data/bilateral_reference.py): bit for bit on a machine whose fingerprint (CPU, OpenBLAS
+    kernels, numpy, scipy, numba and llvmlite versions) is the recording's, to the script's
+    stated tolerance elsewhere."""
+    data = np.load(Path(__file__).parent / "data" / "bilateral_reference.npz")
+    ref = _reference_script()
+    here, recorded = ref.fingerprint(), ref.recorded_fingerprint(data)
+    same = kernels.available() and here == recorded
+    if not same:
+        differ = {k: (recorded.get(k), here.get(k)) for k in here if recorded.get(k) != here.get(k)}
+        warnings.warn(f"bilateral reference compared to rtol = {ref.RTOL:g}, not bit for bit: the fingerprint "
+                      f"differs (recorded, here): {differ}", stacklevel=1)
+    for key, value in ref.cases().items():
+        if same:
             np.testing.assert_array_equal(value, data[key], err_msg=key)
-        else:  # another CPU: the compiled loops may vectorise (and round) differently
-            np.testing.assert_allclose(value, data[key], rtol=1e-9, atol=1e-9 * np.abs(data[key]).max(), err_msg=key)
+        else:
+            scale = np.abs(data[key]).max()
+            np.testing.assert_allclose(value, data[key], rtol=ref.RTOL, atol=ref.RTOL * scale, err_msg=key)
+
+
+def test_the_reference_fingerprint_names_what_the_bits_depend_on(monkeypatch):
+    ref = _reference_script()
+    fp = ref.fingerprint()
+    assert set(fp) == {"cpu_model", "numba_cpu", "openblas_numpy", "openblas_scipy", "numpy", "scipy", "numba",
+                       "llvmlite"}
+    assert fp["numpy"] == np.__version__ and fp["openblas_numpy"]  # numpy's wheels bundle OpenBLAS
+    data = np.load(Path(__file__).parent / "data" / "bilateral_reference.npz")
+    assert set(ref.recorded_fingerprint(data)) == set(fp)
 
 
 def test_contact_options_are_checked():

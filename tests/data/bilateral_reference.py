@@ -2,14 +2,26 @@
 
 ``python tests/data/bilateral_reference.py OUT.npz`` runs a mixed train over a rough beam (both
 steps: compiled and numpy) and the paper bridge (compiled, every 10th step kept) with bilateral
-contact and saves contact forces and responses, with the numba target CPU they were computed on
-(the compiled loops may round differently on another CPU).
+contact and saves contact forces and responses, with the fingerprint of the machine they were
+computed on (:func:`fingerprint`): the bits depend on it. The compiled loops may round
+differently on another CPU or compiler, and the numpy step on other OpenBLAS kernels (on an
+AVX-512 machine, ``OPENBLAS_CORETYPE=SkylakeX`` changes 4 059 of the 6 090 numbers by 5e-11
+relative), so the test compares bit for bit only where the fingerprint matches and to
+:data:`RTOL` elsewhere.
 """
 from __future__ import annotations
 
+import ctypes
+import glob
+import json
+import os
+import platform
 import sys
 
 import numpy as np
+
+#: Relative tolerance (of each array's largest magnitude) where the fingerprint differs.
+RTOL = 1e-9
 
 
 def cases():
@@ -53,5 +65,47 @@ def target_cpu() -> str:
     return f"{numba.config.CPU_NAME or ''}|{__import__('llvmlite.binding', fromlist=['x']).get_host_cpu_name()}"
 
 
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            return next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), platform.processor())
+    except OSError:
+        return platform.processor()
+
+
+def openblas_core(module) -> str:
+    """The OpenBLAS kernels (core type) that ``module`` (numpy or scipy) runs here, or '' if it
+    bundles no OpenBLAS this can ask."""
+    base = os.path.dirname(os.path.dirname(module.__file__))
+    for lib in glob.glob(os.path.join(base, module.__name__ + ".libs", "*openblas*")):
+        handle = ctypes.CDLL(lib)
+        for name in ("scipy_openblas_get_corename64_", "scipy_openblas_get_corename", "openblas_get_corename"):
+            fn = getattr(handle, name, None)
+            if fn is not None:
+                fn.restype = ctypes.c_char_p
+                return fn().decode()
+    return ""
+
+
+def fingerprint() -> dict[str, str]:
+    """What the recorded bits depend on: the CPU (its model and numba's target), the OpenBLAS
+    kernels of numpy and scipy, and the versions of numpy, scipy, numba and llvmlite."""
+    import llvmlite
+    import numba
+    import scipy
+
+    return {"cpu_model": _cpu_model(), "numba_cpu": target_cpu(), "openblas_numpy": openblas_core(np),
+            "openblas_scipy": openblas_core(scipy), "numpy": np.__version__, "scipy": scipy.__version__,
+            "numba": numba.__version__, "llvmlite": llvmlite.__version__}
+
+
+def recorded_fingerprint(data) -> dict[str, str]:
+    """The fingerprint saved with a reference (an older file has the numba target CPU only)."""
+    if "fingerprint" in data:
+        return json.loads(str(data["fingerprint"]))
+    return {"numba_cpu": str(data["cpu"])}
+
+
 if __name__ == "__main__":
-    np.savez_compressed(sys.argv[1], cpu=np.array(target_cpu()), **cases())
+    np.savez_compressed(sys.argv[1], cpu=np.array(target_cpu()), fingerprint=np.array(json.dumps(fingerprint())),
+                        **cases())
