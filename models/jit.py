@@ -33,6 +33,16 @@ def jit(fn):
     return njit(cache=True, nogil=True, fastmath=FASTMATH)(fn) if njit is not None else fn
 
 
+def jit_inlined(fn):
+    """``fn`` compiled into each compiled function that calls it (numba inlines its IR).
+
+    For the pieces of a step whose arguments are named tuples of arrays: across a call boundary
+    such a tuple is copied and each of its arrays' references counted, every step, and the
+    compiler no longer sees that the work arrays are distinct allocations.
+    """
+    return njit(cache=True, nogil=True, fastmath=FASTMATH, inline="always")(fn) if njit is not None else fn
+
+
 def rule(fn):
     """``fn`` as it is for Python callers, and compiled into the compiled steps that call it.
 

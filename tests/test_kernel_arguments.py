@@ -23,7 +23,7 @@ def _functions(path: Path):
 
 def _compiled(fn) -> bool:
     names = {d.id if isinstance(d, ast.Name) else getattr(d, "attr", "") for d in fn.decorator_list}
-    return bool(names & {"_jit", "jit", "njit"})
+    return bool(names & {"_jit", "jit", "njit", "_inlined", "jit_inlined"})
 
 
 def _code_lines(fn) -> int:

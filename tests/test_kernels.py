@@ -145,6 +145,27 @@ def test_compiled_and_numpy_steps_agree_on_a_mixed_train_over_a_rough_beam():
     _agree(fast, ref, 1e-10)
 
 
+@pytest.mark.parametrize("kernel", ["compiled", "numpy"])
+def test_unilateral_steps_without_lift_off_are_the_bilateral_steps_on_a_flexible_beam(kernel):
+    """No wheel leaves the rail here, so the active set's steps must be the bilateral ones: the
+    rail under each wheel, its compliance included (the deck deflects 6 mm), is the same
+    eqs. 17-19 whichever system solves for it."""
+    s = simple_beam(25.0, 20, 2.87e9, 2.9, 1.0e3, 2303.0)
+    loco = car_10dof(m_v=40e3, I_v=2e6, m_f=3e3, I_f=3e3, m_w=1.8e3, k_1=1.2e6, c_1=4e4, k_2=1.0e6, c_2=6e4,
+                     l_1=6.0, l_2=1.25, l_3=8.0)
+    train = train_from_vehicles([loco, sprung_mass(5750.0, 500.0, 1.595e6, 2e3, length=4.0),
+                                 moving_mass(2e4, length=3.0)])
+    irr = make_irregularity({"kind": "sine", "amplitude": 0.002, "wavelength": 7.0}, 0, 25.0)
+    args = (linearise(s, None), train, irr, Passage(30.0, start_x=-5.0, tail=0.2),
+            section_responses(s.section("mid"), ("deflection", "moment", "shear")))
+    uni = solve_coupled(*args, CoupledOptions(dt=2e-3, kernel=kernel, contact="unilateral"))
+    bi = solve_coupled(*args, CoupledOptions(dt=2e-3, kernel=kernel))
+    assert not uni.contact_events.occurred and uni.contact_events.unsettled_steps == ()
+    assert np.abs(bi.responses[:, 0]).max() > 5e-3  # a flexible deck: the compliance matters
+    assert np.abs(uni.contact - bi.contact).max() <= 1e-10 * np.abs(bi.contact).max()
+    assert np.all(np.abs(uni.responses - bi.responses).max(axis=0) <= 1e-10 * np.abs(bi.responses).max(axis=0))
+
+
 def test_compiled_and_numpy_steps_agree_on_the_paper_bridge():
     sc = scenario.load("paper")
     bridge, _ = factory.make_bridge(sc)

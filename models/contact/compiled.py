@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..jit import jit as _jit
+from ..jit import jit_inlined as _inlined
 from ..jit import u as _u
 from .laws import MAX_ACTIVE_SET_PASSES
 from .rail import rail_acceleration, rail_elevation, rail_velocity
@@ -124,7 +125,7 @@ class ActiveSetWork(NamedTuple):
     landing: np.ndarray
 
 
-@_jit
+@_inlined
 def active_set_work(na, passes=MAX_ACTIVE_SET_PASSES):
     """An :class:`ActiveSetWork` for ``na`` wheels, at most ``passes`` solves a step."""
     v = np.zeros((9, na))
@@ -166,7 +167,7 @@ def gauss_solve(S, rhs, F):
     return True
 
 
-@_jit
+@_inlined
 def _unilateral_system(law, coef, step, air, work):
     """``S X = rhs`` with ``X`` a contact wheel's force or a flying wheel's displacement.
 
@@ -212,7 +213,7 @@ def _unilateral_system(law, coef, step, air, work):
         rhs[ai] = s
 
 
-@_jit
+@_inlined
 def _landing_rows(law, coef, step, air, work):
     """The landing impulse in the rows of wheels back on the rail in this step.
 
@@ -245,7 +246,7 @@ def _landing_rows(law, coef, step, air, work):
             rhs[ai] = g * rhs[ai] - (g - 1.0) * m_w[ai] * zdd0 + lam * (zd0 - work.hv[ai] + cv * work.ha[ai] / ca)
 
 
-@_jit
+@_inlined
 def _rail_under_wheels(coef, step, F, work):
     """The rail under every wheel (eqs. 17-19 with ``d = d* - Keff^-1 N_b^T F``) into ``work``."""
     P3, Q = step.P3, step.Q

@@ -33,6 +33,7 @@ from ..contact.compiled import gauss_solve as _gauss_solve
 from ..contact.rail import rail_acceleration, rail_elevation, rail_velocity
 from ..jit import available
 from ..jit import jit as _jit
+from ..jit import jit_inlined as _inlined
 from ..jit import u as _u
 from .kernel_args import BlockOut, BlockWork, BridgeArrays, Meter, Motion, StepRows, VehicleArrays, Wheels
 
@@ -163,7 +164,7 @@ def _wheel_rows(dd, Sh, dv, P3):
             P3[qq, ai, 2] = s2
 
 
-@_jit
+@_inlined
 def _contact_system(law, coef, step, load, S, rhsF):
     """``S = I + B Q`` and its right-hand side (eqs. 17-19 with ``d = d* - Keff^-1 N_b^T F``)."""
     P3, Q = step.P3, step.Q
@@ -211,7 +212,7 @@ def _deck_correction(dd, S0, F, lo, hi, ZT, u, corr):
                 corr[_u(g)] += f * zrow[_u(g)]
 
 
-@_jit
+@_inlined
 def _meter_step(meter, coef, u, lo, hi, acc):
     """One Newmark step of the modes a deck-acceleration meter follows, under the wheel loads
     ``-N_b^T F`` gathered per deck DOF of the window (``u``); their accelerations into ``acc``."""
@@ -276,7 +277,7 @@ def deck_block(x, ends, deck_index, dmap, n, tol, dd, S, window):
         window[c, 0], window[c, 1] = lo, hi
 
 
-@_jit
+@_inlined
 def _vehicle_law(coef, vstate, veh, w):
     """The vehicles' histories and the state part of the contact law, ``F0 = R + C_lu hv + P hu``
     (``hu = -(M_uu ha + C_uu hv)``)."""
@@ -288,7 +289,7 @@ def _vehicle_law(coef, vstate, veh, w):
     _csr_matvec(veh.P, w.hu, w.F0, 1.0, True)
 
 
-@_jit
+@_inlined
 def _finish(coef, w, state, d_row):
     """The bridge state at the end of the step from ``d = d* - Keff^-1 N_b^T F`` (``w.corr``)."""
     d, v, a = state.d, state.v, state.a
@@ -300,7 +301,7 @@ def _finish(coef, w, state, d_row):
         d_row[i] = dt_i
 
 
-@_jit
+@_inlined
 def _rail_motion(coef, step, F, z, zd):
     """The rail motion under the wheels (eqs. 17-18 with ``d = d* - Keff^-1 N_b^T F``): the rail
     under no contact force less its compliance times ``F``."""
@@ -317,7 +318,7 @@ def _rail_motion(coef, step, F, z, zd):
         zd[ai] = rail_velocity(cv, P3[0, ai, 0], P3[1, ai, 0], P3[0, ai, 1], V, step.r1[ai]) - s1
 
 
-@_jit
+@_inlined
 def _upper_dofs(coef, veh, w, vstate):
     """The vehicles' upper DOFs from the wheel motion ``w.z, w.zd`` (eqs. 23, 26): ``q = Ku^-1 (hu
     - C_ul zd - K_ul z)`` (``w.hu`` overwritten)."""
@@ -330,7 +331,7 @@ def _upper_dofs(coef, veh, w, vstate):
         vstate.a[i] = coef.ca * q[i] + w.haq[i]
 
 
-@_jit
+@_inlined
 def _block_work(n, na, nu, n_dd):
     """A :class:`~trainbridge.models.solvers.kernel_args.BlockWork` for ``n`` bridge DOFs, ``na``
     wheels, ``nu`` upper vehicle DOFs and ``n_dd`` deck-space DOFs."""
@@ -342,7 +343,7 @@ def _block_work(n, na, nu, n_dd):
                      np.empty((na, na)), np.empty(na), np.empty(na), np.empty(na), np.empty(na))
 
 
-@_jit
+@_inlined
 def _step_start(c, state, vstate, coef, bridge, veh, rows, w):
     """Step ``c`` up to its contact system: the histories, ``d* = -Keff^-1 (M ha + C hv)``, the
     contact law's ``F0``, and the wheels' rows ``Q``, ``P3`` on the step's deck window."""
@@ -356,7 +357,7 @@ def _step_start(c, state, vstate, coef, bridge, veh, rows, w):
     _wheel_rows(rows.dd[c], rows.S[c], w.dv, w.P3)
 
 
-@_jit
+@_inlined
 def _step_end(c, state, vstate, coef, bridge, veh, rows, meter, out, w):
     """Step ``c`` from its contact forces ``w.F`` and wheel motion ``w.z, w.zd``: the bridge
     (``d = d* - Keff^-1 N_b^T F``), the meter's modes, the vehicles' upper DOFs, the outputs."""
