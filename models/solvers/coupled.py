@@ -469,7 +469,9 @@ class CoupledSolver:
         block's flags (the wheels in the air, and the steps whose active set did not settle)."""
         V = self.passage.speed
         r, r1, r2 = (np.asarray(a, dtype=float) for a in self.irregularity.evaluate(x0))
-        motion = np.ascontiguousarray(np.stack((r, V * r1, V * V * r2)))
+        flat = np.zeros_like(r)  # the deck at rest: the rail is the irregularity's (eqs. 17-19)
+        motion = np.ascontiguousarray(np.stack((rail_elevation(flat, r), rail_velocity(0.0, flat, flat, flat, V, r1),
+                                                rail_acceleration(0.0, 0.0, flat, flat, flat, flat, flat, V, r2))))
         return Wheels(np.zeros(len(x0), dtype=np.int8), motion, np.zeros((BLOCK_STEPS, len(x0)), dtype=np.int8),
                       np.zeros(BLOCK_STEPS, dtype=np.int8))
 
