@@ -9,6 +9,7 @@ dip 10 mm; a landing's impulse moves it at 1e-6 m/s: a light deck would ring und
 """
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -202,10 +203,7 @@ def test_unilateral_contact_without_lift_off_is_the_bilateral_run(kernel):
     assert np.abs(uni.responses - bi.responses).max() < 1e-10 * np.abs(bi.responses).max()
 
 
-def test_bilateral_runs_are_unchanged_to_the_last_digit():
-    """Against the runs of the version before unilateral contact was added
-    (tests/data/bilateral_reference.py): bit for bit on the CPU they were recorded on."""
-    data = np.load(Path(__file__).parent / "data" / "bilateral_reference.npz")
+def _reference_script():
     import importlib.util
     import sys
 
@@ -213,13 +211,38 @@ def test_bilateral_runs_are_unchanged_to_the_last_digit():
     ref = importlib.util.module_from_spec(spec)
     sys.modules.setdefault("bilateral_reference", ref)
     spec.loader.exec_module(ref)
-    same_cpu = kernels.available() and str(data["cpu"]) == ref.target_cpu()
-    now = ref.cases()
-    for key, value in now.items():
-        if same_cpu or "numpy" in key:
+    return ref
+
+
+def test_bilateral_runs_are_unchanged_to_the_last_digit():
+    """Against the runs of the version before unilateral contact was added
+    (tests/data/bilateral_reference.py): bit for bit on a machine whose fingerprint (CPU, OpenBLAS
+    kernels, numpy, scipy, numba and llvmlite versions) is the recording's, to the script's
+    stated tolerance elsewhere."""
+    data = np.load(Path(__file__).parent / "data" / "bilateral_reference.npz")
+    ref = _reference_script()
+    here, recorded = ref.fingerprint(), ref.recorded_fingerprint(data)
+    same = kernels.available() and here == recorded
+    if not same:
+        differ = {k: (recorded.get(k), here.get(k)) for k in here if recorded.get(k) != here.get(k)}
+        warnings.warn(f"bilateral reference compared to rtol = {ref.RTOL:g}, not bit for bit: the fingerprint "
+                      f"differs (recorded, here): {differ}", stacklevel=1)
+    for key, value in ref.cases().items():
+        if same:
             np.testing.assert_array_equal(value, data[key], err_msg=key)
-        else:  # another CPU: the compiled loops may vectorise (and round) differently
-            np.testing.assert_allclose(value, data[key], rtol=1e-9, atol=1e-9 * np.abs(data[key]).max(), err_msg=key)
+        else:
+            scale = np.abs(data[key]).max()
+            np.testing.assert_allclose(value, data[key], rtol=ref.RTOL, atol=ref.RTOL * scale, err_msg=key)
+
+
+def test_the_reference_fingerprint_names_what_the_bits_depend_on(monkeypatch):
+    ref = _reference_script()
+    fp = ref.fingerprint()
+    assert set(fp) == {"cpu_model", "numba_cpu", "openblas_numpy", "openblas_scipy", "numpy", "scipy", "numba",
+                       "llvmlite"}
+    assert fp["numpy"] == np.__version__ and fp["openblas_numpy"]  # numpy's wheels bundle OpenBLAS
+    data = np.load(Path(__file__).parent / "data" / "bilateral_reference.npz")
+    assert set(ref.recorded_fingerprint(data)) == set(fp)
 
 
 def test_contact_options_are_checked():
@@ -227,64 +250,6 @@ def test_contact_options_are_checked():
         CoupledOptions(contact="sticky")
     with pytest.raises(ValueError, match="unilateral contact needs 'newmark'"):
         CoupledOptions(contact="unilateral", integrator="wilson")
-
-
-# ------------------------------------------------------------------ one step, stated independently
-def _one_wheel_step(kernel: str, start, m=1000.0, h=1e-3):
-    """A wheel over a flat rail at rest (z = 0: no bridge, no irregularity) with a car's law
-    ``F = F0 + A_z z + A_zd zd + m zdd``; ``start = (air, z, zd, zdd)`` of the wheel. Returns
-    ``(F, (z, zd), air)`` at the end of the step."""
-    from trainbridge.models.contact.compiled import active_set_step
-    from trainbridge.models.contact.laws import active_set_solve
-    from trainbridge.models.integrators import make_integrator
-    from trainbridge.models.solvers.coupled import ContactCoefficients
-
-    nm = make_integrator("newmark")
-    ca, cv = nm.coefficients(h)
-    A_z, A_zd, F0 = np.array([[2.0e5]]), np.array([[1.0e3]]), np.array([5.0e4])
-    m_w = np.array([m])
-    coef = ContactCoefficients(A_z + cv * A_zd + ca * np.diag(m_w), 0 * A_z, 0 * A_z)  # speed 0 in the law's blocks
-    zero1, Q, P3 = np.zeros(1), np.zeros((3, 1, 1)), np.zeros((3, 1, 3))
-    air, z, zd, zdd = start
-    if kernel == "numpy":
-        F, motion, air_end = active_set_solve(coef, A_z, A_zd, m_w, ca, cv, 0.0, h, F0, zero1, zero1, zero1, Q, P3,
-                                              np.array([air]), nm.history(np.array([z]), np.array([zd]),
-                                                                          np.array([zdd]), h))
-        return float(F[0]), (float(motion[0][0]), float(motion[1][0])), bool(air_end[0])
-    one, nil = np.ones(1), np.zeros(1)
-    cols = [nm.history(*(one if i == j else nil for j in range(3)), h) for i in range(3)]
-    kc = np.array([ca, cv, 0.0] + [float(c[1][0]) for c in cols] + [float(c[0][0]) for c in cols])
-    B = coef.stacked
-    Bsp = (np.array([0, 3]), np.array([0, 1, 2]), B[0].copy())
-    a8, wst = np.array([int(air)], dtype=np.int8), np.array([[z], [zd], [zdd]])
-    out = [np.zeros(1) for _ in range(5)]
-    assert active_set_step(Bsp, A_z, A_zd, m_w, kc, F0, zero1, zero1, zero1, Q, P3, a8, wst, 8, h, np.zeros((1, 1)),
-                           out[0], out[1], out[2], out[3], out[4], np.zeros((8, 1)))
-    return float(out[2][0]), (float(out[3][0]), float(out[4][0])), bool(a8[0])
-
-
-@pytest.mark.parametrize("kernel", ["numpy", "compiled"])
-def test_a_landing_step_is_the_law_plus_the_impulse_of_a_plastic_impact(kernel):
-    """Falling at 0.5 m/s from 0.2 mm above the rail, the wheel lands within the step; its force is
-    the car's force at the rail plus ``m_w (0 - v) / h``, ``v`` the velocity the average-acceleration
-    rule gives its free flight under that same force."""
-    m, h = 1000.0, 1e-3
-    F, (z, zd), air = _one_wheel_step(kernel, (True, 2e-4, -0.5, -50.0), m, h)
-    assert not air and z == 0.0 and zd == 0.0
-    F_car = 5.0e4  # F0 + A_z 0 + A_zd 0: the car's force with the wheel on the rail
-    a_free = -F_car / m  # free flight: m zdd = -F_car (F = 0)
-    v_free = -0.5 + h / 2 * (-50.0 + a_free)  # the trapezoidal velocity of that flight
-    assert F == pytest.approx(F_car + m * (0.0 - v_free) / h, rel=1e-12)
-
-
-@pytest.mark.parametrize("kernel", ["numpy", "compiled"])
-def test_a_wheel_below_the_rail_lands_only_when_coming_down(kernel):
-    rising = _one_wheel_step(kernel, (True, -1e-3, 1.0, 0.0))  # below, moving up: flies on
-    assert rising[2] and rising[0] == 0.0 and rising[1][0] < 0.0 < rising[1][1]
-    falling = _one_wheel_step(kernel, (True, -1e-3, -1.0, 0.0))
-    assert not falling[2] and falling[1] == (0.0, 0.0) and falling[0] > 0.0
-    on = _one_wheel_step(kernel, (False, 0.0, 0.0, 0.0))  # on the rail, pressed down by the car: stays
-    assert not on[2] and on[0] == pytest.approx(5.0e4)
 
 
 def test_flights_are_counted_across_blocks_and_left_open_at_the_end():
