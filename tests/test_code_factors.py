@@ -70,3 +70,29 @@ def test_determinant_length_of_table_6_2():
     assert cf.determinant_length([20.0] * 5) == pytest.approx(30.0)  # five spans: 1.5 x 20
     assert cf.determinant_length([20.0] * 7) == pytest.approx(30.0)  # more than five: still 1.5 x 20
     assert cf.determinant_length([10.0, 30.0, 30.0, 10.0]) == pytest.approx(30.0)  # 1.4 x 20 = 28 < 30, the longest
+
+
+@pytest.mark.parametrize("call, message", [
+    # every argument of every factor is named, with its unit, and its value shown
+    (lambda: cf.phi3(0.0), "L_phi = 0.0: expected a positive value in m"),
+    (lambda: cf.phi_prime(10.0, -2.0, 5.0), "L_phi = -2.0: expected a positive value in m"),
+    (lambda: cf.phi_double_prime(10.0, float("inf"), 5.0), "L_phi = inf: expected a positive value in m"),
+    (lambda: cf.phi_double_prime(10.0, 10.0, -1.0), "n0 = -1.0: expected a positive value in Hz"),
+    (lambda: cf.phi_double_prime(-1.0, 10.0, 5.0), "expected a speed >= 0 m/s"),
+    (lambda: cf.phi_prime(float("nan"), 10.0, 5.0), "expected a speed >= 0 m/s"),
+    (lambda: cf.phi_double_prime(float("nan"), 10.0, 5.0), "expected a speed >= 0 m/s"),
+    (lambda: cf.determinant_length([20.0, -5.0]), r"spans = \[20.0, -5.0\]: expected a positive value in m"),
+])
+def test_every_bad_argument_is_named_with_its_unit(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()
+
+
+@pytest.mark.parametrize("v", [0.0, 0.5])
+def test_slow_and_standing_trains_are_valid_speeds(v):
+    """v = 0 is a standing train (no enhancement at all); speeds below 1 m/s are speeds too."""
+    # K = v / (2 x 10 x 5) = v / 100; phi' = K / (1 - K + K^4); alpha = v / 22
+    K = v / 100.0
+    assert cf.phi_prime(v, 10.0, 5.0) == pytest.approx(K / (1.0 - K + K ** 4), abs=1e-15)
+    bracket = 56.0 * np.exp(-1.0) + 50.0 * (10.0 * 5.0 / 80.0 - 1.0) * np.exp(-0.25)  # 20.601 - 14.603
+    assert cf.phi_double_prime(v, 10.0, 5.0) == pytest.approx(v / 22.0 / 100.0 * bracket, abs=1e-15)
