@@ -26,7 +26,7 @@ def main() -> None:
     irr = factory.make_track(sc, bridge)
     responses = factory.monitored_responses(sc, bridge)
     passage = factory.make_passage(sc)
-    opts = CoupledOptions(dt=sc["solver"]["dt"], kernel=args.kernel)
+    opts = CoupledOptions(dt=sc.solver.dt, kernel=args.kernel)
     op = BridgeOperator(bridge, opts.dt)
     rhs = np.random.default_rng(0).standard_normal(bridge.n)
     n = 3000

@@ -34,8 +34,8 @@ def main() -> None:
             for acc, opts in ACCELERATIONS:
                 s = scenario.load(src)
                 if src == "paper":
-                    s["train"]["speed_kmh"] = 200.0
-                s["solver"].update(acceleration=acc, tolerance=1e-8, max_iterations=60, **opts)
+                    s = s.with_train(speed_kmh=200.0)
+                s = s.with_solver(acceleration=acc, tolerance=1e-8, max_iterations=60, **opts)
                 try:
                     c = run_cosimulation(s, "iterative", fmu_dir=d).coupling.as_dict()
                     row.append(f"{c['iterations_mean']:.2f}")

@@ -91,8 +91,7 @@ def first_step_gap(F: np.ndarray, ref) -> float:
 
 
 def one_case(path: Path, dt: float, work: Path) -> dict[str, tuple[float, float] | str]:
-    s = scenario.load(path)
-    s["solver"]["dt"] = dt
+    s = scenario.load(path).with_solver(dt=dt)
     ref = simulate(s, "coupled")
     n, na = ref.n_steps, ref.contact.shape[1]
     deflection = response_output_name("deflection", ref.response_keys[0].split(":", 1)[1])

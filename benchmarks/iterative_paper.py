@@ -75,13 +75,9 @@ def main() -> None:
     ap.add_argument("--dt", type=float, default=None, help="time step, s (default: the scenario's, 0.005)")
     ap.add_argument("--phases", action="store_true", help="also time the master's phases")
     args = ap.parse_args()
-    sc = scenario.load("paper")
-    sc["train"]["speed_kmh"] = args.speed
-    if args.dt is not None:
-        sc["solver"]["dt"] = args.dt
-    sc["solver"].update(scheme=args.scheme, tolerance=args.tolerance)
-    if args.acceleration is not None:
-        sc["solver"]["acceleration"] = args.acceleration
+    sc = scenario.load("paper").with_train(speed_kmh=args.speed)
+    sc = sc.with_solver(scheme=args.scheme, tolerance=args.tolerance, dt=args.dt or sc.solver.dt,
+                        acceleration=args.acceleration or sc.solver.acceleration)
     simulate(sc, "coupled")  # loads the compiled step, once per process (not timed, as the FMU build)
     coupled = simulate(sc, "coupled")
     with tempfile.TemporaryDirectory() as d:
@@ -96,7 +92,7 @@ def main() -> None:
              for j in range(coupled.responses.shape[1]))
     n = len(coupled.t) - 1
     per_step, per_iteration = it.wall_time_s / n, it.wall_time_s / (n * c["iterations_mean"])
-    print(f"steps {n} of {sc['solver']['dt']:g} s, {args.scheme} + {sc['solver']['acceleration']}, tolerance {args.tolerance:g}")
+    print(f"steps {n} of {sc.solver.dt:g} s, {args.scheme} + {sc.solver.acceleration}, tolerance {args.tolerance:g}")
     print(f"coupled:   {coupled.wall_time_s:7.2f} s   {1e6 * coupled.wall_time_s / n:6.0f} us per step")
     print(f"iterative: {it.wall_time_s:7.2f} s   ratio {it.wall_time_s / coupled.wall_time_s:.2f}   "
           f"{1e6 * per_step:6.0f} us per step, {1e6 * per_iteration:6.0f} us per iteration (step costs included)")

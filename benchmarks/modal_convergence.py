@@ -11,27 +11,25 @@ from __future__ import annotations
 
 import argparse
 import logging
+from dataclasses import replace
 
+from trainbridge.orchestrator.spec import ReductionSpec, Scenario
 from trainbridge.orchestrator.study import resolve_study, run_one
 
 
-def configurations(modes: list[int]) -> list[tuple[str, dict | None]]:
-    out: list[tuple[str, dict | None]] = [("full FE", None)]
+def configurations(modes: list[int]) -> list[tuple[str, ReductionSpec | None]]:
+    out: list[tuple[str, ReductionSpec | None]] = [("full FE", None)]
     for n in modes:
-        out.append((f"{n} modes", {"kind": "modal", "modes": n, "cutoff_hz": None, "static_correction": True}))
-    out.append(("30 Hz rule", {"kind": "modal", "modes": None, "cutoff_hz": None, "static_correction": True}))
-    out.append(("30 Hz rule, no static correction",
-                {"kind": "modal", "modes": None, "cutoff_hz": None, "static_correction": False}))
+        out.append((f"{n} modes", ReductionSpec("modal", modes=n)))
+    out.append(("30 Hz rule", ReductionSpec("modal")))
+    out.append(("30 Hz rule, no static correction", ReductionSpec("modal", static_correction=False)))
     return out
 
 
-def impact(scenario: dict, reduction: dict | None, speed: float, case: int) -> dict[str, float]:
-    sc = {**scenario, "bridge": dict(scenario["bridge"])}
-    sc["bridge"].pop("reduction", None)
-    if reduction is not None:
-        sc["bridge"]["reduction"] = reduction
+def impact(scenario: Scenario, reduction: ReductionSpec | None, speed: float, case: int) -> dict[str, float]:
+    sc = replace(scenario, bridge=replace(scenario.bridge, reduction=reduction))
     spec = {"speed_kmh": speed, "damping_case": case, "train": "paper", "model": "car_10dof", "method": "coupled",
-            "dt_s": scenario["solver"]["dt"]}
+            "dt_s": scenario.solver.dt}
     return {k: v["I"] for k, v in run_one(sc, spec)["results"].items()}
 
 

@@ -15,6 +15,7 @@ import collections
 import csv
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from trainbridge.orchestrator.scenario import set_reduction
@@ -22,11 +23,8 @@ from trainbridge.orchestrator.study import resolve_study, run_study
 
 
 def timed_study(out: Path, reduction: str, method: str, workers: int | None, quick: bool = False) -> float:
-    sc = resolve_study("paper")
-    set_reduction(sc, reduction)
-    sc["solver"]["method"] = method
-    for g in sc["study"]["groups"]:
-        g["methods"] = [method]
+    sc = set_reduction(resolve_study("paper"), reduction).with_solver(method=method)
+    sc = replace(sc, study=replace(sc.study, groups=tuple(replace(g, methods=(method,)) for g in sc.study.groups)))
     t0 = time.perf_counter()
     run_study(sc, out, workers=workers, quick=quick)
     return time.perf_counter() - t0

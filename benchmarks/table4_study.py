@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from trainbridge.orchestrator.study import execute, expand, resolve_study, rows_of, write_csv
@@ -21,9 +22,10 @@ def main() -> None:
     ap.add_argument("--bilateral", action="store_true", help="the paper's contact only (123 runs)")
     args = ap.parse_args()
     sc = resolve_study("paper")
-    sc["study"]["groups"] = [g for g in sc["study"]["groups"] if g["name"].startswith("5.1")]
+    first, *rest = (g for g in sc.study.groups if g.name.startswith("5.1"))
     if args.bilateral:
-        sc["study"]["groups"][0]["contacts"] = ["bilateral"]
+        first = replace(first, contacts=("bilateral",))
+    sc = replace(sc, study=replace(sc.study, groups=(first, *rest)))
     runs = expand(sc)
     with tempfile.TemporaryDirectory() as tmp:
         out = args.out or Path(tmp)
@@ -31,7 +33,7 @@ def main() -> None:
         results, failures = execute(sc, runs, out, workers=args.workers)
         wall = time.perf_counter() - t0
         write_csv(rows_of(results), out / "impact_factors.csv")
-    print(f"Table 4 study: {len(runs)} runs ({len(failures)} failed), dt = {sc['solver']['dt']} s, wall time {wall:.0f} s")
+    print(f"Table 4 study: {len(runs)} runs ({len(failures)} failed), dt = {sc.solver.dt} s, wall time {wall:.0f} s")
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ def bridge_summary(scenario: Scenario | Mapping[str, Any], count: int = 10) -> d
 
 def modes(source: str, count: int = 10) -> int:
     """``trainbridge modes``: print the dead-load summary and frequencies."""
-    scenario = sc.read(source)
+    scenario = sc.load(source)
     s = bridge_summary(scenario, count)
     lines = [f"bridge {s['bridge']}: {s['dofs']} DOFs after constraints"]
     if "max_deck_deflection_m" in s:
@@ -98,7 +98,7 @@ def bridge_as_data(scenario: Scenario | Mapping[str, Any]) -> dict[str, Any]:
 
 def export_bridge(source: str, out: Path) -> int:
     """``trainbridge bridge export``: write the model as JSON (atomically)."""
-    scenario = sc.read(source)
+    scenario = sc.load(source)
     data = bridge_as_data(scenario)
     atomic_write_text(Path(out), json.dumps(data, indent=1))
     log.info("wrote %s", out)
@@ -117,7 +117,7 @@ def run(source: str, out: Path, method: str | None = None, allow_large: bool = F
     from .run import run_scenario
 
     check_out(out)  # before the scenario is even read: a bad --out costs nothing
-    scenario = sc.read(source)
+    scenario = sc.load(source)
     if method is not None:
         scenario = replace(scenario, solver=replace(scenario.solver, method=method))
     if reduction is not None:
@@ -147,7 +147,7 @@ def compare(source: str, out: Path, allow_large: bool = False) -> int:
     from .outdir import StagedFolder, check_out
 
     check_out(out)
-    scenario = sc.read(source)
+    scenario = sc.load(source)
     with StagedFolder(Path(out)) as stage:
         compare_methods(scenario, stage.path, fmu_dir=fmu_cache(), allow_large=allow_large)
         stage.commit()
@@ -200,7 +200,7 @@ def build_fmus(source: str, out: Path) -> int:
 
     from .fmu_system import scenario_system
 
-    ssp = build_system(scenario_system(sc.read(source)), Path(out))
+    ssp = build_system(scenario_system(sc.load(source)), Path(out))
     fmus = sorted(p.name for p in Path(out).glob("*.fmu"))
     sys.stdout.write(f"wrote {ssp} and {len(fmus)} FMUs: {', '.join(fmus)}\n")
     return 0

@@ -3,7 +3,8 @@
 Every problem is reported as one :class:`ScenarioError` naming the key path, the value and what
 was expected. :func:`validate` resolves a scenario into plain nested dicts with every default
 filled in (the *resolved* scenario, written back into each run's ``summary.json``);
-:func:`read` loads it as the typed :class:`~.spec.Scenario` that the runs and studies use.
+:func:`load` reads a scenario file and returns it typed, once, as the frozen
+:class:`~.spec.Scenario` that the runs and studies use.
 """
 from __future__ import annotations
 
@@ -41,7 +42,7 @@ from .schema import (
 from .spec import OutputSpec, ReductionSpec, Scenario, SolverSpec
 from .study_schema import validate_study
 
-__all__ = ["ScenarioError", "METHODS", "validate", "load", "read", "shipped_scenarios"]
+__all__ = ["ScenarioError", "METHODS", "validate", "load", "shipped_scenarios"]
 
 #: Largest scenario file read, bytes.
 MAX_SCENARIO_BYTES = 5_000_000
@@ -419,14 +420,32 @@ def shipped_scenarios() -> dict[str, Path]:
     return {Path(str(p)).stem: Path(str(p)) for p in folder.iterdir() if str(p).endswith(".toml")}
 
 
-def load(source: str | Path) -> dict:
-    """Load and validate a scenario file, or a shipped scenario by name (e.g. ``paper``).
+def load(source: str | Path) -> Scenario:
+    """Load, validate and type a scenario file, or a shipped scenario by name (e.g. ``paper``).
+
+    Parameters
+    ----------
+    source : str or Path
+        A TOML file, or the name of a shipped scenario (:func:`shipped_scenarios`). Relative
+        paths inside the file (a profile, FMU files) are taken from the file's folder.
+
+    Returns
+    -------
+    Scenario
+        The resolved scenario, typed once (:class:`~.spec.Scenario`); its :meth:`~.spec.Scenario.as_dict`
+        is :func:`validate`'s dict, the ``"scenario"`` of each run's ``summary.json``.
 
     Raises
     ------
     ScenarioError
         If the file is missing, not TOML, or invalid.
     """
+    data, folder = _parse(source)
+    return Scenario.of(validate(data, base_dir=folder))
+
+
+def _parse(source: str | Path) -> tuple[dict[str, Any], Path]:
+    """The parsed TOML of a scenario file (or a shipped scenario's) and the file's folder."""
     path = Path(source)
     if not path.exists():
         shipped = shipped_scenarios()
@@ -455,15 +474,5 @@ def load(source: str | Path) -> dict:
         raise ScenarioError("<file>", str(source), f"a readable file ({exc.strerror})") from None
     if not data:
         raise ScenarioError("<file>", str(source), "a scenario with at least a [bridge] table")
-    return validate(data, base_dir=path.parent)
+    return data, path.parent
 
-
-def read(source: str | Path) -> Scenario:
-    """:func:`load` a scenario and type it once (:class:`~.spec.Scenario`): what runs and studies use.
-
-    Raises
-    ------
-    ScenarioError
-        If the file is missing, not TOML, or invalid.
-    """
-    return Scenario.of(load(source))

@@ -1,16 +1,17 @@
 """The typed scenario: frozen dataclasses of a resolved scenario, its defaults in one place.
 
 :func:`.scenario.validate` checks a scenario file and resolves it into the nested dict written
-back into each run's ``summary.json``; :meth:`Scenario.of` types that dict once, and every
-module downstream reads attributes, never keys with defaults. :meth:`Scenario.as_dict` gives
-the resolved dict back, key for key and in the same order (the summary's ``"scenario"`` and the
-content a study's run ids hash). Every field is immutable and hashable, so a study derives its
-runs with :func:`dataclasses.replace` and caches what they share by value.
+back into each run's ``summary.json``; :meth:`Scenario.of` types that dict once
+(:func:`.scenario.load` does both for a file), and every module downstream reads attributes,
+never keys with defaults. :meth:`Scenario.as_dict` gives the resolved dict back, key for key
+and in the same order (the summary's ``"scenario"`` and the content a study's run ids hash). Every field is immutable and hashable, so a study derives its
+runs with :func:`dataclasses.replace` (:meth:`Scenario.with_solver`, :meth:`Scenario.with_train`)
+and caches what they share by value.
 """
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 #: The contact law of a scenario that names none (the paper's).
@@ -240,6 +241,28 @@ class Scenario:
         return cls(name=data["name"], gravity=data["gravity"], bridge=bridge, track=Entries.of(data["track"]),
                    solver=solver, output=output, fmus=fmus, train=_train_of(data.get("train")),
                    study=_study_of(data.get("study")))
+
+    def with_solver(self, **changes: Any) -> Scenario:
+        """This scenario with the given ``[solver]`` fields changed (:func:`dataclasses.replace`).
+
+        Parameters
+        ----------
+        **changes
+            Fields of :class:`SolverSpec`, e.g. ``dt`` (s) or ``acceleration``.
+        """
+        return replace(self, solver=replace(self.solver, **changes))
+
+    def with_train(self, **changes: Any) -> Scenario:
+        """This scenario with the given ``[train]`` fields changed, e.g. ``speed_kmh`` (km/h).
+
+        Raises
+        ------
+        ValueError
+            If the scenario has no train.
+        """
+        if self.train is None:
+            raise ValueError("a scenario without [train] has no train to change")
+        return replace(self, train=replace(self.train, **changes))
 
     def as_dict(self) -> dict[str, Any]:
         """The resolved scenario as :func:`.scenario.validate` returns it (keys in its order)."""

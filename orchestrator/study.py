@@ -30,7 +30,7 @@ from .errors import RunFailed, ScenarioError, classify
 from .executors import DaskCluster, LocalProcesses, StudyProgress
 from .inputs import input_digests
 from .io import atomic_write_text
-from .scenario import read
+from .scenario import load
 from .spec import DEFAULT_CONTACT, BridgeSpec, Entries, Scenario, TrainSpec
 from .study_rows import rows_of, write_csv
 
@@ -386,7 +386,7 @@ def resolve_study(source: str) -> Scenario:
     """
     if source == "paper" and not Path(source).exists():
         source = "paper_study"
-    scenario = read(source)
+    scenario = load(source)
     if scenario.study is None:
         raise ScenarioError("study", "<missing>", "a [study] table with [[study.groups]]")
     check_outputs(scenario)
@@ -470,7 +470,7 @@ def run_study(source: str | Scenario | Mapping[str, Any], out: Path, *, quick: b
     results, failures = execute(scenario, runs, out, workers=workers, scheduler=scheduler, fmu_dir=fmu_dir)
     rows = rows_of(results)
     write_csv(rows, out / "impact_factors.csv")
-    write_report(rows, out, scenario=scenario.as_dict(), quick=quick, failures=failures, wall_time_s=time.perf_counter() - t0)
+    write_report(rows, out, scenario=scenario, quick=quick, failures=failures, wall_time_s=time.perf_counter() - t0)
     sys.stdout.write(f"study: {len(results)}/{len(runs)} runs; wrote {out}/impact_factors.csv and {out}/report.html\n")
     if failures:
         raise RunFailed(failure_summary(failures, len(runs), out))

@@ -728,4 +728,4 @@ def test_defaults_iqn_imvj_for_the_engine_newton_for_scenarios():
     from trainbridge.orchestrator import scenario
 
     assert isinstance(CouplingEngine().acceleration, IQNIMVJ)
-    assert scenario.load("paper")["solver"]["acceleration"] == "newton"
+    assert scenario.load("paper").solver.acceleration == "newton"

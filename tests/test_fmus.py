@@ -5,7 +5,6 @@ beam with the Yang & Yau sprung mass, every vehicle FMU type, and the paper's br
 """
 from __future__ import annotations
 
-import copy
 import json
 import logging
 import shutil
@@ -14,6 +13,7 @@ import sys
 import textwrap
 import zipfile
 from contextlib import ExitStack
+from dataclasses import replace
 from ctypes import byref
 from pathlib import Path
 from types import SimpleNamespace
@@ -48,6 +48,7 @@ from trainbridge.orchestrator.factory import (
     train_specs,
 )
 from trainbridge.orchestrator.fmu_system import scenario_system
+from trainbridge.orchestrator.spec import Entries, FmuSpec, Scenario
 
 log = logging.getLogger(__name__)
 
@@ -60,21 +61,20 @@ SINE = {"kind": "sine", "amplitude": 0.0005, "wavelength": 6.25}
 WHEEL = dict(SPRUNG, wheel_mass=1500.0)  # the same car on a heavy wheelset, kg
 
 
-def beam_scenario(name: str = "beam", vehicles=(SPRUNG,), irregularity=SINE) -> dict:
-    return sc.validate({"name": name, "bridge": BEAM, "train": {"speed_kmh": 100.0, "vehicles": list(vehicles)},
-                        "track": {"irregularity": irregularity}, "solver": {"dt": H}})
+def beam_scenario(name: str = "beam", vehicles=(SPRUNG,), irregularity=SINE) -> Scenario:
+    return Scenario.of(sc.validate({"name": name, "bridge": BEAM, "train": {"speed_kmh": 100.0, "vehicles": list(vehicles)},
+                        "track": {"irregularity": irregularity}, "solver": {"dt": H}}))
 
 
-def train_instances(scenario: dict, consist: bool = True) -> list[B.VehicleInstance]:
-    """The vehicle instances of a resolved scenario's train (as ``fmu_inputs`` gives them, no bridge)."""
-    t, user = scenario["train"], scenario.get("fmus") or {}
-    return B.vehicle_instances(train_specs(scenario), make_train(scenario), speed=float(t["speed_kmh"]) / 3.6,
-                               start_x=t["start_x"], dt=scenario["solver"]["dt"],
-                               external_models=set(user.get("vehicles") or {}),
-                               pinned_names=set(user.get("parameters") or {}), consist=consist)
+def train_instances(scenario: Scenario, consist: bool = True) -> list[B.VehicleInstance]:
+    """The vehicle instances of a scenario's train (as ``fmu_inputs`` gives them, no bridge)."""
+    t, user = scenario.train, scenario.fmus
+    return B.vehicle_instances(train_specs(scenario), make_train(scenario), speed=float(t.speed_kmh) / 3.6,
+                               start_x=t.start_x, dt=scenario.solver.dt, external_models=set(user.vehicles.keys()),
+                               pinned_names=set(user.parameters.keys()), consist=consist)
 
 
-def coupled_reference(scenario: dict):
+def coupled_reference(scenario: Scenario):
     bridge, _ = make_bridge(scenario)
     return solve_coupled(bridge, make_train(scenario), make_track(scenario, bridge), make_passage(scenario),
                          monitored_responses(scenario, bridge), CoupledOptions(dt=H))
@@ -366,7 +366,7 @@ def test_vehicle_instances_of_the_paper_train():
     for consist in (False, True):
         inst = train_instances(scenario, consist=consist)
         assert [k for i in inst for k in i.slots] == list(range(1, train.n_axles + 1))
-        assert {i.parameters["damping_case"] for i in inst} == {scenario["train"]["damping_case"]}
+        assert {i.parameters["damping_case"] for i in inst} == {scenario.train.damping_case}
         first = [i.slots[0] - 1 for i in inst]
         assert np.allclose([i.parameters["x0"] for i in inst], -train.axle_offsets[first])
         assert all(i.model == "car_10dof" for i in inst) and len({i.name for i in inst}) == len(inst)
@@ -397,10 +397,10 @@ def test_consists_group_only_identical_coupled_cars():
     assert [k for i in inst for k in i.slots] == list(range(1, train.n_axles + 1))
     x0 = {i.name: i.parameters["x0"] for i in train_instances(scenario, consist=False)}
     assert [i.parameters["x0"] for i in inst] == [x0[i.name.split("_")[0]] for i in inst]  # the first car's
-    scenario["fmus"] = {"vehicles": {}, "parameters": {"vehicle12": {"g": 9.8}}}  # addressed by name
-    assert [i.name for i in train_instances(scenario)][-2:] == ["vehicle11", "vehicle12"]
-    scenario["fmus"] = {"vehicles": {"car_10dof": "their.fmu"}}  # a user FMU carries one vehicle
-    assert {i.n_cars for i in train_instances(scenario) if i.model == "car_10dof"} == {1}
+    pinned = replace(scenario, fmus=FmuSpec(parameters=Entries.of({"vehicle12": {"g": 9.8}})))  # addressed by name
+    assert [i.name for i in train_instances(pinned)][-2:] == ["vehicle11", "vehicle12"]
+    user = replace(scenario, fmus=FmuSpec(vehicles=Entries.of({"car_10dof": "their.fmu"})))  # one vehicle an FMU
+    assert {i.n_cars for i in train_instances(user) if i.model == "car_10dof"} == {1}
 
 
 # ------------------------------------------------------------------------------ built FMUs
@@ -497,7 +497,7 @@ def test_an_iterative_run_builds_the_bridge_and_the_train_once(built, monkeypatc
     counting(MB, "linearise")
     counting(MV, "vehicle_from_spec")
     before = {p.name: p.stat().st_mtime_ns for p in built.out.glob("*.fmu")}
-    faster = dict(built.scenario, train=dict(built.scenario["train"], speed_kmh=140.0))
+    faster = built.scenario.with_train(speed_kmh=140.0)
     run_cosimulation(faster, "iterative", fmu_dir=built.out)  # another speed: the same FMUs
     assert calls == {"solve_dead_load": 0, "linearise": 1, "vehicle_from_spec": 1}  # no cables: no dead-load solve
     assert {p.name: p.stat().st_mtime_ns for p in built.out.glob("*.fmu")} == before
@@ -622,7 +622,7 @@ def test_consist_steps_bitwise_like_single_car_fmus(built, open_fmu):
     assert first.tobytes() == second.tobytes() == third.tobytes()
 
 
-def _paper_master(scenario: dict, system: B.SystemInputs, out: Path, consist: bool, n_steps: int):
+def _paper_master(scenario: Scenario, system: B.SystemInputs, out: Path, consist: bool, n_steps: int):
     from trainbridge.orchestrator.cosim import coupling_config
     from trainbridge.orchestrator.master import Instance as MInstance
     from trainbridge.orchestrator.master import Master, MasterOptions, System
@@ -632,17 +632,16 @@ def _paper_master(scenario: dict, system: B.SystemInputs, out: Path, consist: bo
                                                 I.bridge_parameter_values(H, system.train.m_w, fmus.n_slots)),
                     vehicles=[MInstance(v.name, fmus.fmu(v), v.parameters) for v in fmus.instances],
                     axles=[len(v.slots) for v in fmus.instances], responses=["moment_G", "deflection_M"])
-    cfg = coupling_config(scenario["solver"], "iterative", system.train.static_loads, 1e-3)
+    cfg = coupling_config(scenario.solver, "iterative", system.train.static_loads, 1e-3)
     return fmus, Master(master, cfg, MasterOptions(dt=H, t_end=n_steps * H)).run()
 
 
 @pytest.mark.integration
 def test_master_gives_the_same_run_with_consists_and_single_cars(built):
-    scenario = sc.load("paper")
-    scenario["train"]["start_x"] = 330.0  # the whole train on the deck from the start
+    scenario = sc.load("paper").with_train(start_x=330.0)  # the whole train on the deck from the start
     # equal iteration counts need an acceleration insensitive to the last bit of the positions
     # (IQN-IMVJ's counts in this start transient change with it)
-    scenario["solver"]["acceleration"] = "iqn-ils"
+    scenario = scenario.with_solver(acceleration="iqn-ils")
     system = scenario_system(scenario)
     fmus_c, consist = _paper_master(scenario, system, built.out, True, 20)
     fmus_s, single = _paper_master(scenario, system, built.out, False, 20)
@@ -856,14 +855,13 @@ def test_master_falls_back_from_newton_for_a_vehicle_fmu_without_jacobians(wheel
     # the master binds every parameter of the shipped FMU's interface, the step size too
     fmu = build_script_fmu(third_party_sprung_mass(step_parameter=True), tmp_path / "third_party_sprung_mass.py",
                            tmp_path)
-    s = copy.deepcopy(wheel.scenario)
-    s["solver"].update(method="iterative", acceleration="newton")
-    s["fmus"] = {"vehicles": {"sprung_mass": str(fmu)}, "parameters": {}}
-    out = run_cosimulation(s, "iterative", fmu_dir=tmp_path / "cache")
+    s = wheel.scenario.with_solver(method="iterative", acceleration="newton")
+    user = replace(s, fmus=FmuSpec(vehicles=Entries.of({"sprung_mass": str(fmu)})))
+    out = run_cosimulation(user, "iterative", fmu_dir=tmp_path / "cache")
     assert out.coupling.acceleration == "iqn-imvj"
     ref = wheel.reference
     assert np.abs(out.contact - ref.contact).max() / np.abs(ref.contact).max() < 1e-6
-    s.pop("fmus")  # the shipped FMUs offer the Jacobians: Newton, two iterations a step
+    # the shipped FMUs offer the Jacobians: Newton, two iterations a step
     own = run_cosimulation(s, "iterative", fmu_dir=tmp_path / "cache")
     assert own.coupling.acceleration == "newton" and set(own.coupling.iterations[1:]) == {2}
     assert np.abs(own.contact - ref.contact).max() / np.abs(ref.contact).max() < 1e-6
@@ -1135,14 +1133,13 @@ def test_cli_builds_the_system(tmp_path):
 
 
 BUILD_AFTER_RUN = r'''
-import copy, sys
+import sys
 from pathlib import Path
 from trainbridge.orchestrator import scenario as sc
 from trainbridge.orchestrator.cosim import run_cosimulation
 s = sc.load(sys.argv[1])
 run_cosimulation(s, "iterative", fmu_dir=Path(sys.argv[2]))
-s = copy.deepcopy(s)
-s["train"]["speed_kmh"] = float(sys.argv[3])  # another role: new FMUs, built after FMUs have run here
+s = s.with_train(speed_kmh=float(sys.argv[3]))  # another role: new FMUs, built after FMUs have run here
 print(run_cosimulation(s, "iterative", fmu_dir=Path(sys.argv[2])).n_steps)
 '''
 

@@ -44,8 +44,7 @@ def exported(fmu_cache):
 
     def of(case: str):
         if case not in done:
-            s = sc.load(DATA / f"{case}.toml")
-            s["solver"]["dt"] = 0.005
+            s = sc.load(DATA / f"{case}.toml").with_solver(dt=0.005)
             out = fmu_cache / f"generic_{case}"
             out.mkdir(exist_ok=True)
             done[case] = simulate(s, "coupled"), build_system(scenario_system(s), out)

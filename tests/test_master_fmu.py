@@ -1,6 +1,7 @@
 """The iterative FMI master (real FMUs) against the coupled solver, and strong coupling."""
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -37,15 +38,13 @@ def check_same(s, fmu_dir, tol=1e-6):
 
 @pytest.mark.parametrize("name", ["sprung", "heavy_mass", "locomotive_beam"])
 def test_iterative_reproduces_coupled(name, fmu_dir):
-    s = sc.load(DATA / f"{name}.toml")
-    s["solver"]["acceleration"] = "iqn-ils"
+    s = sc.load(DATA / f"{name}.toml").with_solver(acceleration="iqn-ils")
     check_same(s, fmu_dir)
 
 
 def test_paper_train_on_paper_bridge(fmu_dir):
-    s = sc.load("paper")
-    s["train"]["speed_kmh"] = 200.0  # the shortest passage of the study
-    s["solver"].update(tolerance=1e-10, max_iterations=100)
+    s = sc.load("paper").with_train(speed_kmh=200.0)  # the shortest passage of the study
+    s = s.with_solver(tolerance=1e-10, max_iterations=100)
     c = check_same(s, fmu_dir)
     assert c["iterations_mean"] < 10
 
@@ -56,20 +55,18 @@ def test_heavy_wheel_mass_converges_without_acceleration(fmu_dir):
     converges, in one iteration (a moving mass puts a constant force on its wheelset)."""
     s = sc.load(DATA / "heavy_mass.toml")
     for acc in ("none", "aitken", "iqn-ils"):
-        s["solver"].update(acceleration=acc, max_iterations=30)
-        c = check_same(s, fmu_dir)
+        c = check_same(s.with_solver(acceleration=acc, max_iterations=30), fmu_dir)
         assert c["iterations_max"] <= 2
 
 
 def test_jacobi_reaches_the_same_fixed_point(fmu_dir):
-    s = sc.load(DATA / "sprung.toml")
-    s["solver"].update(scheme="jacobi", acceleration="iqn-ils", tolerance=1e-9)
+    s = sc.load(DATA / "sprung.toml").with_solver(scheme="jacobi", acceleration="iqn-ils", tolerance=1e-9)
     check_same(s, fmu_dir)
 
 
 def test_nonconvergence_policy_accept_records_steps(fmu_dir):
-    s = sc.load(DATA / "sprung.toml")
-    s["solver"].update(acceleration="constant", relaxation=0.3, max_iterations=2, on_nonconvergence="accept")
+    s = sc.load(DATA / "sprung.toml").with_solver(acceleration="constant", relaxation=0.3, max_iterations=2,
+                                                  on_nonconvergence="accept")
     coupling = run_cosimulation(s, "iterative", fmu_dir=fmu_dir).coupling.as_dict()
     assert coupling["nonconverged_steps"] > 0
     assert coupling["iterations_max"] == 2
@@ -121,7 +118,7 @@ def test_run_and_compare_commands(tmp_path, monkeypatch, fmu_dir):
 
 def test_spare_contact_slots_carry_nothing(fmu_dir):
     s = sc.load(DATA / "sprung.toml")
-    s["fmus"]["slots"] = 3  # a bridge FMU with more slots than the train has axles
+    s = replace(s, fmus=replace(s.fmus, slots=3))  # a bridge FMU with more slots than the train has axles
     check_same(s, fmu_dir)
 
 
@@ -136,11 +133,11 @@ def test_saved_states_do_not_accumulate(fmu_dir):
     run_cosimulation(s, "iterative", fmu_dir=fmu_dir)  # builds and loads the FMUs once
     grown = []
     for tail in (0.0, 1.0):  # 0.93 s of passage, then 1 s more: about 1000 more steps
-        s["solver"]["tail"] = tail
+        run = s.with_solver(tail=tail)
         gc.collect()
         tracemalloc.start()
         base = tracemalloc.get_traced_memory()[0]
-        h = run_cosimulation(s, "iterative", fmu_dir=fmu_dir)
+        h = run_cosimulation(run, "iterative", fmu_dir=fmu_dir)
         gc.collect()
         grown.append((tracemalloc.get_traced_memory()[0] - base, h.n_steps))
         tracemalloc.stop()

@@ -134,8 +134,8 @@ def paper_runs(paper_bridge_model):
     bridge, _ = paper_bridge_model
     args = (bridge, factory.make_train(sc), factory.make_track(sc, bridge), factory.make_passage(sc),
             factory.monitored_responses(sc, bridge))
-    fe = solve_coupled(*args, CoupledOptions(dt=sc["solver"]["dt"]))
-    modal = solve_coupled(*args, CoupledOptions(dt=sc["solver"]["dt"], reduction=Reduction("modal")))
+    fe = solve_coupled(*args, CoupledOptions(dt=sc.solver.dt))
+    modal = solve_coupled(*args, CoupledOptions(dt=sc.solver.dt, reduction=Reduction("modal")))
     return fe, modal
 
 

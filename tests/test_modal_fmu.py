@@ -151,10 +151,9 @@ def test_iterative_master_reproduces_the_coupled_modal_run(reduction, fmu_dir):
 def test_paper_train_on_the_modal_paper_bridge(fmu_dir):
     """The Eurocode cutoff (53 modes) with the static correction, at 200 km/h (measured: contact
     forces to 1.4e-7, responses to 2e-9)."""
-    s = sc.load("paper")
-    s["train"]["speed_kmh"] = 200.0  # the shortest passage of the study
-    s["solver"].update(tolerance=1e-10, max_iterations=100)
-    s["bridge"]["reduction"] = sprung()["bridge"]["reduction"]  # the Eurocode cutoff, corrected
+    s = sc.load("paper").with_train(speed_kmh=200.0)  # the shortest passage of the study
+    s = s.with_solver(tolerance=1e-10, max_iterations=100)
+    s = sc.set_reduction(s, "modal")  # the Eurocode cutoff, corrected
     c = MF.check_same(s, fmu_dir)
     assert c["iterations_mean"] < 10
 

@@ -251,8 +251,7 @@ def test_the_estimated_steps_are_the_solvers(tmp_path):
     from trainbridge.orchestrator.run import simulate
 
     for speed in (60.0, 100.0):
-        s = sc.load(write(tmp_path, speed=speed))
-        s["solver"]["tail"] = 0.37
+        s = sc.load(write(tmp_path, speed=speed)).with_solver(tail=0.37)
         need = budget.estimate(s)
         assert need.steps == simulate(s).n_steps
         assert need.axles == 4 and need.dofs == 27 and need.deck_dofs == 18
@@ -266,7 +265,7 @@ def test_the_estimated_steps_are_the_solvers(tmp_path):
 def test_long_runs_are_refused_naming_the_key_unless_allowed(tmp_path, change, key):
     s = sc.load(write(tmp_path))
     for table, values in change.items():
-        s[table].update(values)
+        s = s.with_solver(**values) if table == "solver" else s.with_train(**values)
     need = budget.estimate(s)
     with pytest.raises(ScenarioError) as err:
         budget.check(s, need)

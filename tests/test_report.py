@@ -7,7 +7,9 @@ import re
 
 import pytest
 
+from trainbridge.orchestrator import scenario as sc
 from trainbridge.orchestrator.report import MODEL_RESPONSES, TABLE4_PAPER, TABLE5_PAPER, write_report
+from trainbridge.orchestrator.spec import Scenario
 from trainbridge.orchestrator.study import rows_of
 
 SPEEDS = [float(v) for v in range(0, 201, 5)]
@@ -18,9 +20,10 @@ PAPER_FINDINGS = ("side_spans_high", "tower_moderate", "short_cables", "deflecti
 PAPER_FIGS = [f"fig{n:02d}.png" for n in (5, 6, 7, 8, 9, 10, 11, 12, 14, 15, 16, 17)]
 MODEL_FACTORS = {"car_10dof": 1.0, "moving_force_4axle": 0.4, "moving_mass_4axle": 0.5, "sprung_4axle": 0.9,
                  "sprung_2axle": 1.3}
-SCENARIO = {"name": "synthetic", "solver": {"dt": 0.005, "integrator": "newmark"},
-            "study": {"dt": None, "groups": [{"name": "g", "damping_cases": [1, 2, 3], "trains": ["paper"],
-                                              "models": ["car_10dof"], "methods": ["coupled"]}]}}
+SCENARIO = Scenario.of(sc.validate({
+    "name": "synthetic", "bridge": {"preset": "paper"}, "solver": {"dt": 0.005, "integrator": "newmark"},
+    "study": {"groups": [{"name": "g", "speeds_kmh": SPEEDS, "damping_cases": [1, 2, 3], "trains": ["paper"],
+                          "models": ["car_10dof"], "methods": ["coupled"]}]}}))
 
 
 def bump(a: float, v: float, peak: float, width: float = 15.0) -> float:
@@ -237,6 +240,10 @@ def test_html_links_every_png_and_tables(full):
         assert f'<table id="{t}">' in page and f'href="{t}.md"' in page
     assert "Findings" in page and "agrees" in page
     assert "No run failed." in page
+    # what was run, from the study's scenario
+    assert "<li><b>Scenario:</b> synthetic</li>" in page
+    assert "<li><b>Time step:</b> 0.005 s, integrator newmark</li>" in page
+    assert ("<li>g: damping cases 1, 2, 3; trains paper; models car_10dof; methods coupled</li>") in page
 
 
 def test_baseline_findings_agree(full):

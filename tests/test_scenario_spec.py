@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import pickle
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -26,15 +27,15 @@ BEAM = {"bridge": {"preset": "simple_beam", "span": 20.0, "elements": 6, "E": 3.
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
 def test_the_typed_scenario_gives_the_resolved_one_back_key_for_key_and_in_order(path):
-    resolved = sc.load(path)
-    typed = Scenario.of(resolved)
+    resolved = sc.validate(tomllib.loads(path.read_text()), path.parent)
+    typed = sc.load(path)
     assert json.dumps(typed.as_dict()) == json.dumps(resolved)  # what summary.json and the run ids hold
-    assert Scenario.of(typed) is typed
+    assert typed == Scenario.of(resolved) and Scenario.of(typed) is typed
     assert pickle.loads(pickle.dumps(typed)) == typed and hash(typed) == hash(Scenario.of(resolved))
 
 
 def test_the_typed_scenario_is_frozen():
-    s = sc.read("paper")
+    s = sc.load("paper")
     with pytest.raises(dataclasses.FrozenInstanceError):
         s.solver.dt = 0.001
     with pytest.raises(dataclasses.FrozenInstanceError):
@@ -48,7 +49,7 @@ def test_the_defaults_are_those_of_the_dataclasses():
 
 
 def test_a_study_run_shares_what_it_does_not_change():
-    study = sc.read(str(DATA / "small_study.toml"))
+    study = sc.load(str(DATA / "small_study.toml"))
     spec = next(r for r in expand(study) if r["speed_kmh"] > 0)
     run = run_scenario_of(study, spec)
     assert run.study is None and run.track is study.track and run.fmus is study.fmus  # no copy
@@ -57,8 +58,19 @@ def test_a_study_run_shares_what_it_does_not_change():
     assert study.study is not None  # the study's own scenario is untouched
 
 
+def test_a_variant_changes_only_its_fields():
+    s = sc.load("paper")
+    v = s.with_solver(dt=0.001, tail=0.5).with_train(speed_kmh=200.0)
+    assert (v.solver.dt, v.solver.tail, v.train.speed_kmh) == (0.001, 0.5, 200.0)
+    assert dataclasses.replace(v.solver, dt=s.solver.dt, tail=s.solver.tail) == s.solver
+    assert dataclasses.replace(v.train, speed_kmh=s.train.speed_kmh) == s.train
+    assert v.bridge is s.bridge and v.track is s.track and s.solver.dt == 0.005  # the loaded one is untouched
+    with pytest.raises(ValueError, match="without \\[train\\]"):
+        Scenario.of(sc.validate({"bridge": BEAM["bridge"]})).with_train(speed_kmh=100.0)
+
+
 def test_set_contact_and_set_reduction_return_a_new_scenario():
-    s = sc.read(str(DATA / "small_study.toml"))
+    s = sc.load(str(DATA / "small_study.toml"))
     uni = sc.set_contact(s, "unilateral")
     assert uni.solver.contact == "unilateral" and {g.contacts for g in uni.study.groups} == {("unilateral",)}
     assert s.solver.contact == "bilateral" and "contact" not in s.as_dict()["solver"]

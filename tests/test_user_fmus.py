@@ -9,6 +9,7 @@ import re
 import shutil
 import subprocess
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,7 @@ from trainbridge.orchestrator.archive import UnpackCache, declared_size
 from trainbridge.orchestrator.cosim import run_cosimulation
 from trainbridge.orchestrator.errors import FMUError, classify
 from trainbridge.orchestrator.fmu_checks import FMUCheckError, library_path, variable_problems, vehicle_requirements
+from trainbridge.orchestrator.spec import Entries, FmuSpec, Scenario
 
 DATA = Path(__file__).parent / "data" / "master"
 pytestmark = pytest.mark.integration
@@ -63,14 +65,15 @@ def loads(monkeypatch) -> list:
     return made
 
 
-def scenario(fmu: Path | None, n_vehicles: int = 1, dt: float = 0.001) -> dict:
-    s = sc.load(DATA / "sprung.toml")
-    s["solver"].update(dt=dt, acceleration="iqn-ils")
-    s["train"]["vehicles"] = s["train"]["vehicles"][:1] * n_vehicles
+def scenario(fmu: Path | None, n_vehicles: int = 1, dt: float = 0.001) -> Scenario:
+    """``sprung.toml`` with ``n_vehicles`` of its sprung masses (10 m apart) and ``fmu`` the sprung mass's FMU
+    (not checked here: the runs check it)."""
+    s = sc.load(DATA / "sprung.toml").with_solver(dt=dt, acceleration="iqn-ils")
+    car = s.train.vehicles[0]
     if n_vehicles > 1:  # the second sprung mass 10 m behind the first
-        s["train"]["vehicles"] = [dict(v, length=10.0) for v in s["train"]["vehicles"]]
-    s["fmus"] = {"vehicles": {"sprung_mass": str(fmu)} if fmu else {}, "parameters": {}, "slots": None}
-    return s
+        car = Entries.of(dict(car.as_dict(), length=10.0))
+    s = s.with_train(vehicles=(car,) * n_vehicles)
+    return replace(s, fmus=FmuSpec(vehicles=Entries.of({"sprung_mass": str(fmu)} if fmu else {})))
 
 
 def edited(src: Path, dst: Path, edit) -> Path:

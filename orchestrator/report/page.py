@@ -5,6 +5,7 @@ import html
 from collections.abc import Sequence
 from typing import Any
 
+from ..spec import Scenario
 from .data import StudyData
 from .figures import FigureOut
 from .findings import Finding
@@ -34,18 +35,19 @@ def _e(x: Any) -> str:
     return html.escape(str(x))
 
 
-def html_run_summary(data: StudyData, scenario: dict, quick: bool, failures: Sequence[dict], wall_time_s: float) -> str:
-    """The "what was run" section."""
+def html_run_summary(data: StudyData, scenario: Scenario, quick: bool, failures: Sequence[dict],
+                     wall_time_s: float) -> str:
+    """The "what was run" section: the study's scenario, its runs, step and groups."""
     n_sep, n_flags = data.all_separations()
-    solver = scenario.get("solver", {}) or {}
-    study = scenario.get("study", {}) or {}
+    solver, study = scenario.solver, scenario.study
+    dt = study.dt if study is not None and study.dt is not None else solver.dt  # s, the study's or the scenario's
     items = [
-        ("Scenario", scenario.get("name", "?")),
+        ("Scenario", scenario.name),
         ("Runs", f"{data.n_runs} with results, {len(failures)} failed"),
         ("Speeds", describe_speeds(data.speeds)),
         ("Quick (--quick)", "yes: coarse speed grid" if quick else "no"),
         ("Methods", f"{', '.join(data.methods)} (tables and figures use {data.primary})" if data.primary else "none"),
-        ("Time step", f"{study.get('dt') or solver.get('dt', '?')} s, integrator {solver.get('integrator', '?')}"),
+        ("Time step", f"{dt} s, integrator {solver.integrator}"),
         ("Wall time", f"{wall_time_s:.1f} s ({hms(wall_time_s)})"),
         ("Wheel-rail separation", f"in {n_sep} of {n_flags} runs"),
     ]
@@ -53,12 +55,11 @@ def html_run_summary(data: StudyData, scenario: dict, quick: bool, failures: Seq
     if quick:
         out.append(f'<p class="quick">{_e(quick_note(data.speeds))}</p>')
     out.append("<ul>" + "".join(f"<li><b>{_e(k)}:</b> {_e(v)}</li>" for k, v in items) + "</ul>")
-    groups = study.get("groups") or []
+    groups = study.groups if study is not None else ()
     if groups:
         out.append("<p>Groups:</p><ul>" + "".join(
-            f"<li>{_e(g.get('name'))}: damping cases {_e(_join(g.get('damping_cases')))}; trains "
-            f"{_e(_join(g.get('trains')))}; models {_e(_join(g.get('models')))}; methods {_e(_join(g.get('methods')))}</li>"
-            for g in groups) + "</ul>")
+            f"<li>{_e(g.name)}: damping cases {_e(_join(g.damping_cases))}; trains {_e(_join(g.trains))}; "
+            f"models {_e(_join(g.models))}; methods {_e(_join(g.methods))}</li>" for g in groups) + "</ul>")
     out.append(html_failures(failures))
     return "\n".join(out)
 
@@ -104,7 +105,7 @@ def html_findings(findings: Sequence[Finding]) -> str:
             "<ul>" + "".join(items) + "</ul>")
 
 
-def render_html(*, data: StudyData, scenario: dict, quick: bool, failures: Sequence[dict], wall_time_s: float,
+def render_html(*, data: StudyData, scenario: Scenario, quick: bool, failures: Sequence[dict], wall_time_s: float,
                 tables: Sequence[Table], figures: Sequence[FigureOut], findings: Sequence[Finding],
                 extra_files: Sequence[str]) -> str:
     """The whole ``report.html`` (self-contained: inline style, relative links)."""

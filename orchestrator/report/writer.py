@@ -6,6 +6,7 @@ import logging
 from pathlib import Path
 
 from ..io import atomic_write_text
+from ..spec import Scenario
 from .data import StudyData
 from .figures import remove_stale, write_figures
 from .findings import compute_findings, findings_document
@@ -16,7 +17,7 @@ from .tables import build_tables
 log = logging.getLogger(__name__)
 
 
-def write_report(rows: list[dict], out: Path, *, scenario: dict, quick: bool, failures: list[dict],
+def write_report(rows: list[dict], out: Path, *, scenario: Scenario, quick: bool, failures: list[dict],
                  wall_time_s: float) -> None:
     """Write the tables, figures, findings and ``report.html`` of a study into ``out``.
 
@@ -26,8 +27,8 @@ def write_report(rows: list[dict], out: Path, *, scenario: dict, quick: bool, fa
         Long-format rows of :func:`study_rows.rows_of` (one per run and response).
     out : Path
         Output folder (created if needed).
-    scenario : dict
-        The resolved study scenario.
+    scenario : Scenario
+        The study's scenario (its name, step, integrator and groups are named in the page).
     quick : bool
         The study ran on the coarse ``--quick`` speed grid (said in the page and tables).
     failures : list of dict
