@@ -219,8 +219,7 @@ class CoupledSolver:
         self.coef = ContactCoefficients.of(self.veh, passage.speed, self.op.ca, self.op.cv)
         self._B = self.coef.stacked
         self.recorder = ResponseRecorder(bridge, responses, self.op)
-        duration = passage.duration(train, bridge.x_range[1])
-        self.n_steps = int(np.floor(duration / h + 1e-9)) + 1  # the last axle ends strictly past the deck end
+        self.n_steps = passage.n_steps(train, bridge.x_range[1], h)  # the last axle ends strictly past the deck end
         self._eye = np.eye(train.n_axles)
         self._H = np.empty((self.op.n_dd + 1, 3))  # d*, hv, ha on the window (reused buffer)
         self._compiled = self._compiled_arguments() if options.kernel == "compiled" else None
