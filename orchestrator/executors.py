@@ -127,8 +127,33 @@ def worker_death(exc: BrokenProcessPool, processes: list) -> str:
     return f"the worker process computing it died ({cause[-1] if cause else exc})"
 
 
+#: Time to reach a Dask scheduler where the Dask configuration sets none (Dask's own default,
+#: 30 s, is long to wait for a mistyped address).
+SCHEDULER_CONNECT_TIMEOUT = "10s"
+#: The Dask setting of the time to wait for a connection.
+CONNECT_TIMEOUT_KEY = "distributed.comm.timeouts.connect"
+
+
+def scheduler_connect_timeout() -> str:
+    """How long to wait for the scheduler of ``--scheduler``, as Dask writes durations (``"10s"``).
+
+    Dask's ``distributed.comm.timeouts.connect`` where the Dask configuration sets it (a YAML
+    file, ``DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=60s``, :func:`dask.config.set`), else
+    :data:`SCHEDULER_CONNECT_TIMEOUT` (10 s); a setting equal to Dask's own default counts as none.
+    """
+    import dask.config
+
+    value = dask.config.get(CONNECT_TIMEOUT_KEY)
+    shipped = dask.config.get(CONNECT_TIMEOUT_KEY, None, config=dask.config.merge(*dask.config.defaults))
+    return SCHEDULER_CONNECT_TIMEOUT if value == shipped else value
+
+
 class DaskCluster:
-    """Runs on an existing Dask distributed cluster (``--scheduler ADDRESS``)."""
+    """Runs on an existing Dask distributed cluster (``--scheduler ADDRESS``).
+
+    The scheduler must answer within :func:`scheduler_connect_timeout` (10 s unless the Dask
+    configuration says otherwise).
+    """
 
     def __init__(self, address: str):
         try:
@@ -136,7 +161,7 @@ class DaskCluster:
         except ImportError:
             raise ScenarioError("--scheduler", address, "dask[distributed] installed (pip install 'trainbridge[dask]')") from None
         try:
-            self.client = Client(address, timeout="10s")
+            self.client = Client(address, timeout=scheduler_connect_timeout())
         except Exception as exc:
             raise ScenarioError("--scheduler", address, f"a reachable Dask scheduler ({exc})") from None
 

@@ -109,8 +109,26 @@ def test_dask_cluster_gives_the_same_numbers(tmp_path):
 
 
 def test_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
-    assert main(["study", SMALL, "--out", str(tmp_path / "x"), "--scheduler", "tcp://127.0.0.1:1"]) == 2
-    assert "--scheduler" in capsys.readouterr().err
+    dask = pytest.importorskip("dask")
+    pytest.importorskip("dask.distributed")
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):  # not the users' 10 s
+        assert main(["study", SMALL, "--out", str(tmp_path / "x"), "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    err = capsys.readouterr().err
+    assert "--scheduler" in err and "a reachable Dask scheduler" in err
+
+
+def test_the_scheduler_connect_timeout_is_dasks_setting_else_ten_seconds():
+    dask = pytest.importorskip("dask")
+    pytest.importorskip("dask.distributed")
+    from trainbridge.orchestrator.executors import scheduler_connect_timeout
+
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        assert scheduler_connect_timeout() == "1s"
+    with dask.config.set({"distributed.comm.timeouts.connect": "45s"}):
+        assert scheduler_connect_timeout() == "45s"
+    shipped = dask.config.merge(*dask.config.defaults)["distributed"]["comm"]["timeouts"]["connect"]
+    with dask.config.set({"distributed.comm.timeouts.connect": shipped}):
+        assert scheduler_connect_timeout() == "10s"
 
 
 def test_a_study_run_keeping_only_extremes_gives_the_impact_factors_of_every_step():
