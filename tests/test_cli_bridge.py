@@ -1,4 +1,4 @@
-"""CLI commands of the bridge model: modes, export, and bad input."""
+"""CLI commands of the bridge model: modes, export, and bad input (``modes paper``: tests/test_bridge_model.py)."""
 from __future__ import annotations
 
 import json
@@ -19,12 +19,6 @@ I = 2.9
 A = 1.0
 mass_per_length = 2303.0
 """
-
-
-def test_modes_paper(capsys):
-    assert main(["modes", "paper", "--count", "3"]) == 0
-    out = capsys.readouterr().out
-    assert "cable tensions" in out and "   3 " in out
 
 
 def test_modes_simple_beam(tmp_path, capsys):

@@ -44,13 +44,21 @@ def test_static_envelope_of_a_moving_force_is_the_closed_form():
     assert I_["deflection:mid"]["I"] == pytest.approx(0.2) and I_["moment:mid"]["I"] == pytest.approx(0.1)
 
 
-def test_zero_speed_is_static_and_impact_grows_with_speed():
+def test_zero_speed_is_static_and_the_cars_midspan_impact_grows_from_60_to_120_kmh():
+    """At rest R_d = R_s (I = 0), the static envelope of the moving runs. Moving, the 10-DOF car's
+    mid-span I grows from 60 to 120 km/h (measured: deflection 0.020 -> 0.157, moment 0.035 ->
+    0.215): the rail's 11.5 m sine shakes the car at 1.4 Hz, then 2.9 Hz, nearer the beam's
+    first mode (about 4.6 Hz). Not a law of speed: in this study the quarter-point moment and
+    the moving forces' I fall between the same speeds."""
     sc = resolve_study(SMALL)
     runs = {(r["speed_kmh"], r["model"]): r for r in expand(sc)}
-    r0 = run_one(sc, runs[(0.0, "car_10dof")])
-    assert all(v["I"] == 0.0 for v in r0["results"].values())
-    r = run_one(sc, runs[(120.0, "car_10dof")])
-    assert all(np.isfinite(v["I"]) for v in r["results"].values())
+    r0, slow, fast = (run_one(sc, runs[(v, "car_10dof")])["results"] for v in (0.0, 60.0, 120.0))
+    assert set(r0) == set(fast) == {"deflection:mid", "moment:mid", "deflection:q", "moment:q"}
+    for key, at_rest in r0.items():
+        assert at_rest["I"] == 0.0 and at_rest["R_d"] == at_rest["R_s"] == fast[key]["R_s"] > 0, key
+        assert fast[key]["R_d"] > fast[key]["R_s"] and slow[key]["R_d"] > slow[key]["R_s"], key
+    for key in ("deflection:mid", "moment:mid"):
+        assert fast[key]["I"] > 2 * slow[key]["I"] > 0, key
 
 
 def test_study_writes_outputs_and_resumes_identically(tmp_path, capsys):
@@ -60,7 +68,17 @@ def test_study_writes_outputs_and_resumes_identically(tmp_path, capsys):
     n_runs = len(expand(resolve_study(SMALL)))
     assert len({r["run_id"] for r in rows}) == n_runs
     assert {"R_d", "R_s", "I", "speed_kmh", "damping_case", "train", "model", "method", "separation"} <= set(rows[0])
-    assert (out / "report.html").is_file()
+    page = (out / "report.html").read_text()
+    assert "<h1>Impact study of a cable-stayed bridge under railway traffic: reproduction of Au, Wang &amp; " \
+           "Cheung (2001)</h1>" in page
+    assert f"<li><b>Scenario:</b> small_study</li><li><b>Runs:</b> {n_runs} with results, 0 failed</li>" in page
+    assert "<li>damping: damping cases 2; trains locomotive; models car_10dof, moving_force_4axle; " \
+           "methods coupled</li>" in page
+    for model in ("car_10dof", "moving_force_4axle"):  # the EN 1991-2 table: each configuration's largest I
+        top = max((r for r in rows if r["model"] == model), key=lambda r: float(r["I"]))
+        row = f"<tr><td>case 2, locomotive, {model}</td><td>{1 + float(top['I']):.3f} ({top['response']} @ " \
+              f"{float(top['speed_kmh']):g})</td>"
+        assert row in page, model
     first = (out / "impact_factors.csv").read_bytes()
     stamps = {p.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*.json")}
     assert main(["study", SMALL, "--out", str(out)]) == 0  # nothing left to compute
