@@ -22,6 +22,16 @@ def _lint_imports() -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=300)
 
 
+def _lint_with_probe(tmp_path: Path, contract: str) -> subprocess.CompletedProcess:
+    """import-linter on the project's contracts plus one named "probe" (the TOML body given)."""
+    config = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
+    probe = tmp_path / "pyproject.toml"
+    probe.write_text(config + '\n[[tool.importlinter.contracts]]\nname = "probe"\n' + contract, encoding="utf-8")
+    exe = shutil.which("lint-imports") or str(Path(sys.executable).with_name("lint-imports"))
+    return subprocess.run([exe, "--config", str(probe), "--no-cache"], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300)
+
+
 def test_import_contracts_hold():
     if not (ROOT / "pyproject.toml").is_file():
         pytest.skip("not run from a source checkout")
@@ -32,15 +42,8 @@ def test_import_contracts_hold():
 
 def test_contracts_catch_an_upward_import(tmp_path):
     """The checker itself: an extra contract that forbids an import we know exists must break."""
-    config = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
-    config += ('\n[[tool.importlinter.contracts]]\nname = "probe"\ntype = "forbidden"\n'
-               'source_modules = ["trainbridge.orchestrator.run"]\n'
-               'forbidden_modules = ["trainbridge.models"]\n')
-    probe = tmp_path / "pyproject.toml"
-    probe.write_text(config, encoding="utf-8")
-    exe = shutil.which("lint-imports") or str(Path(sys.executable).with_name("lint-imports"))
-    result = subprocess.run([exe, "--config", str(probe), "--no-cache"], cwd=ROOT, capture_output=True,
-                            text=True, timeout=300)
+    result = _lint_with_probe(tmp_path, 'type = "forbidden"\nsource_modules = ["trainbridge.orchestrator.run"]\n'
+                                        'forbidden_modules = ["trainbridge.models"]\n')
     assert result.returncode != 0
     assert "probe BROKEN" in result.stdout
 
@@ -48,14 +51,8 @@ def test_contracts_catch_an_upward_import(tmp_path):
 def test_wing_contract_catches_a_reversed_wing(tmp_path):
     """The wing order inside models is checked: a probe that puts the bridge above the solvers
     (which import it) must break, while the real contract holds (test_import_contracts_hold)."""
-    config = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
-    config += ('\n[[tool.importlinter.contracts]]\nname = "probe"\ntype = "layers"\n'
-               'containers = ["trainbridge.models"]\nlayers = ["bridge", "solvers"]\n')
-    probe = tmp_path / "pyproject.toml"
-    probe.write_text(config, encoding="utf-8")
-    exe = shutil.which("lint-imports") or str(Path(sys.executable).with_name("lint-imports"))
-    result = subprocess.run([exe, "--config", str(probe), "--no-cache"], cwd=ROOT, capture_output=True,
-                            text=True, timeout=300)
+    result = _lint_with_probe(tmp_path, 'type = "layers"\ncontainers = ["trainbridge.models"]\n'
+                                        'layers = ["bridge", "solvers"]\n')
     assert result.returncode != 0
     assert "probe BROKEN" in result.stdout
     assert "trainbridge.models.solvers" in result.stdout  # the import that breaks it is named
