@@ -43,9 +43,9 @@ def constraint_map(structure: Structure) -> sp.csr_matrix:
     # resolve chains of ties and propagate restraints from masters
     for _ in range(4):
         master = master[master]
-    # a restrained slave restrains its master, and a restrained master its slaves
+    # a restrained slave restrains its master; a restrained master has no column, so its slaves
+    # (which take their master's) stay at zero
     np.logical_or.at(fixed, master, fixed.copy())
-    fixed = fixed | fixed[master]
     independent = np.flatnonzero((master == np.arange(n)) & ~fixed)
     col = -np.ones(n, dtype=int)
     col[independent] = np.arange(len(independent))
