@@ -372,3 +372,34 @@ def test_a_restraint_on_either_end_of_a_tie_holds_both():
         tied = four_element_beam(ties=(Tie(2, 3, (1,)),), supports=(*s.supports, bearing))
         T = constraint_map(tied)
         assert T.shape == (15, 10) and restrained_dofs(T) == [0, 1, 7, 10, 13], node
+
+
+
+def _tied_beam(links: int, close: bool = False) -> Structure:
+    """A simple beam of ``links + 2`` elements whose interior nodes 2 .. links + 1 follow node 1
+    vertically through a chain of ``links`` ties (each node tied to the one before it)."""
+    s = simple_beam(10.0, links + 2, E, I, A, m)
+    ties = [Tie(master=k, slave=k + 1, dofs=(1,)) for k in range(1, links + 1)]
+    if close:  # node 1 tied back to the end of the chain
+        ties.append(Tie(master=links + 1, slave=1, dofs=(1,)))
+    return Structure(**{**s.__dict__, "ties": tuple(ties)})
+
+
+@pytest.mark.parametrize("links", [3, 16, 17, 40])
+def test_tie_chains_of_any_length_follow_their_end(links):
+    """However long the chain, every tied node moves vertically with node 1, the free end of the
+    chain: one reduced DOF for all of them, none of them restrained."""
+    T = constraint_map(_tied_beam(links)).toarray()
+    vertical = T[[3 * k + 1 for k in range(1, links + 2)]]
+    assert np.count_nonzero(vertical[0]) == 1
+    np.testing.assert_array_equal(vertical, np.broadcast_to(vertical[0], vertical.shape))
+
+
+def test_tie_cycles_and_bad_ties_are_named():
+    with pytest.raises(ValueError, match="ties form a cycle through DOF 1 of node"):
+        constraint_map(_tied_beam(3, close=True))
+    s = four_element_beam()
+    with pytest.raises(ValueError, match="tie at node 7 which does not exist"):
+        constraint_map(Structure(**{**s.__dict__, "ties": (Tie(master=0, slave=7, dofs=(1,)),)}))
+    with pytest.raises(ValueError, match="tie of DOF 3 between nodes 0 and 1: expected 0, 1 or 2"):
+        constraint_map(Structure(**{**s.__dict__, "ties": (Tie(master=0, slave=1, dofs=(3,)),)}))

@@ -21,10 +21,14 @@ from .structure import Structure
 def constraint_map(structure: Structure) -> sp.csr_matrix:
     """Sparse map from reduced to full DOFs, ``u_full = T @ u_red`` (n_dofs x n_free).
 
+    A tie may follow another (chains of any length resolve to the DOF at their end); a restraint
+    on any DOF of a chain restrains the whole chain.
+
     Raises
     ------
     ValueError
-        If a tie's slave DOF is also restrained or tied twice.
+        For a support or tie at a node that does not exist, a tie of a DOF other than 0, 1, 2, a
+        DOF tied twice, or ties that form a cycle.
     """
     n = structure.n_dofs
     fixed = np.zeros(n, dtype=bool)
@@ -35,14 +39,27 @@ def constraint_map(structure: Structure) -> sp.csr_matrix:
             fixed[3 * s.node + d] |= bool(f)
     master = np.arange(n)
     for t in structure.ties:
+        for node in (t.master, t.slave):
+            if not 0 <= node < structure.n_nodes:
+                raise ValueError(f"tie at node {node} which does not exist")
         for d in t.dofs:
+            if d not in (0, 1, 2):
+                raise ValueError(f"tie of DOF {d!r} between nodes {t.master} and {t.slave}: expected 0, 1 or 2")
             sd, md = 3 * t.slave + d, 3 * t.master + d
             if master[sd] != sd:
                 raise ValueError(f"DOF {d} of node {t.slave} is tied twice")
             master[sd] = md
-    # resolve chains of ties and propagate restraints from masters
-    for _ in range(4):
+    # resolve chains of ties by pointer doubling: every DOF points at the end of its chain after
+    # log2(n) rounds at most (a cycle never settles; it is found below)
+    tied_to = master
+    for _ in range(max(1, n.bit_length())):
+        if np.array_equal(master[master], master):
+            break
         master = master[master]
+    looped = np.flatnonzero(tied_to[master] != master)  # a chain's end is tied itself: a cycle
+    if len(looped):
+        dof = int(looped[0])
+        raise ValueError(f"ties form a cycle through DOF {dof % 3} of node {dof // 3}")
     # a restrained slave restrains its master; a restrained master has no column, so its slaves
     # (which take their master's) stay at zero
     np.logical_or.at(fixed, master, fixed.copy())
