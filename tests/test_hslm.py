@@ -222,3 +222,25 @@ def test_hslm_b_in_a_scenario_and_a_study(tmp_path):
     with open(out / "impact_factors.csv", newline="") as f:
         assert {r["train"] for r in csv.DictReader(f)} == {"hslm_a1", "hslm_b"}
     assert "Trains: hslm_a1, hslm_b;" in (out / "hslm_envelope.md").read_text()
+
+
+def test_hslm_names_and_bad_input_are_stated_in_full():
+    """The names a report shows (HSLM-A7, HSLM-B) and every refusal, whole."""
+    from trainbridge.models.eurocode.hslm import hslm_number
+
+    assert hslm_vehicle("hslm_a7").name == "HSLM-A7"
+    assert hslm_vehicle("hslm_b", hslm_b=(10, 3.0)).name == "HSLM-B"
+    assert hslm_number("hslm_a10") == 10
+    every = "hslm_a1, hslm_a2, hslm_a3, hslm_a4, hslm_a5, hslm_a6, hslm_a7, hslm_a8, hslm_a9, hslm_a10, hslm_b"
+    for preset in ("hslm_b", "hslm_a11"):  # HSLM-B has no number in Table E.1
+        with pytest.raises(ValueError, match=f"^preset = '{preset}': expected one of {every}$"):
+            hslm_number(preset)
+    with pytest.raises(ValueError, match="^model = 'car_10dof': expected one of moving_force, moving_mass "
+                                         "for an HSLM train$"):
+        hslm_vehicle("hslm_a1", "car_10dof")
+    with pytest.raises(ValueError, match=r"^HSLM-B needs its N and d \(Figure E.4\): hslm_b = \(n, d\)$"):
+        hslm_vehicle("hslm_b")
+    with pytest.raises(ValueError, match=r"give them for this span \(\[train\] hslm_b = \{ n = \.\.\., d = \.\.\. \}\)$"):
+        from trainbridge.models.eurocode.hslm import hslm_b_of_span
+
+        hslm_b_of_span(5.0)
