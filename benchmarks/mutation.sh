@@ -12,7 +12,10 @@
 # Prints the kill rate per module and lists the survivors.
 #
 # Environment: MUTATION_WORKDIR (scratch folder, default a new temp dir), PYTHON (default python3),
-# MUTATION_CHILDREN (parallel mutants, default 1: the shared machine has two cores).
+# MUTATION_CHILDREN (parallel mutants, default 1: the shared machine has two cores),
+# MUTATION_TESTS (test files, space-separated, instead of the selection in pyproject.toml: a
+# module used by every solver is run against its own tests only, a lower bound of its kill rate
+# in a fraction of the time).
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -33,6 +36,18 @@ git clone -q "$here" "$work/repo"
 cd "$work/repo"
 mkdir trainbridge
 mv models fmus orchestrator trainbridge/
+if [ -n "${MUTATION_TESTS:-}" ]; then
+    MUTATION_TESTS="$MUTATION_TESTS" "$python" - <<'PY'
+import os
+import re
+from pathlib import Path
+
+p = Path("pyproject.toml")
+tests = ", ".join(f'"{t}"' for t in os.environ["MUTATION_TESTS"].split())
+p.write_text(re.sub(r"pytest_add_cli_args_test_selection = \[[^\]]*\]",
+                    f"pytest_add_cli_args_test_selection = [{tests}]", p.read_text()))
+PY
+fi
 
 if [ ! -x "$work/venv/bin/python" ]; then
     "$python" -m venv "$work/venv"
