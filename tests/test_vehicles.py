@@ -197,6 +197,17 @@ def test_car_input_validation(params):
         CarParameters.from_mapping({k: v for k, v in params.items() if k != "k_1"})
 
 
+def test_car_parameters_as_a_dict_are_every_symbol_of_table_2(params):
+    """``as_dict`` inverts ``from_mapping``: every symbol, its value, nothing else."""
+    import dataclasses
+
+    cp = CarParameters.from_mapping(params)
+    d = cp.as_dict()
+    assert list(d) == [f.name for f in dataclasses.fields(CarParameters)]
+    assert all(d[key] == value for key, value in params.items())
+    assert CarParameters.from_mapping(d) == cp
+
+
 def test_vehicle_validation():
     k = np.array([[1.0, -1.0], [-1.0, 1.0]])
     good = dict(name="x", model="m", M_uu=[[1.0]], m_w=[1.0], C=np.zeros((2, 2)), K=k,
