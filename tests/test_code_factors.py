@@ -96,3 +96,12 @@ def test_slow_and_standing_trains_are_valid_speeds(v):
     assert cf.phi_prime(v, 10.0, 5.0) == pytest.approx(K / (1.0 - K + K ** 4), abs=1e-15)
     bracket = 56.0 * np.exp(-1.0) + 50.0 * (10.0 * 5.0 / 80.0 - 1.0) * np.exp(-0.25)  # 20.601 - 14.603
     assert cf.phi_double_prime(v, 10.0, 5.0) == pytest.approx(v / 22.0 / 100.0 * bracket, abs=1e-15)
+
+
+def test_values_below_one_are_valid_and_the_branch_point_belongs_to_the_plateau():
+    """n0 below 1 Hz is a long span's (the paper bridge: 0.52 Hz) and L_phi below 1 m a short
+    element's; at K = 0.76 exactly Annex C gives phi' = 1.325 (the formula holds for K < 0.76)."""
+    # L = 400 m, n0 = 0.5 Hz, v = 50 m/s: K = 50 / 400 = 0.125; 0.125 / (0.875 + 0.000244)
+    assert cf.phi_prime(50.0, 400.0, 0.5) == pytest.approx(0.142817, rel=2e-5)
+    assert cf.phi2(0.5) == pytest.approx(1.67)  # 1.44 / (0.7071 - 0.2) + 0.82 = 3.66, capped
+    assert cf.phi_prime(76.0, 10.0, 5.0) == 1.325  # K = 76 / 100 = 0.76
