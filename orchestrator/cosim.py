@@ -134,8 +134,9 @@ def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iter
         responses=[response_output_name(r.quantity, r.name) for r in responses])
     n_steps = models.passage.n_steps(train, bridge.x_range[1], h)  # as the coupled solver counts them
     loads = np.r_[train.static_loads, np.zeros(fmus.n_slots - train.n_axles)]
-    cfg = coupling_config(s.solver, method, loads, _motion_scale(bridge, train))
-    fallback = fallback_config(s.solver, method, loads, _motion_scale(bridge, train))
+    scale = _motion_scale(bridge, train)
+    cfg = coupling_config(s.solver, method, loads, scale)
+    fallback = fallback_config(s.solver, method, loads, scale)
     meta = {"keys": tuple(r.key for r in responses), "units": tuple(r.unit for r in responses),
             "x_range": bridge.x_range, "n_axles": train.n_axles, "method": method, "config": cfg,
             "bridge_model": _bridge_model(bridge, inputs.reduction)}

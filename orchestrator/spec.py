@@ -4,9 +4,10 @@
 back into each run's ``summary.json``; :meth:`Scenario.of` types that dict once
 (:func:`.scenario.load` does both for a file), and every module downstream reads attributes,
 never keys with defaults. :meth:`Scenario.as_dict` gives the resolved dict back, key for key
-and in the same order (the summary's ``"scenario"`` and the content a study's run ids hash). Every field is immutable and hashable, so a study derives its
-runs with :func:`dataclasses.replace` (:meth:`Scenario.with_solver`, :meth:`Scenario.with_train`)
-and caches what they share by value.
+and in the same order (the summary's ``"scenario"`` and the content a study's run ids hash).
+Every field is immutable and hashable, so a study derives its runs with
+:func:`dataclasses.replace` (:meth:`Scenario.with_solver`, :meth:`Scenario.with_train`) and caches
+what they share by value.
 """
 from __future__ import annotations
 
@@ -284,6 +285,11 @@ class Scenario:
         return out
 
 
+def _entries(table: Mapping[str, Any] | None) -> Entries | None:
+    """An optional table, typed (None stays None)."""
+    return None if table is None else Entries.of(table)
+
+
 def _train_of(t: Mapping[str, Any] | None) -> TrainSpec | None:
     if t is None:
         return None
@@ -291,7 +297,7 @@ def _train_of(t: Mapping[str, Any] | None) -> TrainSpec | None:
     return TrainSpec(speed_kmh=t["speed_kmh"], damping_case=t["damping_case"], start_x=t["start_x"],
                      preset=t.get("preset"), model=t.get("model"),
                      vehicles=None if vehicles is None else tuple(Entries.of(v) for v in vehicles),
-                     hslm_b=None if t.get("hslm_b") is None else Entries.of(t["hslm_b"]))
+                     hslm_b=_entries(t.get("hslm_b")))
 
 
 def _study_of(s: Mapping[str, Any] | None) -> StudySpec | None:
@@ -300,9 +306,9 @@ def _study_of(s: Mapping[str, Any] | None) -> StudySpec | None:
     low, hslm_b = s["low_speed_dt"], s.get("hslm_b")
     return StudySpec(groups=tuple(GroupSpec(**{k: _frozen(g[k]) for k in _GROUP_KEYS}) for g in s["groups"]),
                      dt=s["dt"], static_step=s["static_step"], quick_speeds_kmh=_frozen(s["quick_speeds_kmh"]),
-                     low_speed_dt=None if low is None else Entries.of(low),
+                     low_speed_dt=_entries(low),
                      determinant_length_m=s["determinant_length_m"],
-                     hslm_b=None if hslm_b is None else Entries.of(hslm_b))
+                     hslm_b=_entries(hslm_b))
 
 
 def _bridge_dict(b: BridgeSpec) -> dict[str, Any]:
