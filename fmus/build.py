@@ -34,7 +34,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from trainbridge.models.bridge.linear import LinearBridge
 from trainbridge.models.bridge.modal_bridge import Reduction
 from trainbridge.models.bridge.responses import Response
@@ -270,8 +269,8 @@ class SystemFMUs:
     n_slots: int
 
     def fmu(self, instance: VehicleInstance) -> Path:
-        """The FMU file of a vehicle instance."""
-        return self.vehicles[instance.name]
+        """The FMU file of a vehicle instance (a user's, or the one built for it)."""
+        return Path(instance.fmu) if instance.fmu is not None else self.vehicles[instance.name]
 
 
 def bridge_start(system: SystemInputs) -> dict[str, float | int | bool]:
@@ -319,6 +318,10 @@ def build_fmus(system: SystemInputs, out: Path, *, n_slots: int | None = None, f
     built: dict[str, Path] = {}
     vehicles = {}
     for inst in instances:
+        # a user's FMU serves it: none is built (a master that binds everything takes the user's file
+        # for a replaced model type too)
+        if inst.fmu is not None or (not roles and inst.model in system.external_models):
+            continue
         role = json.dumps([inst.model, inst.n_cars, inst.parameters if roles else None], sort_keys=True)
         if role not in built:
             built[role] = (build_vehicle_fmu(inst.model, out, n_cars=inst.n_cars, defaults=inst.parameters,
@@ -360,7 +363,12 @@ def build_system(system: SystemInputs, out: Path, *, n_slots: int | None = None,
     for inst in fmus.instances:
         src = f"resources/{fmus.fmu(inst).name}"
         files[src] = fmus.fmu(inst)
-        variables = I.vehicle_variables(inst.model, n_cars=inst.n_cars)
+        if inst.fmu is None:
+            variables = I.vehicle_variables(inst.model, n_cars=inst.n_cars)
+        else:  # a user's FMU: the coupling signals of its axles, and its parameters by their values' types
+            na = len(inst.slots)
+            variables = (I.signal_variables(I.WHEEL_SIGNALS, na, "output") + I.signal_variables(I.RAIL_SIGNALS, na, "input")
+                         + [I.Variable(k, I.value_type(v), "parameter", v) for k, v in inst.parameters.items()])
         types = _types(variables)
         connectors = tuple(Connector(v.name, v.causality, v.type) for v in variables if v.causality != "parameter")
         params = tuple(Parameter(k, types[k], v) for k, v in inst.parameters.items())

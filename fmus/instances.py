@@ -42,6 +42,7 @@ class VehicleInstance:
     parameters: dict[str, Any]
     slots: tuple[int, ...]
     n_cars: int = 1
+    fmu: str | None = None  # a user's FMU file (model "fmu"): nothing is built for it
 
     @property
     def fmu_key(self) -> str:
@@ -51,6 +52,32 @@ class VehicleInstance:
         ``build.build_fmus``); ``SystemFMUs.fmu`` gives it.
         """
         return self.model if self.n_cars == 1 else f"{self.model}_x{self.n_cars}"
+
+
+#: The ``model`` of an instance served by a user's vehicle FMU (``models.vehicles.external``).
+USER_MODEL = "fmu"
+
+
+@dataclass(frozen=True)
+class UserVehicleFMU:
+    """A user's vehicle FMU in a train: its file and the model parameter values a scenario binds.
+
+    Attributes
+    ----------
+    fmu : str
+        The FMU file.
+    parameters : dict
+        Parameter values by FMU variable name (the master adds ``x0``, ``speed`` and ``dt``).
+    """
+
+    fmu: str
+    parameters: dict[str, Any]
+    model: str = USER_MODEL
+
+
+def instance_name(j: int, n_vehicles: int) -> str:
+    """The instance name of vehicle ``j`` (0-based) of a train of ``n_vehicles``: ``vehicle01``, ..."""
+    return f"vehicle{j + 1:0{max(2, len(str(n_vehicles)))}d}"
 
 
 def vehicle_parameters(spec: VehicleSpec) -> dict[str, Any]:
@@ -80,7 +107,7 @@ def _groups(specs: Sequence[VehicleSpec], params: list[dict[str, Any]], train: T
     groups: list[list[int]] = []
     for j, spec in enumerate(specs):
         model = spec.model
-        if (consist and groups and model not in external and "l_3" in _param_names(model)
+        if (consist and groups and model not in external and model != USER_MODEL and "l_3" in _param_names(model)
                 and single(j) not in pinned and single(groups[-1][0]) not in pinned
                 and specs[groups[-1][0]].model == model and params[groups[-1][0]] == params[j]
                 and _consist_of(train, groups[-1][0], len(groups[-1]) + 1)):
@@ -125,18 +152,22 @@ def vehicle_instances(specs: Sequence[VehicleSpec], train: Train, *, speed: floa
     width = max(2, len(str(len(specs))))
     params = []
     for j, (spec, sl) in enumerate(zip(specs, train.axle_slices)):
-        kind = I.VEHICLE_KINDS[spec.model]
-        if sl.stop - sl.start != kind.n_axles:
-            raise RuntimeError(f"vehicle {j + 1}: {sl.stop - sl.start} axles in the train, {kind.n_axles} in the FMU")
-        p = vehicle_parameters(spec)
+        if isinstance(spec, UserVehicleFMU):  # its axles are what it reported (the train was built from them)
+            p = dict(spec.parameters)
+        else:
+            kind = I.VEHICLE_KINDS[spec.model]
+            if sl.stop - sl.start != kind.n_axles:
+                raise RuntimeError(f"vehicle {j + 1}: {sl.stop - sl.start} axles in the train, {kind.n_axles} in the FMU")
+            p = vehicle_parameters(spec)
         p.update(speed=speed, dt=float(dt))
         params.append(p)
-    single = lambda j: f"vehicle{j + 1:0{width}d}"  # noqa: E731
+    single = lambda j: instance_name(j, len(specs))  # noqa: E731
     out = []
     for g in _groups(specs, params, train, consist, set(external_models), set(pinned_names), single):
         j0, j1 = g[0], g[-1]
         first, last = train.axle_slices[j0].start, train.axle_slices[j1].stop
         p = dict(params[j0], x0=float(start_x - train.axle_offsets[first]))
         name = single(j0) + (f"_{j1 + 1:0{width}d}" if len(g) > 1 else "")
-        out.append(VehicleInstance(name, specs[j0].model, p, tuple(range(first + 1, last + 1)), len(g)))
+        user = specs[j0].fmu if isinstance(specs[j0], UserVehicleFMU) else None
+        out.append(VehicleInstance(name, specs[j0].model, p, tuple(range(first + 1, last + 1)), len(g), user))
     return out

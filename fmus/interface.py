@@ -129,7 +129,8 @@ __all__ = ["Variable", "VehicleKind", "ResponseOutput", "VEHICLE_KINDS", "BRIDGE
            "UNITS", "OFF_DECK_X", "BRIDGE_JACOBIAN", "VEHICLE_JACOBIAN", "jacobian_names", "PRESETS", "vehicle_variables", "vehicle_fmu_stem", "bridge_variables",
            "value_references", "block", "response_output_name", "response_output", "CAR_DATA",
            "POINT_PARAMETERS", "fmu_parameters", "spec_fields", "INTERFACE_VERSION", "WHEEL_SIGNALS",
-           "RAIL_SIGNALS", "CONTACT_SIGNAL", "signal_names", "bridge_parameter_values", "REDUCTION_PARAMETERS",
+           "RAIL_SIGNALS", "CONTACT_SIGNAL", "VERSION_PARAMETER", "VERSION_1_INPUTS", "WHEEL_MASS",
+           "VERSION_VARIABLE", "SIGNAL_UNITS", "signal_variables", "value_type", "signal_names", "bridge_parameter_values", "REDUCTION_PARAMETERS",
            "reduction_fields", "CONTACT_PARAMETER", "CONTACT_CODES", "AIRBORNE_SIGNAL"]
 
 #: Start value of the bridge slots' ``x[k]``: far off the deck, so an unused slot carries no load.
@@ -231,6 +232,12 @@ _KINEMATICS = (
     _p("dt", 0.005, "s", "expected communication step size"),
 )
 
+#: Version of the coupling interface described above (2: wheelset masses on the bridge's side).
+INTERFACE_VERSION = 2
+#: The declaration of the interface version every vehicle FMU carries (:data:`VERSION_PARAMETER`).
+VERSION_VARIABLE = _p("interface_version", INTERFACE_VERSION, None, "version of the trainbridge vehicle FMU interface this FMU "
+                      "implements (read by the master, never set)", "Integer")
+
 # Defaults of the car data: the paper's locomotive (Table 2), so preset = 0 starts from a valid car.
 _CAR = (
     _p("preset", 1, None, "0 custom (car data below), 1 locomotive, 2 carriage (Table 2)", "Integer"),
@@ -319,8 +326,16 @@ def _with_defaults(params: Sequence[Variable], defaults: Mapping[str, object] | 
     return out
 
 
-#: Version of the coupling interface described above (2: wheelset masses on the bridge's side).
-INTERFACE_VERSION = 2
+#: The Integer parameter by which a vehicle FMU declares the interface version it implements;
+#: the master reads its start value from the model description and refuses any other.
+VERSION_PARAMETER = "interface_version"
+#: Inputs of interface version 1 (the wheels' accelerations fed a force): a version-2 master
+#: never sets them, so an FMU that still has them was written for the other interface.
+VERSION_1_INPUTS = ("zdd",)
+#: Optional vehicle FMU parameter array: the mass of each wheelset, kg (the bridge carries it).
+WHEEL_MASS = "m_w"
+#: Units of the coupling signals.
+SIGNAL_UNITS = {"x": "m", "v": "m/s", "F": "N", "z": "m", "zd": "m/s", "zdd": "m/s2", "Fc": "N"}
 #: What a wheel tells the bridge: vehicle outputs and bridge inputs, per axle / slot, in block order.
 WHEEL_SIGNALS = ("x", "v", "F")
 #: What the bridge tells a wheel (eqs. 17-18): bridge outputs and vehicle inputs, in block order.
@@ -363,6 +378,21 @@ def signal_names(signals: Sequence[str], count: int) -> list[str]:
 
 def _signals(base: str, count: int, causality: str, start: float, unit: str, what: str) -> list[Variable]:
     return [Variable(f"{base}[{i}]", "Real", causality, start, unit, what.format(i=i)) for i in range(1, count + 1)]
+
+
+def signal_variables(bases: Sequence[str], count: int, causality: str) -> list[Variable]:
+    """The Real signals ``base[1] .. base[count]`` of each of ``bases``, block after block (their
+    units from :data:`SIGNAL_UNITS`): the coupling part of any vehicle FMU with ``count`` axles."""
+    return [v for b in bases for v in _signals(b, count, causality, 0.0, SIGNAL_UNITS[b], f"{b}[{{i}}]")]
+
+
+def value_type(value: object) -> str:
+    """The FMI type of a parameter value: Boolean, Integer, String or Real."""
+    if isinstance(value, bool):
+        return "Boolean"
+    if isinstance(value, int):
+        return "Integer"
+    return "String" if isinstance(value, str) else "Real"
 
 
 def _check_n_cars(n_cars) -> int:
@@ -410,6 +440,7 @@ def vehicle_variables(model: str, defaults: Mapping[str, object] | None = None, 
         + _jacobian(VEHICLE_JACOBIAN, na, None,
                     "step Jacobian d {o}[i] / d {u}[j] (zero between cars), constant while the step size is: for a master "
                     "that iterates (optional)", {("F", "z"): "N/m", ("F", "zd"): "N.s/m"})
+        + [VERSION_VARIABLE]  # last, so that no value reference of an earlier build moved
     )
 
 

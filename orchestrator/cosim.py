@@ -12,7 +12,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from trainbridge.fmus.build import bridge_start, build_fmus
 from trainbridge.fmus.interface import RAIL_SIGNALS, response_output_name
 from trainbridge.models.solvers.results import (
@@ -25,9 +24,11 @@ from trainbridge.models.solvers.results import (
 from .coupling import CouplingConfig
 from .errors import RunFailed, ScenarioError
 from .factory import RunModels, make_bridge, monitored_responses, run_models
+from .fmu_checks import raise_first
 from .fmu_system import fmu_inputs
 from .master import Instance, Master, MasterOptions, MasterResult, System
 from .spec import Scenario, SolverSpec
+from .vehicle_fmus import describe, replacement_problems
 
 log = logging.getLogger(__name__)
 
@@ -123,13 +124,10 @@ def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iter
         if inst not in names:
             raise ScenarioError(f"fmus.parameters.{inst}", inst, f"an instance name of this train {sorted(names)}")
     h = s.solver.dt
-    user_fmus = user.vehicles.as_dict()
     system = System(
         # dt, wheelset masses, the bridge's representation (modal or full) and each slot's wheel at t = 0
         bridge=Instance("bridge", fmus.bridge, {**bridge_start(inputs), **inputs.bridge_parameters(fmus.n_slots)}),
-        # a user FMU replaces the shipped one of its model type; extra parameters go to named instances
-        vehicles=[Instance(v.name, Path(user_fmus[v.model] if v.model in user_fmus else fmus.fmu(v)),
-                           {**v.parameters, **(pinned[v.name] if v.name in pinned else {})}) for v in fmus.instances],
+        vehicles=[_vehicle_instance(v, fmus, user.vehicles.as_dict(), pinned, train, s) for v in fmus.instances],
         axles=[len(v.slots) for v in fmus.instances],
         responses=[response_output_name(r.quantity, r.name) for r in responses])
     n_steps = models.passage.n_steps(train, bridge.x_range[1], h)  # as the coupled solver counts them
@@ -149,6 +147,26 @@ def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iter
                                           extremes=rows.extremes())
         raise
     return _passage_result(out, meta, extremes=rows.extremes())
+
+
+def _vehicle_instance(v, fmus, replaced: Mapping[str, str], pinned: Mapping[str, dict], train, s: Scenario) -> Instance:
+    """The master's instance of vehicle instance ``v``: its FMU file and the parameter values bound.
+
+    A user's FMU (``fmu = ...`` in the train) gets its own parameters, the master's ``x0, speed,
+    dt`` and the ``[fmus.parameters]`` of its instance. An FMU standing in for a shipped model
+    type (``[fmus] vehicles``) gets the parameters of that type it declares, and must report the
+    axle layout and static loads the shipped model has (they set the bridge's wheel slots and R_s).
+    """
+    params = {**v.parameters, **(pinned[v.name] if v.name in pinned else {})}
+    if v.fmu is not None or v.model not in replaced:
+        return Instance(v.name, Path(fmus.fmu(v)), params)
+    path = replaced[v.model]
+    own = {k: x for k, x in params.items() if k not in ("x0", "speed", "dt")}
+    facts = describe(path, own, s.train.speed_kmh / 3.6, s.solver.dt, v.name, declared_only=True, n_axles=len(v.slots))
+    sl = slice(v.slots[0] - 1, v.slots[-1])
+    raise_first(replacement_problems(facts, train.axle_offsets[sl] - train.axle_offsets[sl][0], train.static_loads[sl],
+                                     v.model), path, v.name)
+    return Instance(v.name, Path(path), {**facts.bound, "x0": params["x0"]})
 
 
 def _bridge_model(bridge, reduction) -> dict | None:

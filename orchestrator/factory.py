@@ -9,17 +9,29 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-
 from trainbridge.models.bridge.linear import Damping, LinearBridge, build_bridge
 from trainbridge.models.bridge.modal_bridge import Reduction
-from trainbridge.models.bridge.responses import Response, cable_response, section_responses
-from trainbridge.models.bridge.statics import DeadLoadState, StaticsError, StaticsOptions
+from trainbridge.models.bridge.responses import (
+    Response,
+    cable_response,
+    section_responses,
+)
+from trainbridge.models.bridge.statics import (
+    DeadLoadState,
+    StaticsError,
+    StaticsOptions,
+)
 from trainbridge.models.bridge.structure import MonitorPoint, Structure
 from trainbridge.models.presets.beams import continuous_beam, simple_beam
-from trainbridge.models.presets.paper import MONITORED_CABLES, paper_bridge, paper_damping
+from trainbridge.models.presets.paper import (
+    MONITORED_CABLES,
+    paper_bridge,
+    paper_damping,
+)
 
 from .errors import RunFailed, ScenarioError
 from .spec import BridgeSpec, Scenario, TrainSpec
@@ -184,13 +196,15 @@ def train_of(scenario: Scenario) -> TrainSpec:
 
 def train_specs(scenario: Scenario | Mapping[str, Any]):
     """The vehicle specifications (:class:`VehicleSpec`) of a resolved ``[train]``, front to back."""
+    from trainbridge.fmus.instances import UserVehicleFMU
     from trainbridge.models.presets.vehicle_specs import VehicleSpec, paper_train_specs
     from trainbridge.models.vehicles.trains import PAPER_N_CARRIAGES
 
     s = Scenario.of(scenario)
     t, g = train_of(s), s.gravity
-    if t.vehicles is not None:
-        return tuple(VehicleSpec.from_table(_table(v), g) for v in t.vehicles)
+    if t.vehicles is not None:  # a user's FMU is its file and parameter values
+        return tuple(UserVehicleFMU(v["fmu"], v["parameters"].as_dict()) if "fmu" in v else VehicleSpec.from_table(_table(v), g)
+                     for v in t.vehicles)
     if t.preset.startswith("hslm_"):  # only the FMU systems ask for specs
         raise ScenarioError("train.preset", t.preset, HSLM_COUPLED_ONLY)
     n_carriages = 0 if t.preset == "locomotive" else PAPER_N_CARRIAGES
@@ -205,13 +219,47 @@ def make_train(scenario: Scenario | Mapping[str, Any]):
     s = Scenario.of(scenario)
     t = train_of(s)
     if t.vehicles is not None:  # one vehicle at a time, so a bad one is named by its index
-        return train_from_vehicles([make_vehicle(v, s.gravity, f"train.vehicles[{k}]") for k, v in enumerate(t.vehicles)])
+        return train_from_vehicles([fmu_vehicle(s, k) if "fmu" in v else make_vehicle(v, s.gravity, f"train.vehicles[{k}]")
+                                    for k, v in enumerate(t.vehicles)])
     if t.preset.startswith("hslm_"):
         from trainbridge.models.eurocode.hslm import hslm_vehicle
 
         dims = (t.hslm_b["n"], t.hslm_b["d"]) if t.hslm_b is not None else None  # HSLM-B's N and d
         return train_from_vehicles([hslm_vehicle(t.preset, t.model, s.gravity, dims)])
     return train_from_specs(train_specs(s))
+
+
+def fmu_vehicle(scenario: Scenario, k: int):
+    """Vehicle ``k`` of the train, a user's FMU, as the FMU describes itself (:mod:`.vehicle_fmus`).
+
+    Its axles, their static loads and wheelset masses are read from the FMU, with its parameter
+    values (the vehicle table's, then ``[fmus.parameters]`` of its instance); what the scenario
+    states of it (``n_axles``, ``static_loads``) must agree.
+
+    Raises
+    ------
+    FMUCheckError
+        The FMU does not fit the interface, reports bad values, or disagrees with the scenario.
+    """
+    from trainbridge.fmus.instances import instance_name
+    from trainbridge.models.vehicles.external import external_vehicle
+
+    from .fmu_checks import raise_first
+    from .vehicle_fmus import describe, stated_problems
+
+    t = train_of(scenario)
+    v = t.vehicles[k]
+    name = instance_name(k, len(t.vehicles))
+    pinned = scenario.fmus.parameters[name].as_dict() if name in scenario.fmus.parameters else {}
+    params = {**v["parameters"].as_dict(), **pinned}
+    facts = describe(v["fmu"], params, t.speed_kmh / 3.6, scenario.solver.dt, name)
+    where = f"train.vehicles[{k}]"
+    raise_first(stated_problems(facts, v["n_axles"], v["static_loads"], where), v["fmu"], name)
+    try:
+        return external_vehicle(v["name"] or Path(v["fmu"]).stem, facts.offsets, facts.static_loads, facts.wheel_masses,
+                                v["length"])
+    except ValueError as exc:  # e.g. a length shorter than its axles' span
+        raise ScenarioError(f"{where}.length", v["length"], f"a length that holds the FMU's axles ({exc})") from None
 
 
 def make_track(scenario: Scenario | Mapping[str, Any], bridge: LinearBridge):

@@ -32,6 +32,7 @@ from .fmu_checks import (
     library_path,
     raise_first,
     variable_problems,
+    vehicle_interface_problems,
 )
 
 log = logging.getLogger(__name__)
@@ -143,6 +144,8 @@ class FmpyLoader:
         req = self.requirements.get(name)
         if req is not None:
             problems += variable_problems(checked.md, req)
+            if req.role == "vehicle":
+                problems += vehicle_interface_problems(checked.md)
         raise_first(problems, fmu, name)
         return checked
 

@@ -33,8 +33,12 @@ from trainbridge.fmus.interface import (
     BRIDGE_JACOBIAN,
     CONTACT_CODES,
     CONTACT_SIGNAL,
+    INTERFACE_VERSION,
     RAIL_SIGNALS,
     VEHICLE_JACOBIAN,
+    VERSION_1_INPUTS,
+    VERSION_PARAMETER,
+    WHEEL_MASS,
     WHEEL_SIGNALS,
     jacobian_names,
     signal_names,
@@ -85,23 +89,33 @@ class FMUCheckError(FMUError):
 
     bad_input = True  # exit 2 and nothing written: the user's FMU is at fault, not a computation
 
-    def __init__(self, fmu, subject: str, found: str, expected: str, instance: str = "", more: int = 0):
+    def __init__(self, fmu, subject: str, found: str, expected: str, instance: str = "", more: int = 0,
+                 others: Sequence[str] = ()):
         self.fmu, self.subject, self.found, self.expected, self.more = str(fmu), subject, found, expected, more
         self.instance, self.call, self.status, self.step, self.time_s = instance, "check", "rejected", None, None
+        self.others = tuple(others)
         self.detail = f"{subject}: found {found}, expected {expected}"
         who = f" (instance '{instance}')" if instance else ""
-        tail = f" (and {more} more problem{'s' if more > 1 else ''})" if more else ""
-        RunFailed.__init__(self, f"FMU file '{fmu}'{who} is rejected: {self.detail}{tail}")
+        listed = "".join(f"; {o}" for o in self.others)
+        unlisted = more - len(self.others)
+        tail = f" (and {unlisted} more problem{'s' if unlisted > 1 else ''})" if unlisted > 0 else ""
+        RunFailed.__init__(self, f"FMU file '{fmu}'{who} is rejected: {self.detail}{listed}{tail}")
 
     def __reduce__(self):  # picklable, so a failure in a study worker reaches the parent intact
-        return (type(self), (self.fmu, self.subject, self.found, self.expected, self.instance, self.more))
+        return (type(self), (self.fmu, self.subject, self.found, self.expected, self.instance, self.more, self.others))
+
+
+#: Problems named in full in one message; beyond them only their count is given.
+LISTED_PROBLEMS = 12
 
 
 def raise_first(problems: Sequence[Problem], fmu, instance: str = "") -> None:
-    """Raise :class:`FMUCheckError` for the first of ``problems``, if any."""
+    """Raise :class:`FMUCheckError` for ``problems``, if any: the first in its fields, the next
+    ones (up to :data:`LISTED_PROBLEMS`) in its message, so a user sees every fault at once."""
     if problems:
         p = problems[0]
-        raise FMUCheckError(fmu, p.subject, p.found, p.expected, instance, len(problems) - 1)
+        others = [f"{q.subject}: found {q.found}, expected {q.expected}" for q in problems[1:LISTED_PROBLEMS]]
+        raise FMUCheckError(fmu, p.subject, p.found, p.expected, instance, len(problems) - 1, others)
 
 
 # ---------------------------------------------------------------------------------- requirements
@@ -174,7 +188,8 @@ def vehicle_requirements(n_axles: int, parameters: Mapping[str, Any]) -> Require
 
     Outputs ``x, v, F`` and inputs ``z, zd`` of every axle (:mod:`trainbridge.fmus.interface`),
     exactly ``n_axles`` of each; every bound parameter a ``parameter`` of a type that holds its
-    value; the step Jacobians ``dF_dz``, ``dF_dzd`` optional.
+    value; the step Jacobians ``dF_dz``, ``dF_dzd`` optional. The declared interface version and
+    the optional wheelset masses are checked by :func:`vehicle_interface_problems`.
     """
     signals = _signals(WHEEL_SIGNALS, n_axles, "output") + _signals(RAIL_SIGNALS, n_axles, "input")
     return Requirements("vehicle", tuple(signals + _parameters(parameters, signals)),
@@ -199,6 +214,42 @@ def bridge_requirements(n_slots: int, responses: Sequence[str], parameters: Mapp
 
 
 # ------------------------------------------------------------------------------------- checks
+def vehicle_interface_problems(md: Any) -> list[Problem]:
+    """What makes a vehicle FMU one of this interface's version beyond its signals.
+
+    * ``interface_version``: an Integer parameter whose start value is :data:`INTERFACE_VERSION`;
+    * no input of version 1 (``zdd[i]``: the wheels' accelerations, which version 2 never sets);
+    * the optional wheelset masses ``m_w[i]``: if any, Real (calculated) parameters, one per axle.
+    """
+    by_name = {v.name: v for v in md.modelVariables}
+    subject = f"variable '{VERSION_PARAMETER}' of the vehicle interface"
+    v = by_name.get(VERSION_PARAMETER)
+    out = []
+    want = f"an Integer parameter with start {INTERFACE_VERSION} (this master implements interface version {INTERFACE_VERSION})"
+    if v is None:
+        out.append(Problem(subject, "no such variable", want))
+    elif v.type != "Integer" or v.causality != "parameter":
+        out.append(Problem(subject, f"a {v.type} {v.causality}", want))
+    elif str(v.start) != str(INTERFACE_VERSION):
+        out.append(Problem(subject, f"start {v.start!r} (interface version {v.start})", want))
+    idx = indexed(by_name, VERSION_1_INPUTS + (WHEEL_MASS, "x"))
+    for base in VERSION_1_INPUTS:
+        if idx[base]:
+            out.append(Problem(f"variable '{base}[{idx[base][0]}]' of the vehicle FMU", "an input of interface version 1 "
+                               "(the wheel's acceleration)", f"no {base}[i]: version {INTERFACE_VERSION} carries the "
+                               "wheelsets' inertia on the bridge and feeds the vehicles displacement and velocity only"))
+    masses = idx[WHEEL_MASS]
+    if masses:
+        n = len(idx["x"])
+        if masses != list(range(1, n + 1)):
+            out.append(Problem(f"the wheelset masses of the vehicle interface ({WHEEL_MASS}[i])", _span(WHEEL_MASS, masses),
+                               f"none, or {WHEEL_MASS}[1] .. {WHEEL_MASS}[{n}]: one per axle"))
+        for i in masses:
+            e = Expected(f"{WHEEL_MASS}[{i}]", ("parameter", "calculatedParameter"), ("fixed", "tunable", "constant"))
+            out += attribute_problems(by_name[f"{WHEEL_MASS}[{i}]"], e, "vehicle")
+    return out
+
+
 def identifier_problems(md: Any) -> list[Problem]:
     """An FMI 2.0 co-simulation FMU whose ``modelIdentifier`` is a plain C identifier."""
     if getattr(md, "fmiVersion", None) != "2.0":
@@ -242,7 +293,7 @@ def library_path(folder: Path, model_identifier: str, platform: str, extension: 
 _INDEXED = re.compile(r"(?P<base>[A-Za-z_][A-Za-z0-9_]*)\[(?P<i>[0-9]+)\]")
 
 
-def _indices(names: Iterable[str], bases: Sequence[str]) -> dict[str, list[int]]:
+def indexed(names: Iterable[str], bases: Sequence[str]) -> dict[str, list[int]]:
     """The indices ``i`` of every ``base[i]`` among ``names``, sorted, for each of ``bases``."""
     wanted = set(bases)
     out: dict[str, list[int]] = {b: [] for b in bases}
@@ -267,7 +318,7 @@ def count_problems(names: Iterable[str], req: Requirements) -> list[Problem]:
     :attr:`Requirements.count` (or, with ``at_least``, to one common number at least that)."""
     if not req.counted:
         return []
-    idx = _indices(names, req.counted)
+    idx = indexed(names, req.counted)
     n = req.count
     out = []
     for base, found in idx.items():

@@ -21,6 +21,12 @@ def input_files(scenario: Scenario) -> dict[str, str]:
         files["track.irregularity.path"] = irr["path"]
     for model, path in sorted(scenario.fmus.vehicles.items):
         files[f"fmus.vehicles.{model}"] = path
+    listed = [("train.vehicles", scenario.train.vehicles or ())] if scenario.train is not None else []
+    listed += [(f"trains.{name}.vehicles", t["vehicles"]) for name, t in scenario.trains.items]
+    for key, vehicles in listed:
+        for k, v in enumerate(vehicles):
+            if "fmu" in v:
+                files[f"{key}[{k}].fmu"] = v["fmu"]
     return files
 
 

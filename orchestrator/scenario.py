@@ -21,8 +21,6 @@ from .errors import ScenarioError
 from .schema import (
     ACCELERATIONS,
     BRIDGE_PRESETS,
-    CAR_KEYS,
-    CAR_PRESETS,
     CONTACTS,
     HSLM_MODELS,
     HSLM_PRESETS,
@@ -41,22 +39,14 @@ from .schema import (
 )
 from .spec import OutputSpec, ReductionSpec, Scenario, SolverSpec
 from .study_schema import validate_study
+from .train_schema import is_fmu_vehicle, trains_table, vehicle_list
 
-__all__ = ["ScenarioError", "METHODS", "validate", "load", "shipped_scenarios"]
+__all__ = ["METHODS", "ScenarioError", "load", "shipped_scenarios", "validate"]
 
 #: Largest scenario file read, bytes.
 MAX_SCENARIO_BYTES = 5_000_000
 #: Most output points (and cables) monitored in one run.
 MAX_POINTS = 200
-#: Most axles of a train: the contact system (axles x axles) is solved densely every step.
-MAX_AXLES = 256
-#: Longest car or point vehicle, m.
-MAX_VEHICLE_LENGTH = 1000.0
-#: Upper bounds (and units) of custom car data: far beyond any rail vehicle, to keep the numerics finite.
-CAR_BOUNDS = {"m_v": (1e7, "kg"), "I_v": (1e10, "kg m^2"), "m_f": (1e7, "kg"), "I_f": (1e10, "kg m^2"),
-              "m_w": (1e7, "kg"), "k_1": (1e12, "N/m"), "c_1": (1e10, "N s/m"), "k_2": (1e12, "N/m"),
-              "c_2": (1e10, "N s/m"), "l_1": (MAX_VEHICLE_LENGTH, "m"), "l_2": (MAX_VEHICLE_LENGTH, "m"),
-              "l_3": (MAX_VEHICLE_LENGTH, "m")}
 
 
 # ----------------------------------------------------------------------------- sections
@@ -147,42 +137,7 @@ def _reduction(t: Table) -> dict:
     return out
 
 
-def _vehicle(t: Table, default_damping_case: int) -> dict:
-    model = t.choice("model", VEHICLE_MODELS)
-    out: dict[str, Any] = {"model": model}
-    if model in TRAIN_MODELS:
-        preset = t.choice("preset", CAR_PRESETS, None)
-        if preset is not None:
-            out["preset"] = preset
-            out["damping_case"] = t.integer("damping_case", default_damping_case, low=1, high=3)
-        else:
-            for k in CAR_KEYS:
-                optional = k in ("c_1", "c_2")
-                low_open = k not in ("c_1", "c_2")
-                v = t.number(k, 0.0 if optional else ..., low=0, low_open=low_open, high=CAR_BOUNDS[k][0],
-                             unit=CAR_BOUNDS[k][1])
-                out[k] = v
-            if t.has("rayleigh_alpha") or t.has("rayleigh_beta"):
-                out["rayleigh_alpha"] = t.number("rayleigh_alpha", 0.0, low=0, unit="1/s")
-                out["rayleigh_beta"] = t.number("rayleigh_beta", 0.0, low=0, unit="s")
-            if out["l_2"] >= out["l_1"] or out["l_1"] + out["l_2"] > out["l_3"]:
-                raise ScenarioError(f"{t.path}.l_1", out["l_1"], "axle base l_2 < bogie spacing l_1 and l_1 + l_2 <= body length l_3")
-    elif model == "sprung_mass":
-        out["mass"] = t.number("mass", low=0, low_open=True, high=1e7, unit="kg")
-        out["wheel_mass"] = t.number("wheel_mass", 0.0, low=0, high=1e7, unit="kg")
-        out["stiffness"] = t.number("stiffness", low=0, low_open=True, high=1e12, unit="N/m")
-        out["damping"] = t.number("damping", 0.0, low=0, high=1e10, unit="N s/m")
-    elif model == "moving_mass":
-        out["mass"] = t.number("mass", low=0, low_open=True, high=1e7, unit="kg")
-    elif model == "moving_force":
-        out["force"] = t.number("force", low=0, low_open=True, high=1e9, unit="N")
-    if model in ("sprung_mass", "moving_mass", "moving_force"):
-        out["length"] = t.number("length", 0.0, low=0, high=MAX_VEHICLE_LENGTH, unit="m")
-    t.done()
-    return out
-
-
-def _train(t: Table, bridge: dict) -> dict:
+def _train(t: Table, bridge: dict, base_dir: Path | None) -> dict:
     out: dict[str, Any] = {"speed_kmh": t.number("speed_kmh", low=0, high=MAX_SPEED_KMH, low_open=True, unit="km/h")}
     bridge_case = bridge["damping"].get("damping_case", 1)
     out["damping_case"] = t.integer("damping_case", bridge_case, low=1, high=3)
@@ -191,17 +146,7 @@ def _train(t: Table, bridge: dict) -> dict:
     if has_vehicles and (t.has("preset") or t.has("model")):
         raise ScenarioError(f"{t.path}.vehicles", "...", "either preset (+ model) or an explicit vehicles list, not both")
     if has_vehicles:
-        v = t.raw("vehicles")
-        if not isinstance(v, list) or not v:
-            raise ScenarioError(f"{t.path}.vehicles", v, "a non-empty list of vehicle tables")
-        if len(v) > 200:
-            raise ScenarioError(f"{t.path}.vehicles", f"<{len(v)} vehicles>", "at most 200 vehicles")
-        out["vehicles"] = [_vehicle(Table(x, f"{t.path}.vehicles[{k}]"), out["damping_case"]) for k, x in enumerate(v)]
-        axles = sum(4 if x["model"] in TRAIN_MODELS or x["model"].endswith("4axle") else
-                    2 if x["model"].endswith("2axle") else 1 for x in out["vehicles"])
-        if axles > MAX_AXLES:
-            raise ScenarioError(f"{t.path}.vehicles", f"<{len(v)} vehicles, {axles} axles>",
-                                f"at most {MAX_AXLES} axles (the contact system is solved densely every step)")
+        out["vehicles"] = vehicle_list(t, "vehicles", out["damping_case"], base_dir)
     else:
         out["preset"] = t.choice("preset", TRAIN_PRESETS + HSLM_PRESETS, "paper")
         if out["preset"] in HSLM_PRESETS:  # axle loads only: moving forces or moving masses
@@ -216,7 +161,11 @@ def _train(t: Table, bridge: dict) -> dict:
 
 def _hslm_b(t: Table, bridge: dict) -> dict:
     """HSLM-B's ``{n, d}``: ``[train] hslm_b = { n, d }``, or Figure E.4 at a simple span it labels."""
-    from trainbridge.models.eurocode.hslm import HSLM_B_COUNTS, HSLM_B_SPACINGS, hslm_b_of_span
+    from trainbridge.models.eurocode.hslm import (
+        HSLM_B_COUNTS,
+        HSLM_B_SPACINGS,
+        hslm_b_of_span,
+    )
 
     if t.has("hslm_b"):
         h = t.table("hslm_b")
@@ -258,10 +207,11 @@ def _track(t: Table) -> dict:
     return {"irregularity": out}
 
 
-def _solver(t: Table) -> dict:
+def _solver(t: Table, method: str = SolverSpec.method) -> dict:
+    """``[solver]``; ``method`` is the default method (a train with a vehicle FMU runs on the FMUs)."""
     d = SolverSpec()  # the defaults
     out = {
-        "method": t.choice("method", METHODS, d.method),
+        "method": t.choice("method", METHODS, method),
         "integrator": t.choice("integrator", INTEGRATORS, d.integrator),
         "dt": t.number("dt", d.dt, low=0, high=1.0, low_open=True, unit="s"),
         "tail": t.number("tail", d.tail, low=0, high=600.0, unit="s"),
@@ -365,7 +315,10 @@ def _check_user_fmus(scenario: dict) -> None:
         raise ScenarioError(f"fmus.vehicles.{model}", user[model],
                             "FMU files only with method 'iterative' or 'explicit' (this scenario runs the coupled solver only)")
     train = scenario.get("train", {})
-    used = {v["model"] for v in train.get("vehicles", [])} if "vehicles" in train else {train.get("model")}
+    listed = list(train.get("vehicles") or []) + [v for tr in scenario.get("trains", {}).values() for v in tr["vehicles"]]
+    used = {v["model"] for v in listed if not is_fmu_vehicle(v)}
+    if "vehicles" not in train:
+        used.add(train.get("model"))
     used |= {m for g in groups for m in g["models"]}
     used.discard(None)
     for model in sorted(user):
@@ -387,7 +340,10 @@ def validate(data: Mapping[str, Any], base_dir: Path | None = None) -> dict:
     out["gravity"] = root.number("gravity", 9.81, low=0, high=100, low_open=True, unit="m/s^2")
     out["bridge"] = _bridge(root.table("bridge", required=True))
     if root.has("train"):
-        out["train"] = _train(root.table("train"), out["bridge"])
+        out["train"] = _train(root.table("train"), out["bridge"], base_dir)
+    if root.has("trains"):  # trains a study group may name beside the presets
+        case = out["bridge"]["damping"].get("damping_case", 1)
+        out["trains"] = trains_table(root.table("trains"), case, base_dir)
     out["track"] = _track(root.table("track"))
     irr = out["track"]["irregularity"]
     if irr["kind"] == "file":
@@ -397,11 +353,15 @@ def validate(data: Mapping[str, Any], base_dir: Path | None = None) -> dict:
         if not p.is_file():
             raise ScenarioError("track.irregularity.path", irr["path"], "an existing file with columns x, r (m)")
         irr["path"] = str(p.resolve())
-    out["solver"] = _solver(root.table("solver"))
+    black_boxes = [k for k, v in enumerate(out.get("train", {}).get("vehicles") or []) if is_fmu_vehicle(v)]
+    out["solver"] = _solver(root.table("solver"), "iterative" if black_boxes else SolverSpec.method)
+    if black_boxes and out["solver"]["method"] == "coupled":
+        raise ScenarioError("solver.method", "coupled", f"'iterative' or 'explicit': train.vehicles[{black_boxes[0]}] is a "
+                            "vehicle FMU, a black box the coupled solver cannot take")
     out["output"] = _output(root.table("output"), out["bridge"])
     out["fmus"] = _fmus(root.table("fmus"), base_dir)
     if root.has("study"):
-        out["study"] = validate_study(root.table("study"), SolverSpec.of(out["solver"]).contact)
+        out["study"] = validate_study(root.table("study"), SolverSpec.of(out["solver"]).contact, out.get("trains", {}))
         if any("hslm_b" in g["trains"] for g in out["study"]["groups"]):  # N and d of the span, for every run
             tr = out.get("train", {})
             out["study"]["hslm_b"] = tr["hslm_b"] if "hslm_b" in tr else _hslm_b(Table({}, "train"), out["bridge"])
@@ -411,6 +371,8 @@ def validate(data: Mapping[str, Any], base_dir: Path | None = None) -> dict:
                                 f"'newmark' for the unilateral contact of study group {uni[0]!r}")
     _check_user_fmus(out)
     root.done()
+    if "trains" in out:  # last, as Scenario.as_dict writes it
+        out["trains"] = out.pop("trains")
     return out
 
 

@@ -217,6 +217,7 @@ class Scenario:
     fmus: FmuSpec = field(default_factory=FmuSpec)
     train: TrainSpec | None = None
     study: StudySpec | None = None
+    trains: Entries = field(default_factory=Entries)  # [trains.<name>]: {"vehicles": (...)} by name
 
     @property
     def irregularity(self) -> Entries:
@@ -241,7 +242,7 @@ class Scenario:
         fmus = FmuSpec(Entries.of(f.get("vehicles") or {}), Entries.of(f.get("parameters") or {}), f.get("slots"))
         return cls(name=data["name"], gravity=data["gravity"], bridge=bridge, track=Entries.of(data["track"]),
                    solver=solver, output=output, fmus=fmus, train=_train_of(data.get("train")),
-                   study=_study_of(data.get("study")))
+                   study=_study_of(data.get("study")), trains=Entries.of(data.get("trains") or {}))
 
     def with_solver(self, **changes: Any) -> Scenario:
         """This scenario with the given ``[solver]`` fields changed (:func:`dataclasses.replace`).
@@ -282,6 +283,8 @@ class Scenario:
                        "slots": self.fmus.slots}
         if self.study is not None:
             out["study"] = _study_dict(self.study)
+        if self.trains.items:  # scenarios without user trains (and their run ids) stay as they were
+            out["trains"] = self.trains.as_dict()
         return out
 
 

@@ -33,6 +33,7 @@ from .io import atomic_write_text
 from .scenario import load
 from .spec import DEFAULT_CONTACT, BridgeSpec, Entries, Scenario, TrainSpec
 from .study_rows import rows_of, write_csv
+from .study_schema import OWN_VEHICLES
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +58,8 @@ def expand(scenario: Scenario | Mapping[str, Any], quick: bool = False) -> list[
             speeds = sorted(q | ({0.0} if 0.0 in speeds else set()))
         for case in g.damping_cases:
             for train in g.trains:
-                for model, method, contact in itertools.product(g.models, g.methods, g.contacts):
+                models = (OWN_VEHICLES,) if train in s.trains else g.models  # a train of its own lists its vehicles
+                for model, method, contact in itertools.product(models, g.methods, g.contacts):
                     for v in speeds:
                         spec = {"speed_kmh": float(v), "damping_case": case, "train": train, "model": model,
                                 "method": method, "dt_s": step_of(s, float(v))}
@@ -114,13 +116,18 @@ def run_scenario_of(scenario: Scenario | Mapping[str, Any], spec: dict) -> Scena
     bridge = s.bridge
     if bridge.preset == "paper":
         bridge = replace(bridge, damping=Entries.of({"damping_case": spec["damping_case"]}))
-    train = TrainSpec(speed_kmh=spec["speed_kmh"], damping_case=spec["damping_case"],
-                      start_x=s.train.start_x if s.train is not None else TrainSpec.start_x,
-                      preset=spec["train"], model=spec["model"],
-                      hslm_b=s.study.hslm_b if spec["train"] == "hslm_b" else None)
+    start_x = s.train.start_x if s.train is not None else TrainSpec.start_x
+    if spec["train"] in s.trains:  # one of the scenario's own trains: its vehicles as listed
+        train = TrainSpec(speed_kmh=spec["speed_kmh"], damping_case=spec["damping_case"], start_x=start_x,
+                          vehicles=s.trains[spec["train"]]["vehicles"])
+    else:
+        train = TrainSpec(speed_kmh=spec["speed_kmh"], damping_case=spec["damping_case"], start_x=start_x,
+                          preset=spec["train"], model=spec["model"],
+                          hslm_b=s.study.hslm_b if spec["train"] == "hslm_b" else None)
     contact = spec["contact"] if "contact" in spec else DEFAULT_CONTACT
     solver = replace(s.solver, method=spec["method"], dt=spec["dt_s"], contact=contact)
-    return replace(s, bridge=bridge, train=train, solver=solver, output=replace(s.output, plot=False), study=None)
+    return replace(s, bridge=bridge, train=train, solver=solver, output=replace(s.output, plot=False), study=None,
+                   trains=Entries())
 
 
 @functools.lru_cache(maxsize=8)
@@ -159,7 +166,6 @@ def _static(scenario: Scenario | Mapping[str, Any], spec: dict):
 def run_one(scenario: Scenario | Mapping[str, Any], spec: dict, fmu_dir: str | None = None) -> dict:
     """Compute one study run (in a worker process): impact factors of every monitored response."""
     import numpy as np
-
     from trainbridge.models.eurocode.impact import impact_factors
 
     from .factory import RunModels, make_passage

@@ -1,6 +1,7 @@
 """The ``[study]`` table of a scenario: speeds, groups of damping cases, trains, models and methods."""
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 from .errors import ScenarioError
@@ -60,9 +61,16 @@ def _low_speed_dt(t: Table) -> dict | None:
     return out
 
 
-def validate_study(t: Table, contact: str = "bilateral") -> dict:
+#: The ``model`` of a study run whose train is one of the scenario's own (``[trains.<name>]``): its
+#: vehicles are as the train lists them.
+OWN_VEHICLES = "own_vehicles"
+
+
+def validate_study(t: Table, contact: str = "bilateral", trains: Mapping[str, Any] | None = None) -> dict:
     """Validate a ``[study]`` table (called by :func:`scenario.validate`); ``contact`` is the
-    scenario's ``[solver] contact``, a group's default ``contacts``."""
+    scenario's ``[solver] contact``, a group's default ``contacts``; ``trains`` the scenario's
+    own trains (``[trains.<name>]``, resolved), which a group may name beside the presets."""
+    own = dict(trains or {})
     d = StudySpec(groups=())  # the defaults
     out: dict[str, Any] = {
         "dt": t.number("dt", d.dt, low=0, high=1.0, low_open=True, unit="s"),
@@ -86,16 +94,23 @@ def validate_study(t: Table, contact: str = "bilateral") -> dict:
         cases = gt.raw("damping_cases", [2])
         if not isinstance(cases, list) or not cases or any(isinstance(c, bool) or c not in (1, 2, 3) for c in cases):
             raise ScenarioError(f"{gt.path}.damping_cases", cases, "a non-empty list from [1, 2, 3]")
-        trains = _str_list(gt, "trains", TRAIN_PRESETS + HSLM_PRESETS, ["paper"])
+        trains = _str_list(gt, "trains", TRAIN_PRESETS + HSLM_PRESETS + tuple(own), ["paper"])
         hslm = [tr in HSLM_PRESETS for tr in trains]
         if any(hslm) and not all(hslm):
-            raise ScenarioError(f"{gt.path}.trains", trains, "either the paper's trains or HSLM trains in one group")
+            raise ScenarioError(f"{gt.path}.trains", trains, "either HSLM trains or the others in one group")
+        black_boxes = [tr for tr in trains if tr in own and any("fmu" in v for v in own[tr]["vehicles"])]
         if all(hslm):  # axle loads only: moving forces or moving masses, on the coupled solver
             models = _str_list(gt, "models", HSLM_MODELS, ["moving_force"])
             methods = _str_list(gt, "methods", ("coupled",), ["coupled"])
         else:
+            if all(tr in own for tr in trains) and gt.has("models"):
+                raise ScenarioError(f"{gt.path}.models", gt.raw("models"), "no models: the group's trains are the "
+                                    f"scenario's own ({', '.join(trains)}), whose vehicles are as listed")
             models = _str_list(gt, "models", TRAIN_MODELS, ["car_10dof"])
-            methods = _str_list(gt, "methods", METHODS, ["coupled"])
+            methods = _str_list(gt, "methods", METHODS, ["iterative"] if black_boxes else ["coupled"])
+            if black_boxes and "coupled" in methods:
+                raise ScenarioError(f"{gt.path}.methods", methods, f"'iterative' or 'explicit': train {black_boxes[0]!r} has a "
+                                    "vehicle FMU, a black box the coupled solver cannot take")
         contacts = _str_list(gt, "contacts", CONTACTS, [contact])
         out["groups"].append({"name": name, "speeds_kmh": _speeds(gt, "speeds_kmh"), "damping_cases": list(cases),
                               "trains": trains, "models": models, "methods": methods, "contacts": contacts})

@@ -10,7 +10,7 @@ from pathlib import Path
 
 THIRD_PARTY_SPRUNG_MASS = '''
 """A sprung-mass vehicle written against the documented trainbridge FMU interface (version 2) only."""
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 
 
 class ThirdPartySprungMass(Fmi2Slave):
@@ -45,6 +45,10 @@ class ThirdPartySprungMass(Fmi2Slave):
         for name, attr in (("mass", "m"), ("wheel_mass", "m_w"), ("stiffness", "k"), ("damping", "c"), ("g", "g"),
                            ("x0", "x0"), ("speed", "speed")):
             reg(name, attr, par, True)
+        # the interface version this FMU implements: read by the master, never set
+        self.interface_version = 2
+        self.register_variable(Integer("interface_version", causality=par, variability=Fmi2Variability.fixed,
+                                       getter=lambda: self.interface_version))
 
     @property
     def x_out(self):

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .external import refuse_external
 from .registry import Vehicle
 
 __all__ = [
@@ -214,8 +215,15 @@ def _block_diag(blocks: Sequence[np.ndarray]) -> np.ndarray:
 
 
 def train_matrices(train: Train) -> TrainMatrices:
-    """Assemble the train's block-diagonal matrices (vehicles are not coupled to each other)."""
+    """Assemble the train's block-diagonal matrices (vehicles are not coupled to each other).
+
+    Raises
+    ------
+    ModelInputError
+        A vehicle is known by its axles alone (:mod:`.external`): its matrices are in its FMU.
+    """
     vs = train.vehicles
+    refuse_external(vs, "coupled solver")
     return TrainMatrices(
         M_uu=_block_diag([v.M_uu for v in vs]),
         m_w=train.m_w,
