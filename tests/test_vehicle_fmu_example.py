@@ -230,3 +230,103 @@ def test_state_round_trip(wagon):
         assert w.get(*names) == first
     for saved in (state, copy):
         w.fmu.freeFMUstate(saved)
+
+
+# ------------------------------------------------------------------------------ the bad corpus
+BAD = Path(__file__).parent / "data" / "bad" / "vehicle_fmus"
+BAD_CASES = sorted(p.stem for p in BAD.glob("*.py"))
+
+
+def expected_name(source: Path) -> str:
+    """The variable a master's message must name: ``expect: <name>`` at the end of the first line."""
+    first = source.read_text().splitlines()[0]
+    assert first.startswith('"""') and "; expect: " in first, first
+    return first.rsplit("; expect: ", 1)[1].strip()
+
+
+@pytest.fixture(scope="module")
+def bad_fmus(tmp_path_factory) -> dict[str, Path]:
+    """Every source of the bad corpus built by the README's command (its -f and -d replaced)."""
+    command = readme_build_command()
+    options = [a for a in command[2:] if a.startswith("--")]
+    out = {}
+    for stem in BAD_CASES:
+        work = tmp_path_factory.mktemp(stem)
+        run = subprocess.run([_tool("pythonfmu"), "build", "-f", str(BAD / f"{stem}.py"), "-d", str(work), *options],
+                             capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0, run.stdout + run.stderr
+        (fmu,) = work.glob("*.fmu")
+        out[stem] = fmu
+    return out
+
+
+def _initial_outputs(fmu: Path, x0: float, speed: float) -> dict[str, float]:
+    """Every Real output after initialisation with ``x0``, ``speed`` set and the inputs at 0."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmu))
+    vr = {sv.name: sv.valueReference for sv in md.modelVariables}
+    outputs = [sv.name for sv in md.modelVariables if sv.causality == "output"]
+    folder = extract(str(fmu))
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="bad")
+    try:
+        slave.instantiate()
+        slave.setupExperiment(startTime=0.0)
+        slave.setReal([vr["x0"], vr["speed"]], [x0, speed])
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        values = dict(zip(outputs, slave.getReal([vr[n] for n in outputs])))
+        slave.terminate()
+    finally:
+        slave.freeInstance()
+        shutil.rmtree(folder, ignore_errors=True)
+    return values
+
+
+def test_bad_corpus_is_complete():
+    assert BAD_CASES == sorted(["version_1", "no_version", "zdd_input", "no_F", "nan_at_init", "axles_ahead",
+                                "wrong_speed", "mismatched_arrays"])
+
+
+@pytest.mark.parametrize("stem", BAD_CASES)
+def test_bad_vehicle_has_its_fault_only(stem, bad_fmus, fmu_problems):
+    """Each bad source builds into an FMU that FMPy finds valid (the fault is the interface's, for
+    the master to find) and shows the fault its first docstring line names."""
+    from fmpy import read_model_description
+
+    fmu = bad_fmus[stem]
+    assert fmu_problems(fmu) == []
+    md = read_model_description(str(fmu))
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    v = {sv.name: sv for sv in md.modelVariables}
+    name = expected_name(BAD / f"{stem}.py")
+    x0, speed, wheelbase = 3.0, 25.0, 9.0
+    out = _initial_outputs(fmu, x0, speed)
+    version = v.get("interface_version")
+    if stem == "version_1":
+        assert name == "interface_version" and int(version.start) == 1
+        return
+    if stem == "no_version":
+        assert name == "interface_version" and version is None
+        return
+    assert int(version.start) == 2
+    if stem == "zdd_input":
+        assert name == "zdd[1]" and v["zdd[1]"].causality == v["zdd[2]"].causality == "input"
+    elif stem == "no_F":
+        assert name == "F[1]" and not any(n.startswith("F[") for n in v) and {"x[1]", "v[1]", "z[1]"} <= set(v)
+    elif stem == "nan_at_init":
+        assert name == "F[1]" and math.isnan(out["F[1]"]) and math.isfinite(out["F[2]"])
+        assert math.isfinite(float(v["F[1]"].start))
+    elif stem == "axles_ahead":
+        assert name == "x[1]" and out["x[1]"] == x0 + 5.0 and out["x[2]"] == x0 + 5.0 - wheelbase
+    elif stem == "wrong_speed":
+        assert name == "v[1]" and out["v[1]"] == out["v[2]"] == 2 * speed and out["x[1]"] == x0
+    elif stem == "mismatched_arrays":
+        assert name == "x[3]" and sorted(n for n in out if n.startswith("x[")) == ["x[1]", "x[2]", "x[3]"]
+        assert sorted(n for n in out if n.startswith("F[")) == ["F[1]", "F[2]"]
+    else:
+        pytest.fail(f"no check for {stem}")
+    if stem not in ("no_F", "nan_at_init"):  # the others load the wheels as a valid vehicle does
+        assert [out["F[1]"], out["F[2]"]] == pytest.approx([(20.0e3 + 1.3e3) * G] * 2, rel=1e-14)
