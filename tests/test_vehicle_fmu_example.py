@@ -188,13 +188,31 @@ def _drive(w: Wagon, signs: tuple[float, float]) -> list[tuple[float, list[float
 
 def test_decoupled_ends_follow_the_base_excited_mass(wagon):
     """body_inertia = body_mass (wheelbase/2)^2: each end is a mass body_mass/2 of its own; moving
-    wheel 1 only, F[1] is the closed form and F[2] stays static."""
+    wheel 1 only, F[1] is the closed form (and, to rounding, the Newmark steps of that one mass)
+    and F[2] stays static."""
     w = wagon(dt=H, damping=C_TEST, body_inertia=BODY_MASS * (WHEELBASE / 2) ** 2)
     amplitude = BODY_MASS / 2 * OMEGA ** 2 * abs(complex(STIFFNESS, C_TEST * OMEGA)
                                                  / complex(STIFFNESS - BODY_MASS / 2 * OMEGA ** 2, C_TEST * OMEGA)) * Z0
+    discrete = dict(sprung_mass_forces(BODY_MASS / 2, STIFFNESS, C_TEST))
     for t, (f1, f2) in _drive(w, (1.0, 0.0)):
         assert abs(f1 - harmonic_force(BODY_MASS / 2, STIFFNESS, C_TEST, Z0, OMEGA, t)) < 1e-3 * amplitude, t
+        assert abs(f1 - discrete[t]) < 1e-9 * amplitude, t  # the same discrete steps as one sprung mass
         assert abs(f2) < 1e-9 * amplitude, t
+
+
+def sprung_mass_forces(m: float, k: float, c: float) -> list[tuple[float, float]]:
+    """(t, suspension force) of a single mass ``m`` on ``k``, ``c`` over a wheel moving as
+    ``z0 sin(w t)``, stepped by Newmark's average acceleration in predictor-corrector form."""
+    u = v = a = 0.0
+    out = []
+    for n in range(1, STEPS + 1):
+        t = n * H
+        z, zd = Z0 * math.sin(OMEGA * t), Z0 * OMEGA * math.cos(OMEGA * t)
+        u_pred, v_pred = u + H * v + H * H / 4 * a, v + H / 2 * a  # the step with a(t + h) = 0
+        a = (k * (z - u_pred) + c * (zd - v_pred)) / (m + c * H / 2 + k * H * H / 4)
+        u, v = u_pred + H * H / 4 * a, v_pred + H / 2 * a
+        out.append((t, m * a))
+    return out
 
 
 def test_pitch_follows_the_base_excited_inertia(wagon):
