@@ -36,24 +36,27 @@ def compare_methods(scenario: Scenario | dict[str, Any], out: Path, methods=("co
     """
     out = Path(out)
     base = Scenario.of(scenario)
+    coupled, note = coupled_equivalent(base)
+    methods = tuple(m for m in methods if m != "coupled" or coupled is not None)
     models = run_models(base)  # once: the same structure and train for every method
-    by_method = {m: replace(base, solver=replace(base.solver, method=m)) for m in methods}
-    for s in by_method.values():  # every method's run checked (an HSLM train has no FMUs) before the first starts
-        budget.check(s, budget.estimate(s, models), allow_large)
+    by_method = {m: replace(coupled if m == "coupled" else base, solver=replace(base.solver, method=m)) for m in methods}
+    for m, s in by_method.items():  # every method's run checked (an HSLM train has no FMUs) before the first starts
+        budget.check(s, budget.estimate(s, models if s is not coupled else run_models(s)), allow_large)
     runs = {}
     for m, s in by_method.items():
         log.info("compare: running %s", m)
         progress = RunProgress(f"{base.name} ({m})")
         try:
-            runs[m] = simulate(s, m, progress=progress, fmu_dir=fmu_dir, models=models)
+            runs[m] = simulate(s, m, progress=progress, fmu_dir=fmu_dir, models=models if m != "coupled" else None)
         finally:
             progress.close()
-    ref_h = runs["coupled"]
-    report: dict[str, Any] = {"scenario": base.name, "reference": "coupled", "methods": {}}
+    reference = methods[0]
+    ref_h = runs[reference]
+    report: dict[str, Any] = {"scenario": base.name, "reference": reference, "methods": {}, "note": note}
     for m, h in runs.items():
         entry: dict[str, Any] = {"wall_time_s": h.wall_time_s,
-                                 "wall_time_ratio_to_coupled": h.wall_time_s / ref_h.wall_time_s}
-        if m != "coupled":
+                                 "wall_time_ratio_to_reference": h.wall_time_s / ref_h.wall_time_s}
+        if m != reference:
             n = min(len(h.t), len(ref_h.t))
             entry["max_rel_diff"] = {k: _rel(h.responses[:n, j], ref_h.responses[:n, j]) for j, k in enumerate(h.response_keys)}
             entry["max_rel_diff"]["contact_force"] = _rel(h.contact[:n], ref_h.contact[:n])
@@ -70,18 +73,41 @@ def compare_methods(scenario: Scenario | dict[str, Any], out: Path, methods=("co
     return report
 
 
+def coupled_equivalent(base: Scenario) -> tuple[Scenario | None, str]:
+    """The scenario the coupled solver runs for a comparison, and a note on it.
+
+    A train of built-in vehicles runs as it is. A vehicle FMU is a black box the coupled solver
+    cannot take: if every one of the train's FMUs names an equivalent built-in vehicle
+    (``compare_with``), the coupled solver runs the train with those in their place (the way to
+    verify a new FMU); otherwise there is no coupled run and the iterative master is the reference.
+    """
+    vehicles = base.train.vehicles if base.train is not None else None
+    fmus = [k for k, v in enumerate(vehicles or ()) if "fmu" in v]
+    if not fmus:
+        return base, ""
+    missing = [k for k in fmus if vehicles[k]["compare_with"] is None]
+    if missing:
+        return None, (f"coupled: not run. train.vehicles[{missing[0]}] is a vehicle FMU, a black box the coupled solver "
+                      "cannot take; give it compare_with = { model = ... } (an equivalent built-in vehicle) to compare "
+                      "the FMU with the coupled solution.")
+    swapped = tuple(v["compare_with"] if "fmu" in v else v for v in vehicles)
+    names = ", ".join(f"train.vehicles[{k}] by its compare_with ({vehicles[k]['compare_with']['model']})" for k in fmus)
+    return replace(base, train=replace(base.train, vehicles=swapped)), f"coupled: the train with {names}."
+
+
 def _markdown(r: dict[str, Any]) -> str:
-    lines = [f"# Coupled vs iterative: {r['scenario']}", "",
-             "| method | wall time (s) | ratio to coupled | mean iterations/step | max iterations | non-converged steps |",
+    ref = r["reference"]
+    lines = [f"# Coupled vs iterative: {r['scenario']}", ""] + ([r["note"], ""] if r.get("note") else []) + [
+             f"| method | wall time (s) | ratio to {ref} | mean iterations/step | max iterations | non-converged steps |",
              "|---|---|---|---|---|---|"]
     for m, e in r["methods"].items():
         c = e.get("coupling", {})
-        lines.append(f"| {m} | {e['wall_time_s']:.2f} | {e['wall_time_ratio_to_coupled']:.2f} | "
+        lines.append(f"| {m} | {e['wall_time_s']:.2f} | {e['wall_time_ratio_to_reference']:.2f} | "
                      f"{c.get('iterations_mean', 1.0 if m == 'coupled' else float('nan')):.2f} | {c.get('iterations_max', '-')} | "
                      f"{c.get('nonconverged_steps', 0)} |")
     keys = sorted({k for e in r["methods"].values() for k in e.get("max_rel_diff", {})})
-    others = [m for m in r["methods"] if m != "coupled"]
-    lines += ["", "Max difference from the coupled solution over the passage, relative to the coupled range:", "",
+    others = [m for m in r["methods"] if m != ref]
+    lines += ["", f"Max difference from the {ref} solution over the passage, relative to its range:", "",
               "| response | " + " | ".join(others) + " |", "|---|" + "---|" * len(others)]
     for k in keys:
         lines.append(f"| {k} | " + " | ".join(f"{r['methods'][m]['max_rel_diff'].get(k, float('nan')):.2e}" for m in others) + " |")
@@ -91,7 +117,7 @@ def _markdown(r: dict[str, Any]) -> str:
 @plain_text
 def _plot(runs, path: Path) -> None:
     """PNG of the first deflection, first moment and axle-1 contact force of every method against time."""
-    ref = runs["coupled"]
+    ref = next(iter(runs.values()))
     keys = [k for k in ref.response_keys if k.startswith("deflection:")][:1] + [k for k in ref.response_keys if k.startswith("moment:")][:1]
     fig = agg_figure((9, 2.6 * (len(keys) + 1)))
     axes = fig.subplots(len(keys) + 1, 1, sharex=True)

@@ -423,6 +423,46 @@ def check_outputs(scenario: Scenario) -> None:
     monitored_responses(run, bridge)
 
 
+def check_trains(scenario: Scenario, runs: list[dict]) -> dict[str, list[str]]:
+    """Build the train of every run configuration that has a user's vehicle FMU, before any run starts.
+
+    Each FMU is instantiated once and checked (:mod:`.vehicle_fmus`): its interface, the values it
+    reports, and what the scenario states of it; an FMU standing in for a shipped model type
+    (``[fmus] vehicles``) has its interface checked. Returns, for the report, each of the
+    scenario's own trains as lines naming its vehicles (a user FMU with the axles and static
+    loads it reports).
+
+    Raises
+    ------
+    FMUCheckError, ScenarioError
+        A vehicle FMU or the scenario's statement of it is wrong: no run has started.
+    """
+    from trainbridge.fmus.interface import VEHICLE_KINDS
+
+    from .factory import make_train
+    from .vehicle_fmus import describe
+
+    out: dict[str, list[str]] = {}
+    for name in dict.fromkeys(r["train"] for r in runs if r["train"] in scenario.trains):
+        spec = next(r for r in runs if r["train"] == name)
+        run = run_scenario_of(scenario, {**spec, "speed_kmh": max(spec["speed_kmh"], 1.0)})
+        train = make_train(run)
+        lines = []
+        for v, table in zip(train.vehicles, run.train.vehicles):
+            if "fmu" in table:
+                loads = ", ".join(f"{f / 1e3:.1f}" for f in v.static_loads)
+                lines.append(f"{v.name}: vehicle FMU {Path(table['fmu']).name}, {v.n_axles} axles, static loads {loads} kN "
+                             "(as the FMU reports them)")
+            else:
+                lines.append(f"{v.name}: built-in {table['model']}" + (f" ({table['preset']})" if "preset" in table else ""))
+        out[name] = lines
+    speed = (scenario.train.speed_kmh if scenario.train is not None else 100.0) / 3.6
+    for model, path in scenario.fmus.vehicles.items:  # the interface of each FMU standing in for a shipped type
+        describe(path, {}, speed, scenario.solver.dt, f"[fmus] vehicles.{model}", declared_only=True,
+                 n_axles=VEHICLE_KINDS[model].n_axles)
+    return out
+
+
 def failure_summary(failures: list[dict], n_runs: int, out: Path, shown: int = 3) -> str:
     """The study's final error message: how many runs failed, and why (the distinct messages).
 
@@ -472,11 +512,13 @@ def run_study(source: str | Scenario | Mapping[str, Any], out: Path, *, quick: b
     scenario = resolve_study(source) if isinstance(source, (str, Path)) else Scenario.of(source)
     out = Path(out)
     runs = expand(scenario, quick=quick)
+    trains = check_trains(scenario, runs)  # every user FMU read and checked before the first run starts
     t0 = time.perf_counter()
     results, failures = execute(scenario, runs, out, workers=workers, scheduler=scheduler, fmu_dir=fmu_dir)
     rows = rows_of(results)
     write_csv(rows, out / "impact_factors.csv")
-    write_report(rows, out, scenario=scenario, quick=quick, failures=failures, wall_time_s=time.perf_counter() - t0)
+    write_report(rows, out, scenario=scenario, quick=quick, failures=failures, wall_time_s=time.perf_counter() - t0,
+                 trains=trains)
     sys.stdout.write(f"study: {len(results)}/{len(runs)} runs; wrote {out}/impact_factors.csv and {out}/report.html\n")
     if failures:
         raise RunFailed(failure_summary(failures, len(runs), out))

@@ -139,8 +139,12 @@ def describe(fmu: str, parameters: Mapping[str, Any], speed: float, dt: float, i
                 log.info("vehicle FMU %s (instance %s) declares no parameters %s: not bound", fmu, instance, unbound)
             given = {k: v for k, v in given.items() if k in declared}
         bound = {**given, "x0": PROBE_X0, "speed": float(speed), "dt": float(dt)}
-        n = len(indexed((v.name for v in md.modelVariables), ("x",))["x"]) if n_axles is None else n_axles
-        problems = variable_problems(md, vehicle_requirements(max(n, 1), bound)) + vehicle_interface_problems(md)
+        counts = {b: len(i) for b, i in indexed((v.name for v in md.modelVariables), WHEEL_SIGNALS + RAIL_SIGNALS).items()}
+        n = counts["x"] if n_axles is None else n_axles
+        if n_axles is None and len(set(counts.values())) > 1 and min(counts.values()) > 0:  # one fault, not one per variable
+            problems = [array_problem(counts)] + vehicle_interface_problems(md)
+        else:
+            problems = variable_problems(md, vehicle_requirements(max(n, 1), bound)) + vehicle_interface_problems(md)
         raise_first(problems, fmu, instance)
         facts = _read(checked, bound, n, instance)
     bound.pop("x0")
@@ -150,6 +154,14 @@ def describe(fmu: str, parameters: Mapping[str, Any], speed: float, dt: float, i
         log.info("vehicle FMU %s (instance %s) declares no wheelset masses m_w[i]: its wheelsets are massless", fmu, instance)
     _FACTS[key] = out
     return out
+
+
+def array_problem(counts: Mapping[str, int]) -> Problem:
+    """The coupling arrays of a vehicle FMU differ in length (``counts``: entries of each, by base name)."""
+    most = max(counts, key=lambda b: counts[b])
+    shown = ", ".join(f"{n} {b}[i]" for b, n in counts.items())
+    return Problem(f"the arrays {', '.join(f'{b}[i]' for b in counts)} of the vehicle interface",
+                   f"{shown} (up to {most}[{counts[most]}])", "as many of each: one per axle")
 
 
 def _read(checked, bound: dict[str, Any], n: int, instance: str) -> dict[str, np.ndarray]:

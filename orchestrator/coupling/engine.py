@@ -136,6 +136,19 @@ class CouplingEngine:
         data, iterations, converged, residual_norm = self._iterate(
             first, second, values, step_index, time, debug)
         self.acceleration.end_step(converged)
+        if not converged and self.scheme.implicit:
+            # what the acceleration carried from earlier steps (a Jacobian, secant pairs) can stall
+            # a step where the interface changes (a wheel entering the deck): once more from the
+            # prediction, with the acceleration as it starts a run
+            logger.info("coupling at step %d (time %.9g s): no convergence in %d iterations (residual %.6e); "
+                        "retrying the step with the acceleration's history cleared", step_index, time,
+                        iterations, residual_norm)
+            self.acceleration.reset()
+            values = self.scheme.initialize(first, x0, None if y0 is None else np.asarray(y0, float))
+            self.acceleration.start_step()
+            data, more, converged, residual_norm = self._iterate(first, second, values, step_index, time, debug)
+            iterations += more
+            self.acceleration.end_step(converged)
         if not converged:
             self._not_converged(step_index, time, residual_norm)
         return self._result(data, iterations, converged, residual_norm)

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import html
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from ..spec import Scenario
@@ -64,6 +64,15 @@ def html_run_summary(data: StudyData, scenario: Scenario, quick: bool, failures:
     return "\n".join(out)
 
 
+def html_trains(trains: Mapping[str, Sequence[str]]) -> str:
+    """The scenario's own trains (``[trains.<name>]``) with their vehicles; nothing without any."""
+    if not trains:
+        return ""
+    return "<h3>The scenario's own trains</h3><ul>" + "".join(
+        f"<li>{_e(name)}<ul>" + "".join(f"<li>{_e(line)}</li>" for line in lines) + "</ul></li>"
+        for name, lines in trains.items()) + "</ul>"
+
+
 def _join(xs: Any) -> str:
     """A list as comma-separated text; anything else as its text."""
     return ", ".join(str(x) for x in xs) if isinstance(xs, (list, tuple)) else str(xs)
@@ -107,7 +116,7 @@ def html_findings(findings: Sequence[Finding]) -> str:
 
 def render_html(*, data: StudyData, scenario: Scenario, quick: bool, failures: Sequence[dict], wall_time_s: float,
                 tables: Sequence[Table], figures: Sequence[FigureOut], findings: Sequence[Finding],
-                extra_files: Sequence[str]) -> str:
+                extra_files: Sequence[str], trains: Mapping[str, Sequence[str]] | None = None) -> str:
     """The whole ``report.html`` (self-contained: inline style, relative links)."""
     title = "Impact study of a cable-stayed bridge under railway traffic: reproduction of Au, Wang & Cheung (2001)"
     files = [f"{t.name}.md" for t in tables] + ["findings.json"] + list(extra_files)
@@ -115,6 +124,7 @@ def render_html(*, data: StudyData, scenario: Scenario, quick: bool, failures: S
         "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">', f"<title>{_e(title)}</title>",
         f"<style>{CSS}</style></head><body>", f"<h1>{_e(title)}</h1>", f"<p>{_e(PAPER)}</p>",
         html_run_summary(data, scenario, quick, failures, wall_time_s),
+        html_trains(trains or {}),
         "<h2>Tables</h2>", *[t.html() for t in tables],
         html_figures(figures),
         html_findings(findings),

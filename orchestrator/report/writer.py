@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from ..io import atomic_write_text
@@ -18,7 +19,7 @@ log = logging.getLogger(__name__)
 
 
 def write_report(rows: list[dict], out: Path, *, scenario: Scenario, quick: bool, failures: list[dict],
-                 wall_time_s: float) -> None:
+                 wall_time_s: float, trains: Mapping[str, Sequence[str]] | None = None) -> None:
     """Write the tables, figures, findings and ``report.html`` of a study into ``out``.
 
     Parameters
@@ -35,6 +36,8 @@ def write_report(rows: list[dict], out: Path, *, scenario: Scenario, quick: bool
         Failed runs (their spec and ``message``).
     wall_time_s : float
         Wall time of the study, s.
+    trains : mapping, optional
+        The scenario's own trains (``[trains.<name>]``), each as lines naming its vehicles.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -55,7 +58,7 @@ def write_report(rows: list[dict], out: Path, *, scenario: Scenario, quick: bool
     atomic_write_text(out / "findings.json", json.dumps(doc, indent=2, allow_nan=False) + "\n")
     extra = [f for f in ("impact_factors.csv",) if (out / f).is_file()]
     page = render_html(data=data, scenario=scenario, quick=quick, failures=failures, wall_time_s=wall_time_s,
-                       tables=tables, figures=figures, findings=findings, extra_files=extra)
+                       tables=tables, figures=figures, findings=findings, extra_files=extra, trains=trains or {})
     atomic_write_text(out / "report.html", page)
     log.info("report: wrote %s (%d figures, %d findings: %s)", out / "report.html",
              sum(f.file is not None for f in figures), len(findings), doc["summary"])
