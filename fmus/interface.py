@@ -32,7 +32,15 @@ variable        causality  unit     meaning
 ``dt``          parameter  s        expected communication step (the Newmark operators are
                                     prepared for it; another step size is accepted but costs a
                                     new factorisation the first time it is used)
+``interface_    parameter  -        Integer, start :data:`INTERFACE_VERSION`: the version this FMU
+version``                           implements; the master reads it from the model description
+                                    and refuses any other (and any input ``zdd[i]`` of version 1)
+``m_w[i]``      parameter  kg       optional (a user's FMU): wheelset mass of axle ``i``, which
+                                    the bridge carries; absent means massless wheelsets
 ==============  =========  =======  ============================================================
+
+A user's vehicle FMU needs only these variables; the master reads its axle count, axle
+positions, static loads and wheelset masses from it at t = 0 (``orchestrator.vehicle_fmus``).
 
 Model parameters: car types (``car_10dof`` and the simplified 4- and 2-axle models) take
 ``preset`` (Integer: 0 custom, 1 locomotive, 2 carriage; Tables 2 and 3 of Au, Wang & Cheung

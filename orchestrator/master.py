@@ -231,12 +231,18 @@ class _Exchange:
 
     def _jacobian_references(self, system: System):
         """Value references of the step Jacobian outputs, or ``(None, None)`` if a slave lacks them."""
-        try:
-            b = self.bridge.vr(jacobian_names(BRIDGE_JACOBIAN, self.K))
-            v = [s.vr(jacobian_names(VEHICLE_JACOBIAN, na)) for s, na in zip(self.vehicles, system.axles)]
-        except (FMUError, KeyError):
+        self.without_jacobian = []  # the slaves that lack them, by name (for the log)
+        names = [(self.bridge, jacobian_names(BRIDGE_JACOBIAN, self.K))]
+        names += [(s, jacobian_names(VEHICLE_JACOBIAN, na)) for s, na in zip(self.vehicles, system.axles)]
+        refs = []
+        for slave, wanted in names:
+            try:
+                refs.append(slave.vr(wanted))
+            except (FMUError, KeyError):
+                self.without_jacobian.append(slave.name)
+        if self.without_jacobian:
             return None, None
-        return b, v
+        return refs[0], refs[1:]
 
     @property
     def has_jacobian(self) -> bool:
@@ -352,7 +358,8 @@ class Master:
         if self.coupling.acceleration_name != "newton":
             return CouplingEngine(self.coupling)
         if not ex.has_jacobian:
-            log.info("an FMU offers no step Jacobian outputs: coupling with %s instead of newton",
+            log.info("%s offer%s no step Jacobian outputs: coupling with %s instead of newton",
+                     ", ".join(f"instance '{n}'" for n in ex.without_jacobian), "s" if len(ex.without_jacobian) == 1 else "",
                      self.fallback.acceleration_name)
             return CouplingEngine(self.fallback)
         engine = CouplingEngine(self.coupling)

@@ -26,7 +26,8 @@ class FaultyForce(Fmi2Slave):
         self.force, self.x0, self.speed, self.dt = 1.0e5, 0.0, 27.0, 0.005
         self.fault, self.fail_step = 0, 5
         self.t, self.k, self.F = 0.0, 0, 1.0e5
-        self.z = self.zd = self.zdd = 0.0
+        self.z = self.zd = 0.0
+        self.interface_version = 2
         out, inp, par = Fmi2Causality.output, Fmi2Causality.input, Fmi2Causality.parameter
 
         def reg(kind, name, attr, causality, writable):
@@ -39,12 +40,13 @@ class FaultyForce(Fmi2Slave):
         reg(Real, "x[1]", "x_out", out, False)
         reg(Real, "v[1]", "speed", out, False)
         reg(Real, "F[1]", "F", out, False)
-        for name in ("z", "zd", "zdd"):
+        for name in ("z", "zd"):
             reg(Real, f"{name}[1]", name, inp, True)
         for name in ("force", "x0", "speed", "dt"):
             reg(Real, name, name, par, True)
         reg(Integer, "fault", "fault", par, True)
         reg(Integer, "fail_step", "fail_step", par, True)
+        reg(Integer, "interface_version", "interface_version", par, False)
 
     @property
     def x_out(self):

@@ -240,8 +240,11 @@ def test_vehicle_value_reference_layout(model, n_cars):
     n_p = len(I.VEHICLE_KINDS[model].parameters)
     assert {v.causality for v in variables[5 * na : 5 * na + n_p]} == {"parameter"}
     assert [v.name for v in variables[5 * na : 5 * na + n_p]] == [v.name for v in I.VEHICLE_KINDS[model].parameters]
-    # then the optional step Jacobian outputs, all axles of the FMU, row-major
-    jac = variables[5 * na + n_p :]
+    # then the optional step Jacobian outputs, all axles of the FMU, row-major, and last the
+    # declared interface version (so that no earlier value reference moved)
+    assert variables[-1] == I.VERSION_VARIABLE and I.VERSION_VARIABLE.start == I.INTERFACE_VERSION == 2
+    assert (I.VERSION_VARIABLE.type, I.VERSION_VARIABLE.causality) == ("Integer", "parameter")
+    jac = variables[5 * na + n_p : -1]
     assert [v.name for v in jac] == [f"dF_d{u}[{i},{j}]" for u in ("z", "zd") for i in range(1, na + 1)
                                      for j in range(1, na + 1)]
     assert {v.causality for v in jac} == {"output"} and {v.unit for v in jac} == {"N/m", "N.s/m"}

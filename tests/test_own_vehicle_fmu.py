@@ -128,6 +128,12 @@ def test_an_fmu_equal_to_a_built_in_vehicle_gives_its_forces_and_impact_factors(
     assert out.contact.shape == ref.contact.shape
     assert np.abs(out.contact - ref.contact).max() / static < 1e-6
     assert np.abs(ref.contact - static).max() / static > 1e-3  # the forces do vary: the check is not of constants
+    # trainbridge compare: with compare_with, the coupled solver runs the built-in equivalent as the reference
+    paired = _toml_table({"fmu": str(wagon), "parameters": equivalent_wagon(CAR), "compare_with": {"model": "sprung_2axle", **CAR}})
+    assert main(["compare", str(_passage(tmp_path, paired, "iterative", "paired")), "--out", str(tmp_path / "c")]) == 0
+    report = json.loads((tmp_path / "c" / "comparison.json").read_text())
+    assert report["reference"] == "coupled" and "compare_with" in report["note"]
+    assert report["methods"]["iterative"]["max_rel_diff"]["contact_force"] < 1e-6  # of the coupled range
 
     study = tmp_path / "study.toml"
     study.write_text(f'name = "equal"\n{BRIDGE}\n[solver]\ndt = 0.004\n[study]\nstatic_step = 0.1\n'

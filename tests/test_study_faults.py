@@ -108,26 +108,19 @@ methods = ["explicit", "coupled"]
 """
 
 
-def test_failed_fmu_runs_keep_their_message_and_cost_no_other_run(tmp_path, capsys):
-    """The explicit runs fail on a user FMU that is not a zip; the coupled runs complete."""
+def test_a_bad_user_fmu_refuses_the_study_before_any_run(tmp_path, capsys):
+    """A user FMU that is not a zip is found when the study checks its FMUs, before the first run:
+    exit 2, one message naming the file, no run computed (the coupled runs would have been wasted
+    on a study whose other half cannot run)."""
     (tmp_path / "not_a_zip.fmu").write_text("not a zip archive\n")
     scen = tmp_path / "mixed.toml"
     scen.write_text(MIXED)
     out = tmp_path / "out"
-    assert main(["study", str(scen), "--out", str(out), "--workers", "2"]) == 1
+    assert main(["study", str(scen), "--out", str(out), "--workers", "2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert "2 of 4 runs failed" in err and "not a readable zip archive" in err, err
-    runs = expand(resolve_study(str(scen)))
-    for r in runs:
-        done, failed = out / "runs" / f"{r['run_id']}.json", out / "runs" / f"{r['run_id']}.failed.json"
-        if r["method"] == "coupled":
-            assert done.is_file() and not failed.exists()
-        else:
-            assert not done.exists()
-            message = json.loads(failed.read_text())["message"]
-            assert "not_a_zip.fmu" in message and "not a readable zip archive" in message, message
-    rows = (out / "impact_factors.csv").read_text().splitlines()[1:]
-    assert rows and all(",coupled," in row for row in rows)
+    assert "not_a_zip.fmu" in err and "not a readable zip archive" in err, err
+    runs = out / "runs"
+    assert not runs.exists() or not list(runs.glob("*.json"))
 
 
 def crashing_run(scenario: dict, spec: dict, fmu_dir: str | None) -> dict:

@@ -136,7 +136,7 @@ class CouplingEngine:
         data, iterations, converged, residual_norm = self._iterate(
             first, second, values, step_index, time, debug)
         self.acceleration.end_step(converged)
-        if not converged and self.scheme.implicit:
+        if not converged and self.scheme.implicit and self.acceleration.remembers_steps:
             # what the acceleration carried from earlier steps (a Jacobian, secant pairs) can stall
             # a step where the interface changes (a wheel entering the deck): once more from the
             # prediction, with the acceleration as it starts a run

@@ -31,6 +31,10 @@ class Acceleration(ABC):
     #: Registry name, for messages.
     name: ClassVar[str] = "acceleration"
 
+    #: Whether it carries what it learnt from earlier steps into a step (a Jacobian, secant
+    #: pairs): a step that stalls on that history is retried once without it.
+    remembers_steps = False
+
     def __init__(self, *, scale: float | Sequence[float] | np.ndarray | None = None) -> None:
         self._scale_option = scale
         self._inv_scale: np.ndarray | float | None = None

@@ -65,6 +65,7 @@ class IQNILS(Acceleration):
     """
 
     name = "iqn-ils"
+    remembers_steps = True
 
     def __init__(
         self,

@@ -77,6 +77,7 @@ class IQNIMVJ(Acceleration):
     """
 
     name = "iqn-imvj"
+    remembers_steps = True
 
     def __init__(
         self,
