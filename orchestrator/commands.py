@@ -63,37 +63,23 @@ def modes(source: str, count: int = 10) -> int:
 
 
 def bridge_as_data(scenario: Scenario | Mapping[str, Any]) -> dict[str, Any]:
-    """The bridge model and its dead-load state as plain data (the ``bridge export`` format)."""
+    """The bridge model in the bridge file schema (``bridge export``; :mod:`.bridge_file`): read back by
+    ``[bridge] file = ...`` as the same model, with its cables' dead-load pretensions and its damping as
+    Rayleigh constants; what was computed (frequencies, the dead-load state) under ``"results"``."""
+    from .bridge_file import bridge_data
+
     bridge, state = make_bridge(scenario, n_modes=20)
     s = bridge.structure
-    elements = []
-    for e in range(s.n_elements):
-        elements.append({
-            "id": e, "kind": s.kind[e], "nodes": [int(n) for n in s.conn[e]], "E": float(s.E[e]), "A": float(s.A[e]),
-            "I": float(s.I[e]), "mass_per_length": float(s.mass_per_length[e]), "group": s.group[e],
-            "cable_no": int(s.cable_no[e]) or None,
-        })
-    data: dict[str, Any] = {
-        "units": {"length": "m", "force": "N", "mass": "kg", "time": "s", "modulus": "Pa", "area": "m^2",
-                  "inertia": "m^4", "mass_per_length": "kg/m", "rotation": "rad", "frequency": "Hz"},
-        "name": s.name,
-        "nodes": [{"id": k, "x": float(x), "y": float(y)} for k, (x, y) in enumerate(s.coords)],
-        "elements": elements,
-        "supports": [{"node": sp.node, "fixed": list(sp.fixed)} for sp in s.supports],
-        "ties": [{"nodes": [t.master, t.slave], "dofs": [("ux", "uy", "rz")[d] for d in t.dofs]}
-                 for t in s.ties],
-        "sections": [{"name": m.name, "element": m.element, "xi": m.xi} for m in s.sections],
-        "rayleigh": {"alpha": bridge.rayleigh[0], "beta": bridge.rayleigh[1]},
-        "frequencies_hz": bridge.frequencies_hz[:20].tolist(),
-    }
+    results: dict[str, Any] = {"frequencies_hz": bridge.frequencies_hz[:20].tolist()}
     if state is not None:
         u = state.displacement.reshape(-1, 3)
-        data["dead_load"] = {
+        results["dead_load"] = {
             "axial_force": {str(e): float(state.axial_force[e]) for e in range(s.n_elements)},
             "cable_tension": {str(k): v for k, v in state.cable_tension(s).items()},
             "displacement": {str(n): [float(v) for v in u[n]] for n in range(s.n_nodes)},
         }
-    return data
+    damping = {"rayleigh_alpha": float(bridge.rayleigh[0]), "rayleigh_beta": float(bridge.rayleigh[1])}
+    return bridge_data(s, None if state is None else state.pretension, damping, results)
 
 
 def export_bridge(source: str, out: Path) -> int:

@@ -78,6 +78,10 @@ def run_models(scenario: Scenario | Mapping[str, Any]) -> RunModels:
 def make_structure(bridge: BridgeSpec) -> Structure:
     """The bridge structure of a ``[bridge]`` table."""
     p = bridge.preset
+    if p == "file":  # read and checked once per process (bridge_file.load)
+        from .bridge_file import load as load_bridge_file
+
+        return load_bridge_file(bridge.file).structure
     try:
         if p == "paper":
             return paper_bridge()
@@ -96,7 +100,20 @@ def bridge_spans(bridge: BridgeSpec) -> list[float]:
 
         x = [paper.X_PIER_A, paper.X_PIER_B, paper.X_TOWER_C, paper.X_TOWER_D, paper.X_PIER_E, paper.X_PIER_F]
         return [b - a for a, b in zip(x, x[1:])]
+    if bridge.preset == "file":  # between the deck's vertical supports (and ties to supported nodes)
+        return _file_spans(make_structure(bridge))
     return [bridge.span] if bridge.preset == "simple_beam" else list(bridge.spans)
+
+
+def _file_spans(s: Structure) -> list[float]:
+    """The spans of a bridge from a file: between the deck nodes held vertically, by a support or
+    by a tie to another node (a tower), m; the whole deck if none is."""
+    held = {sp.node for sp in s.supports if sp.fixed[1]} | {n for t in s.ties if 1 in t.dofs for n in (t.master, t.slave)}
+    nodes = [int(s.conn[e][0]) for e in s.deck_elements] + [int(s.conn[s.deck_elements[-1]][1])]
+    x = [float(s.coords[n, 0]) for n in nodes if n in held]
+    x0, x1 = s.deck_x
+    x = sorted({x0, *x, x1})
+    return [b - a for a, b in zip(x, x[1:]) if b - a > 1e-9]
 
 
 def make_reduction(bridge: BridgeSpec) -> Reduction:
@@ -127,12 +144,20 @@ def linear_bridge(bridge: BridgeSpec, g: float, n_modes: int = 20,
                   structure: Structure | None = None) -> tuple[LinearBridge, DeadLoadState | None]:
     """Dead-load state and linearised bridge of a ``[bridge]`` at gravity ``g`` (m/s^2)."""
     structure = make_structure(bridge) if structure is None else structure
+    pretension = None
+    if bridge.preset == "file":
+        from .bridge_file import load as load_bridge_file
+
+        pretension = load_bridge_file(bridge.file).pretension
     try:
-        return build_bridge(structure, make_damping(bridge), options=StaticsOptions(g=g), n_modes=n_modes)
+        return build_bridge(structure, make_damping(bridge), options=StaticsOptions(g=g), n_modes=n_modes,
+                            pretension=pretension)
     except ValueError as exc:  # a model that cannot be analysed (mechanism, inconsistent damping)
         raise ScenarioError("bridge", bridge.preset, f"an analysable bridge ({exc})") from None
-    except StaticsError as exc:  # the dead-load analysis failed: a failed computation, not bad input
-        raise RunFailed(str(exc)) from None
+    except StaticsError as exc:
+        if bridge.preset == "file":  # a user's bridge that cannot stand under its own weight: the file's fault
+            raise ScenarioError("bridge.file", bridge.file, f"a bridge in equilibrium under its dead load ({exc})") from None
+        raise RunFailed(str(exc)) from None  # a preset's: a failed computation, not bad input
 
 
 def monitored_responses(scenario: Scenario | Mapping[str, Any], bridge: LinearBridge) -> list[Response]:

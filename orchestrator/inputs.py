@@ -19,6 +19,8 @@ def input_files(scenario: Scenario) -> dict[str, str]:
     irr = scenario.irregularity
     if irr["kind"] == "file":
         files["track.irregularity.path"] = irr["path"]
+    if scenario.bridge.file is not None:
+        files["bridge.file"] = scenario.bridge.file
     for model, path in sorted(scenario.fmus.vehicles.items):
         files[f"fmus.vehicles.{model}"] = path
     listed = [("train.vehicles", scenario.train.vehicles or ())] if scenario.train is not None else []

@@ -39,7 +39,7 @@ from .schema import (
 )
 from .spec import OutputSpec, ReductionSpec, Scenario, SolverSpec
 from .study_schema import validate_study
-from .train_schema import is_fmu_vehicle, trains_table, vehicle_list
+from .train_schema import existing_file, is_fmu_vehicle, trains_table, vehicle_list
 
 __all__ = ["METHODS", "ScenarioError", "load", "shipped_scenarios", "validate"]
 
@@ -50,16 +50,26 @@ MAX_POINTS = 200
 
 
 # ----------------------------------------------------------------------------- sections
-def _bridge(t: Table) -> dict:
-    preset = t.choice("preset", BRIDGE_PRESETS)
-    out: dict[str, Any] = {"preset": preset}
+def _bridge(t: Table, base_dir: Path | None = None) -> dict:
+    if t.has("file"):  # a user's bridge, in the bridge file schema
+        if t.has("preset"):
+            raise ScenarioError(f"{t.path}.preset", t.raw("preset"), "either preset or file, not both")
+        from .bridge_file import load as load_bridge_file
+
+        path = existing_file(t, "file", base_dir, "an existing bridge file (.json or .toml) in the bridge schema")
+        preset, out = "file", {"preset": "file", "file": path}
+        own_damping = load_bridge_file(path).damping
+    else:
+        preset = t.choice("preset", BRIDGE_PRESETS)
+        out = {"preset": preset}
+        own_damping = None
     if preset == "simple_beam":
         out["span"] = t.number("span", low=0, low_open=True, high=5000.0, unit="m")
     elif preset == "continuous_beam":
         out["spans"] = t.number_list("spans", low=0, low_open=True, high=5000.0, unit="m")
         if len(out["spans"]) > 100:
             raise ScenarioError(f"{t.path}.spans", f"<{len(out['spans'])} spans>", "at most 100 spans")
-    if preset != "paper":
+    if preset not in ("paper", "file"):
         out["elements"] = t.integer("elements", 20, low=1, high=2000)
         n_spans = len(out.get("spans", [0]))
         if out["elements"] * n_spans > 2000:  # the deck-restricted inverse is dense: (3 n) x (2 n) floats
@@ -87,6 +97,8 @@ def _bridge(t: Table) -> dict:
                    "rayleigh_beta": d.number("rayleigh_beta", 0.0, low=0, unit="s")}
     elif "damping_ratios" in forms:
         damping = {"damping_ratios": d.number_list("damping_ratios", length=2, low=0, high=1)}
+    elif own_damping is not None:  # the bridge file's own
+        damping = dict(own_damping)
     else:
         damping = {"rayleigh_alpha": 0.0, "rayleigh_beta": 0.0}
     d.done()
@@ -338,7 +350,7 @@ def validate(data: Mapping[str, Any], base_dir: Path | None = None) -> dict:
     root = Table(data, "")
     out: dict[str, Any] = {"name": root.string("name", "scenario")}
     out["gravity"] = root.number("gravity", 9.81, low=0, high=100, low_open=True, unit="m/s^2")
-    out["bridge"] = _bridge(root.table("bridge", required=True))
+    out["bridge"] = _bridge(root.table("bridge", required=True), base_dir)
     if root.has("train"):
         out["train"] = _train(root.table("train"), out["bridge"], base_dir)
     if root.has("trains"):  # trains a study group may name beside the presets

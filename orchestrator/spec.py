@@ -97,6 +97,7 @@ class BridgeSpec:
     A: float | None = None
     mass_per_length: float | None = None
     reduction: ReductionSpec | None = None
+    file: str | None = None  # preset "file": the bridge file (resolved path)
 
 
 @dataclass(frozen=True)
@@ -198,7 +199,7 @@ class StudySpec:
     hslm_b: Entries | None = None
 
 
-_BRIDGE_KEYS = ("span", "spans", "elements", "E", "I", "A", "mass_per_length")
+_BRIDGE_KEYS = ("file", "span", "spans", "elements", "E", "I", "A", "mass_per_length")
 _SOLVER_KEYS = ("method", "integrator", "dt", "tail", "wilson_theta", "scheme", "acceleration", "relaxation",
                 "tolerance", "abs_tolerance", "max_iterations", "on_nonconvergence", "iqn_reuse")
 _GROUP_KEYS = ("name", "speeds_kmh", "damping_cases", "trains", "models", "methods", "contacts")

@@ -32,12 +32,14 @@ def test_export_format(tmp_path):
     out = tmp_path / "b.json"
     assert main(["bridge", "export", "paper", "--out", str(out)]) == 0
     d = json.loads(out.read_text())
-    assert {"units", "nodes", "elements", "supports", "ties", "dead_load", "frequencies_hz"} <= set(d)
-    assert len(d["frequencies_hz"]) == 20
+    assert d["schema"] == "trainbridge.bridge" and d["version"] == 1
+    assert {"units", "nodes", "elements", "supports", "ties", "deck", "sections", "damping", "results"} <= set(d)
+    assert len(d["results"]["frequencies_hz"]) == 20
     e = d["elements"][-1]
-    assert e["kind"] == "cable" and e["cable_no"] == 88 and set(e) >= {"id", "nodes", "E", "A", "I", "mass_per_length", "group"}
-    assert len(d["dead_load"]["cable_tension"]) == 88
-    assert all(v > 0 for v in d["dead_load"]["cable_tension"].values())
+    assert e["kind"] == "cable" and e["cable_no"] == 88 and set(e) >= {"id", "nodes", "E", "A", "mass_per_length", "group"}
+    assert e["pretension"] > 0  # N: the dead-load fit's, so that the file read back is the same model
+    assert len(d["results"]["dead_load"]["cable_tension"]) == 88
+    assert all(v > 0 for v in d["results"]["dead_load"]["cable_tension"].values())
     assert {"nodes", "dofs"} == set(d["ties"][0])
 
 

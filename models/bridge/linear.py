@@ -185,9 +185,14 @@ def build_bridge(
     nonlinear_dead_load: bool | None = None,
     options: StaticsOptions = StaticsOptions(),
     n_modes: int = 20,
+    pretension: np.ndarray | None = None,
 ) -> tuple[LinearBridge, DeadLoadState | None]:
-    """Dead-load state (for structures with cables, or when asked) and the linearised bridge."""
+    """Dead-load state (for structures with cables, or when asked) and the linearised bridge.
+
+    ``pretension``: the cables' forces at their undeformed chord lengths, N per element (0 for
+    beams); default the dead-load fit chooses them (:func:`~.statics.fit_pretensions`).
+    """
     if nonlinear_dead_load is None:
         nonlinear_dead_load = bool(np.any(structure.is_cable))
-    state = solve_dead_load(structure, options) if nonlinear_dead_load else None
+    state = solve_dead_load(structure, options, pretension) if nonlinear_dead_load else None
     return linearise(structure, state, damping, n_modes), state
