@@ -1,6 +1,6 @@
 """The files a scenario's runs read (a profile, user FMUs) and the SHA-256 of their contents.
 
-A study's run ids hash them (:func:`.study.run_id`), so an edited file is never mistaken for a
+A study's run ids hash them (:func:`.study_plan.run_id`), so an edited file is never mistaken for a
 finished run; each file is read once per process while it is unchanged.
 """
 from __future__ import annotations
