@@ -4,17 +4,18 @@ Builds the bridge of a trainbridge bridge file (schema version 1, JSON or TOML) 
 computes its 10 lowest natural frequencies and compares them with trainbridge's; exits 1 if any
 pair differs by more than 1 %.
 
-Run::
+Run (OpenSeesPy in the environment, see ``benchmarks/requirements-opensees.txt``)::
 
     python benchmarks/opensees_bridge.py examples/bridges/fan_100_250_100.json --trainbridge
 
-``--trainbridge`` computes trainbridge's frequencies in this process (through a scenario with
-``[bridge] file = ...`` when trainbridge reads bridge files, otherwise from a
-:class:`~trainbridge.models.bridge.structure.Structure` built here from the file). Without it the
-reference frequencies and the dead-load state come from the file's ``results`` (the output of
-``trainbridge bridge export``). OpenSees is a benchmark-only requirement
-(``benchmarks/requirements-opensees.txt``); its Linux wheel needs the system BLAS and LAPACK
-(Debian: ``apt-get install libblas3 liblapack3``).
+``--trainbridge`` computes trainbridge's frequencies in this process: trainbridge reads the file
+through a scenario with ``[bridge] file = ...`` (its own checks apply). Without it the reference
+frequencies and the dead-load state come from the file's ``results``, as written by
+``trainbridge bridge export examples/bridges/fan_passage.toml --out fan.json``; the cables'
+unstressed lengths then follow from the file's pretensions or, where they are ``"find"``, from
+the exported dead-load tensions and displacements. ``--tolerance`` sets the accepted relative
+difference (default 0.01). OpenSees is a benchmark-only requirement; its Linux wheel needs the
+system BLAS and LAPACK (Debian: ``apt-get install libblas3 liblapack3``).
 
 Two comparisons are made:
 
@@ -53,9 +54,21 @@ What the OpenSees model shares with trainbridge's, and what it does differently:
   forms the mass in the initial geometry, trainbridge in the deformed dead-load geometry (the
   dead-load displacements are centimetres over elements of metres).
 
-Measured (fan_100_250_100.json, written by examples/bridges/make_fan_bridge.py): see the
-README of examples/bridges or run the command above; the agreement is recorded in
-``MEASURED`` below.
+Measured on ``fan_100_250_100.json`` (examples/bridges/make_fan_bridge.py; 153 nodes, 198
+elements, 48 cables), both with ``--trainbridge`` and from the exported file:
+
+- linear: the 10 frequencies (0.4868 .. 3.6324 Hz) agree to all six printed decimals
+  (below 5e-6 %): the same matrices.
+- dead load: 0.4845 .. 3.5977 Hz, OpenSees lower by 0.0005 to 0.0098 %; OpenSees' dead-load
+  cable tensions (1.11 .. 10.83 MN) within 0.0023 % of trainbridge's. Differences (2) and (3)
+  are of that size: in trainbridge's own model, the mass formed in the initial geometry moves
+  the 10 frequencies by -0.003 to -0.005 %, the string geometric stiffness for beams by +0.001
+  to +0.002 %.
+- What the check resolves: in trainbridge's model, dropping all geometric stiffness raises the
+  10 frequencies by 0.18 to 0.64 %, dropping the cables' alone lowers them by up to 1.18 %
+  (mode 1), and cables at ``E`` instead of the Ernst modulus raise them by 0.03 to 0.69 %. The
+  1 % criterion alone would not notice any of these; the measured 0.01 % does
+  (``--tolerance 0.001`` holds with a margin of ten).
 """
 from __future__ import annotations
 
@@ -72,10 +85,6 @@ G = 9.81  # m/s^2, trainbridge's default gravity
 TOLERANCE = 0.01  # relative frequency difference allowed
 N_MODES = 10
 DOF = {"ux": 0, "uy": 1, "rz": 2}
-
-#: Largest relative differences measured on fan_100_250_100.json (linear, dead load), filled in
-#: from a run of this script.
-MEASURED = None
 
 
 @dataclass(frozen=True)
@@ -390,97 +399,71 @@ def opensees_dead_load(bf: BridgeFile, L0: dict[int, float], n_modes: int = N_MO
 
 # --- trainbridge ------------------------------------------------------------------------------
 
-def trainbridge_structure(bf: BridgeFile):
-    """The file's bridge as a trainbridge Structure, built here (for before trainbridge reads files)."""
-    from trainbridge.models.bridge.structure import MonitorPoint, Structure, Support, Tie
+def trainbridge_reference(path: Path, bf: BridgeFile) -> dict:
+    """trainbridge's frequencies (linear and about the dead load) and its cable pretensions.
 
-    return Structure(
-        name=bf.name, coords=bf.coords.copy(), conn=bf.conn.copy(), kind=bf.kind,
-        E=bf.E.copy(), A=bf.A.copy(), I=bf.I.copy(), mass_per_length=bf.mass_per_length.copy(),
-        group=bf.group, cable_no=bf.cable_no.copy(),
-        supports=tuple(Support(n, f) for n, f in bf.supports),
-        ties=tuple(Tie(m, s, d) for m, s, d in bf.ties),
-        deck_elements=np.array(bf.deck, dtype=int),
-        sections=tuple(MonitorPoint(n, e, xi) for n, e, xi in bf.sections),
-    )
+    The bridge is read by trainbridge itself, through a scenario whose ``[bridge] file`` is
+    ``path`` (its own checks apply: a bad file is refused there).
 
-
-def _via_scenario(path: Path):
-    """trainbridge's linear bridge and dead-load state through ``[bridge] file = ...``, or None
-    while trainbridge does not read bridge files."""
+    Returns
+    -------
+    dict
+        ``linear``, ``dead_load`` (Hz), ``pretension`` and ``tension`` (the fit's pretension and
+        the dead-load tension per cable element, N), ``via`` (where they come from).
+    """
+    from trainbridge.models.bridge.linear import linearise
     from trainbridge.orchestrator import scenario as sc
-    from trainbridge.orchestrator.errors import ScenarioError
     from trainbridge.orchestrator.factory import linear_bridge
 
     with tempfile.TemporaryDirectory() as tmp:
         toml = Path(tmp) / "check.toml"
         toml.write_text(f'name = "opensees_check"\n[bridge]\nfile = {json.dumps(str(path.resolve()))}\n'
-                        '[train]\nspeed_kmh = 100.0\npreset = "paper"\nmodel = "car_10dof"\n')
-        try:
-            scenario = sc.load(toml)
-        except ScenarioError:
-            return None
-    return linear_bridge(scenario.bridge, G, n_modes=N_MODES)
-
-
-def trainbridge_reference(bf: BridgeFile, path: Path) -> dict:
-    """trainbridge's frequencies (linear and about the dead load) and its cable pretensions.
-
-    Returns
-    -------
-    dict
-        ``linear``, ``dead_load`` (Hz), ``pretension`` (N per cable element), ``via`` (how the
-        bridge was built), ``tension`` (dead-load tension per cable element, N).
-    """
-    from trainbridge.models.bridge.linear import linearise
-    from trainbridge.models.bridge.statics import StaticsOptions, solve_dead_load
-
-    built = _via_scenario(path)
-    if built is not None:
-        bridge, state = built
-        structure, via = bridge.structure, "scenario [bridge] file"
-    else:
-        structure, via = trainbridge_structure(bf), "Structure built by this script"
-        given = [p for p in bf.pretension if p is not None]
-        pre = None
-        if all(p != "find" for p in given):
-            pre = np.array([float(p) if p is not None else 0.0 for p in bf.pretension])
-        elif any(p != "find" for p in given):
-            raise SystemExit("mixed given and 'find' pretensions need trainbridge's own reader")
-        state = solve_dead_load(structure, StaticsOptions(g=G), pretension=pre)
-        bridge = linearise(structure, state, n_modes=N_MODES)
-    lin = linearise(structure, None, n_modes=N_MODES)
-    cab = list(bf.cables)
+                        '[train]\nspeed_kmh = 100.0\npreset = "locomotive"\n')
+        scenario = sc.load(toml)
+    bridge, state = linear_bridge(scenario.bridge, G, n_modes=N_MODES)
+    lin = linearise(bridge.structure, None, n_modes=N_MODES)
     return {
         "linear": lin.frequencies_hz[:N_MODES],
         "dead_load": bridge.frequencies_hz[:N_MODES],
-        "pretension": {e: float(state.pretension[e]) for e in cab},
-        "tension": {e: float(state.axial_force[e]) for e in cab},
-        "via": via,
+        "pretension": {e: float(state.pretension[e]) for e in bf.cables},
+        "tension": {e: float(state.axial_force[e]) for e in bf.cables},
+        "via": "trainbridge, scenario with [bridge] file",
     }
 
 
 def file_reference(bf: BridgeFile) -> dict:
-    """Reference frequencies and dead-load state from the file's ``results`` (``bridge export``)."""
-    res = bf.raw.get("results", bf.raw)
+    """Reference frequencies and dead-load tensions from the file's ``results`` (``bridge export``).
+
+    The export keys ``results.dead_load.axial_force`` by element id and ``displacement`` by node id
+    of the same file. The cables' unstressed lengths come from their pretensions where the file
+    gives them all (an exported file does), otherwise from the dead-load tensions and displacements.
+    """
+    res = bf.raw.get("results", {})
     if "frequencies_hz" not in res or "dead_load" not in res:
         raise SystemExit("the file has no results (frequencies_hz, dead_load): export it with "
                          "`trainbridge bridge export`, or pass --trainbridge")
     dl = res["dead_load"]
-    # the export keys elements and nodes by their ids
     eid = {int(e["id"]): k for k, e in enumerate(bf.raw["elements"])}
     nid = {n: k for k, n in enumerate(bf.node_ids)}
     u = np.zeros((len(bf.coords), 2))
     for n, d in dl["displacement"].items():
         u[nid[int(n)]] = d[:2]
     axial = {eid[int(e)]: float(v) for e, v in dl["axial_force"].items()}
-    return {"dead_load": np.array(res["frequencies_hz"][:N_MODES]), "linear": None,
-            "tension": {e: axial[e] for e in bf.cables}, "u": u, "via": "the file's results"}
+    tension = {e: axial[e] for e in bf.cables}
+    given = [bf.pretension[e] for e in bf.cables]
+    if all(p != "find" for p in given):
+        L0 = unstressed_from_pretension(bf, {e: float(bf.pretension[e]) for e in bf.cables})
+        via = "the file's results; cables from the file's pretensions"
+    else:
+        L0 = unstressed_from_dead_load(bf, tension, u)
+        via = "the file's results; cables from its dead-load tensions"
+    return {"dead_load": np.array(res["frequencies_hz"][:N_MODES]), "linear": None, "tension": tension,
+            "L0": L0, "via": via}
 
 
 # --- report -----------------------------------------------------------------------------------
 
-def compare(label: str, ref: np.ndarray, ops_f: np.ndarray) -> float:
+def compare(label: str, ref: np.ndarray, ops_f: np.ndarray, tolerance: float) -> float:
     """Print the two frequency lists and their relative differences; return the largest (-)."""
     rel = (ops_f - ref) / ref
     print(f"\n{label}: trainbridge vs OpenSees, {len(ref)} lowest modes")
@@ -488,7 +471,7 @@ def compare(label: str, ref: np.ndarray, ops_f: np.ndarray) -> float:
     for k, (a, b, r) in enumerate(zip(ref, ops_f, rel), 1):
         print(f"{k:5d}  {a:14.6f}  {b:12.6f}  {100 * r:+12.5f}")
     worst = float(np.max(np.abs(rel)))
-    print(f"largest |difference| {100 * worst:.5f} % (tolerance {100 * TOLERANCE:g} %)")
+    print(f"largest |difference| {100 * worst:.5f} % (tolerance {100 * tolerance:g} %)")
     return worst
 
 
@@ -497,20 +480,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("file", type=Path, help="bridge file (schema 1, JSON or TOML)")
     ap.add_argument("--trainbridge", action="store_true",
                     help="compute trainbridge's frequencies here instead of reading the file's results")
+    ap.add_argument("--tolerance", type=float, default=TOLERANCE,
+                    help=f"largest relative frequency difference accepted (default {TOLERANCE:g})")
     args = ap.parse_args(argv)
     bf = read_bridge(args.file)
     print(f"bridge {bf.name!r}: {len(bf.coords)} nodes, {len(bf.conn)} elements, {len(bf.cables)} cables")
     if args.trainbridge:
-        ref = trainbridge_reference(bf, args.file)
+        ref = trainbridge_reference(args.file, bf)
         L0 = unstressed_from_pretension(bf, ref["pretension"])
     else:
         ref = file_reference(bf)
-        L0 = unstressed_from_dead_load(bf, ref["tension"], ref["u"])
-    print(f"trainbridge model: {ref['via']}")
+        L0 = ref["L0"]
+    print(f"reference: {ref['via']}")
     worst = {}
     if ref["linear"] is not None:
         worst["linear"] = compare("linear (unloaded, cables at E, no geometric stiffness)", ref["linear"],
-                                  opensees_linear(bf))
+                                  opensees_linear(bf), args.tolerance)
     dl = opensees_dead_load(bf, L0)
     t_ref = np.array([ref["tension"][e] for e in bf.cables])
     t_ops = np.array([dl.tension[e] for e in bf.cables])
@@ -518,9 +503,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{t_ops.min() / 1e6:.3f}..{t_ops.max() / 1e6:.3f} MN, largest difference from trainbridge's "
           f"{100 * np.max(np.abs(t_ops - t_ref) / t_ref):.4f} %")
     worst["dead load"] = compare("about the dead load (geometric stiffness, Ernst modulus)", ref["dead_load"],
-                                 dl.frequencies_hz)
-    bad = [k for k, v in worst.items() if v > TOLERANCE]
-    print("\nFAIL: " + ", ".join(bad) if bad else "\nOK: every frequency within 1 %")
+                                 dl.frequencies_hz, args.tolerance)
+    bad = [k for k, v in worst.items() if v > args.tolerance]
+    print(f"\nFAIL ({', '.join(bad)})" if bad else f"\nOK: every frequency within {100 * args.tolerance:g} %")
     return 1 if bad else 0
 
 
