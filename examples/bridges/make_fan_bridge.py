@@ -18,7 +18,9 @@ The bridge (schema version 1 of the trainbridge bridge file; SI units throughout
 - Cable areas are sized for about 450 MPa under dead load: a main-span stay lifts the deck
   weight of its 10 m tributary length, ``T = w b / sin(theta)``; its side-span partner at the same
   anchor balances the horizontal component (``T cos(theta)`` equal on both sides, which keeps the
-  tower plumb) and at least lifts its own 8 m tributary length.
+  tower plumb) and at least lifts its own 8 m tributary length. trainbridge's dead-load fit then
+  gives 415 to 550 MPa in the main-span stays but 137 to 1041 MPa in the side spans: the stays
+  next to the abutments (cables 2, 3, 46, 47) take most of the tower-top balance.
 - Supports: vertical bearings at both abutments; the deck is hinged to tower C (both
   translations tied) and slides on tower D (vertical translation tied).
 - Sections: ``M`` mid main span, ``S1`` mid left side span, ``T`` base of tower C.
