@@ -225,12 +225,13 @@ def _check_anchors(s: CableStayed) -> None:
     main_reach = s.spans[1] / 2 if s.n_towers == 2 else s.spans[1]
     sides = [("side", 0, s.spans[0])] + ([("side", 0, s.spans[2])] if s.n_towers == 2 else [])
     for which, k, reach in sides + [("main", 1, main_reach)]:
-        d = anchor_distances(s, which, reach)
-        if len(d) < n or d[-1] >= reach - TOL:
-            what = "a side span" if which == "side" else ("half the main span" if s.n_towers == 2 else "the main span")
-            raise _bad("deck_anchor_spacing", s.deck_anchor_spacing,
-                       f"{n} stays (offset {s.deck_anchor_offset[k]:g} m + spacing) within {what} "
-                       f"({reach:g} m from the tower): the outermost anchor is off the deck or past it")
+        what = "a side span" if which == "side" else ("half the main span" if s.n_towers == 2 else "the main span")
+        if s.deck_anchor_offset[k] >= reach - TOL:
+            raise _bad(f"deck_anchor_offset[{k}]", s.deck_anchor_offset[k],
+                       f"a first {which}-span anchor within {what} ({reach:g} m from the tower)")
+        if len(anchor_distances(s, which, reach)) < n:  # more stays than anchor positions
+            raise _bad("stays_per_side", n, f"stays whose {which}-span anchors (offset {s.deck_anchor_offset[k]:g} m, "
+                       f"spacing {s.deck_anchor_spacing[k]:g} m) fit within {what} ({reach:g} m from the tower)")
 
 
 def sized_areas(s: CableStayed, g: float = G_DEFAULT) -> np.ndarray:

@@ -156,15 +156,12 @@ def _tower_rows(s: CableStayed, ids: np.ndarray, label: str) -> list[tuple]:
 
 def support_labels(s: CableStayed) -> tuple[str, ...]:
     """Letters of the vertical supports from the left (ends, piers and towers): A, B, C, ..."""
-    lay = _layout(s)
-    n = 2 + len(lay.piers) + len(lay.towers)
-    return tuple(chr(ord("A") + k) for k in range(n))
+    return tuple(chr(ord("A") + k) for k in range(len(support_x(s))))
 
 
 def _tower_labels(s: CableStayed, lay: _Layout) -> list[str]:
-    xs = sorted([0.0, lay.length, *lay.piers, *(x for x, _ in lay.towers)])
-    letters = support_labels(s)
-    return [letters[xs.index(x)] for x, _ in lay.towers]
+    xs = list(support_x(s))
+    return [support_labels(s)[xs.index(x)] for x, _ in lay.towers]
 
 
 def _cable_rows(s: CableStayed, stays, xs: np.ndarray, towers: list[np.ndarray], level_nodes: np.ndarray,
@@ -261,3 +258,9 @@ def assemble(s: CableStayed, areas: np.ndarray, masses: np.ndarray) -> Structure
         supports=supports, ties=ties, deck_elements=np.arange(n_deck - 1),
         sections=_sections(s, xs, lay, n_deck - 1),
     )
+
+
+def support_x(s: CableStayed) -> tuple[float, ...]:
+    """Abscissae of the deck's vertical supports from the left (ends, piers, towers), m."""
+    lay = _layout(s)
+    return tuple(sorted([0.0, lay.length, *lay.piers, *(x for x, _ in lay.towers)]))
