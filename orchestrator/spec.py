@@ -85,6 +85,8 @@ class BridgeSpec:
 
     ``damping`` holds one form: ``damping_case`` (Table 3), ``rayleigh_alpha`` (1/s) and
     ``rayleigh_beta`` (s), or ``damping_ratios``; ``reduction`` None is the full model.
+    ``parameters`` holds the keys of a preset with its own (``cable_stayed``:
+    :mod:`.cable_stayed_schema`), in the resolved table's order.
     """
 
     preset: str
@@ -97,6 +99,7 @@ class BridgeSpec:
     A: float | None = None
     mass_per_length: float | None = None
     reduction: ReductionSpec | None = None
+    parameters: Entries = field(default_factory=Entries)
 
 
 @dataclass(frozen=True)
@@ -231,8 +234,9 @@ class Scenario:
             return data
         b = data["bridge"]
         red = b.get("reduction")
+        own = {k: v for k, v in b.items() if k not in _BRIDGE_KEYS and k not in ("preset", "damping", "reduction")}
         bridge = BridgeSpec(preset=b["preset"], damping=Entries.of(b["damping"]),
-                            reduction=None if red is None else ReductionSpec(**red),
+                            reduction=None if red is None else ReductionSpec(**red), parameters=Entries.of(own),
                             **{k: _frozen(b[k]) for k in _BRIDGE_KEYS if k in b})
         solver = SolverSpec.of(data["solver"])
         out = data["output"]
@@ -317,6 +321,7 @@ def _study_of(s: Mapping[str, Any] | None) -> StudySpec | None:
 def _bridge_dict(b: BridgeSpec) -> dict[str, Any]:
     out: dict[str, Any] = {"preset": b.preset}
     out.update({k: _plain(getattr(b, k)) for k in _BRIDGE_KEYS if getattr(b, k) is not None})
+    out.update(b.parameters.as_dict())
     out["damping"] = b.damping.as_dict()
     if b.reduction is not None:
         r = b.reduction
