@@ -48,7 +48,8 @@ def cable_stayed_table(t: Table) -> dict[str, Any]:
     ScenarioError
         The first bad key: its path, its value and what was expected.
     """
-    out: dict[str, Any] = {"spans": t.number_list("spans", list(_P.spans), low=0, low_open=True, high=5000.0, unit="m")}
+    spans = t.number_list("spans", list(_P.spans), low=0, low_open=True, high=5000.0, unit="m")
+    out: dict[str, Any] = {"spans": spans}
     if len(out["spans"]) not in (2, 3):
         raise ScenarioError(f"{t.path}.spans", out["spans"], "[side, main] (one tower) or [side, main, side] (two towers), m")
     for key in ("tower_height_above", "tower_height_below"):
@@ -96,7 +97,8 @@ def _cables(t: Table, n: int, density: float) -> dict[str, Any]:
     if t.has("cable_stress"):
         for key in ("cable_areas", "cable_masses"):
             if t.has(key):
-                raise ScenarioError(f"{t.path}.{key}", t.data[key], "either cable_areas (+ cable_masses) or cable_stress, not both")
+                raise ScenarioError(f"{t.path}.{key}", t.data[key],
+                                    "either cable_areas (+ cable_masses) or cable_stress, not both")
         return {"cable_stress": t.number("cable_stress", low=0, low_open=True, high=2e9, unit="Pa")}
     count = 2 * n
     if not t.has("cable_areas") and count != len(_P.cable_areas):
@@ -116,7 +118,7 @@ def _connections(t: Table, n_towers: int) -> list[str]:
         raise ScenarioError(f"{t.path}.connections", v, f"a list of {n_towers} deck-tower connections, one per tower "
                             f"from the left, each one of {list(CONNECTIONS)}")
     for k, c in enumerate(v):
-        if c not in CONNECTIONS or not isinstance(c, str):
+        if not isinstance(c, str) or c not in CONNECTIONS:
             raise ScenarioError(f"{t.path}.connections[{k}]", c, f"one of {list(CONNECTIONS)}")
     return list(v)
 

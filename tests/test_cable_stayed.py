@@ -113,6 +113,17 @@ def test_the_harp_is_the_most_flexible_and_the_fan_the_stiffest_at_midspan(layou
     assert flex["harp"] > flex["semi-fan"] > flex["fan"] > 0
 
 
+def test_stays_sized_by_stress_carry_the_deck_and_balance_the_tower():
+    s = cable_stayed_bridge(replace(SMALL, layout="harp"))
+    e = s.cable_elements[:16]  # the left tower: side stays 1..8 from the end, main stays 9..16 from the tower
+    d = np.abs(s.coords[s.conn[e, 1]] - s.coords[s.conn[e, 0]])
+    T = s.A[e] * SMALL.cable_stress  # N, at the target stress
+    H, V = T * d[:, 0] / s.lengths[e], T * d[:, 1] / s.lengths[e]
+    np.testing.assert_allclose(V[8:], CONCRETE.mass_per_length * 9.81 * 8.0, rtol=1e-12)  # one 8 m spacing each
+    np.testing.assert_allclose(H[:8][::-1], H[8:], rtol=1e-12)  # side stay k pulls back main stay k
+    np.testing.assert_allclose(s.mass_per_length[e], 7850.0 * s.A[e], rtol=1e-12)
+
+
 def test_one_tower_bridge_stands_with_its_deck_fixed_to_the_tower():
     s = cable_stayed_bridge(replace(SMALL, spans=(60.0, 90.0), connections=("fixed",), layout="fan",
                                     deck_anchor_spacing=(6.0, 7.0)))
@@ -196,6 +207,7 @@ def test_the_keys_of_a_harp_build_it():
     ({"deck_main": {"E": "steel"}}, "bridge.deck_main.E"),
     ({"deck_main": {"G": 8e10}}, "bridge.deck_main.G"),  # no such key
     ({"connections": ["hinge"]}, "bridge.connections"),  # two towers, two connections
+    ({"connections": [["hinge"], "sliding"]}, "bridge.connections[0]"),
     ({"tower_anchor_pitch": 5.0}, "bridge.tower_anchor_pitch"),  # the model's check, by key: 21 x 5 m > 100 m
     ({"spans": [160.0, 430.0], "connections": ["sliding"]}, "bridge.connections"),
     ({"cable_stress": 4e8, "cable_areas": [0.02] * 44}, "bridge.cable_areas"),

@@ -81,8 +81,9 @@ class CableStayed:
     cable_masses : tuple of float or None
         Their masses, kg/m (default ``cable_density`` times the area).
     cable_stress : float or None
-        Allowable dead-load stress, Pa: sizes the areas instead of ``cable_areas`` (each stay
-        carrying the deck weight of one anchor spacing, :func:`sized_areas`).
+        Target dead-load stress, Pa: sizes the areas instead of ``cable_areas`` (a main-span stay
+        carrying the deck weight of one anchor spacing, a side-span stay balancing it at the
+        tower, :func:`sized_areas`).
     cable_density : float
         Density of the stays, kg/m^3, for masses not given.
     side_piers : tuple of float
@@ -138,7 +139,8 @@ def _bad(parameter: str, value, expected: str) -> CableStayedInputError:
 
 
 def _positive(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not math.isfinite(value) or value <= 0:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not math.isfinite(value) \
+            or value <= 0:
         raise _bad(name, value, "a finite number > 0")
     return float(value)
 
@@ -210,7 +212,7 @@ def _check_supports(s: CableStayed) -> None:
     if not isinstance(s.connections, (tuple, list)) or len(s.connections) != s.n_towers:
         raise _bad("connections", s.connections, f"one connection per tower ({s.n_towers})")
     for k, c in enumerate(s.connections):
-        if c not in CONNECTIONS:
+        if not isinstance(c, str) or c not in CONNECTIONS:
             raise _bad(f"connections[{k}]", c, f"one of {list(CONNECTIONS)}")
     if all(c == "sliding" for c in s.connections):  # the deck would slide away along x
         raise _bad("connections", s.connections, "at least one 'hinge' or 'fixed' (the deck needs a longitudinal restraint)")
@@ -237,18 +239,18 @@ def _check_anchors(s: CableStayed) -> None:
 def sized_areas(s: CableStayed, g: float = G_DEFAULT) -> np.ndarray:
     """Stay areas of one tower from ``cable_stress``, m^2, in number order (see ``cable_areas``).
 
-    Each stay carries the deck weight of one anchor spacing of its side (its tributary length)
-    along its chord: ``A = w s / (sin(theta) sigma)``.
+    Main-span stay k carries the deck weight of one anchor spacing (its tributary length) along
+    its chord, ``T = w s / sin(theta)``; side-span stay k balances its horizontal pull on the tower
+    at their common level, so that the dead load bends the tower little. ``A = T / cable_stress``.
+    An estimate: the dead-load analysis settles the tensions (the stresses scatter about the target).
     """
     levels = anchor_levels(s)
-    out = []
-    for which, k, deck, reach in (("side", 0, s.deck_side, s.spans[0]),
-                                  ("main", 1, s.deck_main, s.spans[1] / s.n_towers)):
-        d = anchor_distances(s, which, reach)
-        sin = levels / np.hypot(d, levels)
-        area = deck.mass_per_length * g * s.deck_anchor_spacing[k] / (sin * s.cable_stress)
-        out.append(area[::-1] if which == "side" else area)  # side stays numbered from the end inwards
-    return np.concatenate(out)
+    d_main = anchor_distances(s, "main", s.spans[1] / s.n_towers)
+    d_side = anchor_distances(s, "side", s.spans[0])
+    chord_main, chord_side = np.hypot(d_main, levels), np.hypot(d_side, levels)
+    t_main = s.deck_main.mass_per_length * g * s.deck_anchor_spacing[1] * chord_main / levels
+    t_side = t_main * (d_main / chord_main) / (d_side / chord_side)
+    return np.concatenate([t_side[::-1], t_main]) / s.cable_stress  # side stays numbered from the end inwards
 
 
 def cable_properties(s: CableStayed) -> tuple[np.ndarray, np.ndarray]:
