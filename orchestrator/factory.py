@@ -33,6 +33,7 @@ from trainbridge.models.presets.paper import (
     paper_damping,
 )
 
+from .cable_stayed_schema import cable_stayed_spans, cable_stayed_structure
 from .errors import RunFailed, ScenarioError
 from .spec import BridgeSpec, Scenario, TrainSpec
 
@@ -81,6 +82,8 @@ def make_structure(bridge: BridgeSpec) -> Structure:
     try:
         if p == "paper":
             return paper_bridge()
+        if p == "cable_stayed":
+            return cable_stayed_structure(bridge.parameters, spans=bridge.spans)
         common = {"E": bridge.E, "I": bridge.I, "A": bridge.A, "mass_per_length": bridge.mass_per_length}
         if p == "simple_beam":
             return simple_beam(bridge.span, bridge.elements, **common)
@@ -96,6 +99,8 @@ def bridge_spans(bridge: BridgeSpec) -> list[float]:
 
         x = [paper.X_PIER_A, paper.X_PIER_B, paper.X_TOWER_C, paper.X_TOWER_D, paper.X_PIER_E, paper.X_PIER_F]
         return [b - a for a, b in zip(x, x[1:])]
+    if bridge.preset == "cable_stayed":
+        return cable_stayed_spans(bridge.parameters, spans=bridge.spans)
     return [bridge.span] if bridge.preset == "simple_beam" else list(bridge.spans)
 
 

@@ -17,6 +17,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from .cable_stayed_schema import cable_stayed_table
 from .errors import ScenarioError
 from .schema import (
     ACCELERATIONS,
@@ -59,7 +60,9 @@ def _bridge(t: Table) -> dict:
         out["spans"] = t.number_list("spans", low=0, low_open=True, high=5000.0, unit="m")
         if len(out["spans"]) > 100:
             raise ScenarioError(f"{t.path}.spans", f"<{len(out['spans'])} spans>", "at most 100 spans")
-    if preset != "paper":
+    elif preset == "cable_stayed":
+        out.update(cable_stayed_table(t))
+    if preset not in ("paper", "cable_stayed"):
         out["elements"] = t.integer("elements", 20, low=1, high=2000)
         n_spans = len(out.get("spans", [0]))
         if out["elements"] * n_spans > 2000:  # the deck-restricted inverse is dense: (3 n) x (2 n) floats
@@ -79,7 +82,7 @@ def _bridge(t: Table) -> dict:
                             "only one of damping_case, rayleigh_alpha/rayleigh_beta or damping_ratios")
     damping: dict[str, Any]
     if "damping_case" in forms or (not forms and preset == "paper"):
-        if preset != "paper" and "damping_case" in forms:
+        if preset not in ("paper", "cable_stayed") and "damping_case" in forms:
             raise ScenarioError(f"{d.path}.damping_case", d.data["damping_case"], "damping_case only with preset = 'paper' (Table 3)")
         damping = {"damping_case": d.integer("damping_case", 1, low=1, high=3)}
     elif "rayleigh_alpha" in forms:

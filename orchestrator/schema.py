@@ -23,7 +23,7 @@ from .errors import ScenarioError
 
 # Names that the registries building the objects define are taken from them, in registry order
 # (the order of the messages), so that the schema accepts exactly what can be built.
-BRIDGE_PRESETS = ("paper", "simple_beam", "continuous_beam")
+BRIDGE_PRESETS = ("paper", "simple_beam", "continuous_beam", "cable_stayed")
 TRAIN_PRESETS = ("paper", "locomotive")
 HSLM_PRESETS = hslm.HSLM_PRESETS  # EN 1991-2 Annex E, as moving forces or masses
 HSLM_MODELS = hslm.HSLM_MODELS

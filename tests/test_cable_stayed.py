@@ -218,3 +218,47 @@ def test_bad_keys_are_one_scenario_error_naming_the_key(keys, path):
     with pytest.raises(ScenarioError) as err:
         _table(keys)
     assert err.value.path == path
+
+
+# ----------------------------------------------------------------------------- the preset in scenarios
+def test_preset_cable_stayed_alone_is_the_paper_bridge_and_round_trips():
+    from trainbridge.orchestrator import factory
+    from trainbridge.orchestrator.scenario import validate
+    from trainbridge.orchestrator.spec import Scenario
+
+    d = validate({"bridge": {"preset": "cable_stayed"}})
+    s = Scenario.of(d)
+    assert s.as_dict() == d and list(s.as_dict()["bridge"]) == list(d["bridge"])
+    built, a = factory.make_structure(s.bridge), paper_bridge()
+    np.testing.assert_allclose(built.coords, a.coords, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(built.A, a.A)
+    assert (built.group, built.supports, built.ties, built.sections) == (a.group, a.supports, a.ties, a.sections)
+    assert factory.bridge_spans(s.bridge) == pytest.approx([80.0, 80.0, 430.0, 80.0, 80.0])
+
+
+def test_a_beam_key_is_refused_with_preset_cable_stayed():
+    from trainbridge.orchestrator.errors import ScenarioError
+    from trainbridge.orchestrator.scenario import validate
+
+    with pytest.raises(ScenarioError) as err:
+        validate({"bridge": {"preset": "cable_stayed", "elements": 20}})
+    assert err.value.path == "bridge.elements"
+
+
+def test_quick_study_of_a_harp_end_to_end(tmp_path):
+    import csv
+    from pathlib import Path
+
+    from trainbridge.orchestrator.cli import main
+
+    scenario = Path(__file__).parent / "data" / "cable_stayed_study.toml"
+    out = tmp_path / "study"
+    assert main(["study", str(scenario), "--quick", "--out", str(out)]) == 0
+    with open(out / "impact_factors.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {float(r["speed_kmh"]) for r in rows} == {80.0, 160.0}
+    by = {(float(r["speed_kmh"]), r["response"]): r for r in rows}
+    for v in (80.0, 160.0):
+        assert float(by[(v, "deflection:M")]["R_s"]) > 0.0  # the train deflects mid main span
+        assert np.isfinite(float(by[(v, "tension:cable1")]["I"]))
+    assert (out / "report.html").is_file()
