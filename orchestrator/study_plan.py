@@ -96,7 +96,7 @@ def run_scenario_of(scenario: Scenario | Mapping[str, Any], spec: dict) -> Scena
     method, step and contact law (:func:`dataclasses.replace`: nothing is copied)."""
     s = Scenario.of(scenario)
     bridge = s.bridge
-    if bridge.preset == "paper":
+    if bridge.preset == "paper" or (bridge.preset == "cable_stayed" and "damping_case" in bridge.damping):  # Table 3
         bridge = replace(bridge, damping=Entries.of({"damping_case": spec["damping_case"]}))
     start_x = s.train.start_x if s.train is not None else TrainSpec.start_x
     if spec["train"] in s.trains:  # one of the scenario's own trains: its vehicles as listed

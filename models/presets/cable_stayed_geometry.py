@@ -8,14 +8,15 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
 from ..bridge.structure import MonitorPoint, Structure, Support, Tie
 
-if TYPE_CHECKING:
-    from .cable_stayed import CableStayed
+#: A :class:`~.cable_stayed.CableStayed`, read by attribute: importing it here would make the two
+#: modules import each other.
+CableStayed = Any
 
 #: Deck-tower connection at deck level: tied DOFs of the deck node to the tower node.
 CONNECTIONS = {"hinge": (0, 1), "sliding": (1,), "fixed": (0, 1, 2)}
