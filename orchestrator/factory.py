@@ -160,8 +160,9 @@ def linear_bridge(bridge: BridgeSpec, g: float, n_modes: int = 20,
     except ValueError as exc:  # a model that cannot be analysed (mechanism, inconsistent damping)
         raise ScenarioError("bridge", bridge.preset, f"an analysable bridge ({exc})") from None
     except StaticsError as exc:
-        if bridge.preset == "file":  # a user's bridge that cannot stand under its own weight: the file's fault
-            raise ScenarioError("bridge.file", bridge.file, f"a bridge in equilibrium under its dead load ({exc})") from None
+        if bridge.preset in ("file", "cable_stayed"):  # a design of the user that cannot stand under its own weight
+            raise ScenarioError(f"bridge.{'file' if bridge.file else 'preset'}", bridge.file or bridge.preset,
+                                f"a bridge in equilibrium under its dead load ({exc})") from None
         raise RunFailed(str(exc)) from None  # a preset's: a failed computation, not bad input
 
 
