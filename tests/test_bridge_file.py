@@ -173,3 +173,21 @@ def test_the_worked_example_bridge_runs(tmp_path, monkeypatch):
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["status"] == "complete"
     assert {"deflection:M1", "moment:T"} <= set(summary["responses"])
+
+
+@pytest.mark.integration
+def test_a_bridge_from_a_file_runs_on_the_fmus_and_in_its_modes(tmp_path, monkeypatch):
+    """The worked example on the FMI master and as a modal bridge: the same contact forces as the
+    coupled solver on the full model (the master iterates to the monolithic solution; 30 modes
+    with the static correction stay close)."""
+    monkeypatch.setenv("TRAINBRIDGE_FMU_CACHE", str(tmp_path / "fmus"))
+    # a step that never puts a wheel exactly on a deck node: there the Hermite curvature of the
+    # rail acceleration (eq. 19) jumps, and two clocks a rounding apart may take either side
+    base = sc.load(EXAMPLES / "passage.toml").with_solver(dt=0.0047)
+    ref = simulate(base)
+    fmu = simulate(base.with_solver(method="iterative"))
+    scale = np.abs(ref.contact).max()
+    assert np.abs(fmu.contact - ref.contact).max() / scale < 1e-6
+    modal = sc.set_reduction(base, "modal")
+    out = simulate(modal)
+    assert np.abs(out.contact - ref.contact).max() / scale < 1e-2

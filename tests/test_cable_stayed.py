@@ -245,13 +245,17 @@ def test_a_beam_key_is_refused_with_preset_cable_stayed():
     assert err.value.path == "bridge.elements"
 
 
-def test_quick_study_of_a_harp_end_to_end(tmp_path):
+@pytest.mark.parametrize("layout", ["harp", "fan"])
+def test_quick_study_of_a_harp_and_a_fan_end_to_end(layout, tmp_path):
+    """One bridge, its stays as a harp and as a fan: the quick study runs end to end for both."""
     import csv
     from pathlib import Path
 
     from trainbridge.orchestrator.cli import main
 
-    scenario = Path(__file__).parent / "data" / "cable_stayed_study.toml"
+    text = (Path(__file__).parent / "data" / "cable_stayed_study.toml").read_text()
+    scenario = tmp_path / f"{layout}.toml"
+    scenario.write_text(text.replace('layout = "harp"', f'layout = "{layout}"'))
     out = tmp_path / "study"
     assert main(["study", str(scenario), "--quick", "--out", str(out)]) == 0
     with open(out / "impact_factors.csv", newline="") as fh:
