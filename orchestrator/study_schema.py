@@ -66,10 +66,13 @@ def _low_speed_dt(t: Table) -> dict | None:
 OWN_VEHICLES = "own_vehicles"
 
 
-def validate_study(t: Table, contact: str = "bilateral", trains: Mapping[str, Any] | None = None) -> dict:
+def validate_study(t: Table, contact: str = "bilateral", trains: Mapping[str, Any] | None = None,
+                   listed_train: bool = False) -> dict:
     """Validate a ``[study]`` table (called by :func:`scenario.validate`); ``contact`` is the
     scenario's ``[solver] contact``, a group's default ``contacts``; ``trains`` the scenario's
-    own trains (``[trains.<name>]``, resolved), which a group may name beside the presets."""
+    own trains (``[trains.<name>]``, resolved), which a group may name beside the presets;
+    ``listed_train`` whether its ``[train]`` lists vehicles (then a group must name its trains:
+    the default, the paper's train, would silently not be that one)."""
     own = dict(trains or {})
     d = StudySpec(groups=())  # the defaults
     out: dict[str, Any] = {
@@ -94,6 +97,10 @@ def validate_study(t: Table, contact: str = "bilateral", trains: Mapping[str, An
         cases = gt.raw("damping_cases", [2])
         if not isinstance(cases, list) or not cases or any(isinstance(c, bool) or c not in (1, 2, 3) for c in cases):
             raise ScenarioError(f"{gt.path}.damping_cases", cases, "a non-empty list from [1, 2, 3]")
+        if not gt.has("trains") and (own or listed_train):
+            mine = f"its own trains {sorted(own)}" if own else "a [trains.<name>] table with [train]'s vehicles"
+            raise ScenarioError(f"{gt.path}.trains", "<missing>", f"the trains of this group: {mine} or presets "
+                                f"{list(TRAIN_PRESETS)} (a study's runs do not take [train]'s vehicles)")
         trains = _str_list(gt, "trains", TRAIN_PRESETS + HSLM_PRESETS + tuple(own), ["paper"])
         hslm = [tr in HSLM_PRESETS for tr in trains]
         if any(hslm) and not all(hslm):

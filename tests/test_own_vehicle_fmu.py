@@ -204,3 +204,14 @@ def test_a_bad_vehicle_fmu_is_refused_naming_the_fmu_and_the_variable(source, tm
     assert len(err.splitlines()) == 1, err
     assert f"FMU file '{fmu}'" in err and "instance 'vehicle01'" in err and expect in err, err
     assert not (tmp_path / "o").exists()
+
+
+def test_a_group_without_trains_in_a_scenario_with_its_own_is_refused(wagon, tmp_path, capsys):
+    """Left out, a group's trains would be the paper's: not what a scenario with its own trains means."""
+    study = tmp_path / "s.toml"
+    study.write_text(f'name = "s"\n{BRIDGE}\n[solver]\ndt = 0.004\n[study]\n'
+                     f'[trains.mine]\nvehicles = [{_toml_table({"fmu": str(wagon)})}]\n'
+                     '[[study.groups]]\nname = "g"\nspeeds_kmh = [80.0]\n')
+    assert main(["study", str(study), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "study.groups[0].trains" in err and "mine" in err
