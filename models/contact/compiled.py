@@ -17,7 +17,7 @@ from ..jit import jit as _jit
 from ..jit import jit_inlined as _inlined
 from ..jit import u as _u
 from .laws import MAX_ACTIVE_SET_PASSES
-from .rail import rail_acceleration, rail_elevation, rail_velocity
+from .rail import rail_acceleration, rail_acceleration_coefficients, rail_elevation, rail_velocity
 from .rules import asks_to_switch, landing_factor, landing_impulse_rate
 
 #: What :func:`active_set_step` returns.
@@ -227,6 +227,7 @@ def _landing_rows(law, coef, step, air, work):
     S, rhs, P3, Q, m_w = work.S, work.rhs, step.P3, step.Q, law.m_w
     ca, cv, V, h = coef.ca, coef.cv, coef.speed, coef.h
     na = rhs.shape[0]
+    c0, c1, c2 = rail_acceleration_coefficients(ca, cv, V)
     for ai in range(na):
         if work.landing[ai] != 0.0:
             g = landing_factor(m_w[ai], h, ca, cv)
@@ -237,7 +238,7 @@ def _landing_rows(law, coef, step, air, work):
                     S[ai, bu] *= g
                 else:
                     d = 1.0 if b == ai else 0.0
-                    gzdd = rail_acceleration(ca, cv, Q[0, ai, bu], Q[1, ai, bu], Q[2, ai, bu], 0.0, 0.0, V, 0.0)
+                    gzdd = c0 * Q[0, ai, bu] + c1 * Q[1, ai, bu] + c2 * Q[2, ai, bu]
                     gzd = rail_velocity(cv, Q[0, ai, bu], Q[1, ai, bu], 0.0, V, 0.0)
                     S[ai, bu] = d + g * (S[ai, bu] - d) - (g - 1.0) * m_w[ai] * gzdd + lam * gzd
             zd0 = rail_velocity(cv, P3[0, ai, 0], P3[1, ai, 0], P3[0, ai, 1], V, step.r1[ai])
@@ -261,7 +262,8 @@ def _rail_under_wheels(coef, step, F, work):
             s1 += Q[1, ai, bu] * F[bu]
             s2 += Q[2, ai, bu] * F[bu]
         w0, w1, w2 = P3[0, ai, 0] - s0, P3[1, ai, 0] - s1, P3[2, ai, 0] - s2
-        work.z_rail[ai] = rail_elevation(w0, step.r[ai])
+        # the rail under no contact force less its compliance times F, as the bilateral step adds them
+        work.z_rail[ai] = rail_elevation(P3[0, ai, 0], step.r[ai]) - s0
         work.zd_rail[ai] = rail_velocity(coef.cv, w0, w1, P3[0, ai, 1], coef.speed, step.r1[ai])
         work.zdd_rail[ai] = rail_acceleration(coef.ca, coef.cv, w0, w1, w2, P3[1, ai, 1], P3[0, ai, 2], coef.speed,
                                               step.r2[ai])

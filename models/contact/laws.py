@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .rail import rail_acceleration, rail_elevation, rail_velocity
+from .rail import rail_acceleration, rail_acceleration_coefficients, rail_elevation, rail_velocity
 from .rules import asks_to_switch, landing_factor, landing_impulse_rate
 
 log = logging.getLogger(__name__)
@@ -262,7 +262,8 @@ def active_set_solve(coef, A_z, A_zd, m_w, ca: float, cv: float, speed: float, h
     zdd0 = rail_acceleration(ca, cv, P0, P1, P2, P3[1, :, 1], P3[0, :, 2], V, r2)
     Gz = Q[0]  # and per unit contact force of each wheel
     Gzd = rail_velocity(cv, Q[0], Q[1], zeros, V, zeros)
-    Gzdd = rail_acceleration(ca, cv, Q[0], Q[1], Q[2], zeros, zeros, V, zeros)
+    c0, c1, c2 = rail_acceleration_coefficients(ca, cv, V)
+    Gzdd = c0 * Q[0] + c1 * Q[1] + c2 * Q[2]
     air = np.array(air, dtype=bool)
     switched = np.zeros_like(air)
     start, unsettled = air.copy(), False

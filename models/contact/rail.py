@@ -81,6 +81,18 @@ def rail_acceleration(ca, cv, w, w1, w2, hv1, ha, speed, r2):
     return ca * w + ha + 2.0 * speed * (cv * w1 + hv1) + speed * speed * (w2 + r2)
 
 
+
+@rule
+def rail_acceleration_coefficients(ca, cv, speed):
+    """Eq. (19)'s factors on ``N d``, ``N' d``, ``N'' d``: ``(ca, 2 v cv, v^2)`` (1/s^2, 1/s, m^2/s^2).
+
+    The rail's acceleration per unit contact force (a compliance row, no history, no irregularity)
+    is linear in the deck terms; a row is these factors times ``N Q``, ``N' Q``, ``N'' Q``, each
+    factor formed once from scalars (the products are rounded in that order)."""
+    return (rail_acceleration(ca, cv, 1.0, 0.0, 0.0, 0.0, 0.0, speed, 0.0),
+            rail_acceleration(ca, cv, 0.0, 1.0, 0.0, 0.0, 0.0, speed, 0.0),
+            rail_acceleration(ca, cv, 0.0, 0.0, 1.0, 0.0, 0.0, speed, 0.0))
+
 def rail_motion(N, dN, d2N, de, ve, ae, speed: float, irr) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Eqs. (17)-(19): rail elevation under each wheel and its total time derivatives.
 
