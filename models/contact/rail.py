@@ -81,7 +81,6 @@ def rail_acceleration(ca, cv, w, w1, w2, hv1, ha, speed, r2):
     return ca * w + ha + 2.0 * speed * (cv * w1 + hv1) + speed * speed * (w2 + r2)
 
 
-
 @rule
 def rail_acceleration_coefficients(ca, cv, speed):
     """Eq. (19)'s factors on ``N d``, ``N' d``, ``N'' d``: ``(ca, 2 v cv, v^2)`` (1/s^2, 1/s, m^2/s^2).
@@ -92,6 +91,7 @@ def rail_acceleration_coefficients(ca, cv, speed):
     return (rail_acceleration(ca, cv, 1.0, 0.0, 0.0, 0.0, 0.0, speed, 0.0),
             rail_acceleration(ca, cv, 0.0, 1.0, 0.0, 0.0, 0.0, speed, 0.0),
             rail_acceleration(ca, cv, 0.0, 0.0, 1.0, 0.0, 0.0, speed, 0.0))
+
 
 def rail_motion(N, dN, d2N, de, ve, ae, speed: float, irr) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Eqs. (17)-(19): rail elevation under each wheel and its total time derivatives.
