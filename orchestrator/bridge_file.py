@@ -215,6 +215,16 @@ def _node(r: _Reader, nodes: dict[int, int], v: Any, item: str) -> int:
     return nodes[i]
 
 
+def _two_nodes(r: _Reader, nodes: dict[int, int], ends: Any, item: str, roles: str) -> tuple[int, int]:
+    """The indices of two different nodes named by the ids ``ends`` (an element's, a tie's)."""
+    if not isinstance(ends, list) or len(ends) != 2:
+        r.fail(item, ends, f"two node ids {roles}")
+    a, b = (_node(r, nodes, n, f"{item}[{m}]") for m, n in enumerate(ends))
+    if a == b:
+        r.fail(item, ends, "two different nodes")
+    return a, b
+
+
 _BEAM_KEYS = ("id", "kind", "nodes", "E", "A", "I", "mass_per_length", "group")
 _CABLE_KEYS = ("id", "kind", "nodes", "E", "A", "mass_per_length", "group", "cable_no", "pretension", "I")
 
@@ -233,11 +243,7 @@ def _elements(r: _Reader, items: Any, nodes: dict[int, int], coords: np.ndarray)
             r.fail(f"{where}.id", i, f"an id not used by another element (elements[{ids[i]}] has it)")
         ids[i] = k
         ends = t["nodes"]
-        if not isinstance(ends, list) or len(ends) != 2:
-            r.fail(f"{where}.nodes", ends, "two node ids [i, j]")
-        a, b = (_node(r, nodes, n, f"{where}.nodes[{m}]") for m, n in enumerate(ends))
-        if a == b:
-            r.fail(f"{where}.nodes", ends, "two different nodes")
+        a, b = _two_nodes(r, nodes, ends, f"{where}.nodes", "[i, j]")
         if np.array_equal(coords[a], coords[b]):
             r.fail(f"{where}.nodes", ends, f"two nodes at different places (both are at {coords[a].tolist()} m: zero length)")
         I = r.number(t["I"], f"{where}.I", "m^4", positive=True) if kind == "beam" else r.number(t.get("I", 0.0), f"{where}.I", "m^4")
@@ -286,12 +292,7 @@ def _ties(r: _Reader, items: Any, nodes: dict[int, int]) -> tuple[Tie, ...]:
     out = []
     for k, s in enumerate(r.items(items, "ties")):
         t = r.table(s, f"ties[{k}]", ("nodes", "dofs"), ("nodes", "dofs"))
-        ends = t["nodes"]
-        if not isinstance(ends, list) or len(ends) != 2:
-            r.fail(f"ties[{k}].nodes", ends, "two node ids [master, slave]")
-        a, b = (_node(r, nodes, n, f"ties[{k}].nodes[{m}]") for m, n in enumerate(ends))
-        if a == b:
-            r.fail(f"ties[{k}].nodes", ends, "two different nodes")
+        a, b = _two_nodes(r, nodes, t["nodes"], f"ties[{k}].nodes", "[master, slave]")
         out.append(Tie(a, b, r.dofs(t["dofs"], f"ties[{k}].dofs")))
     return tuple(out)
 
