@@ -179,10 +179,20 @@ class FmpySlave:
         :meth:`start`.
     parameters : dict
         Start values of parameters, set before initialisation.
+    listen : bool
+        Turn the FMU's logging on and keep its error messages, so that a failed initialisation
+        says why in the FMU's own words (for a user's FMU described once before a run; the runs
+        themselves keep logging off, which costs nothing on the hot path).
     """
 
-    def __init__(self, name: str, fmu: CheckedFMU, parameters: dict[str, Any]):
+    #: Most of an FMU's messages kept (the last ones).
+    KEPT_MESSAGES = 8
+
+    def __init__(self, name: str, fmu: CheckedFMU, parameters: dict[str, Any], listen: bool = False):
         self.name = name
+        self.listen = listen
+        self.messages: list[str] = []  # the FMU's error and warning messages, when listening
+        self._callbacks = None  # kept alive while the instance is
         self.checked = fmu
         self.md = fmu.md
         self.fmu: Any = None  # the fmpy FMU2Slave, once the library is loaded
@@ -258,7 +268,10 @@ class FmpySlave:
         """Load the library, instantiate, set parameters, initialise at ``t0`` (s)."""
         self._load()
         try:
-            self.fmu.instantiate(loggingOn=False)
+            if self.listen:
+                self.fmu.instantiate(callbacks=self._listener(), loggingOn=True)
+            else:
+                self.fmu.instantiate(loggingOn=False)
             self._component = self.fmu.component
             self.fmu.setupExperiment(startTime=t0)
             for name, value in self.params.items():
@@ -268,7 +281,31 @@ class FmpySlave:
         except FMUError:
             raise
         except Exception as exc:
-            raise FMUError(self.name, "initialisation", "error", detail=str(exc)) from None
+            said = f"; the FMU said: {' | '.join(self.messages)}" if self.messages else ""
+            raise FMUError(self.name, "initialisation", "error", detail=f"{str(exc).rstrip('.')}{said}") from None
+
+    def _listener(self):
+        """fmpy callbacks whose logger keeps the FMU's warnings and errors in :attr:`messages`."""
+        from fmpy.fmi2 import (
+            calloc,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+            free,
+        )
+
+        def logger(env, instance, status, category, message):
+            if status >= 1 and message:  # fmi2Warning and worse
+                text = " ".join(message.decode("utf-8", "replace").split())
+                self.messages = (self.messages + [text[:500]])[-self.KEPT_MESSAGES:]
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._callbacks = cb
+        return cb
 
     # --- hot path: raw FMI calls with preallocated buffers
     def _buffer(self, a: np.ndarray):

@@ -216,3 +216,10 @@ def test_a_group_without_trains_in_a_scenario_with_its_own_is_refused(wagon, tmp
     assert main(["study", str(study), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "study.groups[0].trains" in err and "mine" in err
+
+
+def test_an_fmu_that_refuses_its_parameters_says_why_in_its_own_words(wagon, tmp_path, capsys):
+    path = _passage(tmp_path, _toml_table({"fmu": str(wagon), "parameters": {"body_mass": -5.0}}), "iterative", "neg")
+    assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "vehicle01" in err and "initialisation" in err and "body_mass = -5.0" in err, err
