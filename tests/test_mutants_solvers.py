@@ -1,0 +1,145 @@
+"""The coupled solver's numpy step, its failure reports and its options, held to physics and to
+their documented contracts.
+
+Most tests of the coupled solver run the compiled step; the numpy step
+(:meth:`~trainbridge.models.solvers.coupled.CoupledSolver.step`, the reference the compiled one
+was written against) is checked here on its own: against the compiled step on a train that
+exercises every term of the contact system, and against closed forms of a quasi-static passage.
+"""
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+from trainbridge.models.bridge.linear import Damping, linearise
+from trainbridge.models.bridge.responses import section_responses
+from trainbridge.models.presets.beams import simple_beam
+from trainbridge.models.solvers import coupled
+from trainbridge.models.solvers import coupled_kernels as kernels
+from trainbridge.models.solvers.coupled import (
+    CoupledOptions,
+    CoupledSolver,
+    Passage,
+    SolverDivergedError,
+    solve_coupled,
+)
+from trainbridge.models.track.registry import make_irregularity
+from trainbridge.models.vehicles.registry import car_10dof, moving_force, moving_mass, sprung_mass
+from trainbridge.models.vehicles.trains import train_from_vehicles
+
+G = 9.81
+L, E, I, MU = 25.0, 2.87e9, 2.9, 2303.0  # the Yang & Yau (1997) beam
+
+
+def _beam(ratio=0.0, n_el=10):
+    s = simple_beam(L, n_el, E, I, 1.0e3, MU)
+    damping = Damping(ratios=(ratio, ratio)) if ratio else None
+    return s, linearise(s, None, damping) if damping else linearise(s, None)
+
+
+def _mixed_train():
+    """A quarter car with a wheelset and suspension damping, a 10-DOF car and a moving mass."""
+    car = car_10dof(m_v=40e3, I_v=2e6, m_f=3e3, I_f=3e3, m_w=1.8e3, k_1=1.2e6, c_1=4e4, k_2=1.0e6, c_2=6e4,
+                    l_1=6.0, l_2=1.25, l_3=8.0)
+    return train_from_vehicles([sprung_mass(5750.0, 1000.0, 1.595e6, 2.0e4, length=3.0), car,
+                                moving_mass(2.0e4, length=3.0)])
+
+
+def _case(beam, train, irr=None, speed=27.0):
+    s, b = beam
+    irr = irr or make_irregularity({"kind": "sine", "amplitude": 0.002, "wavelength": 5.0}, 0, L)
+    return (b, train, irr, Passage(speed), section_responses(s.section("mid"), ("deflection", "moment", "shear")))
+
+
+@pytest.fixture(scope="module")
+def beam():
+    return _beam()
+
+
+def test_a_diverged_run_survives_pickling_with_its_step_time_and_cause():
+    """A study worker sends the error to its parent by pickle: the copy is the same error."""
+    err = SolverDivergedError(17, 0.085, "non-finite contact forces")
+    back = pickle.loads(pickle.dumps(err))
+    assert type(back) is SolverDivergedError
+    assert (back.step, back.time_s, back.what) == (17, 0.085, "non-finite contact forces")
+    assert str(back) == str(err) == "integration diverged at step 17 (t = 0.0850 s): non-finite contact forces"
+
+
+@pytest.mark.skipif(not kernels.available(), reason="numba is not installed")
+def test_the_numpy_step_is_the_compiled_step_on_a_mixed_train_over_a_sine(beam):
+    """Both steps solve the same contact system (eqs. 17-30); on a train with a wheelset, a
+    10-DOF car and a moving mass over a sine irregularity they agree to rounding: contact forces,
+    the midspan deflection, moment and shear, and the deck's largest acceleration."""
+    case = _case(beam, _mixed_train())
+    fast = solve_coupled(*case, CoupledOptions(dt=1e-3))
+    ref = solve_coupled(*case, CoupledOptions(dt=1e-3, kernel="numpy"))
+    assert np.abs(ref.contact).max() > 1e5  # the check is not vacuous
+    np.testing.assert_allclose(fast.contact, ref.contact, rtol=0, atol=1e-8 * np.abs(ref.contact).max())
+    for j in range(3):
+        scale = np.abs(ref.responses[:, j]).max()
+        assert scale > 0
+        np.testing.assert_allclose(fast.responses[:, j], ref.responses[:, j], rtol=0, atol=1e-8 * scale)
+    np.testing.assert_allclose(fast.deck_acceleration.peak, ref.deck_acceleration.peak, rtol=1e-7)
+
+
+def test_the_numpy_step_of_a_slow_heavy_car_is_the_static_beam():
+    """At 1 m/s on a damped beam the passage is quasi-static: the midspan deflection under a
+    sprung mass of weight P at ``a`` is the simple beam's ``P a (3 L^2 - 4 a^2) / (48 E I)``
+    (``a <= L/2``), the moment ``P a / 2``, and the contact force the weight."""
+    s, b = _beam(0.05, n_el=20)
+    P = 5750.0 * G
+    h = solve_coupled(b, train_from_vehicles([sprung_mass(5750.0, 0.0, 1.595e6, 0.0)]),
+                      make_irregularity({"kind": "none"}, 0, L), Passage(1.0),
+                      section_responses(s.section("mid"), ("deflection", "moment")),
+                      CoupledOptions(dt=0.02, kernel="numpy"))
+    a = h.axle_x[:, 0]
+    first_half = (a > 2.0) & (a < L / 2)
+    static = -P * a * (3 * L**2 - 4 * a**2) / (48 * E * I)
+    np.testing.assert_allclose(h.responses[first_half, 0], static[first_half], atol=2e-3 * abs(static).max())
+    np.testing.assert_allclose(h.responses[first_half, 1], P * a[first_half] / 2, atol=2e-3 * P * L / 4)
+    np.testing.assert_allclose(h.contact[1:, 0], P, rtol=2e-3)
+
+
+def _failing_after(n, error):
+    """A stand-in for a solve that succeeds ``n`` times, then fails as ``error()`` says."""
+    calls = {"n": 0}
+
+    def fail(real):
+        def wrapped(*args, **kwargs):
+            calls["n"] += 1
+            if calls["n"] > n:
+                return error(*args)
+            return real(*args, **kwargs)
+
+        return wrapped
+
+    return fail
+
+
+def test_a_singular_contact_system_of_the_numpy_step_names_its_step_and_time(beam, monkeypatch):
+    """LAPACK reports a singular ``S F = rhs`` of step k (from 0) by ``info > 0``: the run stops
+    with the step's number k + 1 (1-based, as every divergence) at its end, (k + 1) h."""
+    def singular(S, rhs):
+        return None, None, np.zeros_like(rhs), 1
+
+    monkeypatch.setattr(coupled, "_dgesv", _failing_after(6, singular)(coupled._dgesv))
+    with pytest.raises(SolverDivergedError) as err:
+        solve_coupled(*_case(beam, train_from_vehicles([moving_mass(1e4)])), CoupledOptions(dt=2e-3, kernel="numpy"))
+    assert (err.value.step, err.value.what) == (7, "singular contact system")
+    assert err.value.time_s == pytest.approx(7 * 2e-3, rel=1e-12)
+
+
+def test_a_singular_contact_system_of_the_unilateral_step_names_its_step_and_time(beam, monkeypatch):
+    """The active-set solve's singular matrix (numpy's LinAlgError) ends the run the same way."""
+    def singular(*args):
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    monkeypatch.setattr(coupled, "active_set_solve", _failing_after(4, singular)(coupled.active_set_solve))
+    with pytest.raises(SolverDivergedError) as err:
+        solve_coupled(*_case(beam, train_from_vehicles([moving_mass(1e4)])),
+                      CoupledOptions(dt=2e-3, kernel="numpy", contact="unilateral"))
+    assert (err.value.step, err.value.what) == (5, "singular contact system")
+    assert err.value.time_s == pytest.approx(5 * 2e-3, rel=1e-12)
+    assert err.value.__cause__ is None and err.value.__suppress_context__
