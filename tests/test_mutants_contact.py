@@ -127,3 +127,113 @@ def test_the_law_is_checked_and_the_bilateral_law_can_be_recorded():
     assert ContactEventRecorder(1, 0.5, law="bilateral").result().law == "bilateral"
     with pytest.raises(ValueError, match="contact = 'sticky'"):
         ContactEventRecorder(1, 0.5, law="sticky")
+
+
+# -- the bridge's side of a partitioned step (contact/partitioned) ------------------------------
+
+H = 1e-3
+CA, CV = 4.0 / H**2, 2.0 / H  # average acceleration: zdd = ca z + ha, zd = cv z + hv
+
+
+def _compliant_rail(na=3, seed=3):
+    """A flexible rail under ``na`` wheels: ``(Qk, z0, zd0, e)`` with a symmetric positive
+    compliance ``C`` (m/N) whose velocity and acceleration rows are ``cv C`` and ``ca C``."""
+    rng = np.random.default_rng(seed)
+    B = rng.normal(size=(na, na))
+    C = 1e-8 * (B @ B.T + na * np.eye(na))
+    Qk = np.vstack((C, CV * C, CA * C))
+    z0, zd0, e = rng.normal(scale=1e-3, size=na), rng.normal(scale=1e-2, size=na), rng.normal(scale=1.0, size=na)
+    return (Qk, z0, zd0, e), rng
+
+
+def _check_map(parts, m_w, air, landing, flight, F):
+    """The wheels' motion and contact forces of ``restricted_map`` satisfy the equations of the
+    module's docstring, written out wheel by wheel."""
+    from trainbridge.models.contact.partitioned import restricted_map
+
+    Qk, z0, zd0, e = parts
+    na = len(m_w)
+    hv, ha = flight
+    A, b, R, r = restricted_map(parts, m_w, air, landing, flight, CA, CV, H)
+    y = A @ F + b
+    z, zd, zdd, Fc = y[:na], y[na : 2 * na], y[2 * na : 3 * na], y[3 * na :]
+    on = ~air
+    rail = np.concatenate((z0, zd0, e)) - Qk[:, on] @ Fc[on]  # loaded by the wheels on the rail
+    np.testing.assert_allclose(R @ F + r, rail[: 2 * na], rtol=1e-10, atol=1e-15)
+    for k in range(na):
+        if air[k]:  # free flight: no contact force, the car's force alone accelerates the wheel
+            assert Fc[k] == 0.0
+            assert z[k] == pytest.approx((-F[k] / m_w[k] - ha[k]) / CA, rel=1e-12)
+            assert zd[k] == pytest.approx(CV * z[k] + hv[k], rel=1e-12)
+            assert m_w[k] * zdd[k] == pytest.approx(-F[k], rel=1e-9)
+            continue
+        assert (z[k], zd[k], zdd[k]) == pytest.approx((rail[k], rail[na + k], rail[2 * na + k]), rel=1e-10, abs=1e-15)
+        expected = F[k] + m_w[k] * zdd[k]
+        if landing[k]:  # plastic impact: the impulse that takes the free flight's v to the rail's
+            v = CV * (-F[k] / (m_w[k] * CA) - ha[k] / CA) + hv[k]
+            expected += m_w[k] / H * (zd[k] - v)
+        assert Fc[k] == pytest.approx(expected, rel=1e-9)
+    return y
+
+
+@pytest.mark.parametrize("air, landing", [([False, False, False], [False, False, False]),
+                                          ([False, False, True], [False, True, False]),
+                                          ([True, False, True], [False, False, False]),
+                                          ([False, True, False], [True, False, False]),
+                                          ([True, True, True], [False, False, False])])
+def test_the_contact_map_of_an_active_set_on_a_flexible_rail(air, landing):
+    parts, rng = _compliant_rail()
+    m_w = np.array([1000.0, 1800.0, 600.0])
+    flight = (rng.normal(scale=1e-2, size=3), rng.normal(scale=1.0, size=3))
+    F = np.array([6.0e4, 8.5e4, 4.0e4]) + rng.normal(scale=1e3, size=3)
+    y = _check_map(parts, m_w, np.array(air), np.array(landing), flight, F)
+    assert np.all(np.isfinite(y))
+
+
+def test_contact_maps_are_made_once_per_set_with_the_landing_wheels_of_the_step():
+    from trainbridge.models.contact.partitioned import ContactMaps, restricted_map
+
+    parts, rng = _compliant_rail()
+    m_w = np.array([1000.0, 1800.0, 600.0])
+    flight = (rng.normal(size=3), rng.normal(size=3))
+    start = np.array([True, False, True])
+    maps = ContactMaps(parts, m_w, start, flight, (CA, CV, H))
+    for air in ([False, False, True], [True, True, False], [False, False, False]):
+        air = np.array(air)
+        got = maps(air)
+        assert maps(air.copy()) is got  # the same set: the same map
+        want = restricted_map(parts, m_w, air, start & ~air, flight, CA, CV, H)
+        for g, w in zip(got, want):
+            np.testing.assert_array_equal(g, w)
+
+
+def test_a_small_inverse_is_the_inverse_and_a_singular_one_is_named():
+    from trainbridge.models.contact.partitioned import resting_wheels, small_inverse
+
+    S = np.array([[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]])
+    np.testing.assert_allclose(small_inverse(S) @ S, np.eye(3), atol=1e-14)
+    with pytest.raises(np.linalg.LinAlgError, match="^singular contact system of the wheelsets on the rail$"):
+        small_inverse(np.ones((2, 2)))
+    with pytest.raises(np.linalg.LinAlgError, match="^singular contact system of slot 3$"):
+        small_inverse(np.zeros((1, 1)), "slot 3")
+    air, z, zd, zdd = resting_wheels([1, 2], [3, 4], [5, 6])
+    assert air.dtype == bool and not air.any() and air.shape == (2,)
+    assert all(a.dtype == float for a in (z, zd, zdd)) and zdd.tolist() == [5.0, 6.0]
+
+
+def test_a_tensile_massless_wheelset_is_refused_by_slot_position_and_force():
+    """A wheelset without mass cannot fly on the bridge's side: the message names the slot
+    (1-based), its position and its contact force."""
+    from trainbridge.models.contact.partitioned import ContactMaps, settle
+
+    parts = (np.zeros((6, 2)), np.zeros(2), np.zeros(2), np.array([-20.0, -20.0]))  # a rigid rail falling at 20 m/s^2
+    m_w = np.array([1000.0, 0.0])
+    air = np.zeros(2, dtype=bool)
+    maps = ContactMaps(parts, m_w, air, (np.zeros(2), np.zeros(2)), (CA, CV, H))
+    settled, _, y, unsettled = settle(maps, np.array([5.0e4, 1.0e3]), air, m_w, np.array([1.0, 3.5]))
+    # on the rail F_c = F + m_w zdd: slot 1 loses the 20 kN its wheelset's fall takes, slot 2 nothing
+    assert not settled.any() and not unsettled and y[6:].tolist() == pytest.approx([3.0e4, 1.0e3])
+    with pytest.raises(ValueError, match=r"^slot 2 at x = 3.5 m: its contact force -250 N turns tensile, but a "
+                                         r"massless wheelset cannot leave the rail: unilateral contact needs the "
+                                         r"wheelset's mass in the bridge FMU \(m_w\[2\] > 0\)$"):
+        settle(maps, np.array([5.0e4, -250.0]), air, m_w, np.array([1.0, 3.5]))
