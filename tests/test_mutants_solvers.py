@@ -143,3 +143,52 @@ def test_a_singular_contact_system_of_the_unilateral_step_names_its_step_and_tim
     assert (err.value.step, err.value.what) == (5, "singular contact system")
     assert err.value.time_s == pytest.approx(5 * 2e-3, rel=1e-12)
     assert err.value.__cause__ is None and err.value.__suppress_context__
+
+
+def test_the_wheels_start_on_the_rail_of_the_deck_at_rest(beam):
+    """At t = 0 every wheel is on the rail with the irregularity's motion under it (eqs. 17-19 of
+    an undeformed deck): ``z = r``, ``zd = v r'``, ``zdd = v^2 r''``; none is in the air."""
+    speed = 27.0
+    irr = make_irregularity({"kind": "sine", "amplitude": 0.002, "wavelength": 5.0}, 0, L)
+    solver = CoupledSolver(*_case(beam, train_from_vehicles([moving_mass(1e4, length=3.0)] * 3), irr, speed),
+                           CoupledOptions(dt=1e-3, contact="unilateral"))
+    x0 = np.array([1.3, 4.3, 7.3])
+    wheels = solver._wheels_at_rest(x0)
+    r, r1, r2 = irr.evaluate(x0)
+    assert np.abs(r1).max() > 1e-3  # the check is not vacuous
+    np.testing.assert_allclose(wheels.motion, [r, speed * r1, speed**2 * r2], rtol=1e-12)
+    assert wheels.motion.dtype == float and wheels.motion.flags.c_contiguous
+    assert wheels.air.dtype == np.int8 and not wheels.air.any()
+    assert wheels.air_out.shape == (coupled.BLOCK_STEPS, 3) and wheels.unsettled.shape == (coupled.BLOCK_STEPS,)
+
+
+@pytest.mark.skipif(not kernels.available(), reason="numba is not installed")
+@pytest.mark.parametrize("contact", ["bilateral", "unilateral"])
+def test_a_singular_contact_system_of_the_compiled_step_names_its_step_and_time(beam, contact):
+    """The compiled block returns the row of its first singular step (from 0; -1 for none): the
+    run stops with that step's 1-based number counted from the passage's start, and its time."""
+    solver = CoupledSolver(*_case(beam, train_from_vehicles([moving_mass(1e4)])), CoupledOptions(dt=1e-3, contact=contact))
+    real, calls = solver._compiled[0], []
+
+    class Kernels:  # the compiled module, whose second block reports its row 5 singular
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        def _block(self, name, *args):
+            calls.append(name)
+            bad = getattr(real, name)(*args)
+            return 5 if len(calls) == 2 else bad
+
+        def bilateral_block(self, *args):
+            return self._block("bilateral_block", *args)
+
+        def unilateral_block(self, *args):
+            return self._block("unilateral_block", *args)
+
+    solver._compiled = (Kernels(), *solver._compiled[1:])
+    with pytest.raises(SolverDivergedError) as err:
+        solver.run()
+    assert calls == [f"{contact}_block"] * 2
+    step = coupled.BLOCK_STEPS + 5 + 1
+    assert (err.value.step, err.value.what) == (step, "singular contact system")
+    assert err.value.time_s == pytest.approx(step * 1e-3, rel=1e-12)
