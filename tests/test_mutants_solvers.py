@@ -159,7 +159,9 @@ def test_the_wheels_start_on_the_rail_of_the_deck_at_rest(beam):
     np.testing.assert_allclose(wheels.motion, [r, speed * r1, speed**2 * r2], rtol=1e-12)
     assert wheels.motion.dtype == float and wheels.motion.flags.c_contiguous
     assert wheels.air.dtype == np.int8 and not wheels.air.any()
+    # the flags of a block, as the kernels' arguments state them (int8)
     assert wheels.air_out.shape == (coupled.BLOCK_STEPS, 3) and wheels.unsettled.shape == (coupled.BLOCK_STEPS,)
+    assert wheels.air_out.dtype == np.int8 and wheels.unsettled.dtype == np.int8
 
 
 @pytest.mark.skipif(not kernels.available(), reason="numba is not installed")
@@ -192,3 +194,96 @@ def test_a_singular_contact_system_of_the_compiled_step_names_its_step_and_time(
     step = coupled.BLOCK_STEPS + 5 + 1
     assert (err.value.step, err.value.what) == (step, "singular contact system")
     assert err.value.time_s == pytest.approx(step * 1e-3, rel=1e-12)
+
+
+# -- the deck acceleration of EN 1990 A2.4.4.2.1 (solvers/deck_acceleration) -------------------
+
+def test_the_deck_nodes_run_along_the_deck_with_the_supports_restrained(beam):
+    """The simple beam's 11 nodes every 2.5 m; the vertical DOFs of the two supports are
+    restrained (numbered ``n``), those between are free and distinct."""
+    from trainbridge.models.solvers.deck_acceleration import deck_nodes
+
+    _, b = beam
+    x, dof = deck_nodes(b)
+    np.testing.assert_allclose(x, np.linspace(0.0, L, 11), atol=1e-12)
+    assert dof[0] == dof[-1] == b.n
+    inner = dof[1:-1]
+    assert np.all(inner < b.n) and len(set(inner.tolist())) == 9
+
+
+def test_the_summary_entry_of_the_deck_acceleration_by_hand():
+    """The largest value and where; 'ok' is at or below each limit (3.5 m/s^2 ballasted, 5 direct
+    fastening); an incomplete set of modes says so in its note."""
+    from trainbridge.models.solvers.deck_acceleration import DeckAcceleration
+
+    x = np.array([0.0, 5.0, 10.0, 15.0])
+    at_limit = DeckAcceleration(x=x, peak=np.array([0.0, 2.0, 3.5, 1.0]), cutoff_hz=30.0, modes=3).as_dict()
+    assert at_limit["max_m_s2"] == 3.5 and at_limit["x_m"] == 10.0
+    assert at_limit["ballasted_ok"] is True and at_limit["direct_fastening_ok"] is True
+    assert at_limit["limits_m_s2"] == {"ballasted": 3.5, "direct_fastening": 5.0}
+    assert at_limit["along_deck"] == {"x_m": [0.0, 5.0, 10.0, 15.0], "max_m_s2": [0.0, 2.0, 3.5, 1.0]}
+    assert at_limit["cutoff_hz"] == 30.0 and at_limit["modes"] == 3 and at_limit["complete"] is True
+    assert "30 Hz, 1.5 f0 and f3" in at_limit["note"] and "only" not in at_limit["note"]
+    over = DeckAcceleration(x=x, peak=np.array([0.0, 5.0 + 1e-9, 4.0, 0.0]), cutoff_hz=30.0, modes=1,
+                            complete=False).as_dict()
+    assert over["x_m"] == 5.0 and over["ballasted_ok"] is False and over["direct_fastening_ok"] is False
+    assert over["complete"] is False and "own modes only" in over["note"]
+    between = DeckAcceleration(x=x, peak=np.array([0.0, 4.0, 0.0, 0.0]), cutoff_hz=30.0, modes=3).as_dict()
+    assert between["ballasted_ok"] is False and between["direct_fastening_ok"] is True
+
+
+def _full_operator(b, reduction=None):
+    from trainbridge.models.bridge.modal_bridge import Reduction, make_operator
+    from trainbridge.models.integrators import make_integrator
+
+    return make_operator(b, 1e-3, make_integrator("newmark"), reduction or Reduction())
+
+
+def test_the_meter_projects_full_model_accelerations_on_the_code_modes(beam):
+    """A deck accelerating in one mode shape below the cutoff, ``a = Phi_k s(t)``, gives its
+    modal acceleration ``s`` back (mass-normalised modes), so each node's peak is
+    ``|Phi_k(node)| max |s|``; a mode above the cutoff is orthogonal to those kept and reads 0."""
+    from trainbridge.models.bridge.modal import natural_modes
+    from trainbridge.models.solvers.deck_acceleration import DeckAccelerationMeter, deck_nodes
+
+    _, b = beam
+    meter = DeckAccelerationMeter(b, _full_operator(b))
+    f, phi = natural_modes(b.K, b.M, 12)
+    keep = f <= meter.cutoff_hz * (1 + 1e-9)  # the cutoff is f3 itself here
+    assert 1 <= keep.sum() < len(f) and meter.modes == keep.sum()  # the check is not vacuous
+    _, dof = deck_nodes(b)
+    free = dof < b.n
+    s = np.array([0.3, -2.5, 1.0])  # the mode's acceleration in three steps, m/s^2 per unit
+    k_in, k_out = int(np.flatnonzero(keep)[-1]), int(np.flatnonzero(~keep)[0])
+    meter.add(np.outer(s[:2], phi[:, k_in]))
+    meter.add(np.outer(s[2:], phi[:, k_in]))  # a second block: the maxima run on
+    want = np.zeros(len(dof))
+    want[free] = 2.5 * np.abs(phi[dof[free], k_in])
+    res = meter.result()
+    np.testing.assert_allclose(res.peak, want, rtol=1e-9, atol=1e-12 * want.max())
+    assert res.modes == meter.modes and res.cutoff_hz == meter.cutoff_hz and res.complete
+    above = DeckAccelerationMeter(b, _full_operator(b))
+    above.add(np.outer(s, phi[:, k_out]))
+    assert above.result().peak.max() < 1e-9 * want.max()
+
+
+def test_a_modal_bridge_with_too_few_modes_meters_its_own_and_says_so(beam, caplog):
+    """One mode kept where the cutoff asks for more: the meter follows that mode only, marks the
+    result incomplete and logs a warning with both counts and the cutoff; a modal state's
+    accelerations are the modes' own."""
+    from trainbridge.models.bridge.modal_bridge import ModalBasis, Reduction
+    from trainbridge.models.solvers.deck_acceleration import DeckAccelerationMeter
+
+    _, b = beam
+    code = ModalBasis.of(b, Reduction("modal"))
+    assert len(code.freq_hz) >= 2
+    op = _full_operator(b, Reduction("modal", modes=1))
+    with caplog.at_level("WARNING", logger="trainbridge.models.solvers.deck_acceleration"):
+        meter = DeckAccelerationMeter(b, op)
+    assert (f"deck acceleration from the modal bridge's 1 modes only: EN 1990 A2.4.4.2.1 asks for the "
+            f"{len(code.freq_hz)} modes up to {code.cutoff_hz:.1f} Hz") in caplog.text
+    assert meter.modes == 1 and not meter.result().complete
+    meter.add(np.array([[2.0], [-3.0]]))
+    np.testing.assert_allclose(meter.result().peak.max(), 3.0 * np.abs(op.basis.shapes[:, 0]).max(), rtol=1e-9)
+    every = DeckAccelerationMeter(b, _full_operator(b, Reduction("modal", modes=len(code.freq_hz) + 2)))
+    assert every.modes == len(code.freq_hz) and every.result().complete
