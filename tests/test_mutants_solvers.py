@@ -18,6 +18,7 @@ from trainbridge.models.bridge.responses import section_responses
 from trainbridge.models.presets.beams import simple_beam
 from trainbridge.models.solvers import coupled
 from trainbridge.models.solvers import coupled_kernels as kernels
+from trainbridge.models.solvers import kinematics
 from trainbridge.models.solvers.coupled import (
     CoupledOptions,
     CoupledSolver,
@@ -287,3 +288,61 @@ def test_a_modal_bridge_with_too_few_modes_meters_its_own_and_says_so(beam, capl
     np.testing.assert_allclose(meter.result().peak.max(), 3.0 * np.abs(op.basis.shapes[:, 0]).max(), rtol=1e-9)
     every = DeckAccelerationMeter(b, _full_operator(b, Reduction("modal", modes=len(code.freq_hz) + 2)))
     assert every.modes == len(code.freq_hz) and every.result().complete
+
+
+# -- the kinematics of a passage (solvers/kinematics) ------------------------------------------
+
+def _two_cars():
+    return train_from_vehicles([moving_force(1e5, length=10.0), moving_force(1e5, length=10.0)])
+
+
+def test_a_passage_lasts_until_its_last_axle_has_left_plus_its_tail():
+    """The last axle starts ``start_x - wheelbase`` and must travel to the deck end: at 20 m/s
+    over a 25 m deck from 5 m before it, with a 10 m wheelbase, 40 m in 2 s, plus the tail."""
+    tr = _two_cars()
+    assert tr.wheelbase == pytest.approx(10.0)
+    p = Passage(20.0, start_x=-5.0, tail=0.25)
+    assert p.duration(tr, 25.0) == pytest.approx(2.25, rel=1e-15)
+    # a duration of a whole number of steps: one step more, so the last axle ends past the end
+    h = 0.05
+    assert p.n_steps(tr, 25.0, h) == 46 and Passage(20.0, start_x=-5.0).n_steps(tr, 25.0, h) == 41
+    assert Passage(20.0, start_x=-5.0).n_steps(tr, 25.0, 0.03) == 67  # floor(2 / 0.03) + 1
+    last = Passage(20.0, start_x=-5.0)
+    n = last.n_steps(tr, 25.0, h)
+    assert last.positions(tr, n * h)[-1] > 25.0 >= last.positions(tr, (n - 1) * h)[-1]
+
+
+def test_axle_positions_and_speeds_of_a_train_at_several_times():
+    axle_positions, axle_speeds = kinematics.axle_positions, kinematics.axle_speeds
+    tr = _two_cars()
+    x = axle_positions(tr, [[0.0, 0.5]], 8.0, x_front0=-2.0)
+    assert x.shape == (1, 2, 2)
+    np.testing.assert_allclose(x[0], [[-2.0, -12.0], [2.0, -8.0]], rtol=1e-15)
+    np.testing.assert_array_equal(Passage(8.0, start_x=-2.0).positions(tr, 0.5), x[0, 1])
+    assert axle_positions(tr, 1.0, 0.0).tolist() == [0.0, -10.0]  # a train at rest stays
+    v = axle_speeds(tr, np.zeros((3, 4)), 12.5)
+    assert v.shape == (3, 4, 2) and np.all(v == 12.5)
+    assert axle_speeds(tr, 2.0, 0).shape == (2,)
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda tr: Passage(0.0), "speed must be positive, got 0.0 m/s"),
+    (lambda tr: Passage(float("nan")), "speed must be positive, got nan m/s"),
+    (lambda tr: Passage(-3.0), "speed must be positive, got -3.0 m/s"),
+    (lambda tr: kinematics.axle_positions(tr, [0.0, np.inf], 1.0),
+     "t = array([ 0., inf]): expected finite times in s"),
+    (lambda tr: kinematics.axle_positions(tr, 0.0, "fast"),
+     "speed = 'fast': expected a real number (m/s)"),
+    (lambda tr: kinematics.axle_positions(tr, 0.0, -1.0),
+     "speed = -1.0: expected a finite speed >= 0 m/s (the train moves in +x)"),
+    (lambda tr: kinematics.axle_speeds(tr, 0.0, np.inf),
+     "speed = inf: expected a finite speed >= 0 m/s (the train moves in +x)"),
+    (lambda tr: kinematics.axle_positions(tr, 0.0, 1.0, "here"),
+     "x_front0 = 'here': expected a real position in m"),
+    (lambda tr: kinematics.axle_positions(tr, 0.0, 1.0, np.nan),
+     "x_front0 = nan: expected a finite position in m"),
+])
+def test_kinematics_refuse_bad_input_in_one_sentence(call, message):
+    with pytest.raises(ValueError) as err:
+        call(_two_cars())
+    assert str(err.value) == message
