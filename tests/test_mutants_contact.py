@@ -74,10 +74,10 @@ def test_per_axle_summary_is_the_sum_of_its_flights():
     ev = _events()
     assert ev.time_in_air_s(1) == pytest.approx(5 * DT) and ev.time_in_air_s(2) == pytest.approx(9 * DT)
     one, two = ev.per_axle()
-    assert one == {"axle": 1, "flights": 2, "time_in_air_s": pytest.approx(0.05), "first_lift_off_s": pytest.approx(0.02),
-                   "largest_landing_force_kN": pytest.approx(7.0)}
-    assert two == {"axle": 2, "flights": 1, "time_in_air_s": pytest.approx(0.09), "first_lift_off_s": pytest.approx(0.04),
-                   "largest_landing_force_kN": None}
+    assert one == {"axle": 1, "flights": 2, "time_in_air_s": pytest.approx(0.05),
+                   "first_lift_off_s": pytest.approx(0.02), "largest_landing_force_kN": pytest.approx(7.0)}
+    assert two == {"axle": 2, "flights": 1, "time_in_air_s": pytest.approx(0.09),
+                   "first_lift_off_s": pytest.approx(0.04), "largest_landing_force_kN": None}
 
 
 def test_a_passage_without_flights_says_so():

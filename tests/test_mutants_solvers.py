@@ -170,7 +170,8 @@ def test_the_wheels_start_on_the_rail_of_the_deck_at_rest(beam):
 def test_a_singular_contact_system_of_the_compiled_step_names_its_step_and_time(beam, contact):
     """The compiled block returns the row of its first singular step (from 0; -1 for none): the
     run stops with that step's 1-based number counted from the passage's start, and its time."""
-    solver = CoupledSolver(*_case(beam, train_from_vehicles([moving_mass(1e4)])), CoupledOptions(dt=1e-3, contact=contact))
+    solver = CoupledSolver(*_case(beam, train_from_vehicles([moving_mass(1e4)])),
+                           CoupledOptions(dt=1e-3, contact=contact))
     real, calls = solver._compiled[0], []
 
     class Kernels:  # the compiled module, whose second block reports its row 5 singular
