@@ -166,22 +166,22 @@ def test_the_wheels_start_on_the_rail_of_the_deck_at_rest(beam):
 
 
 @pytest.mark.skipif(not kernels.available(), reason="numba is not installed")
-@pytest.mark.parametrize("contact", ["bilateral", "unilateral"])
-def test_a_singular_contact_system_of_the_compiled_step_names_its_step_and_time(beam, contact):
+@pytest.mark.parametrize("contact, row", [("bilateral", 5), ("unilateral", 5), ("bilateral", 0)])
+def test_a_singular_contact_system_of_the_compiled_step_names_its_step_and_time(beam, contact, row):
     """The compiled block returns the row of its first singular step (from 0; -1 for none): the
     run stops with that step's 1-based number counted from the passage's start, and its time."""
     solver = CoupledSolver(*_case(beam, train_from_vehicles([moving_mass(1e4)])),
                            CoupledOptions(dt=1e-3, contact=contact))
     real, calls = solver._compiled[0], []
 
-    class Kernels:  # the compiled module, whose second block reports its row 5 singular
+    class Kernels:  # the compiled module, whose second block reports its row ``row`` singular
         def __getattr__(self, name):
             return getattr(real, name)
 
         def _block(self, name, *args):
             calls.append(name)
             bad = getattr(real, name)(*args)
-            return 5 if len(calls) == 2 else bad
+            return row if len(calls) == 2 else bad
 
         def bilateral_block(self, *args):
             return self._block("bilateral_block", *args)
@@ -193,7 +193,7 @@ def test_a_singular_contact_system_of_the_compiled_step_names_its_step_and_time(
     with pytest.raises(SolverDivergedError) as err:
         solver.run()
     assert calls == [f"{contact}_block"] * 2
-    step = coupled.BLOCK_STEPS + 5 + 1
+    step = coupled.BLOCK_STEPS + row + 1
     assert (err.value.step, err.value.what) == (step, "singular contact system")
     assert err.value.time_s == pytest.approx(step * 1e-3, rel=1e-12)
 
