@@ -347,3 +347,65 @@ def test_kinematics_refuse_bad_input_in_one_sentence(call, message):
     with pytest.raises(ValueError) as err:
         call(_two_cars())
     assert str(err.value) == message
+
+
+# -- what a coupled run returns (solvers/coupled: run, ResponseRecorder) ---------------------
+
+@pytest.mark.parametrize("kernel", ["compiled", "numpy"])
+def test_a_run_keeping_every_fourth_step_is_the_full_run_thinned(beam, kernel):
+    """``record_every = 4`` keeps rows 0, 4, 8, ... of the run that keeps every step, bit for bit,
+    and the extremes, contact range and step count of every step; no deck meter: no result."""
+    case = _case(beam, train_from_vehicles([sprung_mass(5750.0, 1000.0, 1.595e6, 2.0e4)]))
+    full = solve_coupled(*case, CoupledOptions(dt=1e-3, kernel=kernel))
+    thin = solve_coupled(*case, CoupledOptions(dt=1e-3, kernel=kernel, record_every=4, deck_acceleration=False))
+    np.testing.assert_array_equal(thin.t, full.t[::4])
+    np.testing.assert_array_equal(thin.responses, full.responses[::4])
+    np.testing.assert_array_equal(thin.contact, full.contact[::4])
+    np.testing.assert_array_equal(thin.axle_x, full.axle_x[::4])
+    assert thin.n_steps == full.n_steps and len(full.t) % 4 != 1  # the last step is not a kept row
+    for a, b in zip(thin.response_range, full.response_range):
+        np.testing.assert_array_equal(a, b)
+    assert thin.contact_range == full.contact_range
+    assert thin.deck_acceleration is None and full.deck_acceleration is not None
+    assert thin.contact_events is None and full.contact_events is None  # bilateral contact
+
+
+def test_a_run_starts_from_the_static_state_and_names_what_it_monitored(beam):
+    """Row 0: t = 0, the axles at their start, the static wheel loads, a bridge at rest (the
+    dead-load state: every response 0 with the train still off the deck); the result carries the
+    responses' keys and units, the deck extent, and no description of a full model."""
+    s, b = beam
+    train = train_from_vehicles([sprung_mass(5750.0, 1000.0, 1.595e6, 2.0e4, length=4.0)] * 2)
+    resp = section_responses(s.section("mid"), ("deflection", "moment"))
+    h = solve_coupled(b, train, make_irregularity({"kind": "none"}, 0, L), Passage(27.0, start_x=-0.5), resp,
+                      CoupledOptions(dt=2e-3))
+    assert h.t[0] == 0.0 and h.t[1] == pytest.approx(2e-3)
+    np.testing.assert_allclose(h.axle_x[0], -0.5 - train.axle_offsets, rtol=1e-15)
+    np.testing.assert_array_equal(h.contact[0], train.static_loads)
+    assert not h.responses[0].any()
+    assert h.response_keys == tuple(r.key for r in resp) and h.response_units == tuple(r.unit for r in resp)
+    assert h.x_range == b.x_range and h.bridge_model is None and h.method == "coupled"
+
+
+@pytest.mark.parametrize("kernel", ["compiled", "numpy"])
+def test_one_mode_with_the_static_correction_gives_the_static_moment_of_a_slow_force(kernel):
+    """At 1 m/s on a damped beam the response is static: one mode alone misses most of the
+    midspan moment under the force, the correction of the truncated modes restores ``P a / 2``
+    (``a <= L / 2``) and the deflection ``P a (3 L^2 - 4 a^2) / (48 E I)``; the result names the basis."""
+    from trainbridge.models.bridge.modal_bridge import Reduction
+
+    s, b = _beam(0.05, n_el=20)
+    P = 1.0e5
+    args = (b, train_from_vehicles([moving_force(P)]), make_irregularity({"kind": "none"}, 0, L), Passage(1.0),
+            section_responses(s.section("mid"), ("deflection", "moment")))
+    h = solve_coupled(*args, CoupledOptions(dt=0.02, kernel=kernel, reduction=Reduction("modal", modes=1)))
+    bare = solve_coupled(*args, CoupledOptions(dt=0.02, kernel=kernel,
+                                               reduction=Reduction("modal", modes=1, static_correction=False)))
+    a = h.axle_x[:, 0]
+    half = (a > 2.0) & (a < L / 2)
+    np.testing.assert_allclose(h.responses[half, 1], P * a[half] / 2, atol=3e-3 * P * L / 4)
+    static = -P * a * (3 * L**2 - 4 * a**2) / (48 * E * I)
+    np.testing.assert_allclose(h.responses[half, 0], static[half], atol=3e-3 * abs(static).max())
+    assert np.abs(bare.responses[half, 1] - P * a[half] / 2).max() > 0.05 * P * L / 4
+    assert h.bridge_model == {"reduction": "modal", "modes": 1, "highest_hz": pytest.approx(4.778, rel=1e-3),
+                              "cutoff_hz": pytest.approx(4.778, rel=1e-3), "static_correction": True}
