@@ -409,3 +409,14 @@ def test_one_mode_with_the_static_correction_gives_the_static_moment_of_a_slow_f
     assert np.abs(bare.responses[half, 1] - P * a[half] / 2).max() > 0.05 * P * L / 4
     assert h.bridge_model == {"reduction": "modal", "modes": 1, "highest_hz": pytest.approx(4.778, rel=1e-3),
                               "cutoff_hz": pytest.approx(4.778, rel=1e-3), "static_correction": True}
+
+
+def test_wilsons_method_steps_with_numpy_whatever_is_asked_and_says_why(beam, caplog):
+    """The compiled step is Newmark's: asked of Wilson's method, the solver takes the numpy step
+    and says so in the debug log."""
+    with caplog.at_level("DEBUG", logger="trainbridge.models.solvers.coupled"):
+        solver = CoupledSolver(*_case(beam, train_from_vehicles([moving_mass(1e4)])),
+                               CoupledOptions(dt=1e-3, integrator="wilson", kernel="compiled"))
+    assert solver._compiled is None
+    assert [r.getMessage() for r in caplog.records if r.name == coupled.__name__ and r.levelname == "DEBUG"] == [
+        "coupled step: numpy (the compiled step needs numba, Newmark and a band factor)"]
