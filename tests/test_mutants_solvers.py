@@ -420,3 +420,30 @@ def test_wilsons_method_steps_with_numpy_whatever_is_asked_and_says_why(beam, ca
     assert solver._compiled is None
     assert [r.getMessage() for r in caplog.records if r.name == coupled.__name__ and r.levelname == "DEBUG"] == [
         "coupled step: numpy (the compiled step needs numba, Newmark and a band factor)"]
+
+
+class _BrokenTrack:
+    """A smooth rail up to ``x_bad``, then no value (NaN): a wheel there gets no contact force."""
+
+    x_start, x_end = 0.0, L
+
+    def __init__(self, x_bad):
+        self.x_bad = x_bad
+
+    def evaluate(self, x):
+        x = np.asarray(x, dtype=float)
+        r = np.where(x > self.x_bad, np.nan, 0.0)
+        return r, r.copy(), r.copy()
+
+
+@pytest.mark.parametrize("kernel", ["compiled", "numpy"])
+def test_non_finite_contact_forces_stop_the_run_at_their_first_step(beam, kernel):
+    """The wheel reaches the rail without value at 10 m: at 27 m/s and h = 1 ms the end of step
+    k is at 27 k mm, so step 371 (in the second block of steps) is the first without a force."""
+    s, b = beam
+    args = (b, train_from_vehicles([moving_mass(1e4)]), _BrokenTrack(10.0), Passage(27.0),
+            section_responses(s.section("mid"), ("deflection",)))
+    with pytest.raises(SolverDivergedError) as err:
+        solve_coupled(*args, CoupledOptions(dt=1e-3, kernel=kernel))
+    assert (err.value.step, err.value.what) == (371, "non-finite contact forces")
+    assert err.value.time_s == pytest.approx(0.371, rel=1e-12)
