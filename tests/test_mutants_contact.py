@@ -218,7 +218,8 @@ def test_a_small_inverse_is_the_inverse_and_a_singular_one_is_named():
         small_inverse(np.zeros((1, 1)), "slot 3")
     air, z, zd, zdd = resting_wheels([1, 2], [3, 4], [5, 6])
     assert air.dtype == bool and not air.any() and air.shape == (2,)
-    assert all(a.dtype == float for a in (z, zd, zdd)) and zdd.tolist() == [5.0, 6.0]
+    assert all(a.dtype == float for a in (z, zd, zdd))
+    assert (z.tolist(), zd.tolist(), zdd.tolist()) == ([1.0, 2.0], [3.0, 4.0], [5.0, 6.0])
 
 
 def test_a_tensile_massless_wheelset_is_refused_by_slot_position_and_force():
@@ -237,3 +238,25 @@ def test_a_tensile_massless_wheelset_is_refused_by_slot_position_and_force():
                                          r"massless wheelset cannot leave the rail: unilateral contact needs the "
                                          r"wheelset's mass in the bridge FMU \(m_w\[2\] > 0\)$"):
         settle(maps, np.array([5.0e4, -250.0]), air, m_w, np.array([1.0, 3.5]))
+
+
+def test_a_flying_wheel_below_a_raised_rail_and_coming_down_lands_on_it():
+    """A wheel at rest at z = 0 that left the rail flies under the car's 50 kN: at the end of the
+    step it would be at ``-F / (m ca)`` and falling. The rail is a 10 mm bump at rest above it, so
+    the wheel lands and takes the rail's motion; a bump of -10 mm would leave it flying."""
+    from trainbridge.models.contact.partitioned import ContactMaps, settle
+
+    m_w, F = np.array([1000.0]), np.array([5.0e4])
+    flight = (np.zeros(1), np.zeros(1))  # Newmark's history of the state at rest: hv = ha = 0
+    for bump, lands in ((0.01, True), (-0.01, False)):
+        parts = (np.zeros((3, 1)), np.array([bump]), np.zeros(1), np.zeros(1))
+        maps = ContactMaps(parts, m_w, np.array([True]), flight, (CA, CV, H))
+        air, _, y, unsettled = settle(maps, F, np.array([True]), m_w, np.zeros(1))
+        assert bool(air[0]) is not lands and not unsettled
+        if lands:
+            assert (y[0], y[1]) == pytest.approx((bump, 0.0), abs=1e-15)
+            # the impulse taking it from its free-flight velocity to the rail's, over the step
+            v = CV * (-F[0] / (m_w[0] * CA))
+            assert y[3] == pytest.approx(F[0] + m_w[0] / H * (0.0 - v), rel=1e-12)
+        else:
+            assert y[0] == pytest.approx(-F[0] / (m_w[0] * CA), rel=1e-12) and y[3] == 0.0
