@@ -19,6 +19,7 @@ from trainbridge.models.contact.laws import (
     Flight,
     check_contact,
 )
+from trainbridge.models.solvers import coupled_kernels as kernels
 
 DT = 0.01
 
@@ -260,3 +261,54 @@ def test_a_flying_wheel_below_a_raised_rail_and_coming_down_lands_on_it():
             assert y[3] == pytest.approx(F[0] + m_w[0] / H * (0.0 - v), rel=1e-12)
         else:
             assert y[0] == pytest.approx(-F[0] / (m_w[0] * CA), rel=1e-12) and y[3] == 0.0
+
+
+# -- the unilateral numpy step on a flexible deck (contact/laws: active_set_solve) -----------
+
+def _flexible_case(amplitude, m_w=500.0):
+    """The Yang & Yau beam (25 m, 4.8 Hz; midspan deflection 2.2 mm under the car) and a sprung
+    mass on a wheelset over a sine irregularity of wavelength 2 m."""
+    from trainbridge.models.bridge.linear import linearise
+    from trainbridge.models.bridge.responses import section_responses
+    from trainbridge.models.presets.beams import simple_beam
+    from trainbridge.models.solvers.coupled import Passage
+    from trainbridge.models.track.registry import make_irregularity
+    from trainbridge.models.vehicles.registry import sprung_mass
+    from trainbridge.models.vehicles.trains import train_from_vehicles
+
+    s = simple_beam(25.0, 20, 2.87e9, 2.9, 1.0e3, 2303.0)
+    irr = make_irregularity({"kind": "sine", "amplitude": amplitude, "wavelength": 2.0}, 0, 25.0)
+    return (linearise(s, None), train_from_vehicles([sprung_mass(5750.0, m_w, 1.595e6, 2.0e3)]), irr,
+            Passage(100 / 3.6), section_responses(s.section("mid"), ("deflection", "moment")))
+
+
+def test_unilateral_steps_without_lift_off_are_the_bilateral_steps_on_a_flexible_deck():
+    """A wheel that never leaves the rail is the paper's bilateral wheel: the numpy unilateral
+    step gives the bilateral run where the deck deflects (the rail under the wheel is the
+    deck's deflection, slope and curvature under the contact force, eqs. 17-19)."""
+    from trainbridge.models.solvers.coupled import CoupledOptions, solve_coupled
+
+    case = _flexible_case(1e-4)
+    uni = solve_coupled(*case, CoupledOptions(dt=5e-4, kernel="numpy", contact="unilateral"))
+    bi = solve_coupled(*case, CoupledOptions(dt=5e-4, kernel="numpy"))
+    assert not uni.contact_events.occurred
+    assert np.abs(bi.responses[:, 0]).max() > 1e-3  # a deck that moves
+    np.testing.assert_allclose(uni.contact, bi.contact, rtol=0, atol=1e-9 * np.abs(bi.contact).max())
+    np.testing.assert_allclose(uni.responses, bi.responses, rtol=0, atol=1e-9 * np.abs(bi.responses).max())
+
+
+@pytest.mark.skipif(not kernels.available(), reason="numba is not installed")
+def test_wheels_flying_over_a_flexible_deck_agree_with_the_compiled_step():
+    """A 30 mm sine makes the light wheelset fly again and again while the deck deflects: the
+    numpy active set (the reference) and the compiled one find the same flights and forces."""
+    from trainbridge.models.solvers.coupled import CoupledOptions, solve_coupled
+
+    case = _flexible_case(0.03)
+    ref = solve_coupled(*case, CoupledOptions(dt=5e-4, kernel="numpy", contact="unilateral"))
+    fast = solve_coupled(*case, CoupledOptions(dt=5e-4, contact="unilateral"))
+    flights = ref.contact_events.flights
+    assert len(flights) >= 3 and np.all(ref.contact >= 0.0)
+    assert [(f.axle, f.lift_off_s, f.landing_s) for f in fast.contact_events.flights] == \
+        [(f.axle, f.lift_off_s, f.landing_s) for f in flights]
+    np.testing.assert_allclose(fast.contact, ref.contact, rtol=0, atol=1e-7 * np.abs(ref.contact).max())
+    np.testing.assert_allclose(fast.responses, ref.responses, rtol=0, atol=1e-7 * np.abs(ref.responses).max())
