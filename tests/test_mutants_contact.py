@@ -312,3 +312,16 @@ def test_wheels_flying_over_a_flexible_deck_agree_with_the_compiled_step():
         [(f.axle, f.lift_off_s, f.landing_s) for f in flights]
     np.testing.assert_allclose(fast.contact, ref.contact, rtol=0, atol=1e-7 * np.abs(ref.contact).max())
     np.testing.assert_allclose(fast.responses, ref.responses, rtol=0, atol=1e-7 * np.abs(ref.responses).max())
+
+
+def test_an_unsettled_step_is_logged_in_one_full_sentence(caplog):
+    """The warning names the step (1-based, across blocks), its end time, the solves allowed,
+    and that the last solve was kept."""
+    rec = ContactEventRecorder(1, 0.002)
+    rec.add(np.zeros((4, 1), dtype=bool), np.ones((4, 1)))
+    with caplog.at_level("WARNING", logger="trainbridge.models.contact.laws"):
+        rec.add(np.zeros((3, 1), dtype=bool), np.ones((3, 1)), np.array([0, 0, 1], dtype=np.int8))
+    assert [r.getMessage() for r in caplog.records if r.name == "trainbridge.models.contact.laws"] == [
+        f"step 7 (t = 0.014 s): the wheels in the air did not settle within {MAX_ACTIVE_SET_PASSES} solves; "
+        "the last one is kept"]
+    assert rec.result().unsettled_steps == (7,)
