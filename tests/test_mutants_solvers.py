@@ -447,3 +447,31 @@ def test_non_finite_contact_forces_stop_the_run_at_their_first_step(beam, kernel
         solve_coupled(*args, CoupledOptions(dt=1e-3, kernel=kernel))
     assert (err.value.step, err.value.what) == (371, "non-finite contact forces")
     assert err.value.time_s == pytest.approx(0.371, rel=1e-12)
+
+
+@pytest.mark.parametrize("kernel", ["compiled", "numpy"])
+def test_the_divergence_bound_names_the_first_step_whose_displacement_reaches_it(beam, kernel):
+    """A force crossing the beam: the largest |DOF| of every step's state, from the numpy steps
+    one by one, first reaches a bound set between two steps of the second block of steps; the
+    run stops with that step (1-based) and its time."""
+    from trainbridge.models.solvers.coupled import step_block
+
+    s, b = beam
+    args = (b, train_from_vehicles([moving_force(1e5)]), make_irregularity({"kind": "none"}, 0, L), Passage(27.0),
+            section_responses(s.section("mid"), ("deflection",)))
+    ref = CoupledSolver(*args, CoupledOptions(dt=1e-3, kernel="numpy"))
+    h, train = ref.h, ref.train
+    bstate, vstate = ref.op.initial_state(), ref.veh.initial_state()
+    top = []
+    for k in range(400):
+        xs = ref.passage.positions(train, np.array([(k + 1) * h]))
+        blk = step_block(ref.bridge, ref.op, ref.veh, ref.passage.speed, xs, ref.irregularity)
+        bstate, vstate, _ = ref.step(bstate, vstate, blk, 0, k)
+        top.append(np.abs(bstate[0]).max())
+    top = np.array(top)
+    first = next(k for k in range(300, 400) if top[k] > 1.001 * top[:k].max())  # a new largest value
+    bound = 0.5 * (top[:first].max() + top[first])
+    with pytest.raises(SolverDivergedError) as err:
+        solve_coupled(*args, CoupledOptions(dt=1e-3, kernel=kernel, divergence_bound=bound))
+    assert err.value.step == first + 1 and err.value.time_s == pytest.approx((first + 1) * h, rel=1e-12)
+    assert err.value.what == f"bridge displacement beyond {bound} m or non-finite"
