@@ -475,3 +475,18 @@ def test_the_divergence_bound_names_the_first_step_whose_displacement_reaches_it
         solve_coupled(*args, CoupledOptions(dt=1e-3, kernel=kernel, divergence_bound=bound))
     assert err.value.step == first + 1 and err.value.time_s == pytest.approx((first + 1) * h, rel=1e-12)
     assert err.value.what == f"bridge displacement beyond {bound} m or non-finite"
+
+
+@pytest.mark.parametrize("integrator", ["newmark", "wilson"])
+def test_every_row_holds_the_axles_where_they_are_at_its_time(beam, integrator):
+    """Row k is the state at t = k h, with the axles at ``start + v t`` behind the leading one;
+    Wilson's method, whose step is solved at t + theta h, reports the end of the step too, and
+    its forces there are the quasi-static weight of a slow train."""
+    s, b = beam
+    train = train_from_vehicles([moving_mass(1e4, length=4.0)] * 2)
+    h = solve_coupled(b, train, make_irregularity({"kind": "none"}, 0, L), Passage(2.0, start_x=-1.0),
+                      section_responses(s.section("mid"), ("deflection",)),
+                      CoupledOptions(dt=5e-3, integrator=integrator))
+    np.testing.assert_allclose(h.t, np.arange(len(h.t)) * 5e-3, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(h.axle_x, -1.0 + 2.0 * h.t[:, None] - train.axle_offsets[None, :], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(h.contact, 1e4 * G, rtol=1e-2)  # the mass crossing the nodes of an undamped beam
