@@ -325,3 +325,23 @@ def test_an_unsettled_step_is_logged_in_one_full_sentence(caplog):
         f"step 7 (t = 0.014 s): the wheels in the air did not settle within {MAX_ACTIVE_SET_PASSES} solves; "
         "the last one is kept"]
     assert rec.result().unsettled_steps == (7,)
+
+
+def test_a_run_counts_the_steps_whose_active_set_did_not_settle(monkeypatch):
+    """With one solve allowed per step, every step in which a wheel asks to switch after it is
+    unsettled: the passage's events list exactly those steps (1-based), as the solves said."""
+    from trainbridge.models.solvers import coupled
+    from trainbridge.models.solvers.coupled import CoupledOptions, solve_coupled
+
+    real, flags = coupled.active_set_solve, []
+
+    def one_solve(*args):
+        out = real(*args, passes=1)
+        flags.append(bool(out[3]))
+        return out
+
+    monkeypatch.setattr(coupled, "active_set_solve", one_solve)
+    run = solve_coupled(*_flexible_case(0.03), CoupledOptions(dt=5e-4, kernel="numpy", contact="unilateral"))
+    expected = tuple(k + 1 for k, unsettled in enumerate(flags) if unsettled)
+    assert len(flags) == run.n_steps and len(expected) >= 2
+    assert run.contact_events.unsettled_steps == expected
