@@ -490,3 +490,13 @@ def test_every_row_holds_the_axles_where_they_are_at_its_time(beam, integrator):
     np.testing.assert_allclose(h.t, np.arange(len(h.t)) * 5e-3, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(h.axle_x, -1.0 + 2.0 * h.t[:, None] - train.axle_offsets[None, :], rtol=0, atol=1e-12)
     np.testing.assert_allclose(h.contact, 1e4 * G, rtol=1e-2)  # the mass crossing the nodes of an undamped beam
+
+
+def test_the_wall_time_of_a_run_is_the_time_it_took(beam):
+    """The result's wall time is positive and no longer than the call that produced it."""
+    import time
+
+    t0 = time.perf_counter()
+    h = solve_coupled(*_case(beam, train_from_vehicles([moving_mass(1e4)])), CoupledOptions(dt=2e-3))
+    elapsed = time.perf_counter() - t0
+    assert 0.0 < h.wall_time_s <= elapsed
