@@ -500,3 +500,30 @@ def test_the_wall_time_of_a_run_is_the_time_it_took(beam):
     h = solve_coupled(*_case(beam, train_from_vehicles([moving_mass(1e4)])), CoupledOptions(dt=2e-3))
     elapsed = time.perf_counter() - t0
     assert 0.0 < h.wall_time_s <= elapsed
+
+
+def test_the_options_name_their_integrator_and_refuse_an_unknown_kernel():
+    """Wilson's method gets the options' theta (its step is solved at t + theta h); an unknown
+    kernel is refused with the choices."""
+    from trainbridge.models.solvers.coupled import integrator_for
+
+    wilson = integrator_for(CoupledOptions(integrator="wilson", wilson_theta=1.6))
+    assert wilson.theta == 1.6 and wilson.tau == pytest.approx(1.6)
+    assert integrator_for(CoupledOptions()).tau == 1.0
+    with pytest.raises(ValueError) as err:
+        CoupledOptions(kernel="gpu")
+    assert str(err.value) == "kernel = 'gpu': expected one of compiled, numpy"
+
+
+@pytest.mark.skipif(not kernels.available(), reason="numba is not installed")
+def test_a_train_longer_than_the_deck_steps_alike_with_numpy_and_compiled(beam):
+    """Four masses 8.2 m apart span 24.6 m of the 25 m deck: with the first near the exit and the
+    last near the entrance the window of deck DOFs under the train is the whole deck, and both
+    steps still agree to rounding."""
+    case = _case(beam, train_from_vehicles([moving_mass(2e4, length=8.2)] * 4))
+    fast = solve_coupled(*case, CoupledOptions(dt=2e-3))
+    ref = solve_coupled(*case, CoupledOptions(dt=2e-3, kernel="numpy"))
+    on = (ref.axle_x >= 0.0) & (ref.axle_x <= L)
+    assert on.all(axis=1).any()  # some steps have every axle on the deck
+    np.testing.assert_allclose(fast.contact, ref.contact, rtol=0, atol=1e-8 * np.abs(ref.contact).max())
+    assert np.all(np.abs(fast.responses - ref.responses) <= 1e-8 * np.abs(ref.responses).max(axis=0))
