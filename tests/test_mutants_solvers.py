@@ -504,7 +504,7 @@ def test_the_wall_time_of_a_run_is_the_time_it_took(beam):
 
 def test_the_options_name_their_integrator_and_refuse_an_unknown_kernel():
     """Wilson's method gets the options' theta (its step is solved at t + theta h); an unknown
-    kernel is refused with the choices."""
+    kernel is refused with the choices, Wilson's method with unilateral contact with the reason."""
     from trainbridge.models.solvers.coupled import integrator_for
 
     wilson = integrator_for(CoupledOptions(integrator="wilson", wilson_theta=1.6))
@@ -513,6 +513,10 @@ def test_the_options_name_their_integrator_and_refuse_an_unknown_kernel():
     with pytest.raises(ValueError) as err:
         CoupledOptions(kernel="gpu")
     assert str(err.value) == "kernel = 'gpu': expected one of compiled, numpy"
+    with pytest.raises(ValueError) as err:
+        CoupledOptions(contact="unilateral", integrator="wilson")
+    assert str(err.value) == ("integrator = 'wilson': unilateral contact needs 'newmark' (a flying wheel is "
+                              "integrated at the end of the step)")
 
 
 @pytest.mark.skipif(not kernels.available(), reason="numba is not installed")
