@@ -295,7 +295,7 @@ class FmpySlave:
             free,
         )
 
-        def logger(env, instance, status, category, message):
+        def logger(_env, _instance, status, _category, message):  # the fmi2CallbackLogger signature
             if status >= 1 and message:  # fmi2Warning and worse
                 text = " ".join(message.decode("utf-8", "replace").split())
                 self.messages = (self.messages + [text[:500]])[-self.KEPT_MESSAGES:]
