@@ -167,6 +167,10 @@ class FmpyLoader:
             self.lease.close()
 
 
+#: Instances left unfreed after fmi2Fatal, with their callbacks: kept for the process's life.
+_ABANDONED: list = []
+
+
 class FmpySlave:
     """An fmpy co-simulation instance with vectorised access to its real variables.
 
@@ -193,6 +197,7 @@ class FmpySlave:
         self.listen = listen
         self.messages: list[str] = []  # the FMU's error and warning messages, when listening
         self._callbacks = None  # kept alive while the instance is
+        self._failed_start: str | None = None  # "fatal" or "error" if start() failed: what close() may still call
         self.checked = fmu
         self.md = fmu.md
         self.fmu: Any = None  # the fmpy FMU2Slave, once the library is loaded
@@ -281,6 +286,9 @@ class FmpySlave:
         except FMUError:
             raise
         except Exception as exc:
+            # FMI 2.0: after fmi2Fatal no call may follow (a PythonFMU instance crashes on terminate);
+            # after fmi2Error the instance may only be freed
+            self._failed_start = "fatal" if "fatal" in str(exc) else "error"
             said = f"; the FMU said: {' | '.join(self.messages)}" if self.messages else ""
             raise FMUError(self.name, "initialisation", "error", detail=f"{str(exc).rstrip('.')}{said}") from None
 
@@ -387,6 +395,17 @@ class FmpySlave:
 
     def close(self) -> None:
         if getattr(self.fmu, "component", None) is None:  # never loaded or instantiated: nothing to free
+            return
+        if self._failed_start == "fatal":  # no call may follow: the instance is left as it is
+            _ABANDONED.append((self.fmu, self._callbacks))  # what it may still call back stays alive
+            self.fmu.component = self._component = None
+            return
+        if self._failed_start == "error":
+            try:
+                self.fmu.freeInstance()
+            except Exception:
+                log.debug("freeing %s failed", self.name, exc_info=True)
+            self.fmu.component = self._component = None
             return
         try:
             if self._state is not None:
