@@ -5,6 +5,7 @@ interface (version 2) only, as a user would write one: no trainbridge code insid
 """
 from __future__ import annotations
 
+import subprocess
 import sys
 from pathlib import Path
 
@@ -92,19 +93,27 @@ def third_party_sprung_mass(class_name: str = "ThirdPartySprungMass", step_param
 
 
 def build_script_fmu(source: str, script: Path, dest: Path, **options) -> Path:
-    """Write ``source`` to ``script`` and build it with PythonFMU into ``dest``.
+    """Write ``source`` to ``script`` and build it with PythonFMU's command into ``dest``.
 
     ``options`` are PythonFMU's model options (default: state saving and serialisation, which an
-    iterating master needs). ``sys.path`` and ``sys.modules`` are left as they were.
+    iterating master needs). The build runs in its own process: in a process that has run FMUs,
+    ``import pythonfmu`` may find an FMU's embedded copy, which has no binaries, and would build
+    FMUs without their library.
     """
-    from pythonfmu import FmuBuilder
-
-    script = Path(script)
+    script, dest = Path(script), Path(dest)
     script.write_text(source)
     options = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True, **options}
-    saved = list(sys.path)
-    try:
-        return Path(FmuBuilder.build_FMU(script, dest=dest, **options))
-    finally:
-        sys.path[:] = saved
-        sys.modules.pop(script.stem, None)
+    flags = {"canGetAndSetFMUstate": "--handle-state", "canSerializeFMUstate": "--serialize-state"}
+    unknown = sorted(set(options) - set(flags))
+    if unknown:
+        raise ValueError(f"PythonFMU options {unknown}: expected some of {sorted(flags)}")
+    exe = Path(sys.executable).parent / "pythonfmu"
+    command = [str(exe) if exe.exists() else "pythonfmu", "build", "-f", str(script), "-d", str(dest)]
+    command += [flags[k] for k, on in options.items() if on]
+    dest.mkdir(parents=True, exist_ok=True)
+    before = set(dest.glob("*.fmu"))
+    run = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    if run.returncode != 0:
+        raise RuntimeError(f"{' '.join(command)} failed: {run.stdout}{run.stderr}")
+    (fmu,) = set(dest.glob("*.fmu")) - before or dest.glob("*.fmu")
+    return fmu
