@@ -169,6 +169,8 @@ class FmpyLoader:
 
 #: Instances left unfreed after fmi2Fatal, with their callbacks: kept for the process's life.
 _ABANDONED: list = []
+#: Every listening logger handed to an FMU (a few per process: one per user FMU described).
+_KEPT_CALLBACKS: list = []
 
 
 class FmpySlave:
@@ -313,6 +315,7 @@ class FmpySlave:
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self._callbacks = cb
+        _KEPT_CALLBACKS.append(cb)  # an FMU's library may keep the logger beyond its instance: never freed
         return cb
 
     # --- hot path: raw FMI calls with preallocated buffers

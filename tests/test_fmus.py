@@ -856,8 +856,9 @@ def test_master_falls_back_from_newton_for_a_vehicle_fmu_without_jacobians(wheel
     """The third-party sprung mass (no step Jacobian outputs) under the FMI master asked for Newton:
     the master says so, couples with IQN-IMVJ and still agrees with the coupled solver."""
     # the master binds every parameter of the shipped FMU's interface, the step size too
-    fmu = build_script_fmu(third_party_sprung_mass(step_parameter=True), tmp_path / "third_party_sprung_mass.py",
-                           tmp_path)
+    # its own class and module name: PythonFMU's embedded interpreter keeps the first FMU's module of a name
+    fmu = build_script_fmu(third_party_sprung_mass("ThirdPartySprungMassDt", step_parameter=True),
+                           tmp_path / "third_party_sprung_mass_dt.py", tmp_path)
     s = wheel.scenario.with_solver(method="iterative", acceleration="newton")
     user = replace(s, fmus=FmuSpec(vehicles=Entries.of({"sprung_mass": str(fmu)})))
     out = run_cosimulation(user, "iterative", fmu_dir=tmp_path / "cache")
