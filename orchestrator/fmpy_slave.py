@@ -167,10 +167,8 @@ class FmpyLoader:
             self.lease.close()
 
 
-#: Instances left unfreed after fmi2Fatal, with their callbacks: kept for the process's life.
+#: Instances left unfreed after fmi2Fatal: kept for the process's life.
 _ABANDONED: list = []
-#: Every listening logger handed to an FMU (a few per process: one per user FMU described).
-_KEPT_CALLBACKS: list = []
 
 
 class FmpySlave:
@@ -185,20 +183,10 @@ class FmpySlave:
         :meth:`start`.
     parameters : dict
         Start values of parameters, set before initialisation.
-    listen : bool
-        Turn the FMU's logging on and keep its error messages, so that a failed initialisation
-        says why in the FMU's own words (for a user's FMU described once before a run; the runs
-        themselves keep logging off, which costs nothing on the hot path).
     """
 
-    #: Most of an FMU's messages kept (the last ones).
-    KEPT_MESSAGES = 8
-
-    def __init__(self, name: str, fmu: CheckedFMU, parameters: dict[str, Any], listen: bool = False):
+    def __init__(self, name: str, fmu: CheckedFMU, parameters: dict[str, Any]):
         self.name = name
-        self.listen = listen
-        self.messages: list[str] = []  # the FMU's error and warning messages, when listening
-        self._callbacks = None  # kept alive while the instance is
         self._failed_start: str | None = None  # "fatal" or "error" if start() failed: what close() may still call
         self.checked = fmu
         self.md = fmu.md
@@ -275,10 +263,7 @@ class FmpySlave:
         """Load the library, instantiate, set parameters, initialise at ``t0`` (s)."""
         self._load()
         try:
-            if self.listen:
-                self.fmu.instantiate(callbacks=self._listener(), loggingOn=True)
-            else:
-                self.fmu.instantiate(loggingOn=False)
+            self.fmu.instantiate(loggingOn=False)
             self._component = self.fmu.component
             self.fmu.setupExperiment(startTime=t0)
             for name, value in self.params.items():
@@ -291,32 +276,7 @@ class FmpySlave:
             # FMI 2.0: after fmi2Fatal no call may follow (a PythonFMU instance crashes on terminate);
             # after fmi2Error the instance may only be freed
             self._failed_start = "fatal" if "fatal" in str(exc) else "error"
-            said = f"; the FMU said: {' | '.join(self.messages)}" if self.messages else ""
-            raise FMUError(self.name, "initialisation", "error", detail=f"{str(exc).rstrip('.')}{said}") from None
-
-    def _listener(self):
-        """fmpy callbacks whose logger keeps the FMU's warnings and errors in :attr:`messages`."""
-        from fmpy.fmi2 import (
-            calloc,
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-            free,
-        )
-
-        def logger(_env, _instance, status, _category, message):  # the fmi2CallbackLogger signature
-            if status >= 1 and message:  # fmi2Warning and worse
-                text = " ".join(message.decode("utf-8", "replace").split())
-                self.messages = (self.messages + [text[:500]])[-self.KEPT_MESSAGES:]
-
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._callbacks = cb
-        _KEPT_CALLBACKS.append(cb)  # an FMU's library may keep the logger beyond its instance: never freed
-        return cb
+            raise FMUError(self.name, "initialisation", "error", detail=str(exc)) from None
 
     # --- hot path: raw FMI calls with preallocated buffers
     def _buffer(self, a: np.ndarray):
@@ -400,7 +360,7 @@ class FmpySlave:
         if getattr(self.fmu, "component", None) is None:  # never loaded or instantiated: nothing to free
             return
         if self._failed_start == "fatal":  # no call may follow: the instance is left as it is
-            _ABANDONED.append((self.fmu, self._callbacks))  # what it may still call back stays alive
+            _ABANDONED.append(self.fmu)  # what it may still call back stays alive
             self.fmu.component = self._component = None
             return
         if self._failed_start == "error":

@@ -166,7 +166,7 @@ def array_problem(counts: Mapping[str, int]) -> Problem:
 
 def _read(checked, bound: dict[str, Any], n: int, instance: str) -> dict[str, np.ndarray]:
     """Start the FMU with ``bound`` and the wheels at rest; return ``x, v, F`` (and ``m_w``) at t = 0, checked."""
-    slave = FmpySlave(instance, checked, bound, listen=True)  # a failed initialisation in the FMU's own words
+    slave = FmpySlave(instance, checked, bound)
     names = {b: [f"{b}[{i}]" for i in range(1, n + 1)] for b in WHEEL_SIGNALS + RAIL_SIGNALS}
     if f"{WHEEL_MASS}[1]" in slave.vars:
         names[WHEEL_MASS] = [f"{WHEEL_MASS}[{i}]" for i in range(1, n + 1)]
