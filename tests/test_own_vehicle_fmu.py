@@ -186,7 +186,7 @@ def test_a_stated_axle_count_that_disagrees_is_refused(wagon, tmp_path, capsys):
     assert "2 axles in the FMU" in err and "4 axles as train.vehicles[0].n_axles" in err
 
 
-BAD_SOURCES = sorted(p.name for p in BAD.glob("*.py") if p.name != "sound_vehicle.py")  # the valid one they break
+BAD_SOURCES = sorted(p.name for p in BAD.glob("*.py"))
 
 
 @pytest.mark.parametrize("source", BAD_SOURCES)
@@ -195,8 +195,7 @@ def test_a_bad_vehicle_fmu_is_refused_naming_the_fmu_and_the_variable(source, tm
     expect = re.search(r"expect: *([^\s\"]+)", text.splitlines()[0]).group(1)
     # built by PythonFMU's command (in this process, after FMUs ran, ``import pythonfmu`` may find an
     # FMU's embedded copy, which has no binaries)
-    subprocess.run([_tool("pythonfmu"), "build", "-f", str(BAD / source), str(BAD / "sound_vehicle.py"), "-d", str(tmp_path),
-                    "--handle-state",
+    subprocess.run([_tool("pythonfmu"), "build", "-f", str(BAD / source), "-d", str(tmp_path), "--handle-state",
                     "--serialize-state"], check=True, capture_output=True)
     (fmu,) = tmp_path.glob("*.fmu")
     path = _passage(tmp_path, _toml_table({"fmu": str(fmu)}), "iterative", "bad")

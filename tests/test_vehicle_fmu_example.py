@@ -252,9 +252,7 @@ def test_state_round_trip(wagon):
 
 # ------------------------------------------------------------------------------ the bad corpus
 BAD = Path(__file__).parent / "data" / "bad" / "vehicle_fmus"
-#: The valid vehicle each bad source breaks, built beside it as a project file.
-SOUND = BAD / "sound_vehicle.py"
-BAD_CASES = sorted(p.stem for p in BAD.glob("*.py") if p != SOUND)
+BAD_CASES = sorted(p.stem for p in BAD.glob("*.py"))
 
 
 def expected_name(source: Path) -> str:
@@ -272,8 +270,7 @@ def bad_fmus(tmp_path_factory) -> dict[str, Path]:
     out = {}
     for stem in BAD_CASES:
         work = tmp_path_factory.mktemp(stem)
-        run = subprocess.run([_tool("pythonfmu"), "build", "-f", str(BAD / f"{stem}.py"), str(SOUND), "-d", str(work),
-                              *options],
+        run = subprocess.run([_tool("pythonfmu"), "build", "-f", str(BAD / f"{stem}.py"), "-d", str(work), *options],
                              capture_output=True, text=True, timeout=300)
         assert run.returncode == 0, run.stdout + run.stderr
         (fmu,) = work.glob("*.fmu")
