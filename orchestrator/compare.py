@@ -17,6 +17,7 @@ from .progress import RunProgress
 from .report.figures import agg_figure, plain_text, png_bytes
 from .run import history_csv, simulate
 from .spec import Scenario
+from .train_schema import is_fmu_vehicle
 
 log = logging.getLogger(__name__)
 
@@ -82,7 +83,7 @@ def coupled_equivalent(base: Scenario) -> tuple[Scenario | None, str]:
     verify a new FMU); otherwise there is no coupled run and the iterative master is the reference.
     """
     vehicles = base.train.vehicles if base.train is not None else None
-    fmus = [k for k, v in enumerate(vehicles or ()) if "fmu" in v]
+    fmus = [k for k, v in enumerate(vehicles or ()) if is_fmu_vehicle(v)]
     if not fmus:
         return base, ""
     missing = [k for k in fmus if vehicles[k]["compare_with"] is None]
@@ -90,7 +91,7 @@ def coupled_equivalent(base: Scenario) -> tuple[Scenario | None, str]:
         return None, (f"coupled: not run. train.vehicles[{missing[0]}] is a vehicle FMU, a black box the coupled solver "
                       "cannot take; give it compare_with = { model = ... } (an equivalent built-in vehicle) to compare "
                       "the FMU with the coupled solution.")
-    swapped = tuple(v["compare_with"] if "fmu" in v else v for v in vehicles)
+    swapped = tuple(v["compare_with"] if is_fmu_vehicle(v) else v for v in vehicles)
     names = ", ".join(f"train.vehicles[{k}] by its compare_with ({vehicles[k]['compare_with']['model']})" for k in fmus)
     return replace(base, train=replace(base.train, vehicles=swapped)), f"coupled: the train with {names}."
 

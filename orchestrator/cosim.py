@@ -28,6 +28,7 @@ from .fmu_checks import raise_first
 from .fmu_system import fmu_inputs
 from .master import Instance, Master, MasterOptions, MasterResult, System
 from .spec import Scenario, SolverSpec
+from .train_schema import MASTER_PARAMETERS
 from .vehicle_fmus import describe, replacement_problems
 
 log = logging.getLogger(__name__)
@@ -161,7 +162,7 @@ def _vehicle_instance(v, fmus, replaced: Mapping[str, str], pinned: Mapping[str,
     if v.fmu is not None or v.model not in replaced:
         return Instance(v.name, Path(fmus.fmu(v)), params)
     path = replaced[v.model]
-    own = {k: x for k, x in params.items() if k not in ("x0", "speed", "dt")}
+    own = {k: x for k, x in params.items() if k not in MASTER_PARAMETERS}
     facts = describe(path, own, s.train.speed_kmh / 3.6, s.solver.dt, v.name, declared_only=True, n_axles=len(v.slots))
     sl = slice(v.slots[0] - 1, v.slots[-1])
     raise_first(replacement_problems(facts, train.axle_offsets[sl] - train.axle_offsets[sl][0], train.static_loads[sl],

@@ -36,6 +36,7 @@ from trainbridge.models.presets.paper import (
 from .cable_stayed_schema import cable_stayed_spans, cable_stayed_structure
 from .errors import RunFailed, ScenarioError
 from .spec import BridgeSpec, Scenario, TrainSpec
+from .train_schema import is_fmu_vehicle
 
 if TYPE_CHECKING:  # the vehicle and kinematics modules are imported where a train is built
     from trainbridge.models.solvers.kinematics import Passage
@@ -234,7 +235,7 @@ def train_specs(scenario: Scenario | Mapping[str, Any]):
     s = Scenario.of(scenario)
     t, g = train_of(s), s.gravity
     if t.vehicles is not None:  # a user's FMU is its file and parameter values
-        return tuple(UserVehicleFMU(v["fmu"], v["parameters"].as_dict()) if "fmu" in v else VehicleSpec.from_table(_table(v), g)
+        return tuple(UserVehicleFMU(v["fmu"], v["parameters"].as_dict()) if is_fmu_vehicle(v) else VehicleSpec.from_table(_table(v), g)
                      for v in t.vehicles)
     if t.preset.startswith("hslm_"):  # only the FMU systems ask for specs
         raise ScenarioError("train.preset", t.preset, HSLM_COUPLED_ONLY)
@@ -250,7 +251,7 @@ def make_train(scenario: Scenario | Mapping[str, Any]):
     s = Scenario.of(scenario)
     t = train_of(s)
     if t.vehicles is not None:  # one vehicle at a time, so a bad one is named by its index
-        return train_from_vehicles([fmu_vehicle(s, k) if "fmu" in v else make_vehicle(v, s.gravity, f"train.vehicles[{k}]")
+        return train_from_vehicles([fmu_vehicle(s, k) if is_fmu_vehicle(v) else make_vehicle(v, s.gravity, f"train.vehicles[{k}]")
                                     for k, v in enumerate(t.vehicles)])
     if t.preset.startswith("hslm_"):
         from trainbridge.models.eurocode.hslm import hslm_vehicle

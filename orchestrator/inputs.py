@@ -11,6 +11,7 @@ import time
 from .errors import ScenarioError
 from .io import sha256_file
 from .spec import Scenario
+from .train_schema import is_fmu_vehicle
 
 
 def input_files(scenario: Scenario) -> dict[str, str]:
@@ -27,7 +28,7 @@ def input_files(scenario: Scenario) -> dict[str, str]:
     listed += [(f"trains.{name}.vehicles", t["vehicles"]) for name, t in scenario.trains.items]
     for key, vehicles in listed:
         for k, v in enumerate(vehicles):
-            if "fmu" in v:
+            if is_fmu_vehicle(v):
                 files[f"{key}[{k}].fmu"] = v["fmu"]
     return files
 

@@ -21,6 +21,7 @@ from .inputs import input_digests
 from .scenario import load
 from .spec import DEFAULT_CONTACT, Entries, Scenario, TrainSpec
 from .study_schema import OWN_VEHICLES
+from .train_schema import is_fmu_vehicle
 
 #: What a stored run holds; a run stored by an older version is computed again.
 RESULT_VERSION = 3  # 2: the largest deck acceleration; 3: the EN 1991-2 factors (hashed into run_id)
@@ -179,7 +180,7 @@ def check_trains(scenario: Scenario, runs: list[dict]) -> dict[str, list[str]]:
         train = make_train(run)
         lines = []
         for v, table in zip(train.vehicles, run.train.vehicles):
-            if "fmu" in table:
+            if is_fmu_vehicle(table):
                 loads = ", ".join(f"{f / 1e3:.1f}" for f in v.static_loads)
                 lines.append(f"{v.name}: vehicle FMU {Path(table['fmu']).name}, {v.n_axles} axles, static loads {loads} kN "
                              "(as the FMU reports them)")

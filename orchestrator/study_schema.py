@@ -7,6 +7,7 @@ from typing import Any
 from .errors import ScenarioError
 from .schema import CONTACTS, HSLM_MODELS, HSLM_PRESETS, METHODS, TRAIN_MODELS, TRAIN_PRESETS, Table
 from .spec import StudySpec
+from .train_schema import is_fmu_vehicle
 
 
 def _speeds(t: Table, key: str, default: Any = ...) -> list[float] | None:
@@ -105,7 +106,7 @@ def validate_study(t: Table, contact: str = "bilateral", trains: Mapping[str, An
         hslm = [tr in HSLM_PRESETS for tr in trains]
         if any(hslm) and not all(hslm):
             raise ScenarioError(f"{gt.path}.trains", trains, "either HSLM trains or the others in one group")
-        black_boxes = [tr for tr in trains if tr in own and any("fmu" in v for v in own[tr]["vehicles"])]
+        black_boxes = [tr for tr in trains if tr in own and any(is_fmu_vehicle(v) for v in own[tr]["vehicles"])]
         if all(hslm):  # axle loads only: moving forces or moving masses, on the coupled solver
             models = _str_list(gt, "models", HSLM_MODELS, ["moving_force"])
             methods = _str_list(gt, "methods", ("coupled",), ["coupled"])
