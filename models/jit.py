@@ -2,6 +2,10 @@
 from __future__ import annotations
 
 import functools
+import hashlib
+import logging
+import os
+from pathlib import Path
 
 try:  # numba is a dependency; without it (a platform it does not support yet) numpy steps
     from numba import njit
@@ -11,6 +15,83 @@ except ImportError:  # pragma: no cover - exercised only where numba is missing
     njit = None
     overload = None
     u = int
+
+log = logging.getLogger(__name__)
+
+#: The package whose compiled functions this module caches (this file's folder) and its name.
+PACKAGE_ROOT = Path(__file__).resolve().parent
+PACKAGE_NAME = __name__.rpartition(".")[0] or "models"
+
+
+def cache_root() -> Path:
+    """Where the compiled functions are cached: ``NUMBA_CACHE_DIR/trainbridge`` if that is set,
+    else ``$XDG_CACHE_HOME/trainbridge/numba`` (``~/.cache/trainbridge/numba``)."""
+    numba_dir = os.environ.get("NUMBA_CACHE_DIR")
+    if numba_dir:
+        return Path(numba_dir) / "trainbridge"
+    xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(xdg) / "trainbridge" / "numba"
+
+
+@functools.lru_cache(maxsize=1)
+def package_digest() -> str:
+    """SHA-256 (20 hex digits) of every source file of the package, names and contents.
+
+    The compiled code of a function also depends on the functions it inlines from other
+    modules, so the cache is keyed by the whole package, not by the one file numba checks.
+    """
+    h = hashlib.sha256()
+    for path in sorted(PACKAGE_ROOT.rglob("*.py")):
+        h.update(path.relative_to(PACKAGE_ROOT).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()[:20]
+
+
+def _register_cache_locator() -> None:
+    """Cache this package's compiled functions by its content, wherever its files are.
+
+    numba's own cache sits beside the source file, so a copy of the package in a fresh folder
+    (an FMU unpacked by a host, a study worker's copy) compiled everything again, seconds per
+    function. This locator puts the cache under :func:`cache_root` / :func:`package_digest` /
+    the file's folder in the package, so every copy with the same sources and the same package
+    name (numba's index refers to the modules by name) finds it. Where the folder cannot be
+    written, numba's own locators take over.
+    """
+    try:
+        from numba.core import caching
+    except ImportError:  # pragma: no cover - numba missing
+        return
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    base, mixin = getattr(caching, "_CacheLocator", None), getattr(caching, "_SourceFileBackedLocatorMixin", None)
+    if impl is None or base is None or mixin is None:  # pragma: no cover - another numba layout
+        log.debug("numba has no cache locator hook here: compiled functions cached beside the sources")
+        return
+
+    class PackageContentLocator(mixin, base):
+        root = PACKAGE_ROOT
+
+        def __init__(self, py_func, py_file):
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            folder = Path(py_file).resolve().parent.relative_to(PACKAGE_ROOT)
+            self._cache_path = str(cache_root() / f"{PACKAGE_NAME}-{package_digest()}" / folder)
+
+        def get_cache_path(self):
+            return self._cache_path
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            try:
+                Path(py_file).resolve().relative_to(PACKAGE_ROOT)
+            except (ValueError, OSError):
+                return None
+            return super().from_function(py_func, py_file)
+
+    if not any(getattr(c, "root", None) == PACKAGE_ROOT for c in impl._locator_classes):  # one per copy
+        impl._locator_classes.insert(0, PackageContentLocator)
+
+
+if njit is not None:
+    _register_cache_locator()
 
 #: Reassociation and contraction let the compiler vectorise the sums; no assumptions about NaN
 #: or infinity, so a diverging run still shows as non-finite numbers.
@@ -25,8 +106,9 @@ def available() -> bool:
 def jit(fn):
     """``fn`` compiled, or ``fn`` itself where numba is missing.
 
-    cache=True: compiled once per machine (beside the source, or numba's user cache if that
-    folder is read-only), so study workers and later runs load it in a fraction of a second.
+    cache=True: compiled once per machine and version of the package (see
+    :func:`_register_cache_locator`), so study workers, FMUs and later runs load it in a fraction
+    of a second.
     Indices are cast to unsigned (``u``) in inner loops: no negative-index wraparound branch, so
     the loops vectorise.
     """

@@ -79,7 +79,7 @@ def fallback_config(solver: SolverSpec | Mapping[str, Any], method: str, static_
 
 def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iterative", progress=None,
                      fmu_dir: Path | None = None, record_every: int = 1,
-                     models: RunModels | None = None) -> PassageResult:
+                     models: RunModels | None = None, bridge=None) -> PassageResult:
     """Run a scenario through the FMUs with the FMI master.
 
     Parameters
@@ -95,6 +95,8 @@ def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iter
         Keep every k-th step of the histories; extremes and separation are those of every step.
     models : RunModels, optional
         The run's structure, train and passage, when the caller built them.
+    bridge : LinearBridge, optional
+        The scenario's linear bridge, when the caller built it (of ``models.structure``).
 
     Raises
     ------
@@ -109,7 +111,8 @@ def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iter
     slots = user.slots
     if slots is not None and slots < train.n_axles:
         raise ScenarioError("fmus.slots", slots, f"at least the train's {train.n_axles} axles (one contact slot per axle)")
-    bridge, _ = make_bridge(s, structure=models.structure)
+    if bridge is None:
+        bridge, _ = make_bridge(s, structure=models.structure)
     responses = monitored_responses(s, bridge)
     inputs = fmu_inputs(s, bridge, responses, train)
     massless = np.flatnonzero(np.asarray(train.m_w) == 0.0) + 1

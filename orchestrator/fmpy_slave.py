@@ -70,6 +70,24 @@ class CheckedFMU:
     library: Path
 
 
+#: The model descriptions checked in this process, by unpacked folder: the unpack cache keys a
+#: folder by the FMU's path and content, so a folder's description never changes. A study's runs
+#: read each FMU's description once (fmpy's parser takes about 0.2 s for the bridge FMU).
+_CHECKED: dict[Path, CheckedFMU] = {}
+MAX_CHECKED = 64
+
+
+def checked_fmu(fmu: Path, folder: Path, instance: str = "") -> CheckedFMU:
+    """:func:`check_unpacked`, once per unpacked folder and process."""
+    checked = _CHECKED.get(folder)
+    if checked is None or checked.path != Path(fmu) or not folder.is_dir():
+        checked = check_unpacked(fmu, folder, instance)
+        while len(_CHECKED) >= MAX_CHECKED:
+            _CHECKED.pop(next(iter(_CHECKED)))
+        _CHECKED[folder] = checked
+    return checked
+
+
 def check_unpacked(fmu: Path, folder: Path, instance: str = "") -> CheckedFMU:
     """Read and check the model description of ``fmu``, unpacked in ``folder``; nothing is loaded.
 
@@ -138,7 +156,7 @@ class FmpyLoader:
             raise FMUError(name, "load", "error", detail=f"FMU file '{fmu}': {exc}") from None
         checked = self._checked.get(folder)
         if checked is None:
-            checked = self._checked[folder] = check_unpacked(fmu, folder, name)
+            checked = self._checked[folder] = checked_fmu(fmu, folder, name)
         self._instances[folder] += 1
         problems = self._instance_problems(checked, self._instances[folder])
         req = self.requirements.get(name)

@@ -60,8 +60,8 @@ def simulate(scenario: Scenario | Mapping[str, Any], method: str | None = None, 
              models: RunModels | None = None) -> PassageResult:
     """Solve one passage by the scenario's (or the given) method.
 
-    ``bridge`` (coupled method only) is the scenario's linear bridge when the caller already
-    built it (a study reuses it for every speed); ``models`` the run's structure, train and
+    ``bridge`` is the scenario's linear bridge when the caller already built it (a study reuses
+    it for every speed and method); ``models`` the run's structure, train and
     passage when the caller built them (:func:`run_scenario`, for its budget check);
     ``fmu_dir`` is the FMU build cache of the co-simulation methods; ``record_every`` keeps
     every k-th step of the histories (the extremes and the separation are still those of
@@ -83,7 +83,7 @@ def simulate(scenario: Scenario | Mapping[str, Any], method: str | None = None, 
         from .cosim import run_cosimulation  # the FMI master (iterative / explicit)
 
         return _logged(run_cosimulation(s, method=method, progress=progress, fmu_dir=fmu_dir,
-                                        record_every=record_every, models=models))
+                                        record_every=record_every, models=models, bridge=bridge))
     if bridge is None:
         bridge, _ = make_bridge(s, structure=models.structure)
     irr = make_track(s, bridge)

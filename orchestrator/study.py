@@ -99,7 +99,7 @@ def run_one(scenario: Scenario | Mapping[str, Any], spec: dict, fmu_dir: str | N
         run = run_scenario_of(scenario, spec)
         models = RunModels(bridge.structure, train, make_passage(run))  # the configuration's, built once
         # no history is written: keep only the extremes of every step, not the rows
-        history = simulate(run, bridge=bridge if run.solver.method == "coupled" else None, models=models,
+        history = simulate(run, bridge=bridge, models=models,
                            fmu_dir=Path(fmu_dir) if fmu_dir else None, record_every=EXTREMES_ONLY)
         rows = impact_factors(env, np.vstack(history.response_range), list(history.response_keys))
         separation = bool(history.separation.occurred)

@@ -11,6 +11,7 @@ their own ``z, zd, zdd``) is then part of the state dict, and ``airborne[k]`` sa
 """
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
@@ -18,6 +19,13 @@ from pythonfmu.enums import Fmi2Status
 from tb_resources import read_bridge
 from tb_slavebase import TrainbridgeSlave, all_finite, frozen
 from tb_store import remember
+
+#: Prefactored bridge operators of this process, by bridge file content, step and representation:
+#: every instance of this FMU (a study's runs, a master's restarts) factorises each once. Kept
+#: across PythonFMU's re-execution of this script at each instantiation (``setdefault``).
+_OPERATORS: dict = globals().setdefault("_OPERATORS", {})
+#: Operators kept (an operator of the paper bridge holds about 2 MB).
+MAX_OPERATORS = 8
 
 
 class TrainbridgeBridge(TrainbridgeSlave):
@@ -37,6 +45,7 @@ class TrainbridgeBridge(TrainbridgeSlave):
         models = self.models()
         cfg = self.manifest["bridge"]
         self.bridge = read_bridge(self.res / cfg["file"], models)
+        self._bridge_key = hashlib.sha256((self.res / cfg["file"]).read_bytes()).hexdigest()
         spec = dict(cfg["irregularity"])
         if spec.get("kind") == "file":
             spec["path"] = str(self.res / spec["path"])
@@ -94,7 +103,13 @@ class TrainbridgeBridge(TrainbridgeSlave):
         pair = self._operators.get(h)
         if pair is None:
             models = self.models()
-            op = models.bridge.modal_bridge.make_operator(self.bridge, h, "newmark", self._reduction)
+            key = (self.manifest["models"], self._bridge_key, h, self._reduction)
+            op = _OPERATORS.get(key)
+            if op is None:
+                op = models.bridge.modal_bridge.make_operator(self.bridge, h, "newmark", self._reduction)
+                while len(_OPERATORS) >= MAX_OPERATORS:
+                    _OPERATORS.pop(next(iter(_OPERATORS)))
+                _OPERATORS[key] = op
             pair = (op, models.solvers.partitioned.BridgeStepper(op, self.irregularity))
             remember(self._operators, h, pair)
         return pair
@@ -121,8 +136,8 @@ class TrainbridgeBridge(TrainbridgeSlave):
         self.current()
         st = self.state
         if st["hist"] is None or st["hist_h"] != h:
-            op, _ = self.operator(h)
-            hist = op.history(st["u"])
+            _, stepper = self.operator(h)
+            hist = stepper.history(st["u"])
             frozen(*hist)
             st["hist"], st["hist_h"] = hist, h
         return st["hist"]

@@ -31,13 +31,12 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.linalg.lapack import dgesv as _dgesv
 
 from ..bridge.linear import LinearBridge
 from ..bridge.modal_bridge import Reduction, make_operator, residual_responses
 from ..bridge.responses import PointLoadCorrection, Response, response_matrix
-from ..contact.compiled import CSR, ContactLaw, StepCoefficients
+from ..contact.compiled import ContactLaw
 from ..contact.laws import ContactEventRecorder, active_set_solve, check_contact
 from ..contact.rail import rail_acceleration, rail_elevation, rail_velocity, wheel_kinematics
 from ..integrators import make_integrator
@@ -45,7 +44,8 @@ from ..vehicles.stepper import VehicleBlocks, VehicleStepper
 from ..vehicles.trains import Train, train_matrices
 from .coupled_terms import ContactCoefficients, StepBlock, step_block
 from .deck_acceleration import DeckAccelerationMeter
-from .kernel_args import BlockOut, BridgeArrays, Meter, Motion, StepRows, VehicleArrays, Wheels
+from .kernel_args import BlockOut, Meter, Motion, StepRows, VehicleArrays, Wheels, bridge_arrays, compiles, step_coefficients
+from .kernel_args import csr_arrays as _csr_arrays
 from .kinematics import Passage
 from .results import HistoryRecorder, PassageResult
 
@@ -185,13 +185,6 @@ class StepTerms(NamedTuple):
     P3: np.ndarray
 
 
-def _csr_arrays(A) -> CSR:
-    """``A`` (dense or sparse) without its zeros as the kernels' :class:`CSR`."""
-    A = sp.csr_matrix(A, dtype=float)
-    A.eliminate_zeros()
-    return CSR(A.indptr.astype(np.int64), A.indices.astype(np.int64), np.ascontiguousarray(A.data))
-
-
 class CoupledSolver:
     """The monolithic solver of one passage: set up once, then :meth:`run`.
 
@@ -229,26 +222,15 @@ class CoupledSolver:
         (:func:`~trainbridge.models.solvers.coupled_kernels.bilateral_block` and
         :func:`~trainbridge.models.solvers.coupled_kernels.unilateral_block`), or None where it does
         not apply (Wilson, no band factor, no numba)."""
-        from ..bridge.banded import BandCholesky
-        from ..integrators import Newmark
         from . import coupled_kernels as kernels  # numba is imported only by a solver that uses it
 
         op, veh, b = self.op, self.veh, self.veh.b
-        if not (kernels.available() and isinstance(self.scheme, Newmark) and (op.modal or isinstance(op.lu, BandCholesky))):
+        if not (kernels.available() and compiles(op, self.scheme)):
             log.debug("coupled step: numpy (the compiled step needs numba, Newmark and a band factor)")
             return None
-        if op.modal:  # a diagonal effective matrix: a band of width zero
-            band, perm = np.sqrt(op.keff)[:, None].copy(), np.arange(op.n, dtype=np.int64)
-        else:
-            band, perm = np.ascontiguousarray(op.lu.factor.T), op.lu.perm.astype(np.int64)
-        # the integrator's history is linear in (d, v, a): its coefficients from unit states
-        one, zero = np.ones(1), np.zeros(1)
-        cols = [self.scheme.history(*(one if i == j else zero for j in range(3)), self.h) for i in range(3)]
-        coef = StepCoefficients(float(op.ca), float(op.cv), float(self.passage.speed), self.h,
-                                *(float(c[1][0]) for c in cols), *(float(c[0][0]) for c in cols))
+        coef = step_coefficients(self.scheme, op, self.passage.speed)
+        bridge = bridge_arrays(op)
         f = np.ascontiguousarray
-        bridge = BridgeArrays(_csr_arrays(op.history_matrix), band, perm, f(op.Zdd), f(op.Zfull[:, : op.n_dd].T),
-                              _csr_arrays(op.deck_map()))
         law = ContactLaw(_csr_arrays(self._B), f(veh.A_z, dtype=float), f(veh.A_zd, dtype=float),
                          f(b.m_w, dtype=float))
         csr = _csr_arrays  # the vehicle blocks are block diagonal, one block per vehicle

@@ -9,8 +9,12 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+import scipy.sparse as sp
 
-from ..contact.compiled import CSR
+from ..bridge.banded import BandCholesky
+from ..bridge.linear import DECK_END_TOLERANCE
+from ..contact.compiled import CSR, StepCoefficients
+from ..integrators import Newmark
 
 
 class Motion(NamedTuple):
@@ -182,3 +186,116 @@ class BlockWork(NamedTuple):
     F: np.ndarray
     z: np.ndarray
     zd: np.ndarray
+
+
+class DeckArrays(NamedTuple):
+    """The deck's elements for the interpolation under the wheels (eq. 15).
+
+    Attributes
+    ----------
+    ends : ndarray (n_deck, 2)
+        Element ends, m, ascending.
+    index : ndarray of int64 (n_deck, 4)
+        Reduced DOFs of each element's ``w, theta`` at both ends (``n`` if restrained).
+    dmap : ndarray of int64 (n + 1,)
+        Reduced DOF -> deck-space index (``n_dd`` for a DOF not on deck space).
+    n : int
+        Reduced DOFs.
+    tol : float
+        How far past the deck's ends a wheel still counts as on it, m.
+    """
+
+    ends: np.ndarray
+    index: np.ndarray
+    dmap: np.ndarray
+    n: int
+    tol: float
+
+
+class History(NamedTuple):
+    """What the step of a start state carries: ``hv`` (m/s), ``ha`` (m/s^2) and the displacement
+    under no contact force ``d_star`` (m), of every DOF (or mode)."""
+
+    hv: np.ndarray
+    ha: np.ndarray
+    d_star: np.ndarray
+
+
+class Axles(NamedTuple):
+    """The wheels of a partitioned bridge step: positions ``x`` (m), speeds (m/s), wheelset masses
+    ``m_w`` (kg) and the irregularity ``r, r1, r2`` under them (m, -, 1/m), each (na,)."""
+
+    x: np.ndarray
+    speed: np.ndarray
+    m_w: np.ndarray
+    r: np.ndarray
+    r1: np.ndarray
+    r2: np.ndarray
+
+
+class MapWork(NamedTuple):
+    """Work space of the partitioned bridge step for ``na`` wheels: the deck rows of one step
+    (``dd, S, window`` as :class:`StepRows` with one row), the compliance's ``Y, Yt, Q``, the deck
+    values ``dv``, ``P3``, the compliance rows per unit force ``H`` (3, na, na), the contact
+    matrix ``M``, the right-hand side ``rhs`` and the gathered loads ``u``."""
+
+    dd: np.ndarray
+    S: np.ndarray
+    window: np.ndarray
+    Y: np.ndarray
+    Yt: np.ndarray
+    Q: np.ndarray
+    dv: np.ndarray
+    P3: np.ndarray
+    H: np.ndarray
+    M: np.ndarray
+    rhs: np.ndarray
+    u: np.ndarray
+
+    @classmethod
+    def of(cls, na: int, n_dd: int) -> MapWork:
+        e = np.empty
+        return cls(e((1, na, 4), dtype=np.int64), e((1, 3, na, 4)), e((1, 2), dtype=np.int64), e((na, n_dd + 1)),
+                   e((n_dd + 1, na)), e((3, na, na)), e((n_dd + 1, 3)), e((3, na, 3)), e((3, na, na)), e((na, na)),
+                   e(na), e(n_dd + 1))
+
+
+def csr_arrays(A) -> CSR:
+    """``A`` (dense or sparse) without its zeros as the kernels' :class:`CSR`."""
+    A = sp.csr_matrix(A, dtype=float)
+    A.eliminate_zeros()
+    return CSR(A.indptr.astype(np.int64), A.indices.astype(np.int64), np.ascontiguousarray(A.data))
+
+
+def compiles(op, scheme) -> bool:
+    """Whether a step of operator ``op`` with integrator ``scheme`` can be compiled: Newmark, and a
+    band factor of ``Keff`` (or a modal bridge, whose effective matrix is diagonal)."""
+    return isinstance(scheme, Newmark) and (op.modal or isinstance(op.lu, BandCholesky))
+
+
+def step_coefficients(scheme, op, speed: float) -> StepCoefficients:
+    """The :class:`StepCoefficients` of ``op`` (its ``ca, cv, h``) stepped by ``scheme`` at ``speed`` (m/s).
+
+    The integrator's history is linear in ``(d, v, a)``: its coefficients from unit states.
+    """
+    one, zero = np.ones(1), np.zeros(1)
+    cols = [scheme.history(*(one if i == j else zero for j in range(3)), op.h) for i in range(3)]
+    return StepCoefficients(float(op.ca), float(op.cv), float(speed), float(op.h),
+                            *(float(c[1][0]) for c in cols), *(float(c[0][0]) for c in cols))
+
+
+def bridge_arrays(op) -> BridgeArrays:
+    """The :class:`BridgeArrays` of a bridge operator (full or modal; see :func:`compiles`)."""
+    if op.modal:  # a diagonal effective matrix: a band of width zero
+        band, perm = np.sqrt(op.keff)[:, None].copy(), np.arange(op.n, dtype=np.int64)
+    else:
+        band, perm = np.ascontiguousarray(op.lu.factor.T), op.lu.perm.astype(np.int64)
+    f = np.ascontiguousarray
+    return BridgeArrays(csr_arrays(op.history_matrix), band, perm, f(op.Zdd), f(op.Zfull[:, : op.n_dd].T),
+                        csr_arrays(op.deck_map()))
+
+
+def deck_arrays(bridge, dmap: np.ndarray) -> DeckArrays:
+    """The :class:`DeckArrays` of a linear bridge with deck-space map ``dmap``."""
+    return DeckArrays(np.ascontiguousarray(bridge.deck_ends, dtype=float), bridge.deck_index.astype(np.int64),
+                      dmap.astype(np.int64), int(bridge.n), DECK_END_TOLERANCE)

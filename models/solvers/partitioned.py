@@ -20,8 +20,27 @@ from ..bridge.deck_table import DeckTable, WheelPoints
 from ..contact.laws import MAX_ACTIVE_SET_PASSES
 from ..contact.partitioned import ContactMaps, RailParts, WheelSet, settle, small_inverse
 from ..contact.rail import rail_acceleration, rail_elevation, rail_motion, rail_velocity
+from .kernel_args import Axles, History
 
 log = logging.getLogger(__name__)
+
+#: Implementations of the bridge's step (the same algebra; compiled where it can be).
+KERNELS = ("compiled", "numpy")
+
+
+def _compiled_arguments(op):
+    """``(kernels, coefficients, BridgeArrays, DeckArrays)`` of the compiled step of ``op``, or None
+    where it does not apply (no numba, not Newmark, no band factor)."""
+    from ..jit import available
+    from .kernel_args import bridge_arrays, compiles, deck_arrays, step_coefficients
+
+    if not (available() and compiles(op, op.scheme)):
+        log.debug("partitioned bridge step: numpy (the compiled step needs numba, Newmark and a band factor)")
+        return None
+    from . import partitioned_kernels as kernels  # numba is imported only by a step that uses it
+
+    return kernels, step_coefficients(op.scheme, op, 0.0), bridge_arrays(op), deck_arrays(op.bridge, op.dmap)
+
 
 class BridgeStepper:
     """Step the bridge under given contact forces; return the rail motion under the wheels.
@@ -33,6 +52,10 @@ class BridgeStepper:
         then modal and reach the deck only through ``op.deck_values``.
     irregularity : object
         With ``evaluate(x) -> (r, r', r'')``.
+    kernel : {"compiled", "numpy"}
+        The history, the wheel map and the end state as compiled loops
+        (:mod:`~trainbridge.models.solvers.partitioned_kernels`, where numba, Newmark and a band
+        factor allow it) or as the numpy reference.
 
     Notes
     -----
@@ -42,15 +65,47 @@ class BridgeStepper:
     is derived data only (a pure function of ``x``), not state.
     """
 
-    def __init__(self, op, irregularity):
+    def __init__(self, op, irregularity, kernel: str = "compiled"):
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel {kernel!r}: expected one of {KERNELS}")
         self.op = op
         self.irr = irregularity
         self.table = DeckTable.of(op.bridge, op.dmap)
         self._key = None
         self._pts = None
         self._wheels = None
+        self._irr_key, self._irr = None, None
         self._rows: dict[int, np.ndarray] = {}  # flat row offsets of W by number of wheels
         self._Zcore = np.ascontiguousarray(op.Zfull[:, : op.n_dd])
+        self._compiled = _compiled_arguments(op) if kernel == "compiled" else None
+        self._work: dict[int, object] = {}  # MapWork by number of wheels
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the history, the wheel map and the end state run compiled."""
+        return self._compiled is not None
+
+    def history(self, state) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(hv, ha, d_star)`` of ``state``: the operator's history (compiled where it can be)."""
+        if self._compiled is None:
+            return self.op.history(state)
+        kernels, coef, bridge, _ = self._compiled
+        return kernels.history(coef, bridge, *state)
+
+    def _irregularity(self, x: np.ndarray):
+        """``(r, r', r'')`` under the wheels at ``x``, kept for the last positions seen."""
+        key = x.tobytes()
+        if key != self._irr_key:
+            self._irr, self._irr_key = self.irr.evaluate(x), key
+        return self._irr
+
+    def _map_work(self, na: int):
+        w = self._work.get(na)
+        if w is None:
+            from .kernel_args import MapWork
+
+            w = self._work[na] = MapWork.of(na, self.op.n_dd)
+        return w
 
     def _points(self, x: np.ndarray):
         """``(WheelPoints, (r, r', r''))`` at ``x``, kept for the last positions seen."""
@@ -123,6 +178,11 @@ class BridgeStepper:
         The full-length half of :meth:`step` (its kinematics apart): with the ``F_c`` of
         :meth:`wheel_map` it is the state :meth:`step_with_wheels` returns.
         """
+        if self._compiled is not None:
+            kernels, coef, bridge, deck = self._compiled
+            x = np.asarray(x, dtype=float)
+            return kernels.finish(coef, bridge, deck, History(*history), x, np.asarray(F_c, dtype=float),
+                                  self._map_work(len(x)))
         d_t, v_t, a_t = self._end_motion(history, x, F_c)
         return self.op.scheme.finish(*state, d_t, v_t, a_t, self.op.h)
 
@@ -173,6 +233,8 @@ class BridgeStepper:
         """
         m_w = np.asarray(m_w, dtype=float)
         na = len(m_w)
+        if self._compiled is not None:
+            return self._compiled_map(history, np.asarray(x, dtype=float), speed, m_w)
         Qk, z0, zd0, e = self.rail_parts(history, x, speed, m_w)
         S = m_w[:, None] * Qk[2 * na :]
         S += self._eye(na)
@@ -184,6 +246,18 @@ class BridgeStepper:
         A[3 * na :] = S_inv
         b = np.concatenate((z0, zd0, e, c))
         b[: 3 * na] -= Qk @ c
+        return A, b
+
+    def _compiled_map(self, history, x, speed, m_w) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`wheel_map` by :func:`~trainbridge.models.solvers.partitioned_kernels.wheel_map`."""
+        kernels, coef, bridge, deck = self._compiled
+        na = len(m_w)
+        V = speed if isinstance(speed, np.ndarray) and speed.shape == m_w.shape else np.full(na, float(speed))
+        r, r1, r2 = self._irregularity(x)
+        A, b = np.empty((4 * na, na)), np.empty(4 * na)
+        axles = Axles(x, np.asarray(V, dtype=float), m_w, r, r1, r2)
+        if kernels.wheel_map(coef, bridge, deck, History(*history), axles, self._map_work(na), A, b) != 0:
+            raise np.linalg.LinAlgError("singular contact system of the wheelset masses")
         return A, b
 
     def rail_parts(self, history, x, speed, m_w) -> RailParts:

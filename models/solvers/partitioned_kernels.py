@@ -1,0 +1,180 @@
+"""The bridge's side of a partitioned step as compiled loops (numba): history, wheel map, end state.
+
+The algebra is that of :class:`~trainbridge.models.solvers.partitioned.BridgeStepper` (which stays
+as the reference written with numpy), built from the pieces of the coupled solver's compiled step
+(:mod:`~trainbridge.models.solvers.coupled_kernels`), so that both solvers compute the deck
+interpolation, the contact compliance and the rail terms with the same lines:
+
+* :func:`history`: ``hv, ha`` of the start-of-step state and ``d* = -Keff^-1 (M ha + C hv)``;
+* :func:`wheel_map`: the step's affine map ``[z; zd; zdd; F_c] = A F + b`` of the wheelset forces;
+* :func:`finish`: the end-of-step state under the contact forces ``F_c``.
+
+The arrays are the named tuples of :mod:`~trainbridge.models.solvers.kernel_args`; nothing is
+stored between calls. Only Newmark (whose end state is the evaluation point) is compiled.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..contact.rail import rail_acceleration, rail_elevation, rail_velocity
+from ..jit import jit as _jit
+from ..jit import u as _u
+from .coupled_kernels import _band_solve, _csr_matvec, _deck_correction, _deck_values, _history, _wheel_compliance
+from .coupled_kernels import _wheel_rows, deck_block
+
+#: What :func:`wheel_map` returns when the wheelsets' contact system is singular.
+SINGULAR = -1
+
+
+@_jit
+def history(coef, bridge, d, v, a):
+    """``(hv, ha, d_star)`` of the state ``d, v, a``: the integrator's histories and the displacement
+    under no contact force, ``d* = -Keff^-1 (M ha + C hv)`` (new arrays).
+
+    Parameters
+    ----------
+    coef : StepCoefficients
+    bridge : BridgeArrays
+    d, v, a : ndarray (n,)
+        Displacement (m), velocity (m/s), acceleration (m/s^2) of every DOF (or mode).
+    """
+    n = d.shape[0]
+    hah = np.empty(2 * n)  # [ha, hv]: one product with [M C]
+    ha, hv = hah[:n], hah[n:]
+    _history(coef, d, v, a, ha, hv)
+    rhs = np.empty(n)
+    _csr_matvec(bridge.mc, hah, rhs, -1.0, False)
+    d_star = np.empty(n)
+    _band_solve(bridge.band, bridge.perm, rhs, d_star, np.empty(n))
+    return hv, ha, d_star
+
+
+@_jit
+def wheel_map(coef, bridge, deck, hist, axles, w, A, b):
+    """The step's affine map of the wheelset forces ``F`` (N): ``[z; zd; zdd; F_c] = A F + b``.
+
+    As :meth:`~trainbridge.models.solvers.partitioned.BridgeStepper.wheel_map`: with ``Qq`` the
+    ``N_b, N_b', N_b''`` rows of the contact compliance on the deck window and ``H`` the rail's
+    acceleration per unit contact force (eq. 19), ``F_c = S^-1 (F + m_w e)`` with
+    ``S = I + m_w H`` and ``e`` the rail acceleration under no contact force.
+
+    Parameters
+    ----------
+    coef : StepCoefficients
+    bridge : BridgeArrays
+    deck : DeckArrays
+    hist : History
+        Of the step's start state.
+    axles : Axles
+        Positions, speeds, wheelset masses and the irregularity under the wheels.
+    w : MapWork
+        Work space (its deck rows hold the wheels' deck interpolation on return).
+    A : ndarray (4 na, na)
+    b : ndarray (4 na,)
+        Overwritten with the map.
+
+    Returns
+    -------
+    int
+        0, or :data:`SINGULAR` (``A`` and ``b`` then undefined).
+    """
+    na = axles.x.shape[0]
+    deck_block(axles.x.reshape(1, na), deck.ends, deck.index, deck.dmap, deck.n, deck.tol, w.dd, w.S, w.window)
+    dd, S = w.dd[0], w.S[0]
+    lo, hi = w.window[0, 0], w.window[0, 1]
+    _wheel_compliance(dd, S, lo, hi, bridge.Zdd, w.Y, w.Yt, w.Q)
+    _deck_values(bridge.deck, lo, hi, hist.d_star, hist.hv, hist.ha, w.dv)
+    _wheel_rows(dd, S, w.dv, w.P3)
+    ca, cv = coef.ca, coef.cv
+    P3, Q, H = w.P3, w.Q, w.H
+    for ai in range(na):
+        V = axles.speed[ai]
+        p0, p1, p2 = P3[0, ai, 0], P3[1, ai, 0], P3[2, ai, 0]  # N_b, N_b', N_b'' of d*
+        b[ai] = rail_elevation(p0, axles.r[ai])
+        b[na + ai] = rail_velocity(cv, p0, p1, P3[0, ai, 1], V, axles.r1[ai])
+        e = rail_acceleration(ca, cv, p0, p1, p2, P3[1, ai, 1], P3[0, ai, 2], V, axles.r2[ai])
+        b[2 * na + ai] = e
+        w.rhs[ai] = axles.m_w[ai] * e
+        for bj in range(na):  # the compliance rows per unit contact force: no history, no irregularity
+            q0, q1, q2 = Q[0, ai, _u(bj)], Q[1, ai, _u(bj)], Q[2, ai, _u(bj)]
+            H[0, ai, _u(bj)] = q0
+            H[1, ai, _u(bj)] = rail_velocity(cv, q0, q1, 0.0, V, 0.0)
+            H[2, ai, _u(bj)] = rail_acceleration(ca, cv, q0, q1, q2, 0.0, 0.0, V, 0.0)
+    if not _inverse(H[2], axles.m_w, w.M, A[3 * na :]):
+        return SINGULAR
+    S_inv = A[3 * na :]
+    for ai in range(na):  # c = S^-1 (m_w e)
+        s = 0.0
+        for bj in range(na):
+            s += S_inv[ai, _u(bj)] * w.rhs[_u(bj)]
+        b[3 * na + ai] = s
+    for q in range(3):  # rows -Hq S^-1 and b -= Hq c
+        for ai in range(na):
+            row = A[q * na + ai]
+            row[:] = 0.0
+            s = 0.0
+            for k in range(na):
+                h = H[q, ai, _u(k)]
+                s += h * b[3 * na + k]
+                for bj in range(na):
+                    row[_u(bj)] -= h * S_inv[_u(k), _u(bj)]
+            b[q * na + ai] -= s
+    return 0
+
+
+@_jit
+def _inverse(H2, m_w, M, out):
+    """``out = (I + diag(m_w) H2)^-1`` by Gauss-Jordan elimination with partial pivoting (``M``
+    work, overwritten); False if singular."""
+    na = m_w.shape[0]
+    for i in range(na):
+        for k in range(na):
+            M[i, _u(k)] = m_w[i] * H2[i, _u(k)]
+            out[i, _u(k)] = 0.0
+        M[i, i] += 1.0
+        out[i, i] = 1.0
+    for k in range(na):
+        p = k
+        big = abs(M[k, k])
+        for i in range(k + 1, na):
+            if abs(M[i, k]) > big:
+                big, p = abs(M[i, k]), i
+        if big == 0.0:
+            return False
+        if p != k:
+            for j in range(na):
+                M[k, _u(j)], M[p, _u(j)] = M[p, _u(j)], M[k, _u(j)]
+                out[k, _u(j)], out[p, _u(j)] = out[p, _u(j)], out[k, _u(j)]
+        inv = 1.0 / M[k, k]
+        for j in range(na):
+            M[k, _u(j)] *= inv
+            out[k, _u(j)] *= inv
+        for i in range(na):
+            f = M[i, k]
+            if i != k and f != 0.0:
+                for j in range(na):
+                    M[i, _u(j)] -= f * M[k, _u(j)]
+                    out[i, _u(j)] -= f * out[k, _u(j)]
+    return True
+
+
+@_jit
+def finish(coef, bridge, deck, hist, x, F_c, w):
+    """The state at the end of a step taken with contact forces ``F_c`` (N) at ``x`` (m):
+    ``d = d* - Keff^-1 N_b^T F_c``, ``d' = cv d + hv``, ``d'' = ca d + ha`` (new arrays).
+
+    ``w`` is a :class:`~trainbridge.models.solvers.kernel_args.MapWork` (its deck rows are
+    overwritten with those of ``x``).
+    """
+    na = x.shape[0]
+    deck_block(x.reshape(1, na), deck.ends, deck.index, deck.dmap, deck.n, deck.tol, w.dd, w.S, w.window)
+    n = hist.d_star.shape[0]
+    corr = np.empty(n)
+    _deck_correction(w.dd[0], w.S[0, 0], F_c, w.window[0, 0], w.window[0, 1], bridge.ZT, w.u, corr)
+    d, v, a = np.empty(n), np.empty(n), np.empty(n)
+    for i in range(n):
+        di = hist.d_star[i] - corr[i]
+        d[i] = di
+        v[i] = coef.cv * di + hist.hv[i]
+        a[i] = coef.ca * di + hist.ha[i]
+    return d, v, a
