@@ -141,3 +141,47 @@ def rule(fn):
 
         overload(fn, jit_options={"fastmath": FASTMATH}, inline="always")(typing)
     return fn
+
+
+class Bound:
+    """A compiled function called through the machine code of one argument signature.
+
+    numba types the arguments of every call; for named tuples of arrays that runs in Python
+    (tens of microseconds for the step's tuples, more when two copies of the package define
+    named tuples of one name, an FMU's beside the installed one). A per-step caller whose
+    argument types do not change binds the function once: the first call of each ``key``
+    dispatches as usual and keeps the compiled entry point of those types; later calls with that
+    key call it directly.
+
+    The caller guarantees that calls of one key have arguments of the same numba types: the
+    same named tuples, and arrays of the same dtype, dimensions and layout (C-contiguous), e.g.
+    ``np.ascontiguousarray(x, dtype=float)``; ``key`` distinguishes what may still differ
+    (read-only or writeable arrays).
+
+    Parameters
+    ----------
+    fn : numba dispatcher or function
+        Without numba (a plain function) calls go straight to it.
+    """
+
+    __slots__ = ("fn", "_entries")
+
+    def __init__(self, fn):
+        self.fn = fn
+        self._entries: dict = {}
+
+    def __call__(self, key, *args):
+        entry = self._entries.get(key)
+        if entry is not None:
+            return entry(*args)
+        result = self.fn(*args)
+        overloads = getattr(self.fn, "overloads", None)
+        if overloads is not None:
+            try:
+                compiled = overloads.get(tuple(self.fn.typeof_pyval(a) for a in args))
+            except Exception:  # pragma: no cover - another numba layout: keep dispatching
+                compiled = None
+            entry = getattr(compiled, "entry_point", None)
+            if entry is not None:
+                self._entries[key] = entry
+        return result

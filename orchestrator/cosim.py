@@ -203,6 +203,6 @@ def _passage_result(out: MasterResult, meta: dict[str, Any], status: str = "comp
                           iterations=out.iterations, converged=out.converged)
     return PassageResult(t=out.t, responses=out.responses, contact=out.contact[:, :na], axle_x=out.axle_x[:, :na],
                          response_keys=meta["keys"], response_units=meta["units"], x_range=meta["x_range"],
-                         method=meta["method"], status=status, message=message, wall_time_s=out.wall_time_s,
+                         method=meta["method"], status=status, message=message, wall_time_s=out.wall_time_s, cpu_time_s=out.cpu_time_s,
                          coupling=None if status == "partial" else stats, extremes=extremes,
                          bridge_model=meta["bridge_model"], contact_events=out.contact_events)

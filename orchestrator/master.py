@@ -172,6 +172,8 @@ class MasterResult:
         The acceleration used (the fallback's when Newton's had no Jacobians).
     contact_events : ContactEvents or None
         The wheels' flights (unilateral contact; slot ``k`` is axle ``k``), else None.
+    cpu_time_s : float
+        Processor time of the time loop, s (this process: the master and in-process FMUs).
     """
 
     t: np.ndarray
@@ -183,6 +185,7 @@ class MasterResult:
     wall_time_s: float = 0.0
     acceleration: str = ""
     contact_events: Any = None
+    cpu_time_s: float = 0.0
 
 
 class _Exchange:
@@ -414,7 +417,7 @@ class Master:
         events = ContactEventRecorder(K, h) if ex.unilateral else None
         block = RowBlock(min(n_steps + 1, BLOCK_ROWS), n_resp, K, sink, events)
         iterations, converged = np.zeros(n_steps + 1, dtype=int), np.ones(n_steps + 1, dtype=bool)
-        t_wall = time.perf_counter()
+        t_wall, t_cpu = time.perf_counter(), time.process_time()
         ex.read_positions(0, 0.0)
         F0 = ex.read_forces(0, 0.0).copy()
         # at rest the contact forces are the wheelset forces (no inertia yet)
@@ -446,11 +449,11 @@ class Master:
             block.flush()
             exc.partial = MasterResult(*sink.histories(), iterations[: done + 1], converged[: done + 1],
                                        time.perf_counter() - t_wall, engine.config.acceleration_name,
-                                       events.result() if events is not None else None)
+                                       events.result() if events is not None else None, time.process_time() - t_cpu)
             raise
         block.flush()
         wall = time.perf_counter() - t_wall
         log.info("co-simulation: %d steps in %.2f s, %.2f iterations per step", n_steps, wall,
                  iterations[1:].mean())
         return MasterResult(*sink.histories(), iterations, converged, wall, engine.config.acceleration_name,
-                            events.result() if events is not None else None)
+                            events.result() if events is not None else None, time.process_time() - t_cpu)

@@ -109,8 +109,25 @@ def _logged(result: PassageResult) -> PassageResult:
     return result
 
 
-def summarise(history: PassageResult, scenario: Scenario) -> dict[str, Any]:
-    """The ``summary.json`` content of a finished run (``"scenario"``: the resolved scenario)."""
+def timing(history: PassageResult, elapsed_s: float | None) -> dict[str, Any]:
+    """The ``timing`` block of ``summary.json``: the time loop apart from the set-up, per step.
+
+    ``elapsed_s`` is the wall time of the whole solve (models, FMUs and time loop), s.
+    """
+    n = max(int(history.n_steps), 1)
+    out = {"steps": int(history.n_steps), "stepping_s": float(history.wall_time_s),
+           "stepping_us_per_step": 1e6 * float(history.wall_time_s) / n,
+           "stepping_cpu_s": float(history.cpu_time_s),
+           "note": "stepping: the time loop alone (wall clock; cpu: this process's processor time, the "
+                   "master and the FMUs it runs); setup: the bridge, train, FMUs and compiled code before it"}
+    if elapsed_s is not None:
+        out["setup_s"] = max(float(elapsed_s) - float(history.wall_time_s), 0.0)
+    return out
+
+
+def summarise(history: PassageResult, scenario: Scenario, elapsed_s: float | None = None) -> dict[str, Any]:
+    """The ``summary.json`` content of a finished run (``"scenario"``: the resolved scenario;
+    ``elapsed_s``: the wall time of the solve, s, for the ``timing`` block)."""
     responses = {}
     lo, hi = history.response_range  # over every step, whatever the history keeps
     for j, (key, unit) in enumerate(zip(history.response_keys, history.response_units)):
@@ -126,6 +143,7 @@ def summarise(history: PassageResult, scenario: Scenario) -> dict[str, Any]:
         "steps": int(history.n_steps),
         "dt_s": float(scenario.solver.dt),
         "wall_time_s": float(history.wall_time_s),
+        "timing": timing(history, elapsed_s),
         "scenario": scenario.as_dict(),
     }
     if history.coupling is not None:
@@ -236,8 +254,10 @@ def run_scenario(scenario: Scenario | Mapping[str, Any], out: Path, method: str 
         try:
             with warnings.catch_warnings():  # divergence is detected and reported as such
                 warnings.simplefilter("ignore", RuntimeWarning)
+                t_solve = time.perf_counter()
                 history = simulate(s, method, progress=progress, fmu_dir=fmu_dir,
                                    record_every=s.output.history_every, models=models)
+                elapsed = time.perf_counter() - t_solve
         except ScenarioError:
             raise
         except Exception as exc:  # the failure is recorded, then reported by the CLI
@@ -255,7 +275,7 @@ def run_scenario(scenario: Scenario | Mapping[str, Any], out: Path, method: str 
             raise RunFailed(message) from None
         finally:
             progress.close()
-        summary = summarise(history, s)
+        summary = summarise(history, s, elapsed)
         atomic_write_text(stage.path / "history.csv", history_csv(history, s.output.history_every))
         if s.output.plot:
             try:

@@ -226,7 +226,7 @@ class TrainbridgeBridge(TrainbridgeSlave):
         st = self.state
         n = len(self._responses)
         try:
-            values = self._recorder(self.current()[0], st["resp_x"], st["resp_F"])
+            values = self._recorder.one(self.current()[0], st["resp_x"], st["resp_F"])
         except Exception as exc:  # getReal must not raise (fatal in the wrapper)
             self.log(f"{self.instance_name}: response recovery failed: {exc}", Fmi2Status.error, "logStatusError")
             values = np.full(n, np.nan)

@@ -34,8 +34,8 @@ import numpy as np
 from scipy.linalg.lapack import dgesv as _dgesv
 
 from ..bridge.linear import LinearBridge
-from ..bridge.modal_bridge import Reduction, make_operator, residual_responses
-from ..bridge.responses import PointLoadCorrection, Response, response_matrix
+from ..bridge.modal_bridge import Reduction, make_operator
+from ..bridge.responses import Response
 from ..contact.compiled import ContactLaw
 from ..contact.laws import ContactEventRecorder, active_set_solve, check_contact
 from ..contact.rail import rail_acceleration, rail_elevation, rail_velocity, wheel_kinematics
@@ -47,6 +47,7 @@ from .deck_acceleration import DeckAccelerationMeter
 from .kernel_args import BlockOut, Meter, Motion, StepRows, VehicleArrays, Wheels, bridge_arrays, compiles, step_coefficients
 from .kernel_args import csr_arrays as _csr_arrays
 from .kinematics import Passage
+from .recorder import ResponseRecorder
 from .results import HistoryRecorder, PassageResult
 
 __all__ = ["CoupledOptions", "CoupledSolver", "ContactCoefficients", "Passage", "ResponseRecorder",
@@ -132,37 +133,6 @@ def integrator_for(options: CoupledOptions):
     """The integrator named by the options, from the registry (theta for Wilson's method)."""
     extra = {"theta": options.wilson_theta} if options.integrator == "wilson" else {}
     return make_integrator(options.integrator, **extra)
-
-
-class ResponseRecorder:
-    """Responses as ``R d + correction(x) F`` (point-load correction of nodal section forces).
-
-    For a modal bridge (``op.modal``) the state is modal, ``R`` becomes ``R Phi``, and the
-    truncated modes' static response to the wheel loads is added (mode acceleration).
-    """
-
-    def __init__(self, bridge: LinearBridge, responses: list[Response], op=None):
-        R = response_matrix(bridge, responses).tocsr()
-        self.correction = PointLoadCorrection.of(bridge, responses)
-        self.bridge, self.residual = bridge, None
-        if op is not None and op.modal:
-            self.R = np.ascontiguousarray((R @ op.basis.shapes))
-            self.dmap = op.dmap
-            if op.reduction.static_correction:  # (n_dd + 1, n_resp): a deck DOF's row contiguous
-                self.residual = np.ascontiguousarray(residual_responses(bridge, op.basis, R, op.deck_dofs).T)
-        else:
-            self.R = R
-
-    def __call__(self, d: np.ndarray, x: np.ndarray, F: np.ndarray) -> np.ndarray:
-        """Responses of a block of steps: ``d`` (m, n), positions and forces (m, n_axles)."""
-        out = np.asarray(self.R @ d.T).T
-        if self.residual is not None:  # the static response of the truncated modes to f = -N_b^T F
-            pts = self.bridge.deck_interpolation(np.ravel(x))
-            G = self.residual[self.dmap[pts.index]]  # (m na, 4, n_resp)
-            per_wheel = np.matmul(pts.N[:, None, :], G)[:, 0].reshape(np.shape(x) + (G.shape[-1],))
-            out -= np.matmul(np.asarray(F)[..., None, :], per_wheel)[..., 0, :]
-        self.correction.add_to(out, x, F)
-        return out
 
 
 class StepTerms(NamedTuple):
@@ -376,7 +346,7 @@ class CoupledSolver:
         SolverDivergedError
             If the state becomes non-finite or exceeds ``options.divergence_bound``.
         """
-        t_wall = time.perf_counter()
+        t_wall, t_cpu = time.perf_counter(), time.process_time()
         h, n_steps, tau, train = self.h, self.n_steps, self.scheme.tau, self.train
         bstate, vstate = self.op.initial_state(), self.veh.initial_state()
         rec = HistoryRecorder(n_steps, len(self.responses), train.n_axles, self.bridge.x_range,
@@ -440,6 +410,7 @@ class CoupledSolver:
                              response_keys=tuple(r.key for r in self.responses),
                              response_units=tuple(r.unit for r in self.responses),
                              x_range=self.bridge.x_range, method="coupled", wall_time_s=wall,
+                             cpu_time_s=time.process_time() - t_cpu,
                              extremes=rec.extremes(), bridge_model=self.op.describe(),
                              deck_acceleration=None if meter is None else meter.result(),
                              contact_events=None if events is None else events.result())

@@ -260,6 +260,22 @@ class MapWork(NamedTuple):
                    e(na), e(n_dd + 1))
 
 
+class Correction(NamedTuple):
+    """The point-load correction of nodal section forces
+    (:class:`~trainbridge.models.bridge.responses.PointLoadCorrection`): corrected response rows
+    (int64), their element's ends ``span`` (n_c, 2; m), Hermite column (int64) and sign."""
+
+    rows: np.ndarray
+    span: np.ndarray
+    column: np.ndarray
+    sign: np.ndarray
+
+    @classmethod
+    def of(cls, correction) -> Correction:
+        return cls(correction.rows.astype(np.int64), np.ascontiguousarray(correction.span, dtype=float).reshape(-1, 2),
+                   correction.column.astype(np.int64), np.ascontiguousarray(correction.sign, dtype=float))
+
+
 def csr_arrays(A) -> CSR:
     """``A`` (dense or sparse) without its zeros as the kernels' :class:`CSR`."""
     A = sp.csr_matrix(A, dtype=float)

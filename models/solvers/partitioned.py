@@ -13,6 +13,7 @@ States are plain tuples of arrays, passed in and returned: nothing is stored bet
 from __future__ import annotations
 
 import logging
+from typing import NamedTuple
 
 import numpy as np
 
@@ -20,6 +21,7 @@ from ..bridge.deck_table import DeckTable, WheelPoints
 from ..contact.laws import MAX_ACTIVE_SET_PASSES
 from ..contact.partitioned import ContactMaps, RailParts, WheelSet, settle, small_inverse
 from ..contact.rail import rail_acceleration, rail_elevation, rail_motion, rail_velocity
+from ..jit import Bound
 from .kernel_args import Axles, History
 
 log = logging.getLogger(__name__)
@@ -39,7 +41,26 @@ def _compiled_arguments(op):
         return None
     from . import partitioned_kernels as kernels  # numba is imported only by a step that uses it
 
-    return kernels, step_coefficients(op.scheme, op, 0.0), bridge_arrays(op), deck_arrays(op.bridge, op.dmap)
+    bound = _Kernels(Bound(kernels.history), Bound(kernels.wheel_map), Bound(kernels.finish))
+    return bound, step_coefficients(op.scheme, op, 0.0), bridge_arrays(op), deck_arrays(op.bridge, op.dmap)
+
+
+class _Kernels(NamedTuple):
+    """The compiled functions of the step, bound (:class:`~trainbridge.models.jit.Bound`)."""
+
+    history: Bound
+    wheel_map: Bound
+    finish: Bound
+
+
+def _writeable(*arrays: np.ndarray) -> tuple[bool, ...]:
+    """The key of a bound call: which arrays are writeable (numba types read-only ones apart)."""
+    return tuple(a.flags.writeable for a in arrays)
+
+
+def _floats(a) -> np.ndarray:
+    """``a`` as a C-contiguous float64 array (itself when it is one)."""
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 class BridgeStepper:
@@ -90,7 +111,8 @@ class BridgeStepper:
         if self._compiled is None:
             return self.op.history(state)
         kernels, coef, bridge, _ = self._compiled
-        return kernels.history(coef, bridge, *state)
+        d, v, a = (_floats(s) for s in state)
+        return kernels.history(_writeable(d, v, a), coef, bridge, d, v, a)
 
     def _irregularity(self, x: np.ndarray):
         """``(r, r', r'')`` under the wheels at ``x``, kept for the last positions seen."""
@@ -180,9 +202,9 @@ class BridgeStepper:
         """
         if self._compiled is not None:
             kernels, coef, bridge, deck = self._compiled
-            x = np.asarray(x, dtype=float)
-            return kernels.finish(coef, bridge, deck, History(*history), x, np.asarray(F_c, dtype=float),
-                                  self._map_work(len(x)))
+            hist = History(*(_floats(h) for h in history))
+            x, F_c = _floats(x), _floats(F_c)
+            return kernels.finish(_writeable(*hist, x, F_c), coef, bridge, deck, hist, x, F_c, self._map_work(len(x)))
         d_t, v_t, a_t = self._end_motion(history, x, F_c)
         return self.op.scheme.finish(*state, d_t, v_t, a_t, self.op.h)
 
@@ -255,8 +277,10 @@ class BridgeStepper:
         V = speed if isinstance(speed, np.ndarray) and speed.shape == m_w.shape else np.full(na, float(speed))
         r, r1, r2 = self._irregularity(x)
         A, b = np.empty((4 * na, na)), np.empty(4 * na)
-        axles = Axles(x, np.asarray(V, dtype=float), m_w, r, r1, r2)
-        if kernels.wheel_map(coef, bridge, deck, History(*history), axles, self._map_work(na), A, b) != 0:
+        axles = Axles(*(_floats(a) for a in (x, V, m_w, r, r1, r2)))
+        hist = History(*(_floats(h) for h in history))
+        key = _writeable(*hist, *axles)
+        if kernels.wheel_map(key, coef, bridge, deck, hist, axles, self._map_work(na), A, b) != 0:
             raise np.linalg.LinAlgError("singular contact system of the wheelset masses")
         return A, b
 

@@ -178,3 +178,63 @@ def finish(coef, bridge, deck, hist, x, F_c, w):
         v[i] = coef.cv * di + hist.hv[i]
         a[i] = coef.ca * di + hist.ha[i]
     return d, v, a
+
+
+@_jit
+def responses(R, corr, residual, deck, d, x, F, w, out):
+    """The monitored responses of one state: ``out = R d + correction(x) F`` (and, for a modal
+    bridge with static correction, the truncated modes' static response to ``-N_b^T F``), as
+    :class:`~trainbridge.models.solvers.coupled.ResponseRecorder` computes them.
+
+    Parameters
+    ----------
+    R : CSR
+        Response rows (of the DOFs, or of the modes: ``R Phi``).
+    corr : Correction
+        The point-load correction of nodal section forces
+        (:class:`~trainbridge.models.bridge.responses.PointLoadCorrection`).
+    residual : ndarray (n_dd + 1, n_resp) or (0, n_resp)
+        The truncated modes' static response per unit deck load, or no rows for none.
+    deck : DeckArrays
+    d : ndarray (n,)
+        The state's displacements (or modal coordinates).
+    x, F : ndarray (na,)
+        Wheel positions (m) and contact forces (N, downward positive).
+    w : MapWork
+        Work space (its deck rows are overwritten with those of ``x``).
+    out : ndarray (n_resp,)
+        Overwritten.
+    """
+    _csr_matvec(R, d, out, 1.0, False)
+    na = x.shape[0]
+    if residual.shape[0] > 0:
+        deck_block(x.reshape(1, na), deck.ends, deck.index, deck.dmap, deck.n, deck.tol, w.dd, w.S, w.window)
+        for ai in range(na):
+            for i in range(4):
+                s = w.S[0, 0, ai, i] * F[ai]
+                if s != 0.0:
+                    row = residual[w.dd[0, ai, i]]
+                    for r in range(out.shape[0]):
+                        out[r] -= s * row[_u(r)]
+    for j in range(corr.rows.shape[0]):
+        xa, xb = corr.span[j, 0], corr.span[j, 1]
+        L = xb - xa
+        total = 0.0
+        for ai in range(na):
+            if x[ai] > xa and x[ai] < xb:
+                total += _hermite(corr.column[j], (x[ai] - xa) / L, L) * F[ai]
+        out[corr.rows[j]] += corr.sign[j] * total
+
+
+@_jit
+def _hermite(column, xi, L):
+    """Hermite function ``column`` (0-3) of eq. (15) at ``xi`` on an element of length ``L`` (m)."""
+    x2 = xi * xi
+    x3 = x2 * xi
+    if column == 0:
+        return 1 - 3 * x2 + 2 * x3
+    if column == 1:
+        return L * (xi - 2 * x2 + x3)
+    if column == 2:
+        return 3 * x2 - 2 * x3
+    return L * (x3 - x2)

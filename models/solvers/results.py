@@ -139,6 +139,8 @@ class PassageResult:
     contact_events : ContactEvents or None
         The wheels' flights of a run with unilateral contact
         (:mod:`~trainbridge.models.contact.laws`); None with bilateral contact.
+    cpu_time_s : float
+        Processor time of the solver's time loop, s (of this process).
     """
 
     t: np.ndarray
@@ -157,6 +159,7 @@ class PassageResult:
     bridge_model: dict | None = field(default=None, repr=False)
     deck_acceleration: Any = field(default=None, repr=False)
     contact_events: Any = field(default=None, repr=False)
+    cpu_time_s: float = 0.0
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:

@@ -1,0 +1,144 @@
+"""The bridge FMU's compiled step (models/solvers/partitioned_kernels.py) against the numpy
+reference of BridgeStepper and ResponseRecorder, and the cache of compiled code by content."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from trainbridge.models import jit
+from trainbridge.models.bridge.linear import LinearBridge, linearise
+from trainbridge.models.bridge.modal_bridge import Reduction, make_operator
+from trainbridge.models.bridge.responses import section_responses
+from trainbridge.models.presets.beams import continuous_beam
+from trainbridge.models.solvers.partitioned import BridgeStepper
+from trainbridge.models.solvers.recorder import ResponseRecorder
+
+pytestmark = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
+
+REDUCTIONS = [Reduction(), Reduction("modal", cutoff_hz=40.0), Reduction("modal", cutoff_hz=40.0, static_correction=False)]
+
+
+class _Sine:
+    """r = a sin(x / l) and its derivatives (m, -, 1/m): a track under the wheels."""
+
+    def evaluate(self, x):
+        a, ell = 2e-3, 3.0
+        return a * np.sin(x / ell), a / ell * np.cos(x / ell), -a / ell**2 * np.sin(x / ell)
+
+
+@pytest.fixture(scope="module")
+def beam() -> tuple[LinearBridge, object]:
+    """A two-span continuous beam with Rayleigh damping (so that C is not zero)."""
+    s = continuous_beam([12.0, 16.0], 14, 2.87e10, 0.9, 2.0, 9000.0, name="two_spans")
+    b = linearise(s, None)
+    from dataclasses import replace
+
+    b = replace(b, C=(0.4 * b.M + 2e-4 * b.K).tocsc())
+    return b, s
+
+
+def _states(op, rng):
+    state = tuple(rng.standard_normal(op.n) * 1e-3 for _ in range(3))
+    for a in state:  # as the bridge FMU holds them
+        a.setflags(write=False)
+    return state
+
+
+def _rel(a, b):
+    return float(np.abs(np.asarray(a) - np.asarray(b)).max() / np.abs(np.asarray(b)).max())
+
+
+@pytest.mark.parametrize("reduction", REDUCTIONS, ids=["full", "modal", "modal-no-correction"])
+def test_compiled_step_is_the_numpy_step(beam, reduction):
+    b, _ = beam
+    op = make_operator(b, 0.002, "newmark", reduction)
+    fast, ref = BridgeStepper(op, _Sine(), "compiled"), BridgeStepper(op, _Sine(), "numpy")
+    assert fast.compiled and not ref.compiled
+    rng = np.random.default_rng(7)
+    state = _states(op, rng)
+    hist_fast, hist_ref = fast.history(state), ref.history(state)
+    for a, r in zip(hist_fast, hist_ref):
+        assert _rel(a, r) < 1e-12
+    # wheels on both spans, one past the far end and one exactly on the middle support
+    x = np.array([30.5, 20.1, 12.0, 7.3, 1.2, -0.8])
+    m_w = np.array([1800.0, 1800.0, 0.0, 2100.0, 2100.0, 2100.0])
+    V = np.array([25.0, 25.0, 25.0, 25.0, 26.0, 26.0])
+    A, bb = fast.wheel_map(hist_fast, x, V, m_w)
+    A_ref, b_ref = ref.wheel_map(hist_ref, x, V, m_w)
+    assert _rel(A, A_ref) < 1e-12 and _rel(bb, b_ref) < 1e-12
+    F = rng.uniform(5e4, 1e5, len(x))
+    F_c = (A @ F + bb)[3 * len(x):]
+    for a, r in zip(fast.finish(state, hist_fast, x, F_c), ref.finish(state, hist_ref, x, F_c)):
+        assert _rel(a, r) < 1e-12
+    # the same calls with writeable arrays take another compiled signature and agree as well
+    A2, b2 = fast.wheel_map(tuple(h.copy() for h in hist_fast), x.copy(), V, m_w.copy())
+    np.testing.assert_array_equal(A2, A)
+    np.testing.assert_array_equal(b2, bb)
+
+
+def test_a_singular_wheel_system_is_found():
+    """``I + diag(m_w) H`` exactly singular (``m_w H = -I``): the inverse says so instead of dividing by zero."""
+    from trainbridge.models.solvers import partitioned_kernels as kernels
+
+    out, work = np.empty((2, 2)), np.empty((2, 2))
+    assert not kernels._inverse(-np.eye(2), np.ones(2), work, out)
+    H = np.array([[0.5, 0.2], [0.1, 0.3]])
+    assert kernels._inverse(H, np.array([2.0, 3.0]), work, out)
+    np.testing.assert_allclose(out, np.linalg.inv(np.eye(2) + np.diag([2.0, 3.0]) @ H), rtol=1e-14)
+
+
+@pytest.mark.parametrize("reduction", REDUCTIONS, ids=["full", "modal", "modal-no-correction"])
+def test_compiled_responses_are_the_recorders(beam, reduction):
+    b, s = beam
+    op = make_operator(b, 0.002, "newmark", reduction)
+    responses = [*section_responses(s.section("mid1"), ("deflection", "moment", "shear")),
+                 *section_responses(s.section("support1"), ("moment", "shear"))]
+    rec = ResponseRecorder(b, responses, op)
+    assert len(rec.correction) > 0  # section forces at element ends: the point-load correction applies
+    rng = np.random.default_rng(3)
+    d = rng.standard_normal(op.n) * 1e-3
+    x = np.concatenate([rec.correction.span.mean(axis=1), [3.3, 25.0, 40.0]])  # inside corrected elements, elsewhere, off the deck
+    F = rng.uniform(5e4, 1e5, len(x))
+    one = rec.one(d, x, F)
+    ref = rec(d[None], x[None], F[None])[0]
+    assert _rel(one, ref) < 1e-12
+    no_op = ResponseRecorder(b, responses) if reduction.kind == "none" else None
+    if no_op is not None:  # without its operator the recorder takes the numpy path, to the same values
+        assert _rel(no_op.one(d, x, F), ref) < 1e-12
+
+
+_PROBE = textwrap.dedent("""
+    import importlib, sys
+    import numpy as np
+    sys.path.insert(0, sys.argv[1])
+    pkg = importlib.import_module("tbcopy")
+    kernels = importlib.import_module("tbcopy.solvers.coupled_kernels")
+    a = np.ones(4)
+    h, v = np.empty(4), np.empty(4)
+    from tbcopy.contact.compiled import StepCoefficients
+    kernels._history(StepCoefficients(*([1.0] * 10)), a, a, a, h, v)
+    print(sum(kernels._history.stats.cache_hits.values()), sum(kernels._history.stats.cache_misses.values()))
+""")
+
+
+def test_compiled_code_is_found_by_a_copy_in_another_folder(tmp_path):
+    """A copy of the package unpacked elsewhere (an FMU's) loads the code compiled by an earlier copy."""
+    src = Path(jit.__file__).parent
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    results = []
+    for where in ("first", "second"):
+        shutil.copytree(src, tmp_path / where / "tbcopy", ignore=shutil.ignore_patterns("__pycache__"))
+        out = subprocess.run([sys.executable, "-c", _PROBE, str(tmp_path / where)], env=env, capture_output=True,
+                             text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        results.append(tuple(int(v) for v in out.stdout.split()))
+    assert results[0] == (0, 1)  # compiled, and written to the cache
+    assert results[1] == (1, 0)  # loaded: the second folder found the first one's code
+    assert list((tmp_path / "cache" / "trainbridge").glob(f"tbcopy-{jit.package_digest()}/solvers/*.nbi"))
