@@ -87,6 +87,11 @@ def test_run_and_compare_commands(tmp_path, monkeypatch, fmu_dir):
 
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "complete" and summary["coupling"]["iterations_mean"] >= 1
+    timing = summary["timing"]  # the time loop apart from the set-up, so that methods compare per step
+    assert timing["steps"] == summary["steps"] == len(np.loadtxt(out / "history.csv", delimiter=",", skiprows=1)) - 1
+    assert 0 < timing["stepping_s"] == summary["wall_time_s"] and timing["setup_s"] > 0
+    assert timing["stepping_us_per_step"] == pytest.approx(1e6 * timing["stepping_s"] / timing["steps"])
+    assert 0 < timing["stepping_cpu_s"]
     header = (out / "history.csv").read_text().split("\n", 1)[0]
     assert header.endswith("iterations")
     assert main(["compare", str(DATA / "sprung.toml"), "--out", str(tmp_path / "cmp")]) == 0
