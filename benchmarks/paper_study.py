@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import collections
 import csv
+import os
 import tempfile
 import time
 from dataclasses import replace
@@ -72,7 +73,9 @@ def main() -> None:
         if args.method == "iterative":
             ref = root / "fe-coupled"
             if not (ref / "impact_factors.csv").exists():
-                timed_study(ref, "none", "coupled", args.workers, args.quick)
+                coupled = timed_study(ref, "none", "coupled", args.workers, args.quick)
+                print(f"paper study, full FE model, coupled: {coupled:.0f} s; iterative / coupled = "
+                      f"{walls['fe'] / coupled:.2f} (load average now {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores)")
             print("iterative (FMUs) against coupled:")
             compare(ref, root / "fe-iterative", 1e-6, 0.0)
         elif len(walls) == 2:

@@ -270,3 +270,20 @@ def test_flights_are_counted_across_blocks_and_left_open_at_the_end():
     assert ev.steps_in_air == (6, 4) and ev.time_in_air_s(1) == pytest.approx(0.06)
     axles = ev.per_axle()
     assert axles[0]["flights"] == 2 and axles[0]["largest_landing_force_kN"] == F[4, 0] / 1e3
+
+
+@pytest.mark.parametrize("kernel", ["compiled", "numpy"])
+def test_a_massless_wheelset_leaving_the_rail_is_refused(kernel):
+    """A stiff suspension over the dip pulls a light wheel off the rail; with no mass its flight is
+    undefined, so the coupled solver refuses it, as the bridge FMU does
+    (models.contact.partitioned.settle, tests/test_mutants_contact.py)."""
+    from trainbridge.models.solvers.coupled import UndefinedMotionError
+
+    k_stiff = 1.0e7  # N/m: the sprung mass lags the dip and its spring pulls more than the weight
+    case = _beam_case([sprung_mass(M_S, 0.0, k_stiff, 0.0)])
+    with pytest.raises(UndefinedMotionError, match=r"step \d+ \(t = .*\): axle 1 at x = .* m leaves the rail, but a "
+                                                    r"massless wheelset cannot"):
+        solve_coupled(*case, CoupledOptions(dt=1e-4, contact="unilateral", kernel=kernel))
+    light = solve_coupled(*_beam_case([sprung_mass(M_S, 1.0, k_stiff, 0.0)]),
+                          CoupledOptions(dt=1e-4, contact="unilateral", kernel=kernel))
+    assert len(light.contact_events.flights) >= 1  # the same wheel with 1 kg: it flies, and that is defined

@@ -73,6 +73,17 @@ class SolverDivergedError(RuntimeError):
         return (type(self), (self.step, self.time_s, self.what), self.__dict__)
 
 
+class UndefinedMotionError(SolverDivergedError):
+    """The passage reaches a state the model does not define (a massless wheelset leaving the rail)."""
+
+    def __init__(self, step: int, time_s: float, what: str):
+        super().__init__(step, time_s, what)
+        self.args = (f"step {step} (t = {time_s:.4f} s): {what}",)
+
+    def __str__(self) -> str:
+        return self.args[0]
+
+
 @dataclass(frozen=True)
 class CoupledOptions:
     """Options of the monolithic solver.
@@ -321,6 +332,20 @@ class CoupledSolver:
                                self.irregularity.evaluate(x))
         return x, self.veh.contact_force(vstate, *kin)
 
+    def _check_flights(self, k0: int, air: np.ndarray, x: np.ndarray) -> None:
+        """Refuse the flight of a massless wheelset (``m_w = 0``): with no mass its motion in the air is
+        undefined (the bridge FMU refuses it too, see
+        :func:`~trainbridge.models.contact.partitioned.settle`)."""
+        massless = np.asarray(self.train.m_w) == 0.0
+        flying = air[:, massless] != 0
+        if flying.any():
+            c, j = np.argwhere(flying)[0]
+            a = int(np.flatnonzero(massless)[j])
+            k = k0 + int(c) + 1
+            raise UndefinedMotionError(k, k * self.h, f"axle {a + 1} at x = {x[c, a]:.6g} m leaves the rail, but a "
+                                      "massless wheelset cannot: unilateral contact needs the wheelset's mass "
+                                      f"(m_w of axle {a + 1} > 0)")
+
     def _check_block(self, k0: int, F: np.ndarray, d: np.ndarray) -> None:
         """Stop on non-finite forces or unbounded displacements in the block starting at step ``k0``
         (``d``: the states of the block)."""
@@ -397,6 +422,7 @@ class CoupledSolver:
             finite = finite and bool(np.all(np.isfinite(r)))
             rec.add(r, F_buf[:m], x_buf[:m])
             if events is not None:
+                self._check_flights(k0, wheels.air_out[:m], x_buf[:m])
                 events.add(wheels.air_out[:m], F_buf[:m], wheels.unsettled[:m])
             if progress is not None:
                 progress(k1, n_steps)
