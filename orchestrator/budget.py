@@ -22,6 +22,9 @@ LIMITS = {
     "memory": (4 * 2**30, "bytes", "the history kept for the output and the deck block of the bridge solver"),
     "psd_work": (2e9, "products", "components x interpolation nodes of a PSD profile"),
 }
+#: Fewer steps than this over a passage cannot describe it (a step as long as the passage gives one
+#: step and a response of zero): refused even with ``--allow-large``.
+MIN_STEPS = 10
 #: Any larger step count is shown as this (a speed of 1e-308 km/h gives an infinite one).
 _HUGE = 10**18
 #: Bytes of one number of the history CSV (``%.10g`` and a comma).
@@ -147,6 +150,10 @@ def check(scenario: Scenario | Mapping[str, Any], budget: Budget, allow_large: b
         key, value = _steps_key(s, budget)
         raise ScenarioError(key, value, f"a passage of a countable number of steps (dt = {sv.dt:g} s, "
                                         f"speed {t.speed_kmh:g} km/h, tail {sv.tail:g} s)")
+    if budget.steps < MIN_STEPS:
+        raise ScenarioError("solver.dt", sv.dt, f"a time step of at most 1/{MIN_STEPS} of the passage (this one gives "
+                                                f"{budget.steps} step{'s' if budget.steps != 1 else ''} over the "
+                                                f"passage at {t.speed_kmh:g} km/h)")
     if allow_large:
         return
     hint = "; or --allow-large to run it anyway"
