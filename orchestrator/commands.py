@@ -6,7 +6,6 @@ import logging
 import os
 import sys
 from collections.abc import Mapping
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -103,9 +102,7 @@ def run(source: str, out: Path, method: str | None = None, allow_large: bool = F
     from .run import run_scenario
 
     check_out(out)  # before the scenario is even read: a bad --out costs nothing
-    scenario = sc.load(source)
-    if method is not None:
-        scenario = replace(scenario, solver=replace(scenario.solver, method=method))
+    scenario = sc.load(source, method=method)
     if reduction is not None:
         scenario = sc.set_reduction(scenario, reduction)
     if contact is not None:

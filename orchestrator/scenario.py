@@ -398,7 +398,7 @@ def shipped_scenarios() -> dict[str, Path]:
     return {Path(str(p)).stem: Path(str(p)) for p in folder.iterdir() if str(p).endswith(".toml")}
 
 
-def load(source: str | Path) -> Scenario:
+def load(source: str | Path, method: str | None = None) -> Scenario:
     """Load, validate and type a scenario file, or a shipped scenario by name (e.g. ``paper``).
 
     Parameters
@@ -406,6 +406,9 @@ def load(source: str | Path) -> Scenario:
     source : str or Path
         A TOML file, or the name of a shipped scenario (:func:`shipped_scenarios`). Relative
         paths inside the file (a profile, FMU files) are taken from the file's folder.
+    method : str, optional
+        ``[solver] method`` given on the command line: it replaces the file's before validation
+        (so that, e.g., ``[fmus]`` is accepted for a coupled scenario run with ``--method iterative``).
 
     Returns
     -------
@@ -419,6 +422,10 @@ def load(source: str | Path) -> Scenario:
         If the file is missing, not TOML, or invalid.
     """
     data, folder = _parse(source)
+    if method is not None:
+        solver = data.get("solver", {})
+        if isinstance(solver, dict):  # anything else is reported by the validation as it is
+            data = {**data, "solver": {**solver, "method": method}}
     return Scenario.of(validate(data, base_dir=folder))
 
 

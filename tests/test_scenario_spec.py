@@ -102,3 +102,19 @@ def test_a_run_builds_its_structure_and_train_once(tmp_path, monkeypatch):
         monkeypatch.setattr(factory, name, counted)
     result = run_scenario(sc.validate(BEAM), tmp_path / "out")
     assert result.success and calls == {"make_structure": 1, "make_train": 1}  # budget and solver share them
+
+
+def test_the_command_lines_method_is_validated_with_the_scenario(tmp_path):
+    """``[fmus]`` in a coupled scenario is refused, unless the command line asks for a co-simulation
+    method: ``trainbridge run X --method iterative`` validates the scenario with that method."""
+    from trainbridge.orchestrator import scenario as sc
+    from trainbridge.orchestrator.errors import ScenarioError
+
+    (tmp_path / "wagon.fmu").write_bytes(b"")  # only its existence is checked when the scenario is read
+    text = (Path(__file__).parent / "data" / "bad" / "fmus_with_coupled_only.toml").read_text()
+    path = tmp_path / "coupled_with_fmus.toml"
+    path.write_text(text.replace("junk.toml", "wagon.fmu"))
+    with pytest.raises(ScenarioError, match="fmus.vehicles.moving_force"):
+        sc.load(path)
+    s = sc.load(path, method="iterative")
+    assert s.solver.method == "iterative" and s.fmus.vehicles.as_dict() == {"moving_force": str(tmp_path / "wagon.fmu")}
