@@ -144,7 +144,8 @@ def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iter
             "bridge_model": _bridge_model(bridge, inputs.reduction)}
     rows = HistoryRecorder(n_steps, len(responses), train.n_axles, bridge.x_range, record_every, h)
     try:
-        out = Master(system, cfg, MasterOptions(dt=h, t_end=n_steps * h), fallback=fallback).run(progress, rows)
+        out = Master(system, cfg, MasterOptions(dt=h, t_end=n_steps * h, deck=tuple(bridge.x_range)),
+                     fallback=fallback).run(progress, rows)
     except RunFailed as exc:
         if isinstance(exc.partial, MasterResult):  # what was computed, for the run's output folder
             exc.partial = _passage_result(exc.partial, meta, status="partial", message=str(exc),

@@ -146,11 +146,15 @@ class MasterOptions:
         End time, s (rounded up to whole steps).
     predictor_order : int
         Order of the extrapolation of the contact forces from past steps (0, 1 or 2).
+    deck : (float, float), optional
+        The deck's extent, m: an axle that never reaches it fails the run (a vehicle FMU whose
+        positions are wrong would otherwise give a passage with no response).
     """
 
     dt: float
     t_end: float
     predictor_order: int = 1
+    deck: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -186,6 +190,10 @@ class MasterResult:
     acceleration: str = ""
     contact_events: Any = None
     cpu_time_s: float = 0.0
+
+
+#: A wheelset force beyond this (N; some hundred thousand tonnes) is not a vehicle's but a fault.
+MAX_WHEEL_FORCE_N = 1e9
 
 
 class _Exchange:
@@ -276,12 +284,24 @@ class _Exchange:
             self.xv[a:b], self.xv[K + a:K + b] = buf[: b - a], buf[b - a:]
 
     def read_forces(self, step: int, t: float) -> np.ndarray:
-        """The wheelset forces of every slot (N), in a buffer reused by the next call."""
+        """The wheelset forces of every slot (N), in a buffer reused by the next call.
+
+        Raises
+        ------
+        FMUError
+            A force that is not finite or beyond :data:`MAX_WHEEL_FORCE_N`, naming the vehicle, the
+            variable and the step.
+        """
         for j, s in enumerate(self.vehicles):
             s.get_real(self.v_F[j], self.F_views[j], step, t)
-        if not math.isfinite(float(np.dot(self.F_buf, self.F_buf))):  # one check for all vehicles
-            j = next(j for j, F in enumerate(self.F_views) if not np.isfinite(F).all())
-            raise FMUError(self.vehicles[j].name, "fmi2GetReal F", "non-finite output", step, t)
+        if not float(np.max(np.abs(self.F_buf))) <= MAX_WHEEL_FORCE_N:  # one check for all vehicles (NaN fails it)
+            for j, F in enumerate(self.F_views):
+                bad = np.flatnonzero(~(np.abs(F) <= MAX_WHEEL_FORCE_N))
+                if bad.size:
+                    i = int(bad[0])
+                    raise FMUError(self.vehicles[j].name, f"fmi2GetReal F[{i + 1}]", "non-finite or absurd output",
+                                   step, t, f"F[{i + 1}] = {F[i]!r} N, expected a finite wheelset force of at most "
+                                            f"{MAX_WHEEL_FORCE_N:.0e} N")
         return self.F_buf
 
     def read_record(self, step: int, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -409,6 +429,16 @@ class Master:
                 loader.close()
             shutil.rmtree(work, ignore_errors=True)
 
+    def _never_on_deck(self, ex: _Exchange, reached: np.ndarray, step: int, t: float) -> None:
+        """Fail the run for the first slot whose axle never reached the deck, naming its vehicle FMU."""
+        slot = int(np.flatnonzero(~reached)[0])
+        j = int(np.searchsorted(ex.offs, slot, side="right")) - 1
+        i = slot - int(ex.offs[j]) + 1
+        lo, hi = self.options.deck
+        raise FMUError(ex.vehicles[j].name, f"fmi2GetReal x[{i}]", "implausible output", step, t,
+                       f"axle {i} never reached the deck [{lo:g}, {hi:g}] m in the whole passage (x[{i}] = "
+                       f"{ex.xv[slot]!r} m at the end): the vehicle FMU's positions do not follow its speed")
+
     def _loop(self, ex: _Exchange, slaves: list[Slave], progress, rows: RowSink | None) -> MasterResult:
         h = float(self.options.dt)
         n_steps = int(np.ceil(self.options.t_end / h - 1e-9))
@@ -425,6 +455,8 @@ class Master:
         engine = self._engine(ex)
         history = [F0]
         done = 0  # steps completed
+        deck = self.options.deck
+        reached = np.zeros(K, dtype=bool)  # the slots whose axle was on the deck at some step
         try:
             for k in range(n_steps):
                 t = k * h
@@ -438,6 +470,8 @@ class Master:
                 Fk = np.asarray(res.x, dtype=float)  # the slaves hold the last iteration
                 history = (history + [Fk.copy()])[-3:]
                 ex.read_positions(k + 1, t + h)
+                if deck is not None:
+                    reached |= (ex.xv[:K] >= deck[0]) & (ex.xv[:K] <= deck[1])
                 resp, Fc = ex.read_record(k + 1, t + h)
                 if not math.isfinite(float(np.dot(ex.rec_buf, ex.rec_buf))):
                     raise RunFailed(f"co-simulation diverged at step {k + 1} (t = {t + h:.4f} s): non-finite outputs")
@@ -452,6 +486,8 @@ class Master:
                                        events.result() if events is not None else None, time.process_time() - t_cpu)
             raise
         block.flush()
+        if deck is not None and not reached.all():
+            self._never_on_deck(ex, reached, n_steps, n_steps * h)
         wall = time.perf_counter() - t_wall
         log.info("co-simulation: %d steps in %.2f s, %.2f iterations per step", n_steps, wall,
                  iterations[1:].mean())

@@ -227,3 +227,30 @@ def test_an_fmu_that_fails_its_initialisation_is_refused_naming_the_instance(wag
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 2, r.stderr
     assert "vehicle01" in r.stderr and "initialisation" in r.stderr, r.stderr
+
+
+RUN_FAULTS = Path(__file__).parent / "data" / "bad" / "vehicle_fmus_run"
+
+
+@pytest.mark.parametrize("stem", ["huge_force", "far_away"])
+def test_a_vehicle_fmu_that_goes_wrong_while_running_fails_the_run_by_name(stem, tmp_path, capsys):
+    """Faults that only show while stepping (an absurd force, axles that never reach the deck) fail
+    the run (exit 1, a failed summary.json) with a message naming the FMU instance, the variable and
+    the step; they are not an internal error, nor a complete passage with no response."""
+    from test_vehicle_fmu_example import expected_name
+
+    source = RUN_FAULTS / f"{stem}.py"
+    work = tmp_path / "build"
+    options = [a for a in readme_build_command()[2:] if a.startswith("--")]
+    subprocess.run([_tool("pythonfmu"), "build", "-f", str(source), "-d", str(work), *options], check=True,
+                   capture_output=True, timeout=300)
+    (fmu,) = work.glob("*.fmu")
+    vehicle = _toml_table({"fmu": str(fmu), "parameters": {}})
+    out = tmp_path / "out"
+    assert main(["run", str(_passage(tmp_path, vehicle, "iterative", stem)), "--out", str(out)]) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    message = summary["message"]
+    assert summary["status"] == "failed"
+    name = expected_name(source)
+    assert f"fmi2GetReal {name}" in message and "FMU instance '" in message and re.search(r"at step \d+", message)
+    assert "internal error" not in message and "internal error" not in capsys.readouterr().err
