@@ -54,7 +54,9 @@ class FolderLock:
 
     def __init__(self, folder: Path, option: str = "--out"):
         self.folder, self.option = Path(folder), option
-        self.path = self.folder.parent / f".{self.folder.name}.lock"
+        # one lock per real folder: OUT, OUT/runs/.. and a symbolic link to OUT take the same one
+        real = self.folder.resolve()
+        self.path = real.parent / f".{real.name}.lock"
         self.fd: int | None = None
 
     def __enter__(self) -> FolderLock:

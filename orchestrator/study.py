@@ -12,6 +12,7 @@ its result.
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import logging
 import os
@@ -195,6 +196,10 @@ def execute(scenario: Scenario | Mapping[str, Any], runs: list[dict], out: Path,
     """
     scenario = Scenario.of(scenario)
     store = out / "runs"
+    if store.is_symlink() or (store.exists() and not store.is_dir()):
+        raise ScenarioError("--out", str(out), f"a study folder whose runs/ is a folder of its own ({store} is "
+                                               f"{'a symbolic link' if store.is_symlink() else 'not a folder'}: "
+                                               "the runs would be written elsewhere)")
     store.mkdir(parents=True, exist_ok=True)
     done = {r["run_id"]: res for r in runs if (res := _stored(store, r["run_id"])) is not None}
     todo = [r for r in runs if r["run_id"] not in done]
@@ -245,9 +250,17 @@ def _compute(ex, task, scenario: Scenario, todo: list[dict], store: Path, fmu_di
             progress.update(rid in results)
 
 
+def result_digest(res: dict) -> str:
+    """SHA-256 of a stored run's content (every key but ``digest``): a stored run edited by hand, or
+    damaged, no longer matches and is computed again."""
+    body = json.dumps({k: v for k, v in res.items() if k != "digest"}, sort_keys=True)
+    return hashlib.sha256(body.encode()).hexdigest()
+
+
 def _succeeded(store: Path, spec: dict, res: dict) -> dict:
-    """Store a finished run; returns it as it reads back from its file."""
+    """Store a finished run (with its :func:`result_digest`); returns it as it reads back from its file."""
     res["groups"] = spec["groups"]
+    res["digest"] = result_digest(json.loads(json.dumps(res, sort_keys=True)))
     text = json.dumps(res, sort_keys=True)
     atomic_write_text(store / f"{spec['run_id']}.json", text)
     stale = store / f"{spec['run_id']}.failed.json"
@@ -281,6 +294,10 @@ def _stored(store: Path, rid: str) -> dict | None:
         return None
     if not _is_result(res, rid):
         log.warning("run %s: stored result %s is incomplete; computing it again", rid, path)
+        return None
+    if res.get("digest") != result_digest(res):
+        log.warning("run %s: stored result %s does not match its digest (edited or damaged); computing it again",
+                    rid, path)
         return None
     return res
 

@@ -284,3 +284,47 @@ def _cmdline(pid: int) -> bytes:
         return Path(f"/proc/{pid}/cmdline").read_bytes()
     except OSError:
         return b""
+
+
+# ----------------------------------------------------------------------------- the study folder
+def test_a_stored_run_edited_by_hand_is_computed_again(tmp_path, caplog):
+    out = tmp_path / "s"
+    assert main(["study", str(TINY), "--out", str(out), "--workers", "1"]) == 0
+    first = (out / "impact_factors.csv").read_bytes()
+    stored = sorted(p for p in (out / "runs").glob("*.json") if not p.name.endswith(".failed.json"))
+    res = json.loads(stored[0].read_text())
+    key = next(iter(res["results"]))
+    res["results"][key]["R_d"] *= 1000.0  # a tampered result, with its old digest
+    stored[0].write_text(json.dumps(res))
+    with caplog.at_level(logging.WARNING, logger="trainbridge"):
+        assert main(["study", str(TINY), "--out", str(out), "--workers", "1"]) == 0
+    assert "does not match its digest" in caplog.text
+    assert (out / "impact_factors.csv").read_bytes() == first  # recomputed: the tampered value did not reach it
+    assert json.loads(stored[0].read_text())["results"][key]["R_d"] == pytest.approx(res["results"][key]["R_d"] / 1000)
+
+
+def test_a_runs_folder_that_is_a_symbolic_link_is_refused(tmp_path, capsys):
+    out, elsewhere = tmp_path / "s", tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    out.mkdir()
+    (out / ".trainbridge").write_text("")
+    (out / "runs").symlink_to(elsewhere, target_is_directory=True)
+    assert main(["study", str(TINY), "--out", str(out), "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "runs/ is a folder of its own" in err and "symbolic link" in err and "Traceback" not in err
+    assert list(elsewhere.iterdir()) == []  # nothing was written through the link
+
+
+def test_one_folder_named_two_ways_takes_one_lock(tmp_path):
+    from trainbridge.orchestrator.outdir import FolderLock
+
+    out = tmp_path / "s"
+    (out / "runs").mkdir(parents=True)
+    (tmp_path / "alias").symlink_to(out, target_is_directory=True)
+    with FolderLock(out):
+        for other in (out / "runs" / "..", tmp_path / "alias"):
+            with pytest.raises(ScenarioError, match="locked"):
+                with FolderLock(other):
+                    pass
+    with FolderLock(tmp_path / "alias"):  # released: the other name takes it now
+        pass
