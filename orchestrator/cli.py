@@ -20,6 +20,13 @@ CONTACT_HELP = ("override [solver].contact: the wheels always on the rail (bilat
 REDUCTION_HELP = "override [bridge].reduction: the full FE model (none) or its modes up to the Eurocode cutoff (modal)"
 
 
+def _out_path(text: str) -> Path:
+    """An ``--out`` argument: a non-empty path (``Path("")`` would be the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"got {text!r}, expected the path of an output folder or file")
+    return Path(text)
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # argparse's own errors: same style, exit 2
         self.print_usage(sys.stderr)
@@ -42,24 +49,24 @@ def _parser() -> argparse.ArgumentParser:
     bsub = b.add_subparsers(dest="bridge_command", required=True, parser_class=_Parser)
     be = bsub.add_parser("export", help="write the bridge model and its dead-load state as JSON")
     be.add_argument("scenario")
-    be.add_argument("--out", required=True, type=Path, help="output JSON file")
+    be.add_argument("--out", required=True, type=_out_path, help="output JSON file")
 
     r = sub.add_parser("run", help="one train passage: histories, extremes, plots")
     r.add_argument("scenario")
     r.add_argument("--method", choices=METHODS, help="override [solver].method")
-    r.add_argument("--out", required=True, type=Path, help="output folder")
+    r.add_argument("--out", required=True, type=_out_path, help="output folder")
     r.add_argument("--reduction", choices=REDUCTIONS, help=REDUCTION_HELP)
     r.add_argument("--contact", choices=CONTACTS, help=CONTACT_HELP)
     r.add_argument("--allow-large", action="store_true", help=LARGE_HELP)
 
     c = sub.add_parser("compare", help="coupled solver vs iterative and explicit masters")
     c.add_argument("scenario")
-    c.add_argument("--out", required=True, type=Path)
+    c.add_argument("--out", required=True, type=_out_path)
     c.add_argument("--allow-large", action="store_true", help=LARGE_HELP)
 
     s = sub.add_parser("study", help="impact-factor study (the paper's section 5)")
     s.add_argument("scenario", help="study TOML file or shipped name (paper)")
-    s.add_argument("--out", required=True, type=Path)
+    s.add_argument("--out", required=True, type=_out_path)
     s.add_argument("--quick", action="store_true", help="coarse speed grid for a fast overview")
     s.add_argument("--workers", type=int, default=None, help="parallel processes (default: all cores)")
     s.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
@@ -71,7 +78,7 @@ def _parser() -> argparse.ArgumentParser:
     fsub = f.add_subparsers(dest="fmus_command", required=True, parser_class=_Parser)
     fb = fsub.add_parser("build", help="build the bridge and vehicle FMUs and system.ssp")
     fb.add_argument("scenario", nargs="?", default="paper")
-    fb.add_argument("--out", required=True, type=Path)
+    fb.add_argument("--out", required=True, type=_out_path)
     return p
 
 

@@ -83,6 +83,11 @@ def bridge_as_data(scenario: Scenario | Mapping[str, Any]) -> dict[str, Any]:
 
 def export_bridge(source: str, out: Path) -> int:
     """``trainbridge bridge export``: write the model as JSON (atomically)."""
+    out = Path(out)
+    if out.is_dir():
+        raise sc.ScenarioError("--out", str(out), "the path of a JSON file (this is a folder)")
+    if not out.parent.is_dir():
+        raise sc.ScenarioError("--out", str(out), "a file in an existing folder")
     scenario = sc.load(source)
     data = bridge_as_data(scenario)
     atomic_write_text(Path(out), json.dumps(data, indent=1))
@@ -183,6 +188,8 @@ def build_fmus(source: str, out: Path) -> int:
 
     from .fmu_system import scenario_system
 
+    if Path(out).exists() and not Path(out).is_dir():
+        raise sc.ScenarioError("--out", str(out), "a folder for the FMUs and the SSP (this is an existing file)")
     ssp = build_system(scenario_system(sc.load(source)), Path(out))
     fmus = sorted(p.name for p in Path(out).glob("*.fmu"))
     sys.stdout.write(f"wrote {ssp} and {len(fmus)} FMUs: {', '.join(fmus)}\n")

@@ -37,10 +37,20 @@ class ScenarioError(ValueError):
         shown = repr(value)
         if len(shown) > 80:
             shown = shown[:77] + "..."
-        super().__init__(f"scenario key '{path}': got {shown}, expected {expected}")
+        super().__init__(f"{_what(path)} '{path}': got {shown}, expected {expected}")
 
     def __reduce__(self):  # picklable, so a failure in a study worker reaches the parent intact
         return (type(self), (self.path, self.value, self.expected), self.__dict__)
+
+
+def _what(path: str) -> str:
+    """What a :class:`ScenarioError`'s ``path`` names: a command-line option (``--out``), the scenario
+    file argument (``<file>``) or a key of the scenario."""
+    if path.startswith("-"):
+        return "option"
+    if path.startswith("<") and path.endswith(">"):
+        return "argument"
+    return "scenario key"
 
 
 def rebuild_exception(cls: type, args: tuple, state: dict) -> BaseException:

@@ -3,8 +3,9 @@
 A run's folder (``trainbridge run --out DIR``) is built in a staging folder beside it and swapped
 in at the end, so ``DIR`` holds the files of one run: never a new ``history.csv`` beside an old
 ``summary.json``, never the stale plot of an earlier run. A lock file beside the folder
-(``.DIR.lock``, ``flock``) keeps two runs from writing into one folder at once; a study's folder
-takes the same lock and is resumed in place (its per-run files are each written atomically).
+(``.DIR.lock``, ``flock``, removed when released) keeps two runs from writing into one folder at
+once; a study's folder takes the same lock and is resumed in place (its per-run files are each
+written atomically).
 """
 from __future__ import annotations
 
@@ -26,6 +27,10 @@ MARKER = ".trainbridge"
 _OURS = ("summary.json", "impact_factors.csv", "runs", "report.md")
 
 
+#: Longest folder path accepted (bytes; leaves room under the system's PATH_MAX for the run's files).
+_PATH_MAX = 3800
+
+
 def check_out(path: Path | str, option: str = "--out") -> Path:
     """``path`` as an output folder, or a ScenarioError before any computation.
 
@@ -37,6 +42,14 @@ def check_out(path: Path | str, option: str = "--out") -> Path:
     if not text.strip():
         raise ScenarioError(option, text, "the path of an output folder")
     p = Path(path)
+    try:
+        real, here = p.resolve(), Path.cwd().resolve()
+    except (OSError, RuntimeError) as exc:  # a symlink loop, a path too long for the system
+        raise ScenarioError(option, text, f"a usable folder path ({exc})") from None
+    if real == here or real in here.parents:  # the folder is replaced as a whole at the end
+        raise ScenarioError(option, text, "a folder other than the current folder or one that contains it")
+    if len(str(real).encode()) > _PATH_MAX:
+        raise ScenarioError(option, text, f"a folder path of at most {_PATH_MAX} bytes")
     if p.exists() and not p.is_dir():
         raise ScenarioError(option, text, "a folder path (this is an existing file)")
     if p.is_dir():
@@ -61,22 +74,45 @@ class FolderLock:
 
     def __enter__(self) -> FolderLock:
         self.folder.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            os.close(fd)
-            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
-                raise ScenarioError(self.option, str(self.folder),
-                                    "a folder no other trainbridge run is writing now (it is locked)") from None
-            raise
-        self.fd = fd
-        return self
+        for _ in range(_LOCK_ATTEMPTS):
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                os.close(fd)
+                if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
+                    raise ScenarioError(self.option, str(self.folder),
+                                        "a folder no other trainbridge run is writing now (it is locked)") from None
+                raise
+            if _same_file(fd, self.path):
+                self.fd = fd
+                return self
+            os.close(fd)  # its holder removed that file on release: lock the current one
+        raise ScenarioError(self.option, str(self.folder), "a folder whose lock can be taken (it keeps changing)")
 
     def __exit__(self, *exc) -> None:
         if self.fd is not None:
-            os.close(self.fd)  # releases the lock; the file stays for the next run to lock
+            # removed while still held, so that no lock file is left beside the folder; a process that
+            # opened it meanwhile finds it removed once it holds it (_same_file) and takes a new one
+            try:
+                os.unlink(self.path)
+            except OSError:
+                pass
+            os.close(self.fd)
             self.fd = None
+
+
+#: Tries to lock a lock file that its previous holder removes meanwhile.
+_LOCK_ATTEMPTS = 20
+
+
+def _same_file(fd: int, path: Path) -> bool:
+    """Whether the open file ``fd`` is still the file at ``path``."""
+    try:
+        a, b = os.fstat(fd), os.stat(path)
+    except OSError:
+        return False
+    return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
 
 
 class StagedFolder:

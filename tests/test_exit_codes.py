@@ -95,3 +95,43 @@ def test_bad_input_still_exits_2_with_its_message(tmp_path, capsys):
     assert capsys.readouterr().err == ("trainbridge: error: scenario key 'train.speed_kmh': got -5.0, "
                                        "expected a number in (0, 500] (km/h)\n")
     assert not out.exists()
+
+
+DT_ZERO = Path(__file__).parent / "data" / "bad" / "dt_zero.toml"  # a valid beam scenario but for its dt
+
+
+@pytest.mark.parametrize("args, option, expected", [
+    (["run", "paper", "--out", "."], "--out", "other than the current folder"),
+    (["run", "paper", "--out", ".."], "--out", "other than the current folder"),
+    (["run", "paper", "--out", ""], "--out", "the path of an output folder"),
+    (["run", "paper", "--out", "x" * 300], "--out", "at most 200 bytes"),
+    (["run", "paper", "--out", "/".join(["d" * 150] * 30)], "--out", "of at most 3800 bytes"),
+    (["fmus", "build", "paper", "--out", "a_file"], "--out", "this is an existing file"),
+    (["bridge", "export", "paper", "--out", "a_folder"], "--out", "this is a folder"),
+    (["bridge", "export", "paper", "--out", "missing/bridge.json"], "--out", "a file in an existing folder"),
+])
+def test_bad_output_paths_exit_2_naming_the_option_and_leave_nothing(args, option, expected, tmp_path, monkeypatch,
+                                                                     capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a_file").write_text("mine")
+    (tmp_path / "a_folder").mkdir()
+    before = sorted(p.name for p in tmp_path.iterdir())
+    try:
+        code = main(args)
+    except SystemExit as exc:  # argparse's own refusals exit from the parser
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert option in err and expected in err and "Traceback" not in err and "scenario key" not in err, err
+    assert err.strip().count("\n") <= 1, err  # one message (argparse adds its usage line)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # no lock file, no staging folder
+    assert (tmp_path / "a_file").read_text() == "mine"
+
+
+def test_no_lock_file_is_left_beside_an_output_folder(tmp_path, capsys):
+    """A run takes a lock beside its folder (.NAME.lock) and removes it; a refused one leaves none."""
+    assert main(["run", str(DT_ZERO), "--out", str(tmp_path / "refused")]) == 2  # dt = 0
+    good = tmp_path / "beam.toml"
+    good.write_text(DT_ZERO.read_text().replace("dt = 0.0", "dt = 0.01"))
+    assert main(["run", str(good), "--out", str(tmp_path / "ran")]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["beam.toml", "ran"]

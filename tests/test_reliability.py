@@ -82,7 +82,7 @@ def test_bad_out_is_refused_before_the_scenario_is_read(tmp_path, capsys, case, 
         (out / "thesis.tex").write_text("mine")
     assert main(["run", str(write(tmp_path)), "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("trainbridge: error: scenario key '--out'") and err.count("\n") == 1, err
+    assert err.startswith("trainbridge: error: option '--out'") and err.count("\n") == 1, err
     if case == "foreign_folder":
         assert sorted(p.name for p in out.iterdir()) == ["thesis.tex"]
 
