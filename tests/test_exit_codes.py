@@ -123,7 +123,7 @@ def test_bad_output_paths_exit_2_naming_the_option_and_leave_nothing(args, optio
     assert code == 2
     err = capsys.readouterr().err
     assert option in err and expected in err and "Traceback" not in err and "scenario key" not in err, err
-    assert err.strip().count("\n") <= 1, err  # one message (argparse adds its usage line)
+    assert [ln for ln in err.splitlines() if ln.startswith("trainbridge: error:")] == [err.splitlines()[-1]], err
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # no lock file, no staging folder
     assert (tmp_path / "a_file").read_text() == "mine"
 
