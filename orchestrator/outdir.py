@@ -42,6 +42,8 @@ def check_out(path: Path | str, option: str = "--out") -> Path:
     if not text.strip():
         raise ScenarioError(option, text, "the path of an output folder")
     p = Path(path)
+    if len(p.name.encode()) > 200:
+        raise ScenarioError(option, text, "a folder name of at most 200 bytes")
     try:
         real, here = p.resolve(), Path.cwd().resolve()
     except (OSError, RuntimeError) as exc:  # a symlink loop, a path too long for the system
@@ -50,15 +52,18 @@ def check_out(path: Path | str, option: str = "--out") -> Path:
         raise ScenarioError(option, text, "a folder other than the current folder or one that contains it")
     if len(str(real).encode()) > _PATH_MAX:
         raise ScenarioError(option, text, f"a folder path of at most {_PATH_MAX} bytes")
-    if p.exists() and not p.is_dir():
+    try:
+        is_file, entries = p.exists() and not p.is_dir(), None
+        if p.is_dir():
+            entries = [e.name for e in p.iterdir() if not e.name.startswith(".part")]
+    except OSError as exc:  # a part of the path too long, a folder that cannot be listed
+        raise ScenarioError(option, text, f"a usable folder path ({exc.strerror})") from None
+    if is_file:
         raise ScenarioError(option, text, "a folder path (this is an existing file)")
-    if p.is_dir():
-        entries = [e.name for e in p.iterdir() if not e.name.startswith(".part")]
+    if entries is not None:
         if entries and MARKER not in entries and not any(name in entries for name in _OURS):
             raise ScenarioError(option, text, "a new or empty folder, or one trainbridge wrote (this one holds "
                                               "other files, which would be mixed with the results)")
-    if len(p.name.encode()) > 200:
-        raise ScenarioError(option, text, "a folder name of at most 200 bytes")
     return p
 
 

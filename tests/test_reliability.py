@@ -71,7 +71,7 @@ def assert_consistent(folder: Path) -> dict:
 def test_bad_out_is_refused_before_the_scenario_is_read(tmp_path, capsys, case, monkeypatch):
     import trainbridge.orchestrator.scenario as scenario_module
 
-    monkeypatch.setattr(scenario_module, "load", lambda *a: pytest.fail("the scenario was read"))
+    monkeypatch.setattr(scenario_module, "load", lambda *a, **k: pytest.fail("the scenario was read"))
     out = tmp_path / "out"
     if case == "existing_file":
         out.write_text("mine")
@@ -80,6 +80,14 @@ def test_bad_out_is_refused_before_the_scenario_is_read(tmp_path, capsys, case, 
     else:
         out.mkdir()
         (out / "thesis.tex").write_text("mine")
+    if case == "empty":  # refused by the command line's parser, with its usage line
+        with pytest.raises(SystemExit) as exc:
+            main(["run", str(write(tmp_path)), "--out", str(out)])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert err.splitlines()[-1] == "trainbridge: error: argument --out: got '', expected the path of an output " \
+                                       "folder or file", err
+        return
     assert main(["run", str(write(tmp_path)), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("trainbridge: error: option '--out'") and err.count("\n") == 1, err
@@ -422,6 +430,7 @@ def test_history_every_bounds_the_history_and_keeps_the_results(tmp_path, method
     full, thin = (json.loads((outs[k] / "summary.json").read_text()) for k in (1, 7))
     for s in (full, thin):
         s.pop("wall_time_s"), s.pop("scenario")
+        assert s.pop("timing")["steps"] == s["steps"]  # times differ from run to run; the step count does not
     assert full == thin
     full_rows, thin_rows = ((outs[k] / "history.csv").read_text().splitlines() for k in (1, 7))
     assert thin_rows[0] == full_rows[0] and thin_rows[1:] == full_rows[1:][::7] and len(thin_rows) > 10
