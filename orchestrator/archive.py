@@ -15,6 +15,7 @@ import stat
 import tempfile
 import threading
 import zipfile
+import zlib
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
@@ -83,6 +84,7 @@ def _unpack(fmu: Path, target: Path, max_bytes: int, max_entries: int, total_of:
             dest = (root / p).resolve()
             if root not in dest.parents and dest != root:
                 raise UnsafeArchiveError(f"FMU '{fmu}' has an entry that escapes its folder: {name!r}")
+        _check_file_folder_clash(fmu, infos)
         written = 0
         for info in infos:
             dest = root / PurePosixPath(info.filename.replace("\\", "/"))
@@ -90,14 +92,27 @@ def _unpack(fmu: Path, target: Path, max_bytes: int, max_entries: int, total_of:
                 dest.mkdir(parents=True, exist_ok=True)
                 continue
             dest.parent.mkdir(parents=True, exist_ok=True)
-            with zf.open(info) as src, open(dest, "wb") as out:
-                while chunk := src.read(1 << 20):
-                    written += len(chunk)
-                    if written > max_bytes:  # the declared sizes lied
-                        raise UnsafeArchiveError(f"FMU '{fmu}' unpacks to more than "
-                                                 + _limit_text(max_bytes, total_of))
-                    out.write(chunk)
+            try:
+                with zf.open(info) as src, open(dest, "wb") as out:
+                    while chunk := src.read(1 << 20):
+                        written += len(chunk)
+                        if written > max_bytes:  # the declared sizes lied
+                            raise UnsafeArchiveError(f"FMU '{fmu}' unpacks to more than "
+                                                     + _limit_text(max_bytes, total_of))
+                        out.write(chunk)
+            except (zipfile.BadZipFile, EOFError, zlib.error) as exc:  # a stated size or CRC that lies, a cut stream
+                raise UnsafeArchiveError(f"FMU '{fmu}' has a damaged entry {info.filename!r} ({exc})") from None
     return written
+
+
+def _check_file_folder_clash(fmu: Path, infos: list[zipfile.ZipInfo]) -> None:
+    """Refuse an archive in which one name is both a file and a folder (``a`` and ``a/b``)."""
+    files = {PurePosixPath(i.filename.replace("\\", "/")) for i in infos if not i.is_dir()}
+    for info in infos:
+        for parent in PurePosixPath(info.filename.replace("\\", "/")).parents:
+            if parent in files:
+                raise UnsafeArchiveError(f"FMU '{fmu}' has {str(parent)!r} both as a file and as a folder "
+                                         f"(of {info.filename!r})")
 
 
 def safe_extract(fmu: Path, target: Path, max_bytes: int = MAX_UNPACKED_BYTES, max_entries: int = MAX_ENTRIES) -> Path:

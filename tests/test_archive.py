@@ -99,3 +99,23 @@ def test_unpack_folders_of_dead_processes_are_removed_and_live_ones_kept(tmp_pat
         (folder / "x").mkdir(parents=True)
     assert remove_orphans(tmp_path) == [orphan]
     assert not orphan.exists() and live.is_dir() and other.is_dir()
+
+
+def test_an_entry_whose_content_does_not_match_its_header_is_rejected(tmp_path):
+    """A stated size or CRC that lies (a hand-made or damaged archive) is the archive's fault, by name."""
+    payload = b"0123456789" * 100
+    f = make_zip(tmp_path / "damaged.fmu", [("modelDescription.xml", "<x/>"), ("resources/data.bin", payload)])
+    raw = bytearray(f.read_bytes())
+    at = raw.index(payload)
+    raw[at + 500] ^= 0xFF  # stored, not deflated: the content changes and its CRC-32 no longer matches
+    f.write_bytes(bytes(raw))
+    with pytest.raises(UnsafeArchiveError, match=r"damaged entry 'resources/data.bin'"):
+        safe_extract(f, tmp_path / "out")
+
+
+def test_a_name_that_is_both_a_file_and_a_folder_is_rejected(tmp_path):
+    f = make_zip(tmp_path / "clash.fmu", [("modelDescription.xml", "<x/>"), ("resources/a", "file"),
+                                          ("resources/a/b.txt", "in a folder of the same name")])
+    with pytest.raises(UnsafeArchiveError, match="'resources/a' both as a file and as a folder"):
+        safe_extract(f, tmp_path / "out")
+    assert not (tmp_path / "out" / "resources").exists()  # refused before anything is written
