@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 from pathlib import Path
 
@@ -102,8 +103,26 @@ def _dispatch(args: argparse.Namespace) -> int:
     raise AssertionError(args.command)
 
 
+def _interrupt_once(signum, frame) -> None:
+    """SIGINT: interrupt once; the cleanup that follows (stopping a study's workers) is not
+    interrupted again by a second Ctrl-C."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``trainbridge`` console script."""
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is signal.default_int_handler:  # not when a host program set its own
+        signal.signal(signal.SIGINT, _interrupt_once)
+    try:
+        return _main(argv)
+    finally:  # a caller in this process (a test, a notebook) keeps its own handling of Ctrl-C
+        if previous is signal.default_int_handler:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _main(argv: list[str] | None) -> int:
     verbose = 0
     try:  # Ctrl-C while the heavy modules load is an interruption too, not a traceback
         args = _parser().parse_args(argv)

@@ -45,6 +45,22 @@ def blas_threads_for_children():
                 os.environ.pop(v, None)
 
 
+@contextlib.contextmanager
+def _interrupts_held():
+    """SIGINT held back in this thread while a worker is started: the worker inherits the mask and
+    starts with Ctrl-C blocked (its initializer then ignores it, see
+    :func:`~.workers.one_blas_thread`), so an interruption reaches this process alone, once,
+    instead of printing a traceback from every worker that was starting."""
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 class LocalProcesses:
     """Processes on this machine (not threads: FMUs and numpy loops share one GIL).
 
@@ -79,7 +95,7 @@ class LocalProcesses:
     def submit(self, fn, *args) -> Future:
         """Start ``fn(*args)`` in an idle worker (at most :attr:`capacity` at a time)."""
         pool = self._idle.pop() or self._new_pool()
-        with blas_threads_for_children():  # a worker is spawned here, on its first task
+        with blas_threads_for_children(), _interrupts_held():  # a worker is spawned here, on its first task
             try:
                 fut = pool.submit(fn, *args)
             except BrokenProcessPool:  # its idle worker died meanwhile: take a fresh one
@@ -106,9 +122,17 @@ class LocalProcesses:
         return worker_death(exc, processes)
 
     def close(self):
-        for pool in self._idle + [p for p, _ in self._busy.values()]:
+        """Stop the workers; a worker still computing (the study was interrupted or failed) is
+        terminated: its run was not stored and is computed again on resume."""
+        for pool, processes in self._busy.values():
+            for proc in processes:
+                if proc.is_alive():
+                    proc.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
+        for pool in self._idle:
             if pool is not None:
                 pool.shutdown(cancel_futures=True)
+        self._busy.clear()
 
 
 def worker_death(exc: BrokenProcessPool, processes: list) -> str:

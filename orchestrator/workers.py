@@ -31,6 +31,11 @@ def one_blas_thread(parent_pid: int | None = None) -> None:
     """
     for var in BLAS_THREAD_VARIABLES:
         os.environ.setdefault(var, "1")
+    # Ctrl-C is the study's to handle (it stops its workers): a worker ignores it, then lets it be
+    # delivered (it was started with SIGINT blocked, see executors._interrupts_held)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     if parent_pid is not None:
         die_with_parent(parent_pid)
 

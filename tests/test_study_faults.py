@@ -328,3 +328,34 @@ def test_one_folder_named_two_ways_takes_one_lock(tmp_path):
                     pass
     with FolderLock(tmp_path / "alias"):  # released: the other name takes it now
         pass
+
+
+@pytest.mark.parametrize("after_s", [0.5, 2.0, 5.0])
+def test_ctrl_c_at_any_moment_of_a_study_is_one_line_and_no_traceback(tmp_path, after_s):
+    """SIGINT to the study's process group (as a terminal's Ctrl-C) while it imports, while its
+    workers start and while they compute: one 'interrupted' line, exit 130, no traceback from the
+    study or its workers, and no worker left running."""
+    out = tmp_path / "s"
+    proc = subprocess.Popen([sys.executable, "-m", "trainbridge.orchestrator.cli", "study", str(DATA / "slow_study.toml"),
+                             "--out", str(out), "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True, text=True)
+    time.sleep(after_s)
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+    try:
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    if proc.returncode == 0:
+        pytest.skip("the study finished before the interruption")
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    # 130, or killed by SIGINT itself (Python's own exit when the interruption came during its
+    # shutdown): a shell shows 130 for both
+    assert proc.returncode in (130, -signal.SIGINT) and err.rstrip().splitlines()[-1] == "trainbridge: interrupted", err
+    deadline = time.time() + 15  # the workers are terminated: they end within moments
+    while (alive := subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True).stdout.split()):
+        if time.time() > deadline:
+            break
+        time.sleep(0.2)
+    assert alive == [], f"processes of the study still running: {alive}"
