@@ -302,11 +302,20 @@ def _compiled() -> bytes | None:
         return lib.read_bytes()
 
 
+def _other_platform(name: str) -> bool:
+    """Whether an archive entry is a binary of a platform other than those of :data:`PLATFORMS`."""
+    parts = name.split("/")
+    return len(parts) > 2 and parts[0] == "binaries" and parts[1] not in PLATFORMS
+
+
 def install(fmu: Path) -> bool:
     """Put the front library into ``fmu`` (rewritten in place); True if it was installed.
 
     ``binaries/linux64/<id>.so`` (PythonFMU's library) becomes ``binaries/linux64/`` +
-    :data:`INNER_NAME` and the front library takes its name. Other platforms are left as they are.
+    :data:`INNER_NAME` and the front library takes its name. The libraries PythonFMU ships for
+    other platforms (``binaries/win64``, ...) are removed: they lack the front library (an invalid
+    call would return fmi2OK there) and the FMU's Python environment is this machine's, so the FMU
+    claims only the platform it works on.
     """
     front = _compiled()
     if front is None:
@@ -327,7 +336,7 @@ def install(fmu: Path) -> bool:
             if info.filename == lib:
                 zf.writestr(inner, data)
                 zf.writestr(lib, front)
-            else:
+            elif not _other_platform(info.filename):
                 zf.writestr(info, data)
     tmp.replace(fmu)
     return True

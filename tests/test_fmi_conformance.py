@@ -77,6 +77,16 @@ def test_every_fmu_passes_fmpy_validation(built, fmu_problems):
         assert fmu_problems(fmu) == [], name
 
 
+def test_every_fmu_claims_only_the_platform_it_works_on(built):
+    """Only binaries/linux64 (with the front library): PythonFMU's win64 DLL lacks it, and the FMU's
+    Python environment is the building machine's."""
+    import zipfile
+
+    for name, fmu in built.fmus.items():
+        platforms = {n.split("/")[1] for n in zipfile.ZipFile(fmu).namelist() if n.startswith("binaries/") and n.count("/") > 1}
+        assert platforms == {"linux64"}, name
+
+
 def test_every_fmu_passes_fmutool_check(built):
     """``fmutool -check``: exit status 0 and no ERROR line (a failed check exits 7 with ERROR lines)."""
     pytest.importorskip("fmu_manipulation_toolbox")
