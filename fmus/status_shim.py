@@ -52,6 +52,8 @@ FAST_FUNCTION = "tb_fmi2_fast_buffers"
 FAST_READ, FAST_WRITE = 1, 2
 #: Platform folders (FMI 2.0 names) the front library is compiled for.
 PLATFORMS = ("linux64",)
+#: How :func:`install` lays out the FMU's binaries (part of the build key: 2, other platforms removed).
+PACKAGING = 2
 
 # Signatures of the forwarded functions: (return type, name, parameter list, argument names).
 # FMI 2.0 types spelled out: component and states are pointers, Boolean and enums are int,

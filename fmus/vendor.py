@@ -219,7 +219,7 @@ def build_fmu(module: str, class_name: str, out: Path, stem: str, config: dict[s
     names = vendored_names(module, h)
     front = {"function": status_shim.FLAG_FUNCTION, "fast": status_shim.FAST_FUNCTION,
              "fast_flags": [status_shim.FAST_READ, status_shim.FAST_WRITE], "platforms": list(status_shim.PLATFORMS),
-             "source": status_shim.source_hash()}
+             "source": status_shim.source_hash(), "packaging": status_shim.PACKAGING}
     manifest = {"code_hash": h, "version": _version(), "class": class_name, "front": front,
                 "native_loader": native.NATIVE_LOADER_VERSION, **names, **config}
     key = hashlib.sha256(json.dumps(manifest, sort_keys=True).encode())
