@@ -50,7 +50,7 @@ log = logging.getLogger(__name__)
 #: File name of the shim in the FMU's ``binaries/linux64/`` folder.
 SHIM_NAME = "libtrainbridge_pyhost.so"
 #: Changes whenever the shim or the way it is linked changes (for build keys).
-NATIVE_LOADER_VERSION = 1
+NATIVE_LOADER_VERSION = 2
 # In the dynamic string table of a library that embeds Python (names are NUL-separated).
 _PY_SYMBOL = b"\0Py_Initialize\0"
 
@@ -73,9 +73,10 @@ static void tb_name_interpreter(void *py)
     tb_decode_t decode = (tb_decode_t)dlsym(py, "Py_DecodeLocale");
     tb_set_t set_name = (tb_set_t)dlsym(py, "Py_SetProgramName");
     if (access(TB_PROGRAM, X_OK) != 0) {
-        fprintf(stderr, "trainbridge FMU: the Python it was built with (%s) is missing; "
-                        "set PYTHONHOME to a Python " TB_PY_VERSION " installation with numpy and scipy\n",
-                TB_PROGRAM);
+        if (getenv("PYTHONHOME") == NULL) /* a PYTHONHOME set by the user is their choice: say nothing */
+            fprintf(stderr, "trainbridge FMU: the Python it was built with (%s) is missing; "
+                            "set PYTHONHOME to a Python " TB_PY_VERSION " installation with numpy and scipy\n",
+                    TB_PROGRAM);
         return;
     }
     if (decode && set_name) {
