@@ -103,7 +103,7 @@ def _dispatch(args: argparse.Namespace) -> int:
     raise AssertionError(args.command)
 
 
-def _interrupt_once(signum, frame) -> None:
+def _interrupt_once(_signum, _frame) -> None:
     """SIGINT: interrupt once; the cleanup that follows (stopping a study's workers) is not
     interrupted again by a second Ctrl-C."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from . import isolation
 from .archive import UNPACKED, UnpackLease
 from .errors import FMUError, RunFailed
 from .fmu_checks import (
@@ -205,6 +206,7 @@ class FmpySlave:
 
     def __init__(self, name: str, fmu: CheckedFMU, parameters: dict[str, Any]):
         self.name = name
+        self._beacon_name = name.encode("utf-8")[: isolation.NAME_BYTES - 1]  # for the watchdog's messages
         self._failed_start: str | None = None  # "fatal" or "error" if start() failed: what close() may still call
         self.checked = fmu
         self.md = fmu.md
@@ -279,6 +281,8 @@ class FmpySlave:
 
     def start(self, t0: float) -> None:
         """Load the library, instantiate, set parameters, initialise at ``t0`` (s)."""
+        if isolation.BEACON is not None:
+            isolation.BEACON.calling(self._beacon_name)
         self._load()
         try:
             self.fmu.instantiate(loggingOn=False)
@@ -328,6 +332,8 @@ class FmpySlave:
 
     def do_step(self, t: float, h: float, step: int) -> None:
         self._dirty = True
+        if isolation.BEACON is not None:  # a watched run: say whose doStep may not return
+            isolation.BEACON.calling(self._beacon_name)
         try:
             status = (self._step(self._component, t, h, 0) if self._step is not None
                       else self.fmu.doStep(t, h, noSetFMUStatePriorToCurrentPoint=False))

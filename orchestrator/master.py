@@ -47,6 +47,7 @@ from trainbridge.fmus.interface import (
 )
 from trainbridge.models.contact.laws import ContactEventRecorder
 
+from . import isolation
 from .coupling import CouplingConfig, CouplingEngine, extrapolate
 from .errors import FMUError, RunFailed
 from .fmpy_slave import FmpyLoader
@@ -457,6 +458,9 @@ class Master:
         done = 0  # steps completed
         deck = self.options.deck
         reached = np.zeros(K, dtype=bool)  # the slots whose axle was on the deck at some step
+        beacon = isolation.BEACON  # a watched run (orchestrator/isolation.py): report each step done
+        if beacon is not None:
+            beacon.step(0, 0.0)  # set up: the step limit applies from here
         try:
             for k in range(n_steps):
                 t = k * h
@@ -478,6 +482,8 @@ class Master:
                 block.put(resp, Fc, ex.xv[:K], ex.airborne)
                 if progress is not None and k % 500 == 0:
                     progress(k, n_steps)
+                if beacon is not None:
+                    beacon.step(k + 1, t + h)
                 done = k + 1
         except RunFailed as exc:  # keep what was computed, for the run's output folder
             block.flush()

@@ -37,6 +37,7 @@ from .factory import (
     train_of,
 )
 from .io import atomic_write_text
+from .isolation import run_watched
 from .outdir import StagedFolder
 from .progress import RunProgress
 from .report.figures import plain_text
@@ -95,6 +96,21 @@ def simulate(scenario: Scenario | Mapping[str, Any], method: str | None = None, 
         return _logged(solve_coupled(bridge, models.train, irr, models.passage, responses, opts, progress=progress))
     except SolverDivergedError as exc:
         raise RunFailed(str(exc)) from None
+
+
+def has_user_fmus(scenario: Scenario) -> bool:
+    """Whether a run's FMUs include a user's (a vehicle FMU in the train, or ``[fmus] vehicles``)."""
+    from .train_schema import is_fmu_vehicle
+
+    vehicles = scenario.train.vehicles if scenario.train is not None and scenario.train.vehicles else ()
+    return bool(scenario.fmus.vehicles.items) or any(is_fmu_vehicle(v.as_dict()) for v in vehicles)
+
+
+def watched_simulation(scenario: Scenario, method: str, fmu_dir: Path | None, record_every: int,
+                       models: RunModels) -> PassageResult:
+    """:func:`simulate` in the watched child process of :func:`~.isolation.run_watched` (no progress
+    bar: it would be the child's)."""
+    return simulate(scenario, method, fmu_dir=fmu_dir, record_every=record_every, models=models)
 
 
 def _logged(result: PassageResult) -> PassageResult:
@@ -255,8 +271,14 @@ def run_scenario(scenario: Scenario | Mapping[str, Any], out: Path, method: str 
             with warnings.catch_warnings():  # divergence is detected and reported as such
                 warnings.simplefilter("ignore", RuntimeWarning)
                 t_solve = time.perf_counter()
-                history = simulate(s, method, progress=progress, fmu_dir=fmu_dir,
-                                   record_every=s.output.history_every, models=models)
+                if method != "coupled" and has_user_fmus(s):  # foreign code: in a child process, watched
+                    log.info("run: the FMUs run in a child process under a watchdog (%g s a step at most)",
+                             s.fmus.step_timeout_s)
+                    history = run_watched(watched_simulation, (s, method, fmu_dir, s.output.history_every, models),
+                                          s.fmus.step_timeout_s)
+                else:
+                    history = simulate(s, method, progress=progress, fmu_dir=fmu_dir,
+                                       record_every=s.output.history_every, models=models)
                 elapsed = time.perf_counter() - t_solve
         except ScenarioError:
             raise

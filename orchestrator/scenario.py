@@ -314,8 +314,12 @@ def _fmus(t: Table, base_dir: Path | None) -> dict:
                 raise ScenarioError(f"{t.path}.parameters.{inst}.{name}", value, "a finite number, boolean or string")
         extra[inst] = dict(table)
     slots = t.integer("slots", None, low=1, high=10000)
+    timeout = t.number("step_timeout_s", 60.0, low=0, high=86400, low_open=True, unit="s")
     t.done()
-    return {"vehicles": out, "parameters": extra, "slots": slots}
+    out_d = {"vehicles": out, "parameters": extra, "slots": slots}
+    if timeout != 60.0:
+        out_d["step_timeout_s"] = timeout
+    return out_d
 
 
 def _check_user_fmus(scenario: dict) -> None:

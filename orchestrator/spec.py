@@ -170,6 +170,7 @@ class FmuSpec:
     vehicles: Entries = field(default_factory=Entries)
     parameters: Entries = field(default_factory=Entries)
     slots: int | None = None
+    step_timeout_s: float = 60.0
 
 
 @dataclass(frozen=True)
@@ -244,7 +245,8 @@ class Scenario:
         output = OutputSpec(points=tuple(PointSpec(p["name"], p["x"]) for p in out["points"]),
                             cables=_frozen(out["cables"]), history_every=out["history_every"], plot=out["plot"])
         f = data.get("fmus") or {}  # a scenario edited by hand may leave out [fmus]
-        fmus = FmuSpec(Entries.of(f.get("vehicles") or {}), Entries.of(f.get("parameters") or {}), f.get("slots"))
+        fmus = FmuSpec(Entries.of(f.get("vehicles") or {}), Entries.of(f.get("parameters") or {}), f.get("slots"),
+                       float(f.get("step_timeout_s", FmuSpec.step_timeout_s)))
         return cls(name=data["name"], gravity=data["gravity"], bridge=bridge, track=Entries.of(data["track"]),
                    solver=solver, output=output, fmus=fmus, train=_train_of(data.get("train")),
                    study=_study_of(data.get("study")), trains=Entries.of(data.get("trains") or {}))
@@ -286,6 +288,8 @@ class Scenario:
                          "history_every": o.history_every, "plot": o.plot}
         out["fmus"] = {"vehicles": self.fmus.vehicles.as_dict(), "parameters": self.fmus.parameters.as_dict(),
                        "slots": self.fmus.slots}
+        if self.fmus.step_timeout_s != FmuSpec.step_timeout_s:  # scenarios (and run ids) without it stay as they were
+            out["fmus"]["step_timeout_s"] = self.fmus.step_timeout_s
         if self.study is not None:
             out["study"] = _study_dict(self.study)
         if self.trains.items:  # scenarios without user trains (and their run ids) stay as they were

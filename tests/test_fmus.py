@@ -743,8 +743,9 @@ def test_bridge_fmu_matches_bridge_stepper(built, open_fmu, m_w):
         F = np.array([6e4, 4e4, 2e4 * np.sin(20 * t1), 5e4])
         f.set(f.names("x", slots) + f.names("v", slots) + f.names("F", slots), np.concatenate([x, v, F]))
         f.step(k * H)
-        # the FMU's path: the step's affine map of F, then the full-length state from F_c
-        hist = op.history(u_map)
+        # the FMU's path: the step's affine map of F, then the full-length state from F_c (the history
+        # as the FMU makes it: compiled where numba is, to rounding the operator's own)
+        hist = stepper.history(u_map)
         A, b = stepper.wheel_map(hist, x, v, m_w)
         y = A @ F + b
         ref_kin, ref_Fc = np.split(y, 4)[:3], y[12:]

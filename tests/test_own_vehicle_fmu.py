@@ -254,3 +254,28 @@ def test_a_vehicle_fmu_that_goes_wrong_while_running_fails_the_run_by_name(stem,
     name = expected_name(source)
     assert f"fmi2GetReal {name}" in message and "FMU instance '" in message and re.search(r"at step \d+", message)
     assert "internal error" not in message and "internal error" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("stem, how", [("hangs", "no step completed for 5 s"),
+                                       ("exits", "exited with code 0 without a result"),
+                                       ("crashes", "was killed by signal SIGSEGV")])
+def test_a_vehicle_fmu_that_hangs_exits_or_crashes_fails_the_run(stem, how, tmp_path, capsys):
+    """A user's FMU runs in a watched child process: a doStep that does not return is stopped by the
+    watchdog ([fmus] step_timeout_s), an exit or a crash inside it is a failure, never exit 0; the
+    run's folder gets a failed summary.json naming the step and the FMU instance."""
+    source = RUN_FAULTS / f"{stem}.py"
+    work = tmp_path / "build"
+    options = [a for a in readme_build_command()[2:] if a.startswith("--")]
+    subprocess.run([_tool("pythonfmu"), "build", "-f", str(source), "-d", str(work), *options], check=True,
+                   capture_output=True, timeout=300)
+    (fmu,) = work.glob("*.fmu")
+    path = _passage(tmp_path, _toml_table({"fmu": str(fmu), "parameters": {}}), "iterative", stem)
+    path.write_text(path.read_text() + "\n[fmus]\nstep_timeout_s = 5.0\n")
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed"
+    message = summary["message"]
+    assert how in message and re.search(r"step \d+ \(t = ", message), message
+    assert "FMU instance '" in message, message
+    assert "internal error" not in capsys.readouterr().err
