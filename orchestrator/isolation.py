@@ -110,6 +110,12 @@ def _ended(proc, beacon: Beacon) -> RunFailed:
     return RunFailed(f"the co-simulation process {how} {where}{who}: an FMU ended or crashed the process")
 
 
+def can_watch() -> bool:
+    """Whether this process may start the watched child (a daemonic process, e.g. a Dask worker's,
+    may not have children)."""
+    return not mp.current_process().daemon
+
+
 def run_watched(fn: Callable, args: tuple, step_limit_s: float) -> Any:
     """``fn(*args)`` in a child process under the watchdog; its result, or its exception raised here.
 

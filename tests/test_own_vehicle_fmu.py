@@ -279,3 +279,20 @@ def test_a_vehicle_fmu_that_hangs_exits_or_crashes_fails_the_run(stem, how, tmp_
     assert how in message and re.search(r"step \d+ \(t = ", message), message
     assert "FMU instance '" in message, message
     assert "internal error" not in capsys.readouterr().err
+
+
+def test_a_study_run_whose_fmu_hangs_is_stopped_and_recorded_failed(tmp_path):
+    """In a study too: the run is stopped by the watchdog, recorded failed with the reason, and the
+    study ends (exit 1) instead of waiting forever."""
+    work = tmp_path / "build"
+    options = [a for a in readme_build_command()[2:] if a.startswith("--")]
+    subprocess.run([_tool("pythonfmu"), "build", "-f", str(RUN_FAULTS / "hangs.py"), "-d", str(work), *options],
+                   check=True, capture_output=True, timeout=300)
+    (fmu,) = work.glob("*.fmu")
+    study = tmp_path / "study.toml"
+    study.write_text(f'name = "hang"\n{BRIDGE}\n[solver]\ndt = 0.004\n[fmus]\nstep_timeout_s = 3.0\n'
+                     f'[study]\nstatic_step = 0.1\n[trains.own]\nvehicles = [{_toml_table({"fmu": str(fmu)})}]\n'
+                     '[[study.groups]]\nname = "g"\ntrains = ["own"]\nspeeds_kmh = [120.0]\n')
+    assert main(["study", str(study), "--out", str(tmp_path / "s"), "--workers", "1"]) == 1
+    (failed,) = (tmp_path / "s" / "runs").glob("*.failed.json")
+    assert "no step completed for 3 s" in json.loads(failed.read_text())["message"]
