@@ -142,25 +142,56 @@ def compare(source: str, out: Path, allow_large: bool = False) -> int:
     return 0
 
 
+#: Limits of a study without ``--allow-large``: the runs its groups ask for (before identical runs
+#: are merged) and the time steps of all its runs together (some hours on one core).
+STUDY_LIMITS = {"runs": 100_000, "steps": 200_000_000}
+
+
+def requested_runs(scenario: Scenario, quick: bool = False) -> int:
+    """The runs a study's groups ask for, counted from the grid's axes (identical runs not merged),
+    without building them."""
+    study = scenario.study
+    total = 0
+    for g in study.groups:
+        speeds = len(set(study.quick_speeds_kmh) | ({0.0} if 0.0 in g.speeds_kmh else set())) if quick \
+            else len(g.speeds_kmh)
+        per_train = [1 if t in scenario.trains else len(g.models) for t in g.trains]
+        seeds = len(getattr(g, "seeds", None) or (None,))
+        total += speeds * len(g.damping_cases) * sum(per_train) * len(g.methods) * len(g.contacts) * seeds
+    return total
+
+
 def check_study_budget(scenario: Scenario, quick: bool = False, allow_large: bool = False) -> None:
-    """Every distinct run of a study within the limits of :mod:`.budget`, checked before any worker starts."""
+    """A study within :data:`STUDY_LIMITS` and every distinct run within the limits of :mod:`.budget`,
+    checked before any worker starts (and before the runs are even built)."""
     from . import budget
     from .study import expand, run_scenario_of
 
     if allow_large:
         return
-    seen = set()
+    hint = "; or --allow-large to run it anyway"
+    n = requested_runs(scenario, quick)
+    if n > STUDY_LIMITS["runs"]:
+        raise ScenarioError("study.groups", f"{n:,} runs", f"a study of at most {STUDY_LIMITS['runs']:,} runs{hint}")
+    seen: dict[tuple, int] = {}
+    total = 0
     for spec in expand(scenario, quick=quick):
         key = (spec["speed_kmh"], spec["train"], spec["model"], spec["dt_s"])
-        if key in seen or spec["speed_kmh"] == 0.0:  # zero speed: quasi-static, no time stepping
+        if spec["speed_kmh"] == 0.0:  # zero speed: quasi-static, no time stepping
             continue
-        seen.add(key)
-        run = run_scenario_of(scenario, spec)
-        try:
-            budget.check(run, budget.estimate(run))
-        except ScenarioError as exc:
-            raise ScenarioError(f"study run at {spec['speed_kmh']:g} km/h ({spec['train']}, {spec['model']}): "
-                                f"{exc.path}", exc.value, exc.expected) from None
+        if key not in seen:
+            run = run_scenario_of(scenario, spec)
+            try:
+                need = budget.estimate(run)
+                budget.check(run, need)
+            except ScenarioError as exc:
+                raise ScenarioError(f"study run at {spec['speed_kmh']:g} km/h ({spec['train']}, {spec['model']}): "
+                                    f"{exc.path}", exc.value, exc.expected) from None
+            seen[key] = need.steps
+        total += seen[key]
+    if total > STUDY_LIMITS["steps"]:
+        raise ScenarioError("study.groups", f"{total:,} steps", f"a study of at most {STUDY_LIMITS['steps']:,} time "
+                                                                f"steps in all its runs{hint}")
 
 
 def study(source: str, out: Path, *, quick: bool = False, workers: int | None = None, scheduler: str | None = None,

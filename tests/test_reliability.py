@@ -484,3 +484,37 @@ def test_a_bad_worker_count_writes_no_study_folder(tmp_path, capsys):
     assert main(["study", str(Path(__file__).parent / "data" / "small_study.toml"), "--workers", "0",
                  "--out", str(out)]) == 2
     assert "--workers" in capsys.readouterr().err and not out.exists()
+
+
+# ----------------------------------------------------------------------------- study budget
+def _study_with_groups(tmp_path: Path, n_groups: int, group: str) -> Path:
+    base = (Path(__file__).parent / "data" / "tiny_study.toml").read_text()
+    head = base[: base.index("[[study.groups]]")]
+    path = tmp_path / "big_study.toml"
+    path.write_text(head + "".join(group.format(i=i) for i in range(n_groups)))
+    return path
+
+
+def test_a_study_of_millions_of_runs_is_refused_before_they_are_built(tmp_path, capsys):
+    group = ('[[study.groups]]\nname = "g{i}"\nspeeds_kmh = {{ start = 1.0, stop = 400.0, step = 0.2 }}\n'
+             'damping_cases = [1, 2, 3]\ntrains = ["locomotive", "paper"]\n'
+             'models = ["car_10dof", "sprung_4axle", "moving_mass_4axle", "moving_force_4axle"]\n'
+             'methods = ["coupled", "iterative", "explicit"]\n')
+    path = _study_with_groups(tmp_path, 50, group)
+    assert main(["study", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "scenario key 'study.groups': got '7,185,600 runs', expected a study of at most 100,000 runs" in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_study_beyond_its_step_budget_is_refused_or_allowed(tmp_path, capsys, monkeypatch):
+    from trainbridge.orchestrator import commands
+
+    group = '[[study.groups]]\nname = "g{i}"\nspeeds_kmh = [60, 80]\ndamping_cases = [2]\ntrains = ["locomotive"]\n' \
+            'models = ["moving_force_4axle"]\n'
+    path = _study_with_groups(tmp_path, 3, group)
+    monkeypatch.setitem(commands.STUDY_LIMITS, "steps", 100)  # the tiny study's two runs have more
+    assert main(["study", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "a study of at most 100 time steps in all its runs; or --allow-large" in err, err
+    assert main(["study", str(path), "--out", str(tmp_path / "out"), "--allow-large", "--workers", "1"]) == 0
