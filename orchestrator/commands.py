@@ -15,6 +15,7 @@ from . import scenario as sc
 from .errors import ScenarioError
 from .factory import make_bridge
 from .io import atomic_write_text
+from .outdir import check_writable
 from .spec import Scenario
 
 log = logging.getLogger(__name__)
@@ -88,6 +89,7 @@ def export_bridge(source: str, out: Path) -> int:
         raise sc.ScenarioError("--out", str(out), "the path of a JSON file (this is a folder)")
     if not out.parent.is_dir():
         raise sc.ScenarioError("--out", str(out), "a file in an existing folder")
+    check_writable(out.parent, "--out", str(out))
     scenario = sc.load(source)
     data = bridge_as_data(scenario)
     atomic_write_text(Path(out), json.dumps(data, indent=1))
@@ -221,6 +223,7 @@ def build_fmus(source: str, out: Path) -> int:
 
     if Path(out).exists() and not Path(out).is_dir():
         raise sc.ScenarioError("--out", str(out), "a folder for the FMUs and the SSP (this is an existing file)")
+    check_writable(Path(out), "--out", str(out))
     ssp = build_system(scenario_system(sc.load(source)), Path(out))
     fmus = sorted(p.name for p in Path(out).glob("*.fmu"))
     sys.stdout.write(f"wrote {ssp} and {len(fmus)} FMUs: {', '.join(fmus)}\n")

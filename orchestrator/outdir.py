@@ -60,11 +60,28 @@ def check_out(path: Path | str, option: str = "--out") -> Path:
         raise ScenarioError(option, text, f"a usable folder path ({exc.strerror})") from None
     if is_file:
         raise ScenarioError(option, text, "a folder path (this is an existing file)")
+    check_writable(p.parent if entries is None else p, option, text)
     if entries is not None:
         if entries and MARKER not in entries and not any(name in entries for name in _OURS):
             raise ScenarioError(option, text, "a new or empty folder, or one trainbridge wrote (this one holds "
                                               "other files, which would be mixed with the results)")
     return p
+
+
+def check_writable(folder: Path, option: str = "--out", text: str | None = None) -> None:
+    """Refuse (ScenarioError naming ``option``) an output whose folder, or its nearest existing
+    ancestor, cannot be written: a probe file is created and removed there (permission bits do not
+    tell: an immutable folder refuses root too)."""
+    here = Path(folder)
+    while not here.exists() and here != here.parent:
+        here = here.parent
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".trainbridge-probe-", dir=here)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ScenarioError(option, str(folder) if text is None else text,
+                            f"a folder that can be written ({here}: {exc.strerror})") from None
 
 
 class FolderLock:

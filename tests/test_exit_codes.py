@@ -135,3 +135,41 @@ def test_no_lock_file_is_left_beside_an_output_folder(tmp_path, capsys):
     good.write_text(DT_ZERO.read_text().replace("dt = 0.0", "dt = 0.01"))
     assert main(["run", str(good), "--out", str(tmp_path / "ran")]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["beam.toml", "ran"]
+
+
+@pytest.fixture
+def unwritable(tmp_path):
+    """A folder nothing can be written into: immutable (chattr +i, refuses root too) or read-only."""
+    import shutil
+    import subprocess
+    import tempfile
+
+    folder = tmp_path / "locked"
+    folder.mkdir()
+    chattr = shutil.which("chattr")
+    immutable = chattr is not None and subprocess.run([chattr, "+i", str(folder)], capture_output=True).returncode == 0
+    if not immutable:
+        folder.chmod(0o500)
+    try:
+        try:
+            tempfile.NamedTemporaryFile(dir=folder).close()
+            pytest.skip("this user can write into a read-only folder and cannot make one immutable")
+        except OSError:
+            pass
+        yield folder
+    finally:
+        if immutable:
+            subprocess.run([chattr, "-i", str(folder)], capture_output=True)
+        folder.chmod(0o700)
+
+
+@pytest.mark.parametrize("command", [["run", str(DT_ZERO)], ["study", "tiny"], ["fmus", "build", str(DT_ZERO)],
+                                     ["bridge", "export", str(DT_ZERO)]])
+def test_an_output_in_a_folder_that_cannot_be_written_exits_2_before_any_work(command, unwritable, capsys):
+    if command[1] == "tiny":
+        command = ["study", str(Path(__file__).parent / "data" / "tiny_study.toml")]
+    target = unwritable / ("model.json" if command[0] == "bridge" else "out")
+    assert main([*command, "--out", str(target)]) == 2
+    err = capsys.readouterr().err
+    assert "option '--out': got '" in err and f"expected a folder that can be written ({unwritable}:" in err, err
+    assert list(unwritable.iterdir()) == []
