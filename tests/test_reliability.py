@@ -518,3 +518,11 @@ def test_a_study_beyond_its_step_budget_is_refused_or_allowed(tmp_path, capsys, 
     err = capsys.readouterr().err
     assert "a study of at most 100 time steps in all its runs; or --allow-large" in err, err
     assert main(["study", str(path), "--out", str(tmp_path / "out"), "--allow-large", "--workers", "1"]) == 0
+
+
+def test_a_toml_header_of_20000_dotted_keys_is_bad_input(tmp_path, capsys):
+    path = tmp_path / "dotted.toml"
+    path.write_text("[" + ".".join(["a"] * 20000) + "]\nx = 1\n")
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("trainbridge: error: ") and err.count("\n") == 1 and "Recursion" not in err, err
