@@ -986,7 +986,7 @@ def _lag_gap(F, R, reference, force_from: int = 0):
     dyn = np.max(np.abs(reference.contact[:, 0] - reference.contact[0, 0]))
     peak = np.max(np.abs(Rr))
     force = np.max(np.abs(F - Fr)[force_from:]) / dyn
-    return np.max(np.abs(R - Rr)) / peak, np.max(np.abs(R)) / peak - 1.0, force
+    return float(np.max(np.abs(R - Rr)) / peak), float(np.max(np.abs(R)) / peak - 1.0), float(force)  # plain floats: recorded
 
 
 @pytest.fixture(scope="module", params=["massless_wheel", "heavy_wheel"])
