@@ -104,6 +104,7 @@ def _bridge(t: Table, base_dir: Path | None = None) -> dict:
         damping = dict(own_damping)
     else:
         damping = {"rayleigh_alpha": 0.0, "rayleigh_beta": 0.0}
+    d.known("damping_case", "rayleigh_alpha", "rayleigh_beta", "damping_ratios")
     d.done()
     out["damping"] = damping
     reduction = _reduction(t)

@@ -6,6 +6,7 @@ path, the value and what was expected. :mod:`.scenario` validates a whole scenar
 """
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -58,6 +59,16 @@ class Table:
     def _p(self, key: str) -> str:
         return f"{self.path}.{key}" if self.path else key
 
+    def _missing(self, key: str, expected: str) -> ScenarioError:
+        """The error for a required ``key`` that is absent: a key typed for it (``speed_kph`` for
+        ``speed_kmh``) is named as the unknown key it is, with ``key`` suggested."""
+        typed = difflib.get_close_matches(key, [k for k in self.data if k not in self.seen and k != key], n=1,
+                                          cutoff=0.6)
+        if typed:
+            return ScenarioError(self._p(typed[0]), self.data[typed[0]], f"a key of this table (unknown key; did "
+                                                                         f"you mean '{key}'?)")
+        return ScenarioError(self._p(key), "<missing>", expected)
+
     def has(self, key: str) -> bool:
         return key in self.data
 
@@ -70,7 +81,7 @@ class Table:
         self.seen.add(key)
         if key not in self.data:
             if default is ...:
-                raise ScenarioError(self._p(key), "<missing>", f"a number{_u(unit)} (required)")
+                raise self._missing(key, f"a number{_u(unit)} (required)")
             return default
         v = self.data[key]
         return _check_number(self._p(key), v, low, high, low_open, unit)
@@ -79,7 +90,7 @@ class Table:
         self.seen.add(key)
         if key not in self.data:
             if default is ...:
-                raise ScenarioError(self._p(key), "<missing>", "an integer (required)")
+                raise self._missing(key, "an integer (required)")
             return default
         v = self.data[key]
         if isinstance(v, bool) or not isinstance(v, int):
@@ -92,7 +103,7 @@ class Table:
         self.seen.add(key)
         if key not in self.data:
             if default is ...:
-                raise ScenarioError(self._p(key), "<missing>", f"one of {list(options)} (required)")
+                raise self._missing(key, f"one of {list(options)} (required)")
             return default
         v = self.data[key]
         if isinstance(v, bool) or v not in options or type(v) is not type(options[0]):
@@ -108,7 +119,7 @@ class Table:
         self.seen.add(key)
         if key not in self.data:
             if default is ...:
-                raise ScenarioError(self._p(key), "<missing>", "a string (required)")
+                raise self._missing(key, "a string (required)")
             return default
         v = self.data[key]
         if not isinstance(v, str) or not v.strip():
@@ -131,7 +142,7 @@ class Table:
         self.seen.add(key)
         if key not in self.data:
             if required:
-                raise ScenarioError(self._p(key), "<missing>", "a table (required)")
+                raise self._missing(key, "a table (required)")
             return Table({}, self._p(key))
         return Table(self.data[key], self._p(key))
 
@@ -140,7 +151,7 @@ class Table:
         self.seen.add(key)
         if key not in self.data:
             if default is ...:
-                raise ScenarioError(self._p(key), "<missing>", f"a list of numbers{_u(unit)} (required)")
+                raise self._missing(key, f"a list of numbers{_u(unit)} (required)")
             return default
         v = self.data[key]
         if not isinstance(v, list) or (length is not None and len(v) != length) or len(v) < min_length:
@@ -148,10 +159,20 @@ class Table:
             raise ScenarioError(self._p(key), v, f"a list of {n} numbers{_u(unit)}")
         return [_check_number(f"{self._p(key)}[{k}]", x, low, high, low_open, unit) for k, x in enumerate(v)]
 
+    def known(self, *keys: str) -> None:
+        """Declare keys this table accepts though they were not read (the other forms of a choice),
+        for :meth:`done`'s message and its suggestion."""
+        self.seen.update(keys)
+
     def done(self) -> None:
         unknown = sorted(set(self.data) - self.seen)
         if unknown:
-            raise ScenarioError(self._p(unknown[0]), self.data[unknown[0]], f"no such key here (known keys: {sorted(self.seen)})")
+            # a mistyped key first: its nearest known key is the suggestion
+            near = {k: difflib.get_close_matches(k, sorted(self.seen), n=1, cutoff=0.6) for k in unknown}
+            first = next((k for k in unknown if near[k]), unknown[0])
+            hint = f"did you mean '{near[first][0]}'? " if near[first] else ""
+            raise ScenarioError(self._p(first), self.data[first],
+                                f"a key of this table (unknown key; {hint}known keys: {sorted(self.seen)})")
 
 
 def _u(unit: str) -> str:

@@ -117,3 +117,33 @@ def _leaves(d):
             yield from _leaves(v)
     else:
         yield d
+
+
+def _typo(key: str) -> str:
+    """A plausible typing mistake: the last two letters swapped (or one doubled for short keys)."""
+    return key[:-2] + key[-1] + key[-2] if len(key) > 2 and key[-1] != key[-2] else key + key[-1]
+
+
+@pytest.mark.parametrize("path", [p for p in PATHS if len(p) > 1], ids=lambda p: ".".join(p))
+def test_a_mistyped_key_is_named_as_unknown_with_the_key_meant(path):
+    """``speed_kph`` for ``speed_kmh``: one message naming the key typed as unknown and suggesting the
+    key meant, in every table (before any message about the key meant being missing)."""
+    data = copy.deepcopy(VALID)
+    node = data
+    for p in path[:-1]:
+        node = node[p]
+    typed = _typo(path[-1])
+    node[typed] = node.pop(path[-1])
+    with pytest.raises(sc.ScenarioError) as exc:
+        sc.validate(data)
+    where = ".".join((*path[:-1], typed))
+    assert exc.value.path == where and f"did you mean '{path[-1]}'?" in str(exc.value), str(exc.value)
+
+
+def test_speed_kph_is_unknown_and_speed_kmh_suggested(tmp_path, capsys):
+    path = tmp_path / "kph.toml"
+    path.write_text('[bridge]\npreset = "simple_beam"\nspan = 20.0\nelements = 8\nE = 3.0e10\nI = 2.0\n'
+                    'mass_per_length = 1e4\n[train]\nspeed_kph = 100.0\npreset = "locomotive"\n')
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err == ("trainbridge: error: scenario key 'train.speed_kph': got 100.0, expected a key "
+                                       "of this table (unknown key; did you mean 'speed_kmh'?)\n")
