@@ -14,7 +14,10 @@ ignores the SSD's parameter bindings still runs the same train; the file name ca
 key (``<ClassName>[_x<n>]_<key>.fmu``) and instances with different values (e.g. two cars at
 different ``x0``) get different files. The bridge FMU embeds one bridge (keyed name too). Every
 FMU has a ``DefaultExperiment``: start 0, the system's step and passage duration (built alone:
-the ``dt`` default and :data:`STANDALONE_STOP_TIME`). Staging, hashing and the build cache are
+the ``dt`` default and :data:`STANDALONE_STOP_TIME`). Every FMU may be built without the step
+Jacobian outputs (``jacobians=False``; file stem followed by :data:`NO_JACOBIANS`): a master that
+records every output (FMPy's ``simulate_ssp``) then pays only for the coupling signals and the
+responses; :func:`build_system` writes those by default. Staging, hashing and the build cache are
 in :mod:`trainbridge.fmus.vendor`, the grouping of vehicles into instances in
 :mod:`trainbridge.fmus.instances`, the data formats in :mod:`trainbridge.fmus.resources`.
 
@@ -46,7 +49,7 @@ from .instances import VehicleInstance, vehicle_instances
 from .ssp import Component, Connector, Parameter, System, connect_slots, write_ssp
 from .vendor import SLAVES, build_fmu, code_hash
 
-__all__ = ["SLAVES", "STANDALONE_STOP_TIME", "SystemInputs", "SystemFMUs", "VehicleInstance", "build_vehicle_fmu",
+__all__ = ["SLAVES", "STANDALONE_STOP_TIME", "NO_JACOBIANS", "SystemInputs", "SystemFMUs", "VehicleInstance", "build_vehicle_fmu",
            "build_vehicle_fmus", "build_bridge_fmu", "bridge_start", "build_fmus", "build_system", "code_hash",
            "vehicle_instances"]
 
@@ -54,6 +57,8 @@ log = logging.getLogger(__name__)
 
 #: Stop time of the default experiment of an FMU built alone (no system, no passage), s.
 STANDALONE_STOP_TIME = 10.0
+#: Added to the file stem of an FMU built without the step Jacobian outputs (``TrainbridgeCar10dof_nojac.fmu``).
+NO_JACOBIANS = "_nojac"
 
 
 def _experiment(step_size: float, stop_time: float | None) -> dict[str, float]:
@@ -67,7 +72,8 @@ def _experiment(step_size: float, stop_time: float | None) -> dict[str, float]:
 
 # ----------------------------------------------------------------------------------- vehicles
 def build_vehicle_fmu(model: str, out: Path, *, n_cars: int = 1, defaults: Mapping[str, Any] | None = None,
-                      dt: float | None = None, stop_time: float | None = None, force: bool = False) -> Path:
+                      dt: float | None = None, stop_time: float | None = None, force: bool = False,
+                      jacobians: bool = True) -> Path:
     """Build the vehicle FMU of ``model`` (a key of :data:`interface.VEHICLE_KINDS`) into ``out``.
 
     Parameters
@@ -89,21 +95,25 @@ def build_vehicle_fmu(model: str, out: Path, *, n_cars: int = 1, defaults: Mappi
         Stop time of the default experiment, s (default :data:`STANDALONE_STOP_TIME`).
     force : bool
         Rebuild even if an up-to-date FMU exists.
+    jacobians : bool, default True
+        Whether the FMU has the step Jacobian outputs ``dF_dz[i,j]``, ``dF_dzd[i,j]``; without
+        them the stem is followed by :data:`NO_JACOBIANS`.
 
     Returns
     -------
     Path
         ``out / "<ClassName>.fmu"`` (one car) or ``out / "<ClassName>_x<n>.fmu"`` when built
-        alone; with ``defaults`` or ``stop_time`` (built for a system) the stem is followed by
-        ``_<build key>`` (10 hex digits), so that different roles never share a file.
+        alone (``..._nojac.fmu`` without the Jacobians); with ``defaults`` or ``stop_time`` (built
+        for a system) the stem is followed by ``_<build key>`` (10 hex digits), so that different
+        roles never share a file.
     """
     if model not in I.VEHICLE_KINDS:
         raise ValueError(f"vehicle model {model!r}: expected one of {sorted(I.VEHICLE_KINDS)}")
     kind = I.VEHICLE_KINDS[model]
-    stem = I.vehicle_fmu_stem(model, n_cars)
+    stem = I.vehicle_fmu_stem(model, n_cars) + ("" if jacobians else NO_JACOBIANS)
     start = {v.name: v.start for v in I.vehicle_variables(model, defaults, n_cars) if v.causality == "parameter"}
     step = start["dt"] if dt is None else dt
-    config: dict[str, Any] = {"kind": "vehicle", "model": model, "n_cars": int(n_cars),
+    config: dict[str, Any] = {"kind": "vehicle", "model": model, "n_cars": int(n_cars), "jacobians": bool(jacobians),
                               "default_experiment": _experiment(step, stop_time)}
     if defaults:
         config["defaults"] = {k: start[k] for k in defaults}  # cast to the variables' types
@@ -111,9 +121,10 @@ def build_vehicle_fmu(model: str, out: Path, *, n_cars: int = 1, defaults: Mappi
     return build_fmu(kind.module, kind.class_name, Path(out), stem, config, {}, force, keyed=keyed)
 
 
-def build_vehicle_fmus(out: Path, models: Iterable[str] | None = None, *, force: bool = False) -> dict[str, Path]:
+def build_vehicle_fmus(out: Path, models: Iterable[str] | None = None, *, force: bool = False,
+                       jacobians: bool = True) -> dict[str, Path]:
     """Build the vehicle FMUs of ``models`` (all types by default); ``{model: path}``."""
-    return {m: build_vehicle_fmu(m, out, force=force) for m in (models or I.VEHICLE_KINDS)}
+    return {m: build_vehicle_fmu(m, out, force=force, jacobians=jacobians) for m in (models or I.VEHICLE_KINDS)}
 
 
 # ------------------------------------------------------------------------------------- bridge
@@ -138,7 +149,7 @@ def _bridge_payload(bridge: LinearBridge) -> bytes:
 
 def build_bridge_fmu(bridge: LinearBridge, responses: Sequence[Response], irregularity: Mapping[str, Any], *,
                      n_slots: int, dt: float, name: str, out: Path, stop_time: float | None = None,
-                     start: Mapping[str, float] | None = None, force: bool = False) -> Path:
+                     start: Mapping[str, float] | None = None, force: bool = False, jacobians: bool = True) -> Path:
     """Build the bridge FMU of a linearised bridge into ``out``.
 
     Parameters
@@ -170,6 +181,9 @@ def build_bridge_fmu(bridge: LinearBridge, responses: Sequence[Response], irregu
         build key.
     force : bool
         Rebuild even if an up-to-date FMU exists.
+    jacobians : bool, default True
+        Whether the FMU has the step Jacobian outputs ``dz_dF[i,j]``, ``dzd_dF[i,j]``; without
+        them the file is ``TrainbridgeBridge_<name>_nojac_<build key>.fmu``.
     """
     if isinstance(n_slots, bool) or not isinstance(n_slots, (int, np.integer)) or n_slots < 1:
         raise ValueError(f"n_slots = {n_slots!r}: expected an integer >= 1")
@@ -184,8 +198,8 @@ def build_bridge_fmu(bridge: LinearBridge, responses: Sequence[Response], irregu
         "dt": float(dt), "responses": _response_config(responses),
         "irregularity": irregularity, "x_range": list(bridge.x_range),
         "start": {k: float(v) for k, v in (start or {}).items()}},
-        "default_experiment": _experiment(dt, stop_time)}
-    slug = re.sub(r"[^A-Za-z0-9_-]", "_", str(name))
+        "jacobians": bool(jacobians), "default_experiment": _experiment(dt, stop_time)}
+    slug = re.sub(r"[^A-Za-z0-9_-]", "_", str(name)) + ("" if jacobians else NO_JACOBIANS)
     return build_fmu(I.BRIDGE_MODULE, I.BRIDGE_CLASS, Path(out), f"{I.BRIDGE_CLASS}_{slug}", config, data, force,
                      keyed=True)
 
@@ -294,7 +308,7 @@ def bridge_start(system: SystemInputs) -> dict[str, float | int | bool]:
 
 
 def build_fmus(system: SystemInputs, out: Path, *, n_slots: int | None = None, force: bool = False,
-               consist: bool = True, roles: bool = True) -> SystemFMUs:
+               consist: bool = True, roles: bool = True, jacobians: bool = True) -> SystemFMUs:
     """Build the bridge FMU and the vehicle FMUs of a system.
 
     ``n_slots``: contact slots of the bridge FMU (default: one per axle of the train).
@@ -306,6 +320,8 @@ def build_fmus(system: SystemInputs, out: Path, *, n_slots: int | None = None, f
     train's start (:func:`bridge_start`). ``roles=False``, for a master that binds every
     parameter and the bridge's start inputs itself: role-free FMUs (one vehicle FMU per model and
     consist size, the bridge without start values or passage), the same files for every speed.
+    ``jacobians``: every FMU with the step Jacobian outputs (default, for an iterating master that
+    uses Newton's method), or without them (:data:`NO_JACOBIANS` in their names).
     """
     instances = system.instances(consist)
     total = sum(len(v.slots) for v in instances)
@@ -314,7 +330,7 @@ def build_fmus(system: SystemInputs, out: Path, *, n_slots: int | None = None, f
         raise ValueError(f"n_slots = {n_slots}: the train has {total} axles, each needs a slot")
     bridge = build_bridge_fmu(system.bridge, system.responses, system.irregularity, n_slots=n_slots, dt=system.dt,
                               name=system.name, out=out, stop_time=system.duration if roles else None,
-                              start=bridge_start(system) if roles else None, force=force)
+                              start=bridge_start(system) if roles else None, force=force, jacobians=jacobians)
     built: dict[str, Path] = {}
     vehicles = {}
     for inst in instances:
@@ -325,8 +341,9 @@ def build_fmus(system: SystemInputs, out: Path, *, n_slots: int | None = None, f
         role = json.dumps([inst.model, inst.n_cars, inst.parameters if roles else None], sort_keys=True)
         if role not in built:
             built[role] = (build_vehicle_fmu(inst.model, out, n_cars=inst.n_cars, defaults=inst.parameters,
-                                             dt=system.dt, stop_time=system.duration, force=force) if roles
-                           else build_vehicle_fmu(inst.model, out, n_cars=inst.n_cars, force=force))
+                                             dt=system.dt, stop_time=system.duration, force=force,
+                                             jacobians=jacobians) if roles
+                           else build_vehicle_fmu(inst.model, out, n_cars=inst.n_cars, force=force, jacobians=jacobians))
         vehicles[inst.name] = built[role]
     return SystemFMUs(bridge, vehicles, instances, n_slots)
 
@@ -336,25 +353,29 @@ def _types(variables) -> dict[str, str]:
 
 
 def build_system(system: SystemInputs, out: Path, *, n_slots: int | None = None, force: bool = False,
-                 consist: bool = True) -> Path:
+                 consist: bool = True, jacobians: bool = False) -> Path:
     """Build the FMUs of a system and ``out / "system.ssp"``; return the SSP path.
 
     The system has one bridge instance (``bridge``) and one vehicle instance per vehicle of the
     train (``vehicle01``, ...), or per consist of identical cars (``vehicle02_08``; ``consist``,
     see :func:`instances.vehicle_instances`), each with its parameter values bound in the SSD.
+    The FMUs have no step Jacobian outputs unless ``jacobians``: an SSP is for the masters of other
+    tools, and some of them read and record every connector after every step (FMPy's
+    ``simulate_ssp``); the SSD's connectors are every input and output of the FMUs, 433 for the
+    paper system without the Jacobians, 4 081 with them.
     Connections: vehicle ``x[i], v[i], F[i]`` -> bridge ``x[k], v[k], F[k]`` and bridge
     ``z[k], zd[k], zdd[k]`` -> vehicle ``z[i], zd[i], zdd[i]`` (axle i of the vehicle is the
     train's axle k). The default experiment is ``system.duration`` at ``system.dt``. Without
     iteration a plain FMI master lags the coupling by one step.
     """
     out = Path(out)
-    fmus = build_fmus(system, out, n_slots=n_slots, force=force, consist=consist)
+    fmus = build_fmus(system, out, n_slots=n_slots, force=force, consist=consist, jacobians=jacobians)
     bridge_src = f"resources/{fmus.bridge.name}"
     files = {bridge_src: fmus.bridge}
     with zipfile.ZipFile(fmus.bridge) as zf:
         cfg = json.loads(zf.read(f"resources/{R.MANIFEST}"))["bridge"]
     bridge_vars = I.bridge_variables(cfg["n_slots"], [I.ResponseOutput(r["output"], r["unit"], r["description"])
-                                                      for r in cfg["responses"]], cfg["dt"])
+                                                      for r in cfg["responses"]], cfg["dt"], jacobians=jacobians)
     bridge_connectors = [Connector(v.name, v.causality, v.type) for v in bridge_vars if v.causality != "parameter"]
     types = _types(bridge_vars)
     params = tuple(Parameter(k, types[k], v) for k, v in system.bridge_parameters(fmus.n_slots).items())
@@ -364,7 +385,7 @@ def build_system(system: SystemInputs, out: Path, *, n_slots: int | None = None,
         src = f"resources/{fmus.fmu(inst).name}"
         files[src] = fmus.fmu(inst)
         if inst.fmu is None:
-            variables = I.vehicle_variables(inst.model, n_cars=inst.n_cars)
+            variables = I.vehicle_variables(inst.model, n_cars=inst.n_cars, jacobians=jacobians)
         else:  # a user's FMU: the coupling signals of its axles, and its parameters by their values' types
             na = len(inst.slots)
             variables = (I.signal_variables(I.WHEEL_SIGNALS, na, "output") + I.signal_variables(I.RAIL_SIGNALS, na, "input")

@@ -121,7 +121,8 @@ Value references are the positions in the lists returned by :func:`vehicle_varia
 :func:`bridge_variables` (vehicle: ``x, v, F, z, zd`` blocks of ``N`` each, then the
 parameters; bridge: ``x, v, F, z, zd, zdd, Fc`` blocks of ``K`` each, then ``dt``, the ``m_w``
 block, the step Jacobians, the responses, the representation, ``contact``, the ``airborne``
-block). :func:`value_references` gives them by name for a given FMU.
+block). An FMU built without the step Jacobians (a build option) lacks only them; the later
+references move up. :func:`value_references` gives them by name for a given FMU.
 
 The README ("Using the FMUs in other tools") shows a vehicle FMU driven from FMPy.
 
@@ -421,7 +422,8 @@ def vehicle_fmu_stem(model: str, n_cars: int = 1) -> str:
     return name if n == 1 else f"{name}_x{n}"
 
 
-def vehicle_variables(model: str, defaults: Mapping[str, object] | None = None, n_cars: int = 1) -> list[Variable]:
+def vehicle_variables(model: str, defaults: Mapping[str, object] | None = None, n_cars: int = 1,
+                      jacobians: bool = True) -> list[Variable]:
     """All variables of the vehicle FMU of ``model``, in value-reference order.
 
     Parameters
@@ -432,6 +434,9 @@ def vehicle_variables(model: str, defaults: Mapping[str, object] | None = None, 
         Parameter start values overriding the built-in ones.
     n_cars : int, default 1
         Number of identical cars the FMU carries (a consist): ``n_cars`` times the axles.
+    jacobians : bool, default True
+        Whether the FMU has the step Jacobian outputs :data:`VEHICLE_JACOBIAN` (without them the
+        later value references move up).
     """
     if model not in VEHICLE_KINDS:
         raise ValueError(f"vehicle model {model!r}: expected one of {sorted(VEHICLE_KINDS)}")
@@ -445,19 +450,21 @@ def vehicle_variables(model: str, defaults: Mapping[str, object] | None = None, 
         + _signals("z", na, "input", 0.0, "m", "rail elevation under wheel {i} at the end of the step")
         + _signals("zd", na, "input", 0.0, "m/s", "total time derivative of z[{i}]")
         + _with_defaults(kind.parameters, defaults)
-        + _jacobian(VEHICLE_JACOBIAN, na, None,
-                    "step Jacobian d {o}[i] / d {u}[j] (zero between cars), constant while the step size is: for a master "
-                    "that iterates (optional)", {("F", "z"): "N/m", ("F", "zd"): "N.s/m"})
+        + (_jacobian(VEHICLE_JACOBIAN, na, None,
+                     "step Jacobian d {o}[i] / d {u}[j] (zero between cars), constant while the step size is: for a "
+                     "master that iterates (optional)", {("F", "z"): "N/m", ("F", "zd"): "N.s/m"}) if jacobians else [])
         + [VERSION_VARIABLE]  # last, so that no value reference of an earlier build moved
     )
 
 
 def bridge_variables(n_slots: int, responses: Sequence[ResponseOutput], dt: float = 0.005,
-                     start: Mapping[str, float] | None = None) -> list[Variable]:
+                     start: Mapping[str, float] | None = None, jacobians: bool = True) -> list[Variable]:
     """All variables of a bridge FMU with ``n_slots`` contact slots, in value-reference order.
 
     ``start``: start values of inputs and parameters by name (``x[1]``, ``m_w[1]``, ...), so that a
     bridge built for a system starts as the system does, even under a master that binds nothing.
+    ``jacobians``: whether it has the step Jacobian outputs :data:`BRIDGE_JACOBIAN` (without them the
+    later value references move up).
     """
     if isinstance(n_slots, bool) or not isinstance(n_slots, int) or n_slots < 1:
         raise ValueError(f"n_slots = {n_slots!r}: expected an integer >= 1")
@@ -475,9 +482,10 @@ def bridge_variables(n_slots: int, responses: Sequence[ResponseOutput], dt: floa
         + _signals("Fc", K, "output", 0.0, "N", "wheel-rail contact force in slot {i}: F plus the wheelset's inertia")
         + [_p("dt", float(dt), "s", "expected communication step size")]
         + [_p(f"m_w[{i}]", 0.0, "kg", f"mass of the wheelset in slot {i} (moving with it)") for i in range(1, K + 1)]
-        + _jacobian(BRIDGE_JACOBIAN, K, None,
-                    "step Jacobian d {o}[i] / d {u}[j] of the last doStep (its start state, x and v fixed; 0 before "
-                    "the first): for a master that iterates (optional)", {("z", "F"): "m/N", ("zd", "F"): "m/(N.s)"})
+        + (_jacobian(BRIDGE_JACOBIAN, K, None,
+                     "step Jacobian d {o}[i] / d {u}[j] of the last doStep (its start state, x and v fixed; 0 before "
+                     "the first): for a master that iterates (optional)", {("z", "F"): "m/N", ("zd", "F"): "m/(N.s)"})
+           if jacobians else [])
         + [Variable(r.name, "Real", "output", 0.0, r.unit, r.description) for r in responses]
         + list(REDUCTION_PARAMETERS)  # last, so that no value reference of version 2 moved
         + [CONTACT_PARAMETER]  # then the contact law, the same way

@@ -72,6 +72,9 @@ def _parser() -> argparse.ArgumentParser:
     fb = fsub.add_parser("build", help="build the bridge and vehicle FMUs and system.ssp")
     fb.add_argument("scenario", nargs="?", default="paper")
     fb.add_argument("--out", required=True, type=Path)
+    fb.add_argument("--jacobians", action="store_true",
+                    help="give the FMUs the step Jacobian outputs (dz_dF, dF_dz, ...) for an iterating master that "
+                         "uses Newton's method; default without them, for masters that record every output")
     return p
 
 
@@ -91,7 +94,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         return commands.study(args.scenario, args.out, quick=args.quick, workers=args.workers, scheduler=args.scheduler,
                               allow_large=args.allow_large, reduction=args.reduction, contact=args.contact)
     if args.command == "fmus":
-        return commands.build_fmus(args.scenario, args.out)
+        return commands.build_fmus(args.scenario, args.out, jacobians=args.jacobians)
     raise AssertionError(args.command)
 
 

@@ -181,12 +181,14 @@ def study(source: str, out: Path, *, quick: bool = False, workers: int | None = 
         return run_study(scenario, folder, quick=quick, workers=workers, scheduler=scheduler, fmu_dir=fmu_cache())
 
 
-def build_fmus(source: str, out: Path) -> int:
+def build_fmus(source: str, out: Path, jacobians: bool = False) -> int:
+    """``trainbridge fmus build``: the system's FMUs (with the step Jacobian outputs if ``jacobians``)
+    and its SSP in ``out``."""
     from trainbridge.fmus.build import build_system
 
     from .fmu_system import scenario_system
 
-    ssp = build_system(scenario_system(sc.load(source)), Path(out))
+    ssp = build_system(scenario_system(sc.load(source)), Path(out), jacobians=jacobians)
     fmus = sorted(p.name for p in Path(out).glob("*.fmu"))
     sys.stdout.write(f"wrote {ssp} and {len(fmus)} FMUs: {', '.join(fmus)}\n")
     return 0

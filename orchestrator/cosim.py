@@ -79,7 +79,7 @@ def fallback_config(solver: SolverSpec | Mapping[str, Any], method: str, static_
 
 def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iterative", progress=None,
                      fmu_dir: Path | None = None, record_every: int = 1,
-                     models: RunModels | None = None) -> PassageResult:
+                     models: RunModels | None = None, jacobians: bool = True) -> PassageResult:
     """Run a scenario through the FMUs with the FMI master.
 
     Parameters
@@ -95,6 +95,9 @@ def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iter
         Keep every k-th step of the histories; extremes and separation are those of every step.
     models : RunModels, optional
         The run's structure, train and passage, when the caller built them.
+    jacobians : bool, default True
+        Build the FMUs with their step Jacobian outputs; without them Newton's acceleration
+        falls back to :func:`fallback_config` (IQN-IMVJ).
 
     Raises
     ------
@@ -118,7 +121,7 @@ def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iter
                     "the run fails if one of them would", massless.tolist())
     # role-free FMUs: the master binds every parameter and the bridge's start, so one build
     # serves every speed of a sweep
-    fmus = build_fmus(inputs, Path(fmu_dir or DEFAULT_FMU_CACHE), n_slots=slots, roles=False)
+    fmus = build_fmus(inputs, Path(fmu_dir or DEFAULT_FMU_CACHE), n_slots=slots, roles=False, jacobians=jacobians)
     names = {v.name for v in fmus.instances}
     pinned = user.parameters.as_dict()
     for inst in pinned:

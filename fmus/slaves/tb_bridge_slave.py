@@ -30,7 +30,8 @@ class TrainbridgeBridge(TrainbridgeSlave):
     def define_variables(self):
         cfg = self.manifest["bridge"]
         outs = [self.interface.ResponseOutput(r["output"], r["unit"], r["description"]) for r in cfg["responses"]]
-        return self.interface.bridge_variables(int(cfg["n_slots"]), outs, float(cfg["dt"]), cfg.get("start"))
+        return self.interface.bridge_variables(int(cfg["n_slots"]), outs, float(cfg["dt"]), cfg.get("start"),
+                                               jacobians=self.manifest.get("jacobians", True))
 
     # --- set-up ----------------------------------------------------------------------------
     def initialize(self) -> None:
@@ -63,8 +64,9 @@ class TrainbridgeBridge(TrainbridgeSlave):
         self._K = K
         self._in = self.buf[: 3 * K]  # x, v, F blocks
         self._out = self.buf[3 * K : 7 * K]  # z, zd, zdd, Fc blocks
-        first = self.vr[self.interface.jacobian_names(self.interface.BRIDGE_JACOBIAN[:1], K)[0]]
-        self._jac = self.buf[first : first + 2 * K * K].reshape(2 * K, K)  # dz_dF, dzd_dF: rows of the map
+        first = self.vr.get(self.interface.jacobian_names(self.interface.BRIDGE_JACOBIAN[:1], K)[0])
+        # dz_dF, dzd_dF: rows of the map (None: built without the step Jacobian outputs)
+        self._jac = None if first is None else self.buf[first : first + 2 * K * K].reshape(2 * K, K)
         m_w = np.array([p[f"m_w[{k}]"] for k in range(1, K + 1)])
         if not (np.all(np.isfinite(m_w)) and np.all(m_w >= 0.0)):
             raise ValueError(f"m_w = {m_w.tolist()}: expected wheelset masses >= 0 kg")
@@ -158,7 +160,8 @@ class TrainbridgeBridge(TrainbridgeSlave):
             np.matmul(cached[3], w[2 * K :], out=out)
             out += cached[4]
             A = cached[3]
-        self._jac[:] = A[: 2 * K]
+        if self._jac is not None:
+            self._jac[:] = A[: 2 * K]
         x, F_c = w[:K].copy(), out[3 * K :].copy()  # kept (read-only) for the end state and responses
         frozen(x, F_c)
         st = self.state

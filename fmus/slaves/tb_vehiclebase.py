@@ -62,7 +62,8 @@ class TrainbridgeVehicle(TrainbridgeSlave):
                 "force on each wheelset (Newmark; interface version 2: the bridge carries the wheelsets' mass)")
 
     def define_variables(self):
-        return self.interface.vehicle_variables(self.MODEL, self.manifest.get("defaults"), self.n_cars)
+        return self.interface.vehicle_variables(self.MODEL, self.manifest.get("defaults"), self.n_cars,
+                                                self.manifest.get("jacobians", True))
 
     def make_vehicle(self, models, p: dict):
         """One car from the parameter values ``p``, through ``models.presets.vehicle_specs``."""
@@ -161,8 +162,9 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         """
         T, nu, na, n = self.step_map(h), self._nu, self._na, self._n
         blocks = [T[3 * nu + q * na : 3 * nu + (q + 1) * na, :na].T for q in range(2)]  # dF_i / dz_j
-        first = self.vr[self.interface.jacobian_names(self.interface.VEHICLE_JACOBIAN[:1], na)[0]]
-        self.buf[first : first + 2 * (n * na) ** 2] = np.concatenate([np.kron(np.eye(n), B).ravel() for B in blocks])
+        first = self.vr.get(self.interface.jacobian_names(self.interface.VEHICLE_JACOBIAN[:1], na)[0])
+        if first is not None:  # None: built without the step Jacobian outputs
+            self.buf[first : first + 2 * (n * na) ** 2] = np.concatenate([np.kron(np.eye(n), B).ravel() for B in blocks])
         self._jacobian_h = h
 
     # --- stepping ----------------------------------------------------------------------------
