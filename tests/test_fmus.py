@@ -412,7 +412,7 @@ def built(fmu_cache):
     out = fmu_cache  # the FMU builds shared by the test run (tests/conftest.py)
     scenario = beam_scenario()
     system = scenario_system(scenario)
-    ssp = B.build_system(system, out)
+    ssp = B.build_system(system, out, jacobians=True)  # the FMUs of the master's tests (build_fmus' default)
     vehicles = B.build_vehicle_fmus(out)
     four = B.build_bridge_fmu(system.bridge, system.responses, system.irregularity, n_slots=4, dt=system.dt,
                               name=system.name, out=out)
@@ -438,7 +438,7 @@ def wheel(built):
     out = built.out / "wheel"
     out.mkdir()
     shutil.copy2(built.bridge, out / built.bridge.name)  # the same bridge: reused, not rebuilt
-    ssp = B.build_system(system, out)
+    ssp = B.build_system(system, out, jacobians=True)
     return SimpleNamespace(scenario=scenario, system=system, ssp=ssp, reference=coupled_reference(scenario))
 
 
@@ -470,7 +470,7 @@ def test_every_fmu_validates(built, fmu_problems):
 @pytest.mark.integration
 def test_builds_are_cached(built, tmp_path):
     before = {p.name: p.stat().st_mtime_ns for p in built.out.glob("*.fmu")}
-    B.build_system(built.system, built.out)
+    B.build_system(built.system, built.out, jacobians=True)
     assert {p.name: p.stat().st_mtime_ns for p in built.out.glob("*.fmu")} == before
     again = B.build_vehicle_fmu("moving_force", built.out, force=True)
     assert again.stat().st_mtime_ns != before["TrainbridgeMovingForce.fmu"]
@@ -985,7 +985,8 @@ def _lag_gap(F, R, reference, force_from: int = 0):
     dyn = np.max(np.abs(reference.contact[:, 0] - reference.contact[0, 0]))
     peak = np.max(np.abs(Rr))
     force = np.max(np.abs(F - Fr)[force_from:]) / dyn
-    return np.max(np.abs(R - Rr)) / peak, np.max(np.abs(R)) / peak - 1.0, force
+    # plain floats: recorded as test properties, which pytest-xdist's workers must serialise
+    return float(np.max(np.abs(R - Rr)) / peak), float(np.max(np.abs(R)) / peak - 1.0), float(force)
 
 
 @pytest.fixture(scope="module", params=["massless_wheel", "heavy_wheel"])
