@@ -5,6 +5,7 @@ import json
 import logging
 import os
 import sys
+import zipfile
 from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
@@ -189,6 +190,7 @@ def build_fmus(source: str, out: Path, jacobians: bool = False) -> int:
     from .fmu_system import scenario_system
 
     ssp = build_system(scenario_system(sc.load(source)), Path(out), jacobians=jacobians)
-    fmus = sorted(p.name for p in Path(out).glob("*.fmu"))
+    with zipfile.ZipFile(ssp) as zf:  # the folder may hold other builds too
+        fmus = sorted(Path(n).name for n in zf.namelist() if n.endswith(".fmu"))
     sys.stdout.write(f"wrote {ssp} and {len(fmus)} FMUs: {', '.join(fmus)}\n")
     return 0

@@ -105,3 +105,23 @@ def test_master_couples_fmus_without_jacobians_to_the_same_answer(lean, tmp_path
     stand_in = run_cosimulation(user, "iterative", fmu_dir=cache)
     assert stand_in.coupling.acceleration == "iqn-imvj"
     assert np.abs(stand_in.contact - full.contact).max() < 1e-6 * scale
+
+
+@pytest.mark.integration
+def test_fmus_build_writes_fmus_without_jacobians_unless_asked(tmp_path, capsys):
+    from trainbridge.orchestrator.cli import main
+
+    toml = tmp_path / "force.toml"
+    toml.write_text('name = "cli_force"\n[bridge]\npreset = "simple_beam"\nspan = 10.0\nelements = 4\nE = 2.87e9\n'
+                    'I = 2.9\nmass_per_length = 2303.0\n[train]\nspeed_kmh = 80.0\n'
+                    '[[train.vehicles]]\nmodel = "moving_force"\nforce = 5e4\n')
+    out = tmp_path / "out"
+    listed = {}
+    for flags in ([], ["--jacobians"]):
+        assert main(["fmus", "build", str(toml), "--out", str(out), *flags]) == 0
+        with zipfile.ZipFile(out / "system.ssp") as zf:
+            packed = sorted(Path(n).name for n in zf.namelist() if n.endswith(".fmu"))
+        listed[bool(flags)] = packed
+        assert ", ".join(packed) in capsys.readouterr().out  # names the FMUs of this SSP only
+    assert all(B.NO_JACOBIANS in n for n in listed[False]) and not any(B.NO_JACOBIANS in n for n in listed[True])
+    assert sorted(p.name for p in out.glob("*.fmu")) == sorted(listed[False] + listed[True])  # side by side
