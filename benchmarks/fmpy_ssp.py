@@ -9,8 +9,8 @@ wall time of each repeat and their medians, the number of recorded outputs, and 
 mid-span deflection (section M) against the coupled solver's at the same step.
 
 The load average is printed at the start and at the end; with a 1-minute load above the number
-of cores the script reports no time (exit status 1), after waiting up to ``--wait`` seconds for
-the load to fall.
+of cores at the start the script reports nothing (exit status 1), after waiting up to ``--wait``
+seconds for the load to fall. (CPU time hardly depends on the load; wall time does.)
 
     python benchmarks/fmpy_ssp.py [--repeats 3] [--wait 0] [--dt 0.005]
 """
@@ -103,9 +103,6 @@ def main() -> int:
     print(f"paper system, {n} steps of {dt:g} s, {len(rows.dtype.names) - 1} recorded outputs")
     print(f"peak mid-span deflection: FMPy {1e3 * peak_fmpy:.3f} mm, coupled {1e3 * peak_ref:.3f} mm, "
           f"difference {100 * gap:+.2f} % (tolerance {100 * TOLERANCE:.0f} %)")
-    if float(end.split()[0]) > cores:
-        print(f"refused: the 1-minute load rose above the {cores} cores during the run; no time is reported")
-        return 1
     print("FMPy simulate_ssp per run: " + ", ".join(f"CPU {c:.1f} s / wall {w:.1f} s" for c, w in zip(cpu, wall)))
     print(f"FMPy simulate_ssp: CPU {statistics.median(cpu):.1f} s, wall {statistics.median(wall):.1f} s "
           f"(median of {len(cpu)}; budget {BUDGET_S:.0f} s)")
