@@ -78,7 +78,7 @@ def main() -> int:
     if not quiet(args.wait, cores):
         print(f"refused: the 1-minute load exceeds the {cores} cores; no time is reported")
         return 1
-    print(f"load average when the runs start: {load_average()}", flush=True)
+    print(f"load average when the work starts: {load_average()}", flush=True)
     logging.basicConfig(level=logging.WARNING)
     sc = scenario.load("paper")
     sc = sc.with_solver(dt=args.dt or sc.solver.dt)
