@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from fmu_sources import build_script_fmu, third_party_sprung_mass  # tests/fmu_sources.py
 
-from trainbridge.orchestrator import archive, fmpy_slave
+from trainbridge.orchestrator import archive, fmpy_slave, vehicle_fmus
 from trainbridge.orchestrator import scenario as sc
 from trainbridge.orchestrator.archive import UnpackCache, declared_size
 from trainbridge.orchestrator.cosim import run_cosimulation
@@ -43,9 +43,13 @@ def fmu_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture
 def cache(monkeypatch) -> UnpackCache:
-    """A fresh unpack cache for the test (the process's one holds other tests' FMUs)."""
+    """A fresh unpack cache for the test (the process's one holds other tests' FMUs), for the master
+    and for the description of a user's FMU at t = 0, which starts from nothing described: what the
+    test sees does not depend on the tests that ran before it in the process."""
     fresh = UnpackCache()
     monkeypatch.setattr(fmpy_slave, "UNPACKED", fresh)
+    monkeypatch.setattr(vehicle_fmus, "UNPACKED", fresh)
+    monkeypatch.setattr(vehicle_fmus, "_FACTS", {})
     return fresh
 
 
