@@ -5,6 +5,7 @@ import json
 import logging
 import os
 import sys
+import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -216,7 +217,9 @@ def study(source: str, out: Path, *, quick: bool = False, workers: int | None = 
         return run_study(scenario, folder, quick=quick, workers=workers, scheduler=scheduler, fmu_dir=fmu_cache())
 
 
-def build_fmus(source: str, out: Path) -> int:
+def build_fmus(source: str, out: Path, jacobians: bool = False) -> int:
+    """``trainbridge fmus build``: the system's FMUs (with the step Jacobian outputs if ``jacobians``)
+    and its SSP in ``out``."""
     from trainbridge.fmus.build import build_system
 
     from .fmu_system import scenario_system
@@ -224,7 +227,8 @@ def build_fmus(source: str, out: Path) -> int:
     if Path(out).exists() and not Path(out).is_dir():
         raise sc.ScenarioError("--out", str(out), "a folder for the FMUs and the SSP (this is an existing file)")
     check_writable(Path(out), "--out", str(out))
-    ssp = build_system(scenario_system(sc.load(source)), Path(out))
-    fmus = sorted(p.name for p in Path(out).glob("*.fmu"))
+    ssp = build_system(scenario_system(sc.load(source)), Path(out), jacobians=jacobians)
+    with zipfile.ZipFile(ssp) as zf:  # the folder may hold other builds too
+        fmus = sorted(Path(n).name for n in zf.namelist() if n.endswith(".fmu"))
     sys.stdout.write(f"wrote {ssp} and {len(fmus)} FMUs: {', '.join(fmus)}\n")
     return 0

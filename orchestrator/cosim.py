@@ -79,7 +79,7 @@ def fallback_config(solver: SolverSpec | Mapping[str, Any], method: str, static_
 
 def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iterative", progress=None,
                      fmu_dir: Path | None = None, record_every: int = 1,
-                     models: RunModels | None = None, bridge=None) -> PassageResult:
+                     models: RunModels | None = None, bridge=None, jacobians: bool = True) -> PassageResult:
     """Run a scenario through the FMUs with the FMI master.
 
     Parameters
@@ -97,6 +97,9 @@ def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iter
         The run's structure, train and passage, when the caller built them.
     bridge : LinearBridge, optional
         The scenario's linear bridge, when the caller built it (of ``models.structure``).
+    jacobians : bool, default True
+        Build the FMUs with their step Jacobian outputs; without them Newton's acceleration
+        falls back to :func:`fallback_config` (IQN-IMVJ).
 
     Raises
     ------
@@ -121,7 +124,7 @@ def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iter
                     "the run fails if one of them would", massless.tolist())
     # role-free FMUs: the master binds every parameter and the bridge's start, so one build
     # serves every speed of a sweep
-    fmus = build_fmus(inputs, Path(fmu_dir or DEFAULT_FMU_CACHE), n_slots=slots, roles=False)
+    fmus = build_fmus(inputs, Path(fmu_dir or DEFAULT_FMU_CACHE), n_slots=slots, roles=False, jacobians=jacobians)
     names = {v.name for v in fmus.instances}
     pinned = user.parameters.as_dict()
     for inst in pinned:
