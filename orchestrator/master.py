@@ -432,10 +432,9 @@ class Master:
 
     def _never_on_deck(self, ex: _Exchange, reached: np.ndarray, step: int, t: float) -> None:
         """Fail the run for the first slot whose axle never reached the deck, naming its vehicle FMU."""
-        slot = int(np.flatnonzero(~reached)[0])
+        slot, (lo, hi) = int(np.flatnonzero(~reached)[0]), self.options.deck
         j = int(np.searchsorted(ex.offs, slot, side="right")) - 1
         i = slot - int(ex.offs[j]) + 1
-        lo, hi = self.options.deck
         raise FMUError(ex.vehicles[j].name, f"fmi2GetReal x[{i}]", "implausible output", step, t,
                        f"axle {i} never reached the deck [{lo:g}, {hi:g}] m in the whole passage (x[{i}] = "
                        f"{ex.xv[slot]!r} m at the end): the vehicle FMU's positions do not follow its speed")
