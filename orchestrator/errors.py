@@ -9,6 +9,8 @@ the models or the scenario schema.
 """
 from __future__ import annotations
 
+import pickle
+
 from typing import Any
 
 from trainbridge.models.checks import ModelInputError
@@ -134,3 +136,20 @@ def classify(exc: BaseException) -> tuple[int, str]:
     if isinstance(exc, MemoryError):
         return EXIT_FAILED, "out of memory"
     return EXIT_FAILED, f"internal error ({type(exc).__name__}): {str(exc).strip(chr(39) + chr(34))}"
+
+
+def portable(exc: Exception) -> Exception:
+    """``exc`` if it survives pickling, else a :class:`RunFailed` carrying its message.
+
+    The partial result a :class:`RunFailed` may carry is dropped: a study does not store it,
+    and it can be large.
+    """
+    if isinstance(exc, RunFailed):
+        exc.partial = None
+    try:
+        clone = pickle.loads(pickle.dumps(exc))
+        if type(clone) is type(exc) and str(clone) == str(exc):
+            return exc
+    except Exception:  # any failure to pickle or unpickle, whatever the exception's code raises
+        pass
+    return RunFailed(classify(exc)[1])

@@ -24,7 +24,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from .errors import RunFailed
+from .errors import RunFailed, portable
 
 log = logging.getLogger(__name__)
 
@@ -77,8 +77,6 @@ BEACON: Beacon | None = None
 
 def _child(conn, beacon: Beacon, fn: Callable, args: tuple) -> None:
     """The child's entry point: run ``fn(*args)`` and send back ``("ok", result)`` or ``("error", exc)``."""
-    from .study import portable  # the failure, made safe to send back as the study's workers do
-
     global BEACON
     BEACON = beacon
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it kills this process

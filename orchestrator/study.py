@@ -16,7 +16,6 @@ import hashlib
 import json
 import logging
 import os
-import pickle
 import sys
 import time
 from collections import Counter, deque
@@ -25,7 +24,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from .errors import RunFailed, ScenarioError, classify
+from .errors import RunFailed, ScenarioError, classify, portable
 from .executors import DaskCluster, LocalProcesses, StudyProgress
 from .io import atomic_write_text
 from .spec import BridgeSpec, Scenario
@@ -148,23 +147,6 @@ def run_task(task: Callable[[Scenario, dict, str | None], dict], scenario: Scena
         return task(scenario, spec, fmu_dir)
     except Exception as exc:
         raise portable(exc) from None
-
-
-def portable(exc: Exception) -> Exception:
-    """``exc`` if it survives pickling, else a :class:`RunFailed` carrying its message.
-
-    The partial result a :class:`RunFailed` may carry is dropped: a study does not store it,
-    and it can be large.
-    """
-    if isinstance(exc, RunFailed):
-        exc.partial = None
-    try:
-        clone = pickle.loads(pickle.dumps(exc))
-        if type(clone) is type(exc) and str(clone) == str(exc):
-            return exc
-    except Exception:  # any failure to pickle or unpickle, whatever the exception's code raises
-        pass
-    return RunFailed(classify(exc)[1])
 
 
 #: Deaths of its worker process after which a run is recorded failed. The first death is
