@@ -377,7 +377,8 @@ def validate(data: Mapping[str, Any], base_dir: Path | None = None) -> dict:
     out["fmus"] = _fmus(root.table("fmus"), base_dir)
     if root.has("study"):
         out["study"] = validate_study(root.table("study"), SolverSpec.of(out["solver"]).contact, out.get("trains", {}),
-                                      listed_train=bool(out.get("train", {}).get("vehicles")))
+                                      listed_train=bool(out.get("train", {}).get("vehicles")),
+                                      irregularity=irr["kind"])
         if any("hslm_b" in g["trains"] for g in out["study"]["groups"]):  # N and d of the span, for every run
             tr = out.get("train", {})
             out["study"]["hslm_b"] = tr["hslm_b"] if "hslm_b" in tr else _hslm_b(Table({}, "train"), out["bridge"])

@@ -174,7 +174,8 @@ class FmuSpec:
 
 @dataclass(frozen=True)
 class GroupSpec:
-    """``[[study.groups]]``: the grid of speeds (km/h), damping cases, trains, models, methods, contact laws."""
+    """``[[study.groups]]``: the grid of speeds (km/h), damping cases, trains, models, methods, contact laws,
+    and the seeds of a random rail profile (None: no seed axis, one run per grid point)."""
 
     name: str
     speeds_kmh: tuple[float, ...]
@@ -183,6 +184,7 @@ class GroupSpec:
     models: tuple[str, ...]
     methods: tuple[str, ...]
     contacts: tuple[str, ...]
+    seeds: tuple[int, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -190,7 +192,8 @@ class StudySpec:
     """``[study]``: its steps (s), the static step (m), the quick speeds (km/h), the groups.
 
     ``low_speed_dt`` holds ``up_to_kmh`` and ``dt``; ``determinant_length_m`` None is the main
-    girders' rule of EN 1991-2 Table 6.2; ``hslm_b`` the ``{n, d}`` of HSLM-B runs.
+    girders' rule of EN 1991-2 Table 6.2; ``hslm_b`` the ``{n, d}`` of HSLM-B runs; ``fractile``
+    the probability of the fractile of I in ``statistics.csv`` (None: no group has seeds).
     """
 
     groups: tuple[GroupSpec, ...]
@@ -200,6 +203,7 @@ class StudySpec:
     low_speed_dt: Entries | None = None
     determinant_length_m: float | None = None
     hslm_b: Entries | None = None
+    fractile: float | None = None
 
 
 _BRIDGE_KEYS = ("file", "span", "spans", "elements", "E", "I", "A", "mass_per_length")
@@ -312,11 +316,12 @@ def _study_of(s: Mapping[str, Any] | None) -> StudySpec | None:
     if s is None:
         return None
     low, hslm_b = s["low_speed_dt"], s.get("hslm_b")
-    return StudySpec(groups=tuple(GroupSpec(**{k: _frozen(g[k]) for k in _GROUP_KEYS}) for g in s["groups"]),
+    return StudySpec(groups=tuple(GroupSpec(**{k: _frozen(g[k]) for k in _GROUP_KEYS}, seeds=_frozen(g.get("seeds")))
+                                  for g in s["groups"]),
                      dt=s["dt"], static_step=s["static_step"], quick_speeds_kmh=_frozen(s["quick_speeds_kmh"]),
                      low_speed_dt=_entries(low),
                      determinant_length_m=s["determinant_length_m"],
-                     hslm_b=_entries(hslm_b))
+                     hslm_b=_entries(hslm_b), fractile=s.get("fractile"))
 
 
 def _bridge_dict(b: BridgeSpec) -> dict[str, Any]:
@@ -346,7 +351,16 @@ def _study_dict(s: StudySpec) -> dict[str, Any]:
     out: dict[str, Any] = {"dt": s.dt, "static_step": s.static_step, "quick_speeds_kmh": list(s.quick_speeds_kmh),
                            "low_speed_dt": None if s.low_speed_dt is None else s.low_speed_dt.as_dict(),
                            "determinant_length_m": s.determinant_length_m,
-                           "groups": [{k: _plain(getattr(g, k)) for k in _GROUP_KEYS} for g in s.groups]}
+                           "groups": [_group_dict(g) for g in s.groups]}
+    if s.fractile is not None:  # studies without seeds (and their resolved tables) stay as they were
+        out["fractile"] = s.fractile
     if s.hslm_b is not None:
         out["hslm_b"] = s.hslm_b.as_dict()
+    return out
+
+
+def _group_dict(g: GroupSpec) -> dict[str, Any]:
+    out = {k: _plain(getattr(g, k)) for k in _GROUP_KEYS}
+    if g.seeds is not None:  # groups without a seed axis stay as they were
+        out["seeds"] = list(g.seeds)
     return out

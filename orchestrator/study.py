@@ -35,6 +35,7 @@ from .study_plan import (
     run_scenario_of,
 )
 from .study_rows import rows_of, write_csv
+from .study_statistics import write_statistics
 
 log = logging.getLogger(__name__)
 
@@ -72,7 +73,8 @@ def _static_of(run: Scenario, static_step: float):
 
 def _static(scenario: Scenario | Mapping[str, Any], spec: dict):
     s = Scenario.of(scenario)
-    run = run_scenario_of(s, {**spec, "speed_kmh": 100.0})
+    # the static envelope knows no rail profile: every seed of a configuration shares it
+    run = run_scenario_of(s, {**{k: v for k, v in spec.items() if k != "seed"}, "speed_kmh": 100.0})
     return _static_of(replace(run, solver=s.solver), s.study.static_step)
 
 
@@ -349,6 +351,7 @@ def run_study(source: str | Scenario | Mapping[str, Any], out: Path, *, quick: b
     results, failures = execute(scenario, runs, out, workers=workers, scheduler=scheduler, fmu_dir=fmu_dir)
     rows = rows_of(results)
     write_csv(rows, out / "impact_factors.csv")
+    write_statistics(rows, out, scenario.study.fractile)  # a seed axis: statistics of I over the seeds
     write_report(rows, out, scenario=scenario, quick=quick, failures=failures, wall_time_s=time.perf_counter() - t0,
                  trains=trains)
     sys.stdout.write(f"study: {len(results)}/{len(runs)} runs; wrote {out}/impact_factors.csv and {out}/report.html\n")

@@ -21,6 +21,7 @@ from .inputs import input_digests
 from .scenario import load
 from .spec import DEFAULT_CONTACT, Entries, Scenario, TrainSpec
 from .study_schema import OWN_VEHICLES
+from .study_seeds import seeds_of, with_seed
 from .train_schema import is_fmu_vehicle
 
 #: What a stored run holds; a run stored by an older version is computed again.
@@ -29,7 +30,8 @@ RESULT_VERSION = 3  # 2: the largest deck acceleration; 3: the EN 1991-2 factors
 
 # ----------------------------------------------------------------------------- runs
 def expand(scenario: Scenario | Mapping[str, Any], quick: bool = False) -> list[dict]:
-    """The distinct runs of a study, in a stable order (group order, then the grid order)."""
+    """The distinct runs of a study, in a stable order (group order, then the grid order, the
+    seeds of a group's random profile innermost: each seed is a run with its own id)."""
     s = Scenario.of(scenario)
     study = s.study
     digests = input_digests(s)  # once per study: FMU files may be large
@@ -43,11 +45,13 @@ def expand(scenario: Scenario | Mapping[str, Any], quick: bool = False) -> list[
             for train in g.trains:
                 models = (OWN_VEHICLES,) if train in s.trains else g.models  # a train of its own lists its vehicles
                 for model, method, contact in itertools.product(models, g.methods, g.contacts):
-                    for v in speeds:
+                    for v, seed in itertools.product(speeds, seeds_of(g)):
                         spec = {"speed_kmh": float(v), "damping_case": case, "train": train, "model": model,
                                 "method": method, "dt_s": step_of(s, float(v))}
                         if contact != DEFAULT_CONTACT:  # bilateral runs keep their ids
                             spec["contact"] = contact
+                        if seed is not None:  # runs without a seed axis keep their ids
+                            spec["seed"] = seed
                         rid = run_id(s, spec, digests)
                         if rid in runs:
                             runs[rid]["groups"].append(g.name)
@@ -94,7 +98,8 @@ def run_id(scenario: Scenario | Mapping[str, Any], spec: dict, digests: dict[str
 
 def run_scenario_of(scenario: Scenario | Mapping[str, Any], spec: dict) -> Scenario:
     """The scenario of one study run: the study's, with the grid point's damping, train, model,
-    method, step and contact law (:func:`dataclasses.replace`: nothing is copied)."""
+    method, step and contact law (:func:`dataclasses.replace`: nothing is copied), and the seed
+    of its random rail profile when the grid point has one."""
     s = Scenario.of(scenario)
     bridge = s.bridge
     if bridge.preset == "paper" or (bridge.preset == "cable_stayed" and "damping_case" in bridge.damping):  # Table 3
@@ -109,8 +114,8 @@ def run_scenario_of(scenario: Scenario | Mapping[str, Any], spec: dict) -> Scena
                           hslm_b=s.study.hslm_b if spec["train"] == "hslm_b" else None)
     contact = spec["contact"] if "contact" in spec else DEFAULT_CONTACT
     solver = replace(s.solver, method=spec["method"], dt=spec["dt_s"], contact=contact)
-    return replace(s, bridge=bridge, train=train, solver=solver, output=replace(s.output, plot=False), study=None,
-                   trains=Entries())
+    return replace(with_seed(s, spec.get("seed")), bridge=bridge, train=train, solver=solver,
+                   output=replace(s.output, plot=False), study=None, trains=Entries())
 
 
 def resolve_study(source: str) -> Scenario:

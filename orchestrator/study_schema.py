@@ -7,6 +7,7 @@ from typing import Any
 from .errors import ScenarioError
 from .schema import CONTACTS, HSLM_MODELS, HSLM_PRESETS, METHODS, TRAIN_MODELS, TRAIN_PRESETS, Table
 from .spec import StudySpec
+from .study_seeds import group_seeds, study_fractile
 from .train_schema import is_fmu_vehicle
 
 
@@ -68,12 +69,13 @@ OWN_VEHICLES = "own_vehicles"
 
 
 def validate_study(t: Table, contact: str = "bilateral", trains: Mapping[str, Any] | None = None,
-                   listed_train: bool = False) -> dict:
+                   listed_train: bool = False, irregularity: str = "none") -> dict:
     """Validate a ``[study]`` table (called by :func:`scenario.validate`); ``contact`` is the
     scenario's ``[solver] contact``, a group's default ``contacts``; ``trains`` the scenario's
     own trains (``[trains.<name>]``, resolved), which a group may name beside the presets;
     ``listed_train`` whether its ``[train]`` lists vehicles (then a group must name its trains:
-    the default, the paper's train, would silently not be that one)."""
+    the default, the paper's train, would silently not be that one); ``irregularity`` the
+    ``[track.irregularity] kind``, which a group's ``seeds`` need random (:mod:`.study_seeds`)."""
     own = dict(trains or {})
     d = StudySpec(groups=())  # the defaults
     out: dict[str, Any] = {
@@ -122,6 +124,10 @@ def validate_study(t: Table, contact: str = "bilateral", trains: Mapping[str, An
         contacts = _str_list(gt, "contacts", CONTACTS, [contact])
         out["groups"].append({"name": name, "speeds_kmh": _speeds(gt, "speeds_kmh"), "damping_cases": list(cases),
                               "trains": trains, "models": models, "methods": methods, "contacts": contacts})
+        seeds = group_seeds(gt, irregularity)
+        if seeds is not None:
+            out["groups"][-1]["seeds"] = seeds
         gt.done()
+    out.update(study_fractile(t, out["groups"]))
     t.done()
     return out

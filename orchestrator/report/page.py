@@ -59,7 +59,9 @@ def html_run_summary(data: StudyData, scenario: Scenario, quick: bool, failures:
     if groups:
         out.append("<p>Groups:</p><ul>" + "".join(
             f"<li>{_e(g.name)}: damping cases {_e(_join(g.damping_cases))}; trains {_e(_join(g.trains))}; "
-            f"models {_e(_join(g.models))}; methods {_e(_join(g.methods))}</li>" for g in groups) + "</ul>")
+            f"models {_e(_join(g.models))}; methods {_e(_join(g.methods))}"
+            + (f"; {len(g.seeds)} seeds of the random rail profile" if g.seeds else "") + "</li>"
+            for g in groups) + "</ul>")
     out.append(html_failures(failures))
     return "\n".join(out)
 
@@ -116,8 +118,10 @@ def html_findings(findings: Sequence[Finding]) -> str:
 
 def render_html(*, data: StudyData, scenario: Scenario, quick: bool, failures: Sequence[dict], wall_time_s: float,
                 tables: Sequence[Table], figures: Sequence[FigureOut], findings: Sequence[Finding],
-                extra_files: Sequence[str], trains: Mapping[str, Sequence[str]] | None = None) -> str:
-    """The whole ``report.html`` (self-contained: inline style, relative links)."""
+                extra_files: Sequence[str], trains: Mapping[str, Sequence[str]] | None = None,
+                sections: Sequence[str] = ()) -> str:
+    """The whole ``report.html`` (self-contained: inline style, relative links); ``sections`` are
+    further HTML sections placed after the tables (e.g. the statistics of a seed study)."""
     title = "Impact study of a cable-stayed bridge under railway traffic: reproduction of Au, Wang & Cheung (2001)"
     files = [f"{t.name}.md" for t in tables] + ["findings.json"] + list(extra_files)
     return "\n".join([
@@ -126,6 +130,7 @@ def render_html(*, data: StudyData, scenario: Scenario, quick: bool, failures: S
         html_run_summary(data, scenario, quick, failures, wall_time_s),
         html_trains(trains or {}),
         "<h2>Tables</h2>", *[t.html() for t in tables],
+        *sections,
         html_figures(figures),
         html_findings(findings),
         "<h2>Files</h2><ul>" + "".join(f'<li><a href="{_e(f)}">{_e(f)}</a></li>' for f in files) + "</ul>",

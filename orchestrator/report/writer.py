@@ -13,6 +13,7 @@ from .figures import remove_stale, write_figures
 from .findings import compute_findings, findings_document
 from .layout import METHODS_TABLE
 from .page import render_html
+from .seeds import seed_section
 from .tables import build_tables
 
 log = logging.getLogger(__name__)
@@ -53,12 +54,14 @@ def write_report(rows: list[dict], out: Path, *, scenario: Scenario, quick: bool
     if METHODS_TABLE not in {t.name for t in tables}:
         remove_stale(out / f"{METHODS_TABLE}.md")
     figures = write_figures(data, quick, out, unilateral)
+    seeds = seed_section(rows, out, scenario.study.fractile if scenario.study is not None else None)
     findings = compute_findings(data, data.primary)
     doc = findings_document(findings, tables, data, quick=quick, failures=failures)
     atomic_write_text(out / "findings.json", json.dumps(doc, indent=2, allow_nan=False) + "\n")
-    extra = [f for f in ("impact_factors.csv",) if (out / f).is_file()]
+    extra = [f for f in ("impact_factors.csv", "statistics.csv") if (out / f).is_file()]
     page = render_html(data=data, scenario=scenario, quick=quick, failures=failures, wall_time_s=wall_time_s,
-                       tables=tables, figures=figures, findings=findings, extra_files=extra, trains=trains or {})
+                       tables=tables, figures=figures, findings=findings, extra_files=extra, trains=trains or {},
+                       sections=[seeds] if seeds else [])
     atomic_write_text(out / "report.html", page)
     log.info("report: wrote %s (%d figures, %d findings: %s)", out / "report.html",
              sum(f.file is not None for f in figures), len(findings), doc["summary"])
