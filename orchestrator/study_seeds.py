@@ -102,8 +102,3 @@ def with_seed(scenario: Scenario, seed: int | None) -> Scenario:
     track["irregularity"] = irr
     return replace(scenario, track=Entries.of(track))
 
-
-def has_seeds(scenario: Scenario) -> bool:
-    """Whether some group of the scenario's study has a seed axis."""
-    study = scenario.study
-    return study is not None and any(g.seeds is not None for g in study.groups)
