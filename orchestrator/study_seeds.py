@@ -81,9 +81,9 @@ def study_fractile(t: Table, groups: Sequence[dict]) -> dict:
             raise ScenarioError(f"{t.path}.fractile", t.raw("fractile"), "no fractile: no group of this study has "
                                 "seeds (a fractile is of the impact factors of many random profiles)")
         return {}
-    p = t.number("fractile", DEFAULT_FRACTILE, low=0.0, high=1.0, low_open=True)
-    if p >= 1.0:
-        raise ScenarioError(f"{t.path}.fractile", p, "a probability p with 0 < p < 1 (e.g. 0.95)")
+    p = t.number("fractile", DEFAULT_FRACTILE)
+    if not 0.0 < p < 1.0:
+        raise ScenarioError(f"{t.path}.fractile", t.raw("fractile"), "a probability p with 0 < p < 1 (e.g. 0.95)")
     return {"fractile": p}
 
 

@@ -76,7 +76,8 @@ def test_fractile_is_a_probability(fractile):
     data["study"]["fractile"] = fractile
     with pytest.raises(ScenarioError) as err:
         validate(data)
-    assert err.value.path == "study.fractile"
+    assert err.value.path == "study.fractile" and err.value.value == fractile
+    assert err.value.expected == "a probability p with 0 < p < 1 (e.g. 0.95)"
 
 
 def test_fractile_without_seeds_is_refused_and_defaults_to_095():
