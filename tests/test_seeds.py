@@ -16,13 +16,14 @@ from trainbridge.orchestrator.errors import ScenarioError
 from trainbridge.orchestrator.scenario import validate
 from trainbridge.orchestrator.spec import Scenario
 from trainbridge.orchestrator.study_plan import expand, run_scenario_of
-from trainbridge.orchestrator.study_rows import csv_columns
+from trainbridge.orchestrator.study_rows import rows_of, write_csv
 from trainbridge.orchestrator.study_statistics import (
     convergence,
     curve_points,
     linear_quantile,
     order_ranks,
     statistics_of,
+    statistics_rows,
     write_statistics,
 )
 
@@ -134,10 +135,20 @@ def test_a_listed_seed_keeps_its_run_id():
     assert listed and all(counted[k] == rid for k, rid in listed.items())
 
 
-def test_rows_without_seeds_keep_the_columns():
-    assert "seed" not in csv_columns([{"I": 0.1}])
-    cols = csv_columns([{"I": 0.1}, {"I": 0.2, "seed": 3}])
-    assert cols[cols.index("dt_s") + 1] == "seed"
+def test_rows_without_seeds_keep_the_columns(tmp_path):
+    """A run without a seed has an empty cell in a study with seeds, and no column in one without."""
+    res = {"run_id": "a", "groups": ["g"], "speed_kmh": 80.0, "damping_case": 2, "train": "paper", "model": "m",
+           "method": "coupled", "dt_s": 0.005, "results": {"moment:mid": {"R_d": 1.1, "R_s": 1.0, "I": 0.1}},
+           "units": {"moment:mid": "N m"}, "separation": False, "wall_time_s": 1.0}
+    seeded = {**res, "run_id": "b", "seed": 3, "results": {"moment:mid": {"R_d": 1.2, "R_s": 1.0, "I": 0.2}}}
+    write_csv(rows_of([res]), tmp_path / "plain.csv")
+    write_csv(rows_of([res, seeded]), tmp_path / "mixed.csv")
+    plain, mixed = read_csv(tmp_path / "plain.csv"), read_csv(tmp_path / "mixed.csv")
+    assert "seed" not in plain[0] and [r["seed"] for r in mixed] == ["", "3"]
+    cols = list(mixed[0])
+    assert cols[cols.index("dt_s") + 1] == "seed" and [c for c in cols if c != "seed"] == list(plain[0])
+    stats = statistics_rows(mixed, 0.95)  # the run without a seed belongs to no sample
+    assert len(stats) == 1 and stats[0]["n"] == 1 and stats[0]["I_fractile"] == 0.2
 
 
 # ----------------------------------------------------------------------------- estimators
