@@ -526,3 +526,11 @@ def test_a_toml_header_of_20000_dotted_keys_is_bad_input(tmp_path, capsys):
     assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("trainbridge: error: ") and err.count("\n") == 1 and "Recursion" not in err, err
+
+
+def test_the_runs_a_study_asks_for_count_its_seeds():
+    from trainbridge.orchestrator.commands import requested_runs
+    from trainbridge.orchestrator.study import expand, resolve_study
+
+    s = resolve_study(str(Path(__file__).parent / "data" / "seed_study.toml"))
+    assert requested_runs(s) == len(expand(s)) > 1  # one run per seed and speed, no two alike
