@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from trainbridge.models.bridge.linear import linearise
 from trainbridge.models.bridge.responses import Response, influence_lines
 from trainbridge.models.eurocode import lm71
@@ -22,7 +21,7 @@ def _lines(L: float):
     mid = next(p for p in s.sections if p.name == "mid")
     responses = [Response("moment", "mid", mid.element, mid.xi), Response("shear", "end", 0, 0.0)]
     # a point just inside the support: the shear's influence line jumps there from 0 to 1
-    x = np.unique(np.concatenate([np.linspace(0.0, L, int(round(L / 0.01)) + 1), [1e-7]]))
+    x = np.unique(np.concatenate([np.linspace(0.0, L, round(L / 0.01) + 1), [1e-7]]))
     return x, influence_lines(bridge, responses, x)
 
 
