@@ -136,6 +136,8 @@ def make_damping(bridge: BridgeSpec) -> Damping:
         return paper_damping(d["damping_case"])
     if "damping_ratios" in d:
         return Damping(ratios=tuple(d["damping_ratios"]))
+    if "ratio" in d:  # one ratio for every mode: modal damping on a modal bridge, else Rayleigh at f1 and the cutoff
+        return Damping(ratio=d["ratio"], modal=bridge.reduction is not None and bridge.reduction.kind == "modal")
     return Damping(rayleigh=(d["rayleigh_alpha"], d["rayleigh_beta"]))
 
 

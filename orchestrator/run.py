@@ -136,6 +136,8 @@ def summarise(history: PassageResult, scenario: Scenario) -> dict[str, Any]:
         out["deck_acceleration"] = history.deck_acceleration.as_dict()
     if history.contact_events is not None:
         out["contact"] = history.contact_events.as_dict()
+    if history.damping is not None:  # the modes up to the cutoff and the ratio each gets
+        out["damping"] = history.damping
     return out
 
 

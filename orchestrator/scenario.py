@@ -84,12 +84,12 @@ def _bridge(t: Table, base_dir: Path | None = None) -> dict:
         out["A"] = t.number("A", 1.0, low=1e-6, high=1e5, unit="m^2")
         out["mass_per_length"] = t.number("mass_per_length", low=1.0, high=1e7, unit="kg/m")
     d = t.table("damping")
-    forms = [k for k in ("damping_case", "rayleigh_alpha", "damping_ratios") if d.has(k)]
+    forms = [k for k in ("damping_case", "rayleigh_alpha", "damping_ratios", "ratio") if d.has(k)]
     if d.has("rayleigh_beta") and "rayleigh_alpha" not in forms:
         forms.append("rayleigh_alpha")
     if len(forms) > 1:
         raise ScenarioError(f"{d.path}.{forms[1]}", d.data[forms[1]] if forms[1] in d.data else None,
-                            "only one of damping_case, rayleigh_alpha/rayleigh_beta or damping_ratios")
+                            "only one of damping_case, rayleigh_alpha/rayleigh_beta, damping_ratios or ratio")
     damping: dict[str, Any]
     if "damping_case" in forms or (not forms and preset == "paper"):
         if preset not in ("paper", "cable_stayed") and "damping_case" in forms:
@@ -100,6 +100,8 @@ def _bridge(t: Table, base_dir: Path | None = None) -> dict:
                    "rayleigh_beta": d.number("rayleigh_beta", 0.0, low=0, unit="s")}
     elif "damping_ratios" in forms:
         damping = {"damping_ratios": d.number_list("damping_ratios", length=2, low=0, high=1)}
+    elif "ratio" in forms:  # a code check's one ratio for every mode (models/bridge/damping.py)
+        damping = {"ratio": d.number("ratio", low=0, high=0.5, unit="-")}
     elif own_damping is not None:  # the bridge file's own
         damping = dict(own_damping)
     else:

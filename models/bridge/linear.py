@@ -13,6 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .assembly import assemble_mass, constraint_map, reduce
+from .damping import code_rayleigh, rayleigh_ratios, vertical_mask
 from .elements import hermite
 from .modal import natural_modes, rayleigh_from_modes
 from .statics import DeadLoadState, StaticsOptions, solve_dead_load, tangent_stiffness
@@ -27,13 +28,18 @@ DECK_END_TOLERANCE = 1e-7
 
 @dataclass(frozen=True)
 class Damping:
-    """Bridge damping: Rayleigh constants, or two damping ratios at the two lowest modes.
+    """Bridge damping: Rayleigh constants, two damping ratios at the two lowest modes, or one
+    ratio for every mode of a code check (:mod:`.damping`).
 
-    Exactly one of ``rayleigh`` or ``ratios`` is used; ``Damping()`` is undamped.
+    Exactly one of ``rayleigh``, ``ratios`` or ``ratio`` is used; ``Damping()`` is undamped.
+    ``ratio`` with ``modal`` (a modal bridge) gives every retained mode that ratio; without it
+    (the full model) Rayleigh damping fitted at the first bending mode and at the cutoff.
     """
 
     rayleigh: tuple[float, float] | None = None
     ratios: tuple[float, float] | None = None
+    ratio: float | None = None
+    modal: bool = False
 
     def constants(self, freq_hz: np.ndarray) -> tuple[float, float]:
         """Rayleigh ``(alpha, beta)``, resolving ratios against the two lowest frequencies (Hz)."""
@@ -79,6 +85,9 @@ class LinearBridge:
         Geometry the matrices were built in (the deformed dead-load geometry), m.
     cable_modulus : ndarray, (n_elements,)
         Modulus per element used in ``K`` (Ernst modulus at dead-load tension for cables), Pa.
+    modal_ratio : float or None
+        A modal bridge of a code check: the damping ratio every retained mode gets (modal
+        damping, instead of ``rayleigh``); None otherwise.
     """
 
     structure: Structure
@@ -92,6 +101,7 @@ class LinearBridge:
     frequencies_hz: np.ndarray
     coords: np.ndarray
     cable_modulus: np.ndarray
+    modal_ratio: float | None = None
 
     @property
     def n(self) -> int:
@@ -149,8 +159,12 @@ def linearise(
     coords = None if state is None else state.coords
     K = reduce(T, tangent_stiffness(structure, state))
     M = reduce(T, assemble_mass(structure, coords))
-    freq, _ = natural_modes(K, M, n_modes)
-    alpha, beta = damping.constants(freq)
+    index = _deck_index(structure, T, K.shape[0])
+    if damping.ratio is not None:
+        freq, (alpha, beta) = _code_damping(K, M, index, damping, n_modes)
+    else:
+        freq, _ = natural_modes(K, M, n_modes)
+        alpha, beta = damping.constants(freq)
     if alpha < 0 or beta < 0:
         raise ValueError(
             f"damping gives negative Rayleigh constants (alpha={alpha:.4g}, beta={beta:.4g}); "
@@ -164,6 +178,17 @@ def linearise(
     if np.any(np.diff(ends[:, 0]) <= 0) or np.any(ends[:, 1] <= ends[:, 0]):
         raise ValueError("deck elements must be ordered along +x, each from left to right")
     n = K.shape[0]
+    log.info("linear bridge %s: %d DOFs, f1 = %.4f Hz, Rayleigh alpha %.4g beta %.4g",
+             structure.name, n, freq[0], alpha, beta)
+    coords_used = structure.coords if state is None else state.coords
+    modulus = structure.E.astype(float) if state is None else state.cable_modulus
+    return LinearBridge(structure, T, M, C, K, (alpha, beta), ends, index, freq, coords_used, modulus,
+                        damping.ratio if damping.modal else None)
+
+
+def _deck_index(structure: Structure, T: sp.spmatrix, n: int) -> np.ndarray:
+    """Reduced DOF index of ``[v_i, phi_i, v_j, phi_j]`` of each deck element (``n`` if restrained)."""
+    deck = structure.deck_elements
     Tcsr = T.tocsr()
     index = np.full((len(deck), 4), n, dtype=int)
     for k, e in enumerate(deck):
@@ -172,11 +197,30 @@ def linearise(
             row = Tcsr.indices[Tcsr.indptr[dof] : Tcsr.indptr[dof + 1]]
             if len(row):
                 index[k, c] = row[0]
-    log.info("linear bridge %s: %d DOFs, f1 = %.4f Hz, Rayleigh alpha %.4g beta %.4g",
-             structure.name, n, freq[0], alpha, beta)
-    coords_used = structure.coords if state is None else state.coords
-    modulus = structure.E.astype(float) if state is None else state.cable_modulus
-    return LinearBridge(structure, T, M, C, K, (alpha, beta), ends, index, freq, coords_used, modulus)
+    return index
+
+
+def _code_damping(K, M, index: np.ndarray, damping: Damping, n_modes: int):
+    """Frequencies (Hz) and Rayleigh constants of a code check's one ratio (:func:`.damping.code_rayleigh`),
+    fitted at bending modes only; a warning names the ratio each bending mode up to the cutoff gets
+    when the full model carries the damping."""
+    dofs = np.unique(index[:, [0, 2]].ravel())
+    dofs = dofs[dofs < K.shape[0]]
+    count = n_modes
+    while True:  # enough modes for three bending ones (the cutoff rule) or all there are
+        freq, shapes = natural_modes(K, M, count)
+        bending = freq[vertical_mask(shapes, dofs)]
+        if len(bending) >= 3 or count >= K.shape[0]:
+            break
+        count = min(K.shape[0], 2 * count)
+    constants, cutoff = code_rayleigh(bending, damping.ratio)
+    if not damping.modal:
+        kept = bending[bending <= cutoff * (1 + 1e-9)]
+        ratios = rayleigh_ratios(constants, kept)
+        log.warning("damping ratio %.4g fitted by Rayleigh damping at %.3f Hz and the cutoff %.3f Hz: the bending modes "
+                    "up to the cutoff get %s", damping.ratio, bending[0], cutoff,
+                    ", ".join(f"{100 * z:.3g} % ({f:.2f} Hz)" for f, z in zip(kept, ratios)))
+    return freq[:n_modes], constants
 
 
 def build_bridge(

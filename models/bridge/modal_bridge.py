@@ -29,6 +29,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..integrators import make_integrator
+from .damping import VERTICAL_SHARE, damping_table, eurocode_cutoff_hz, vertical_mask
 from .deck_table import deck_space
 from .linear import LinearBridge
 from .modal import natural_modes
@@ -39,6 +40,10 @@ log = logging.getLogger(__name__)
 #: The ways a bridge can be represented in a time integration.
 REDUCTIONS = ("none", "modal")
 
+__all__ = ["REDUCTIONS", "VERTICAL_SHARE", "ModalBasis", "ModalOperator", "Reduction", "damping_summary",
+           "eurocode_cutoff_hz", "first_bending_hz", "make_operator", "modal_damping", "residual_responses",
+           "vertical_modes"]
+
 #: Up to this many DOFs all modes come from one dense eigensolution.
 DENSE_MODES = 1500
 
@@ -46,30 +51,11 @@ _BASES: dict = {}  # (id(bridge), Reduction) -> (bridge, ModalBasis): the last f
 _BASES_LOCK = threading.Lock()
 
 
-def eurocode_cutoff_hz(freqs_hz: np.ndarray) -> float:
-    """The greatest of 30 Hz, 1.5 f0 and f3 (EN 1991-2 §6.4.6.5(4)), Hz.
-
-    ``freqs_hz`` are the lowest natural frequencies of the vertical (bending) modes, ascending
-    (at least three, or all there are): :func:`vertical_modes` picks them.
-    """
-    f = np.sort(np.asarray(freqs_hz, dtype=float))
-    if not len(f):
-        raise ValueError("freqs_hz = []: expected the lowest natural frequencies of the bridge")
-    return float(max(30.0, 1.5 * f[0], f[min(2, len(f) - 1)]))
-
-
-#: A mode moves the deck vertically when its largest vertical deck displacement is at least this
-#: fraction of its largest displacement (axial modes of a beam reach about 1e-13).
-VERTICAL_SHARE = 1e-3
-
-
 def vertical_modes(bridge: LinearBridge, shapes: np.ndarray) -> np.ndarray:
     """Which modes (columns of ``shapes``) move the deck vertically: the bending modes the
     Eurocode's f0 and f3 refer to, not the axial modes of a planar frame."""
     dof = bridge.deck_index[:, [0, 2]].ravel()
-    dof = np.unique(dof[dof < bridge.n])
-    top = np.abs(shapes).max(axis=0)
-    return np.abs(shapes[dof]).max(axis=0) >= VERTICAL_SHARE * np.where(top > 0, top, 1.0)
+    return vertical_mask(shapes, np.unique(dof[dof < bridge.n]))
 
 
 def first_bending_hz(bridge: LinearBridge) -> float:
@@ -173,15 +159,35 @@ class ModalBasis:
             keep = f <= cutoff
             keep[0] = True  # at least the first mode
             f, phi = f[keep], phi[:, keep]
-        alpha, beta = bridge.rayleigh
-        w = 2.0 * np.pi * f
         log.info("modal bridge: %d modes up to %.2f Hz (cutoff %.2f Hz)", len(f), f[-1], cutoff)
-        basis = cls(freq_hz=f, shapes=np.ascontiguousarray(phi), damping=alpha + beta * w * w, cutoff_hz=float(cutoff))
+        basis = cls(freq_hz=f, shapes=np.ascontiguousarray(phi), damping=modal_damping(bridge, f),
+                    cutoff_hz=float(cutoff))
         with _BASES_LOCK:  # Dask workers run tasks in threads
             while len(_BASES) >= 8:
                 _BASES.pop(next(iter(_BASES)), None)
             _BASES[key] = (bridge, basis)  # the bridge is held, so its id stays its own
         return basis
+
+
+def modal_damping(bridge: LinearBridge, freq_hz: np.ndarray) -> np.ndarray:
+    """``2 zeta_i w_i`` of modes at ``freq_hz`` (Hz), 1/s: the code check's one ratio for every mode
+    (``bridge.modal_ratio``), else the bridge's Rayleigh damping, ``alpha + beta w^2``."""
+    w = 2.0 * np.pi * np.asarray(freq_hz, dtype=float)
+    if bridge.modal_ratio is not None:
+        return 2.0 * bridge.modal_ratio * w
+    alpha, beta = bridge.rayleigh
+    return alpha + beta * w * w
+
+
+def damping_summary(bridge: LinearBridge) -> dict:
+    """The modes up to the Eurocode cutoff and the damping ratio each gets, for a run's summary
+    (the eigensolution the deck-acceleration meter uses)."""
+    basis = ModalBasis.of(bridge, Reduction("modal"))
+    kind = "modal" if bridge.modal_ratio is not None else "rayleigh"
+    out = damping_table(basis.freq_hz, vertical_modes(bridge, basis.shapes), basis.damping, kind)
+    if bridge.modal_ratio is None:
+        out["rayleigh"] = {"alpha_1_s": float(bridge.rayleigh[0]), "beta_s": float(bridge.rayleigh[1])}
+    return {**out, "cutoff_hz": basis.cutoff_hz}
 
 
 class _DiagonalFactor:

@@ -35,7 +35,7 @@ import scipy.sparse as sp
 from scipy.linalg.lapack import dgesv as _dgesv
 
 from ..bridge.linear import LinearBridge
-from ..bridge.modal_bridge import Reduction, make_operator, residual_responses
+from ..bridge.modal_bridge import Reduction, damping_summary, make_operator, residual_responses
 from ..bridge.responses import PointLoadCorrection, Response, response_matrix
 from ..contact.compiled import CSR, ContactLaw, StepCoefficients
 from ..contact.laws import ContactEventRecorder, active_set_solve, check_contact
@@ -460,7 +460,8 @@ class CoupledSolver:
                              x_range=self.bridge.x_range, method="coupled", wall_time_s=wall,
                              extremes=rec.extremes(), bridge_model=self.op.describe(),
                              deck_acceleration=None if meter is None else meter.result(),
-                             contact_events=None if events is None else events.result())
+                             contact_events=None if events is None else events.result(),
+                             damping=None if meter is None else damping_summary(self.bridge))
 
     def _wheels_at_rest(self, x0: np.ndarray):
         """``(air, motion, air_out, unsettled_out)`` of unilateral contact at t = 0: every wheel on the

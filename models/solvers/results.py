@@ -139,6 +139,9 @@ class PassageResult:
     contact_events : ContactEvents or None
         The wheels' flights of a run with unilateral contact
         (:mod:`~trainbridge.models.contact.laws`); None with bilateral contact.
+    damping : dict or None
+        The bridge's modes up to the Eurocode cutoff and the damping ratio each gets
+        (:func:`~trainbridge.models.bridge.modal_bridge.damping_summary`; coupled runs).
     """
 
     t: np.ndarray
@@ -157,6 +160,7 @@ class PassageResult:
     bridge_model: dict | None = field(default=None, repr=False)
     deck_acceleration: Any = field(default=None, repr=False)
     contact_events: Any = field(default=None, repr=False)
+    damping: dict | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
