@@ -185,6 +185,36 @@ class GroupSpec:
     contacts: tuple[str, ...]
 
 
+#: The kinds of study: the paper's section 5 and the EN 1991-2 dynamic check.
+STUDY_KINDS = ("paper", "en1991")
+
+
+@dataclass(frozen=True)
+class EnCheckSpec:
+    """``[study.en1991]`` of an EN 1991-2 check (``[study] kind = "en1991"``).
+
+    Attributes
+    ----------
+    alpha : float
+        Classification factor of LM71 and SW/0 (EN 1991-2 §6.3.2(3)).
+    track : str
+        ``"careful"`` (carefully maintained: Phi_2 and phi''/2) or ``"standard"`` (Phi_3 and phi'').
+    static_models : tuple of str
+        The static load models set beside the dynamic result: ``"LM71"``, ``"SW/0"``, ``"SW/2"``;
+        empty: the standard's, LM71 and, on a continuous bridge, SW/0 (EN 1991-2 §6.3.3(3)).
+    ballasted : bool
+        Ballasted track (deck acceleration limit 3.5 m/s^2) or directly fastened (5 m/s^2).
+    steps_per_cutoff_period : float
+        The time step is ``1 / (steps_per_cutoff_period * cutoff)`` unless ``[study] dt`` is given.
+    """
+
+    alpha: float = 1.0
+    track: str = "careful"
+    static_models: tuple[str, ...] = ()
+    ballasted: bool = True
+    steps_per_cutoff_period: float = 60.0
+
+
 @dataclass(frozen=True)
 class StudySpec:
     """``[study]``: its steps (s), the static step (m), the quick speeds (km/h), the groups.
@@ -200,6 +230,8 @@ class StudySpec:
     low_speed_dt: Entries | None = None
     determinant_length_m: float | None = None
     hslm_b: Entries | None = None
+    kind: str = "paper"
+    en1991: EnCheckSpec | None = None
 
 
 _BRIDGE_KEYS = ("file", "span", "spans", "elements", "E", "I", "A", "mass_per_length")
@@ -316,7 +348,8 @@ def _study_of(s: Mapping[str, Any] | None) -> StudySpec | None:
                      dt=s["dt"], static_step=s["static_step"], quick_speeds_kmh=_frozen(s["quick_speeds_kmh"]),
                      low_speed_dt=_entries(low),
                      determinant_length_m=s["determinant_length_m"],
-                     hslm_b=_entries(hslm_b))
+                     hslm_b=_entries(hslm_b), kind=s.get("kind", "paper"),
+                     en1991=None if s.get("en1991") is None else EnCheckSpec(**{k: _frozen(v) for k, v in s["en1991"].items()}))
 
 
 def _bridge_dict(b: BridgeSpec) -> dict[str, Any]:
@@ -349,4 +382,10 @@ def _study_dict(s: StudySpec) -> dict[str, Any]:
                            "groups": [{k: _plain(getattr(g, k)) for k in _GROUP_KEYS} for g in s.groups]}
     if s.hslm_b is not None:
         out["hslm_b"] = s.hslm_b.as_dict()
+    if s.kind != "paper":  # the paper's studies stay as they were
+        out["kind"] = s.kind
+        out["en1991"] = None if s.en1991 is None else {k: _plain(getattr(s.en1991, k)) for k in _EN_KEYS}
     return out
+
+
+_EN_KEYS = ("alpha", "track", "static_models", "ballasted", "steps_per_cutoff_period")

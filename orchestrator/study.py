@@ -323,6 +323,16 @@ def check_workers(workers: int | None) -> None:
         raise ScenarioError("--workers", workers, "an integer in [1, 256]")
 
 
+def write_en1991(scenario: Scenario, rows: list[dict], out: Path, *, quick: bool, failures: list[dict],
+                 wall_time_s: float) -> None:
+    """The EN 1991-2 check of a study's rows and its report (:mod:`.en1991`, :mod:`.report.en1991`)."""
+    from .en1991 import check_context, en_check
+    from .report.en1991 import write_en_report
+
+    check = en_check(scenario, rows, check_context(scenario))
+    write_en_report(check, rows, out, scenario=scenario, quick=quick, failures=failures, wall_time_s=wall_time_s)
+
+
 def run_study(source: str | Scenario | Mapping[str, Any], out: Path, *, quick: bool = False, workers: int | None = None,
               scheduler: str | None = None, fmu_dir: Path | None = None) -> int:
     """``trainbridge study``: compute (or resume) the study and write its tables, figures and report.
@@ -349,8 +359,11 @@ def run_study(source: str | Scenario | Mapping[str, Any], out: Path, *, quick: b
     results, failures = execute(scenario, runs, out, workers=workers, scheduler=scheduler, fmu_dir=fmu_dir)
     rows = rows_of(results)
     write_csv(rows, out / "impact_factors.csv")
-    write_report(rows, out, scenario=scenario, quick=quick, failures=failures, wall_time_s=time.perf_counter() - t0,
-                 trains=trains)
+    if scenario.study.kind == "en1991":  # the EN 1991-2 check's own report
+        write_en1991(scenario, rows, out, quick=quick, failures=failures, wall_time_s=time.perf_counter() - t0)
+    else:
+        write_report(rows, out, scenario=scenario, quick=quick, failures=failures,
+                     wall_time_s=time.perf_counter() - t0, trains=trains)
     sys.stdout.write(f"study: {len(results)}/{len(runs)} runs; wrote {out}/impact_factors.csv and {out}/report.html\n")
     if failures:
         raise RunFailed(failure_summary(failures, len(runs), out))

@@ -58,8 +58,13 @@ def expand(scenario: Scenario | Mapping[str, Any], quick: bool = False) -> list[
 
 def step_of(scenario: Scenario, speed_kmh: float) -> float:
     """The time step of a study run at ``speed_kmh`` (s): ``low_speed_dt`` up to its speed, else
-    ``[study] dt``, else ``[solver] dt``."""
+    ``[study] dt``, else ``[solver] dt``; an EN 1991-2 check's from its cutoff unless ``[study] dt``
+    is given (:func:`.en1991.check_time_step`)."""
     study = scenario.study
+    if study.kind == "en1991":
+        from .en1991 import check_time_step
+
+        return check_time_step(scenario)
     low = study.low_speed_dt
     if low is not None and speed_kmh <= low["up_to_kmh"]:
         return low["dt"]

@@ -6,7 +6,7 @@ from typing import Any
 
 from .errors import ScenarioError
 from .schema import CONTACTS, HSLM_MODELS, HSLM_PRESETS, METHODS, TRAIN_MODELS, TRAIN_PRESETS, Table
-from .spec import StudySpec
+from .spec import STUDY_KINDS, EnCheckSpec, StudySpec
 from .train_schema import is_fmu_vehicle
 
 
@@ -62,6 +62,28 @@ def _low_speed_dt(t: Table) -> dict | None:
     return out
 
 
+#: The static load models an EN 1991-2 check may set beside the dynamic result.
+STATIC_MODELS = ("LM71", "SW/0", "SW/2")
+
+
+def _en1991(t: Table) -> dict:
+    """``[study.en1991]``: alpha, the track's maintenance, the static load models, the track form
+    and the time-step rule (defaults in :class:`.spec.EnCheckSpec`)."""
+    d = EnCheckSpec()
+    r = t.table("en1991")
+    out = {
+        "alpha": r.number("alpha", d.alpha, low=0.75, high=1.46),
+        "track": r.choice("track", ("careful", "standard"), d.track),
+        "static_models": _str_list(r, "static_models", STATIC_MODELS, ["LM71"]) if r.has("static_models")
+        else list(d.static_models),
+        "ballasted": r.boolean("ballasted", d.ballasted),
+        "steps_per_cutoff_period": r.number("steps_per_cutoff_period", d.steps_per_cutoff_period, low=10.0,
+                                            high=1000.0),
+    }
+    r.done()
+    return out
+
+
 #: The ``model`` of a study run whose train is one of the scenario's own (``[trains.<name>]``): its
 #: vehicles are as the train lists them.
 OWN_VEHICLES = "own_vehicles"
@@ -84,6 +106,12 @@ def validate_study(t: Table, contact: str = "bilateral", trains: Mapping[str, An
         # EN 1991-2 Table 6.2; by default the main girders' rule applied to the bridge's spans
         "determinant_length_m": t.number("determinant_length_m", None, low=0, low_open=True, high=5000.0, unit="m"),
     }
+    kind = t.choice("kind", STUDY_KINDS, "paper")
+    if kind != "paper":  # the paper's studies (and their resolved form) stay as they were
+        out["kind"] = kind
+        out["en1991"] = _en1991(t)
+    elif t.has("en1991"):
+        raise ScenarioError(f"{t.path}.en1991", "<table>", "no [study.en1991] table: it belongs to kind = 'en1991'")
     groups = t.raw("groups", None)
     if not isinstance(groups, list) or not groups:
         raise ScenarioError(f"{t.path}.groups", groups, "a non-empty list of [[study.groups]] tables")
