@@ -181,7 +181,7 @@ def static_effects(bridge, responses, models: Iterable[str], alpha: float, ds: f
     from trainbridge.models.eurocode import lm71
 
     x0, x1 = bridge.x_range
-    n = int(math.ceil((x1 - x0) / ds))
+    n = math.ceil((x1 - x0) / ds)
     x = np.linspace(x0, x1, n + 1)
     lines = influence_lines(bridge, responses, x)
     out = {}
@@ -198,7 +198,11 @@ def static_effects(bridge, responses, models: Iterable[str], alpha: float, ds: f
 
 def check_context(scenario: Scenario) -> CheckContext:
     """n0, L_phi, the cutoff and the static effects of a study's bridge and monitored responses."""
-    from trainbridge.models.bridge.modal_bridge import ModalBasis, Reduction, first_bending_hz
+    from trainbridge.models.bridge.modal_bridge import (
+        ModalBasis,
+        Reduction,
+        first_bending_hz,
+    )
     from trainbridge.models.eurocode import code_factors as cf
 
     from .factory import bridge_spans, monitored_responses
@@ -222,7 +226,10 @@ def check_time_step(scenario: Scenario) -> float:
     (:func:`~trainbridge.models.eurocode.time_step.code_time_step`). A given step coarser than
     that rule is used with a warning stating the expected error of the deck acceleration."""
     from trainbridge.models.bridge.modal_bridge import ModalBasis, Reduction
-    from trainbridge.models.eurocode.time_step import code_time_step, expected_acceleration_error
+    from trainbridge.models.eurocode.time_step import (
+        code_time_step,
+        expected_acceleration_error,
+    )
 
     from .study import _bridge_of
 

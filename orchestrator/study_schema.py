@@ -5,7 +5,15 @@ from collections.abc import Mapping
 from typing import Any
 
 from .errors import ScenarioError
-from .schema import CONTACTS, HSLM_MODELS, HSLM_PRESETS, METHODS, TRAIN_MODELS, TRAIN_PRESETS, Table
+from .schema import (
+    CONTACTS,
+    HSLM_MODELS,
+    HSLM_PRESETS,
+    METHODS,
+    TRAIN_MODELS,
+    TRAIN_PRESETS,
+    Table,
+)
 from .spec import STUDY_KINDS, EnCheckSpec, StudySpec
 from .train_schema import is_fmu_vehicle
 

@@ -81,11 +81,11 @@ def check_table(check: EnCheck, quick: bool) -> Table:
 
 def _notes(check: EnCheck, quick: bool) -> list[str]:
     c, o = check.context, check.options
-    notes = [f"n0 = {c.n0_hz:.3f} Hz, L_Φ = {c.L_phi_m:g} m, Φ2 = {check.Phi2:.3f}, Φ3 = {check.Phi3:.3f}; "
-             f"{'carefully maintained' if o.track == 'careful' else 'standard'} track: {_phi_name(check)} and "
-             f"{_pp_name(check)} (Annex C, of each run's speed).",
-             f"Static load models with α = {o.alpha:g} (LM71 and SW/0; SW/2 without α), worst placement on each "
-             "response's influence line; magnitudes.",
+    notes = [(f"n0 = {c.n0_hz:.3f} Hz, L_Φ = {c.L_phi_m:g} m, Φ2 = {check.Phi2:.3f}, Φ3 = {check.Phi3:.3f}; "
+              f"{'carefully maintained' if o.track == 'careful' else 'standard'} track: {_phi_name(check)} and "
+              f"{_pp_name(check)} (Annex C, of each run's speed)."),
+             (f"Static load models {', '.join(c.models)} with α = {o.alpha:g} (LM71 and SW/0; SW/2 without α), "
+              "worst placement on each response's influence line; magnitudes."),
              f"Time step {check.dt_s:g} s; modes up to {c.cutoff_hz:.1f} Hz (EN 1991-2 6.4.6.5(4))."]
     if quick:
         notes.append(quick_note(list(check.speeds_kmh)))
@@ -112,8 +112,8 @@ def trains_table(check: EnCheck, rows: Sequence[dict]) -> Table:
                        f"{acc.value:.3g} @ {acc.speed_kmh:g} km/h", ok, res])
         t.records.append({"train": train, "factor": 1 + I, "response": key, "speed_kmh": v,
                           "deck_acceleration": acc.as_dict(), "resonances_kmh": list(check.resonances_kmh.get(train, ()))})
-    t.notes = [f"{pp} is not included in this column; EN 1990 A2.4.4.2.1: 3.5 m/s² ballasted, 5 m/s² direct fastening "
-               f"({'ballasted' if check.options.ballasted else 'direct fastening'} here)."]
+    t.notes = [(f"{pp} is not included in this column; EN 1990 A2.4.4.2.1: 3.5 m/s² ballasted, 5 m/s² direct "
+                f"fastening ({'ballasted' if check.options.ballasted else 'direct fastening'} here).")]
     return t
 
 
@@ -261,8 +261,8 @@ def render_page(check: EnCheck, scenario: Scenario, tables: Sequence[Table], fig
     e = html.escape
     title = f"EN 1991-2 dynamic check: {check.name}"
     c = check.context
-    facts = [("Bridge", f"{scenario.bridge.preset}; n0 = {c.n0_hz:.3f} Hz, L_Φ = {c.L_phi_m:g} m, modes up to "
-                        f"{c.cutoff_hz:.1f} Hz; damping {dict(scenario.bridge.damping.items)}"),
+    facts = [("Bridge", (f"{scenario.bridge.preset}; n0 = {c.n0_hz:.3f} Hz, L_Φ = {c.L_phi_m:g} m, modes up to "
+                         f"{c.cutoff_hz:.1f} Hz; damping {dict(scenario.bridge.damping.items)}")),
              ("Trains", ", ".join(train_label(t) for t in check.trains)),
              ("Speeds", describe_speeds(list(check.speeds_kmh))),
              ("Time step", f"{check.dt_s:g} s"),
