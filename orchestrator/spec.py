@@ -378,13 +378,13 @@ def _train_dict(t: TrainSpec) -> dict[str, Any]:
 def _study_dict(s: StudySpec) -> dict[str, Any]:
     out: dict[str, Any] = {"dt": s.dt, "static_step": s.static_step, "quick_speeds_kmh": list(s.quick_speeds_kmh),
                            "low_speed_dt": None if s.low_speed_dt is None else s.low_speed_dt.as_dict(),
-                           "determinant_length_m": s.determinant_length_m,
-                           "groups": [{k: _plain(getattr(g, k)) for k in _GROUP_KEYS} for g in s.groups]}
-    if s.hslm_b is not None:
-        out["hslm_b"] = s.hslm_b.as_dict()
+                           "determinant_length_m": s.determinant_length_m}
     if s.kind != "paper":  # the paper's studies stay as they were
         out["kind"] = s.kind
         out["en1991"] = None if s.en1991 is None else {k: _plain(getattr(s.en1991, k)) for k in _EN_KEYS}
+    out["groups"] = [{k: _plain(getattr(g, k)) for k in _GROUP_KEYS} for g in s.groups]
+    if s.hslm_b is not None:
+        out["hslm_b"] = s.hslm_b.as_dict()
     return out
 
 
