@@ -103,7 +103,8 @@ def run(source: str, out: Path, method: str | None = None, allow_large: bool = F
     from .run import run_scenario
 
     check_out(out)  # before the scenario is even read: a bad --out costs nothing
-    scenario = sc.load(source)
+    loaded = sc.load(source)
+    scenario = single_run(loaded)
     if method is not None:
         scenario = replace(scenario, solver=replace(scenario.solver, method=method))
     if reduction is not None:
@@ -112,6 +113,10 @@ def run(source: str, out: Path, method: str | None = None, allow_large: bool = F
         scenario = sc.set_contact(scenario, contact)
     result = run_scenario(scenario, Path(out), fmu_dir=fmu_cache(), allow_large=allow_large)
     s = result.summary
+    if loaded.study is not None and loaded.study.kind == "en1991":  # the static load models beside the run
+        from .en1991 import add_static_summary
+
+        add_static_summary(loaded, Path(out) / "summary.json")
     sep = s["separation"]
     if "contact" in s:  # unilateral: the wheels' flights
         n = len(s["contact"]["flights"])
@@ -126,6 +131,20 @@ def run(source: str, out: Path, method: str | None = None, allow_large: bool = F
         + (", deck_acceleration.png" if (Path(out) / "deck_acceleration.png").is_file() else "") + "\n"
     )
     return 0 if result.success else 1
+
+
+def single_run(scenario: Scenario) -> Scenario:
+    """A scenario as one run: itself, or a study scenario's first run (:func:`.study_plan.first_run_of`),
+    said on stdout (its [train] holds a speed only: as it stands it would run the default train)."""
+    if scenario.study is None:
+        return scenario
+    from .study_plan import first_run_of
+
+    run = first_run_of(scenario)
+    t = run.train
+    sys.stdout.write(f"study scenario {scenario.name}: its first run, train {t.preset or 'of its own'} "
+                     f"({t.model or 'as listed'}) at {t.speed_kmh:g} km/h, {run.solver.method}, dt = {run.solver.dt:g} s\n")
+    return run
 
 
 def compare(source: str, out: Path, allow_large: bool = False) -> int:
@@ -186,7 +205,7 @@ def build_fmus(source: str, out: Path) -> int:
 
     from .fmu_system import scenario_system
 
-    ssp = build_system(scenario_system(sc.load(source)), Path(out))
+    ssp = build_system(scenario_system(single_run(sc.load(source))), Path(out))
     fmus = sorted(p.name for p in Path(out).glob("*.fmu"))
     sys.stdout.write(f"wrote {ssp} and {len(fmus)} FMUs: {', '.join(fmus)}\n")
     return 0

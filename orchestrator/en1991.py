@@ -339,3 +339,29 @@ def en_check(scenario: Scenario, rows: list[dict], ctx: CheckContext) -> EnCheck
                    acceleration=_largest((w.value, w.train, w.speed_kmh) for w in acc.values()),
                    acceleration_by_train=acc,
                    resonances_kmh={t: resonance_speeds(t, ctx.n0_hz, speeds, hslm_b) for t in trains})
+
+
+def static_summary(scenario: Scenario) -> dict:
+    """For a run's ``summary.json``: n0, L_phi, Phi_2, Phi_3 and each static load model's effect on
+    every monitored response (alpha applied where it applies; times Phi in ``design``)."""
+    from trainbridge.models.eurocode import code_factors as cf
+
+    ctx = check_context(scenario)
+    options = scenario.study.en1991 or EnCheckSpec()
+    Phi2, Phi3 = float(cf.phi2(ctx.L_phi_m)), float(cf.phi3(ctx.L_phi_m))
+    Phi = Phi2 if options.track == "careful" else Phi3
+    return {"n0_hz": ctx.n0_hz, "L_phi_m": ctx.L_phi_m, "Phi2": Phi2, "Phi3": Phi3, "Phi": Phi,
+            "alpha": options.alpha, "track": options.track,
+            "static": {k: {m: {**e.as_dict(), "design": Phi * abs(e.value)} for m, e in eff.items()}
+                       for k, eff in ctx.static.items()}}
+
+
+def add_static_summary(scenario: Scenario, path) -> None:
+    """Add :func:`static_summary` to a run's ``summary.json`` as ``en1991`` (rewritten atomically)."""
+    import json
+
+    from .io import atomic_write_text
+
+    summary = json.loads(path.read_text(encoding="utf-8"))
+    summary["en1991"] = static_summary(scenario)
+    atomic_write_text(path, json.dumps(summary, indent=1, default=float))

@@ -118,6 +118,24 @@ def run_scenario_of(scenario: Scenario | Mapping[str, Any], spec: dict) -> Scena
                    trains=Entries())
 
 
+def first_run_of(scenario: Scenario) -> Scenario:
+    """The one run ``trainbridge run`` and ``fmus build`` make of a study scenario: its first
+    group's first train, model, method, damping case and contact law, at ``[train] speed_kmh``
+    (else the group's first speed) and the study's step for that speed. A study's ``[train]``
+    holds only a speed (the trains are the groups'), so running it as it stands would run the
+    default train, not one of the study's."""
+    g = scenario.study.groups[0]
+    speed = scenario.train.speed_kmh if scenario.train is not None else g.speeds_kmh[0]
+    train = g.trains[0]
+    spec = {"speed_kmh": float(speed), "damping_case": g.damping_cases[0], "train": train,
+            "model": OWN_VEHICLES if train in scenario.trains else g.models[0], "method": g.methods[0],
+            "dt_s": step_of(scenario, float(speed))}
+    if g.contacts[0] != DEFAULT_CONTACT:
+        spec["contact"] = g.contacts[0]
+    run = run_scenario_of(scenario, spec)
+    return replace(run, output=scenario.output)  # the scenario's own plots
+
+
 def resolve_study(source: str) -> Scenario:
     """Load a study scenario; the name ``paper`` means the shipped ``paper_study``.
 

@@ -146,3 +146,21 @@ def test_bad_check_input_is_named(change, path):
     with pytest.raises(ScenarioError) as info:
         validate(data)
     assert info.value.path == path
+
+
+def test_run_of_the_check_runs_its_first_train_with_the_static_load_models(tmp_path, capsys):
+    from cli_runs import run_summary  # tests/cli_runs.py
+
+    summary = run_summary(_study_file(tmp_path, trains=("hslm_a8",), speeds=(300,)), tmp_path / "run")
+    assert "its first run, train hslm_a8 (moving_force) at 300 km/h" in capsys.readouterr().out
+    train = summary["scenario"]["train"]
+    assert (train["preset"], train["model"]) == ("hslm_a8", "moving_force")  # not the paper's train
+    assert summary["dt_s"] == pytest.approx(check_time_step(SHIPPED))
+    lm = summary["en1991"]["static"]["moment:mid"]["LM71"]
+    assert lm["value"] == pytest.approx(lm71_midspan_moment(SPAN), rel=1e-3)
+    assert lm["design"] == pytest.approx(summary["en1991"]["Phi2"] * lm["value"])
+    # the modes and the ratio each gets
+    modes = summary["damping"]["modes"]
+    bending = [m for m in modes if m["bending"]]
+    assert summary["damping"]["kind"] == "rayleigh" and len(bending) == 3
+    assert all(m["ratio"] <= 0.01 * (1 + 1e-6) for m in bending)
