@@ -102,13 +102,11 @@ def refuse(scenario: Scenario) -> None:
     Raises
     ------
     ScenarioError
-        No ``[train]``, or an HSLM train on the FMUs.
+        No ``[train]``.
     """
-    from .factory import HSLM_COUPLED_ONLY, train_of
+    from .factory import train_of
 
-    t = train_of(scenario)
-    if t.preset is not None and t.preset.startswith("hslm_") and scenario.solver.method != "coupled":
-        raise ScenarioError("train.preset", t.preset, HSLM_COUPLED_ONLY)
+    train_of(scenario)
 
 
 def _count(models, h: float) -> int:

@@ -147,7 +147,7 @@ def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iter
             exc.partial = _passage_result(exc.partial, meta, status="partial", message=str(exc),
                                           extremes=rows.extremes())
         raise
-    return _passage_result(out, meta, extremes=rows.extremes())
+    return with_deck_acceleration(_passage_result(out, meta, extremes=rows.extremes()), bridge, h)
 
 
 def _vehicle_instance(v, fmus, replaced: Mapping[str, str], pinned: Mapping[str, dict], train, s: Scenario) -> Instance:
@@ -191,6 +191,19 @@ def _motion_scale(bridge, train) -> float:
     idx = idx[idx < bridge.n]
     k_min = float(bridge.K.diagonal()[idx].min())
     return float(np.max(np.abs(train.static_loads))) / k_min
+
+
+def with_deck_acceleration(result: PassageResult, bridge, h: float) -> PassageResult:
+    """The result with its deck acceleration from the recorded contact forces
+    (:func:`~trainbridge.models.solvers.deck_acceleration.deck_acceleration_of_loads`), when its
+    histories hold every step (the bridge FMU has no deck outputs); as it is otherwise."""
+    from dataclasses import replace
+
+    from trainbridge.models.solvers.deck_acceleration import deck_acceleration_of_loads
+
+    if result.extremes is not None or len(result.t) < 2:  # every k-th step only: the meter needs them all
+        return result
+    return replace(result, deck_acceleration=deck_acceleration_of_loads(bridge, h, result.axle_x, result.contact))
 
 
 def _passage_result(out: MasterResult, meta: dict[str, Any], status: str = "complete",

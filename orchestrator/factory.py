@@ -44,8 +44,6 @@ if TYPE_CHECKING:  # the vehicle and kinematics modules are imported where a tra
 
 log = logging.getLogger(__name__)
 
-#: An HSLM train is its axle loads alone: no vehicle FMU carries it.
-HSLM_COUPLED_ONLY = "method = 'coupled' with an HSLM train (it is its axle loads alone: there is no vehicle FMU for it)"
 
 
 @dataclass(frozen=True)
@@ -239,8 +237,13 @@ def train_specs(scenario: Scenario | Mapping[str, Any]):
     if t.vehicles is not None:  # a user's FMU is its file and parameter values
         return tuple(UserVehicleFMU(v["fmu"], v["parameters"].as_dict()) if is_fmu_vehicle(v) else VehicleSpec.from_table(_table(v), g)
                      for v in t.vehicles)
-    if t.preset.startswith("hslm_"):  # only the FMU systems ask for specs
-        raise ScenarioError("train.preset", t.preset, HSLM_COUPLED_ONLY)
+    if t.preset.startswith("hslm_"):  # on the FMUs: one single-axle moving force or mass per axle
+        from trainbridge.models.eurocode.hslm import point_train
+
+        key = "mass" if t.model == "moving_mass" else "force"
+        axles = point_train(make_train(s), g).vehicles
+        return tuple(VehicleSpec(t.model, params=((key, float(v.m_w[0] if key == "mass" else v.static_loads[0])),), g=g)
+                     for v in axles)
     n_carriages = 0 if t.preset == "locomotive" else PAPER_N_CARRIAGES
     return paper_train_specs(t.model, t.damping_case, n_carriages=n_carriages, g=g)
 

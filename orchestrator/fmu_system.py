@@ -13,6 +13,7 @@ from typing import Any
 from trainbridge.fmus.build import SystemInputs
 from trainbridge.models.bridge.linear import LinearBridge
 from trainbridge.models.bridge.responses import Response
+from trainbridge.models.eurocode.hslm import is_point_train, point_train
 from trainbridge.models.vehicles.trains import Train
 
 from .factory import make_bridge, make_passage, make_reduction, make_train, monitored_responses, train_of, train_specs
@@ -35,6 +36,8 @@ def fmu_inputs(scenario: Scenario | Mapping[str, Any], bridge: LinearBridge, res
     """
     s = Scenario.of(scenario)
     t = train_of(s)
+    if is_point_train(train):  # an HSLM train: one single-axle FMU instance per axle, the same axles
+        train = point_train(train, s.gravity)
     return SystemInputs(
         name=str(s.name), bridge=bridge, responses=tuple(responses),
         irregularity=s.irregularity.as_dict(), vehicles=train_specs(s), train=train,

@@ -143,9 +143,9 @@ def validate_study(t: Table, contact: str = "bilateral", trains: Mapping[str, An
         if any(hslm) and not all(hslm):
             raise ScenarioError(f"{gt.path}.trains", trains, "either HSLM trains or the others in one group")
         black_boxes = [tr for tr in trains if tr in own and any(is_fmu_vehicle(v) for v in own[tr]["vehicles"])]
-        if all(hslm):  # axle loads only: moving forces or moving masses, on the coupled solver
+        if all(hslm):  # axle loads only: moving forces or moving masses
             models = _str_list(gt, "models", HSLM_MODELS, ["moving_force"])
-            methods = _str_list(gt, "methods", ("coupled",), ["coupled"])
+            methods = _str_list(gt, "methods", METHODS, ["coupled"])
         else:
             if all(tr in own for tr in trains) and gt.has("models"):
                 raise ScenarioError(f"{gt.path}.models", gt.raw("models"), "no models: the group's trains are the "

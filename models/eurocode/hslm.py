@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..vehicles.base import Vehicle
+from ..vehicles.trains import Train
 
 #: Table E.1: number of intermediate coaches N, coach length D (m), bogie axle spacing d (m),
 #: axle load P (N).
@@ -128,3 +129,29 @@ def hslm_vehicle(preset: str, model: str = "moving_force", g: float = 9.81,
     return Vehicle(name=preset.upper().replace("_", "-"), model=model, M_uu=np.zeros((0, 0)), m_w=mass,
                    C=np.zeros((na, na)), K=np.zeros((na, na)), axle_offsets=offsets, static_loads=loads,
                    length=float(offsets[-1]), upper_names=())
+
+
+def is_point_train(train: Train) -> bool:
+    """Whether ``train`` is one vehicle of several point axles without suspension (an HSLM train as
+    :func:`hslm_vehicle` builds it)."""
+    v = train.vehicles[0]
+    return train.n_vehicles == 1 and v.model in HSLM_MODELS and v.n_axles > 1
+
+
+def point_train(train: Train, g: float = 9.81) -> Train:
+    """The same axles as single-axle vehicles (moving forces or moving masses) at the same places.
+
+    The FMUs know single-axle point vehicles (each instance placed by its own ``x0``), not a
+    vehicle of 50 axles: this is an HSLM train as they run it. Axle loads (N), wheel masses (kg)
+    and positions are those of ``train`` (:func:`is_point_train`); ``g`` in m/s^2.
+    """
+    from ..vehicles.simple import moving_force, moving_mass
+
+    if not is_point_train(train):
+        raise ValueError("point_train: expected one vehicle of point axles (moving forces or moving masses)")
+    v = train.vehicles[0]
+    if v.model == "moving_mass":
+        axles = [moving_mass(float(m), g=g, name=f"{v.name} axle {k + 1}") for k, m in enumerate(v.m_w)]
+    else:
+        axles = [moving_force(float(p), name=f"{v.name} axle {k + 1}") for k, p in enumerate(v.static_loads)]
+    return Train(vehicles=tuple(axles), vehicle_offsets=np.asarray(train.axle_offsets, dtype=float))

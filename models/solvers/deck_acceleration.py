@@ -122,3 +122,48 @@ class DeckAccelerationMeter:
     def result(self) -> DeckAcceleration:
         return DeckAcceleration(x=self.x.copy(), peak=self.peak.copy(), cutoff_hz=float(self.cutoff_hz),
                                 modes=int(self.modes), complete=self.complete)
+
+
+def deck_acceleration_of_loads(bridge: LinearBridge, h: float, x: np.ndarray, F: np.ndarray) -> DeckAcceleration:
+    """The deck acceleration of a passage from its wheel loads, as the coupled solver's meter has it.
+
+    The modes up to the Eurocode cutoff follow their own Newmark (average acceleration) steps
+    under the loads ``N_b^T F`` of each step, exact for the full model with classical damping:
+    the same steps the compiled meter makes, so a co-simulation's recorded contact forces give
+    the same deck acceleration as a coupled run with those forces.
+
+    Parameters
+    ----------
+    bridge : LinearBridge
+    h : float
+        Step, s.
+    x : ndarray (n_steps + 1, na)
+        Axle positions at every step, m (row 0 at t = 0, the bridge at rest).
+    F : ndarray (n_steps + 1, na)
+        Contact forces at every step, N (compression positive; off the deck they load nothing).
+    """
+    from ..integrators import make_integrator
+
+    code = ModalBasis.of(bridge, Reduction("modal"))
+    xs, dof = deck_nodes(bridge)
+    free = dof < bridge.n
+    shapes = np.vstack([code.shapes, np.zeros((1, code.shapes.shape[1]))])  # padded row: restrained DOFs
+    steps, na = x.shape
+    pts = bridge.deck_interpolation(np.asarray(x, dtype=float).ravel())
+    phi = shapes[pts.index]  # (steps * na, 4, modes)
+    loads = np.einsum("pk,pkm->pm", pts.N * np.asarray(F, dtype=float).reshape(-1)[:, None], phi)
+    loads = loads.reshape(steps, na, -1).sum(axis=1)  # (steps, modes): Phi^T N_b^T F
+    scheme = make_integrator("newmark")
+    ca, cv = scheme.coefficients(h)
+    w2, c = code.omega ** 2, code.damping
+    keff = w2 + ca + cv * c
+    q, qd, qdd = (np.zeros(len(w2)) for _ in range(3))
+    B = np.zeros((len(w2), len(dof)))
+    B[:, free] = code.shapes[dof[free]].T
+    peak = np.zeros(len(dof))
+    for k in range(1, steps):
+        hv, ha = scheme.history(q, qd, qdd, h)
+        q = -(ha + c * hv + loads[k]) / keff
+        qd, qdd = cv * q + hv, ca * q + ha
+        np.maximum(peak, np.abs(qdd @ B), out=peak)
+    return DeckAcceleration(x=xs.copy(), peak=peak, cutoff_hz=float(code.cutoff_hz), modes=int(len(w2)))
