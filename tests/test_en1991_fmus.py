@@ -11,7 +11,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from trainbridge.models.eurocode.hslm import TABLE_E1
 from trainbridge.orchestrator.cosim import run_cosimulation
 from trainbridge.orchestrator.fmu_system import scenario_system

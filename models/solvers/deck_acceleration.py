@@ -166,4 +166,4 @@ def deck_acceleration_of_loads(bridge: LinearBridge, h: float, x: np.ndarray, F:
         q = -(ha + c * hv + loads[k]) / keff
         qd, qdd = cv * q + hv, ca * q + ha
         np.maximum(peak, np.abs(qdd @ B), out=peak)
-    return DeckAcceleration(x=xs.copy(), peak=peak, cutoff_hz=float(code.cutoff_hz), modes=int(len(w2)))
+    return DeckAcceleration(x=xs.copy(), peak=peak, cutoff_hz=float(code.cutoff_hz), modes=len(w2))
