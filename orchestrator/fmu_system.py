@@ -16,15 +16,7 @@ from trainbridge.models.bridge.responses import Response
 from trainbridge.models.eurocode.hslm import is_point_train, point_train
 from trainbridge.models.vehicles.trains import Train
 
-from .factory import (
-    make_bridge,
-    make_passage,
-    make_reduction,
-    make_train,
-    monitored_responses,
-    train_of,
-    train_specs,
-)
+from .factory import make_bridge, make_passage, make_reduction, make_train, monitored_responses, train_of, train_specs
 from .spec import Scenario
 
 
