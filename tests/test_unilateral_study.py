@@ -30,7 +30,9 @@ def test_a_run_reports_each_axles_flights_and_landings(tmp_path):
     for f in flights:
         assert f["landing_s"] is None or f["landing_s"] > f["lift_off_s"]
         if f["landing_force_kN"] is not None:
-            assert f["landing_impulse_kNs"] == pytest.approx(f["landing_force_kN"] * c["dt_s"])
+            assert f["landing_force_x_dt_kNs"] == pytest.approx(f["landing_force_kN"] * c["dt_s"])
+            # the impact alone: less than the step's force x dt, which holds its ordinary contact force too
+            assert 0.0 < f["landing_impulse_kNs"] < f["landing_force_x_dt_kNs"]
     assert s["contact_force"]["min"] == 0.0  # never tensile
     # the same scenario with the paper's contact: no flights, and the rail pulls the wheel down
     b = run_summary(HOP, tmp_path / "b", "--contact", "bilateral")

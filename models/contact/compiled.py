@@ -18,7 +18,7 @@ from ..jit import jit_inlined as _inlined
 from ..jit import u as _u
 from .laws import MAX_ACTIVE_SET_PASSES
 from .rail import rail_acceleration, rail_acceleration_coefficients, rail_elevation, rail_velocity
-from .rules import asks_to_switch, landing_factor, landing_impulse_rate
+from .rules import asks_to_switch, landing_factor, landing_impulse, landing_impulse_rate
 
 #: What :func:`active_set_step` returns.
 SETTLED, UNSETTLED, SINGULAR = 0, 1, -1
@@ -109,7 +109,7 @@ class StepContact(NamedTuple):
 class ActiveSetWork(NamedTuple):
     """Work space of :func:`active_set_step` (``na`` wheels): the solves allowed per step, the
     system ``S X = rhs`` and per wheel its flight history ``hv, ha``, the rail's ``z, zd, zdd``
-    under it and the flags."""
+    under it, the flags and the step's landing impulse (N s, 0 but for a wheel landing in it)."""
 
     passes: int
     S: np.ndarray
@@ -123,14 +123,15 @@ class ActiveSetWork(NamedTuple):
     flip: np.ndarray
     switched: np.ndarray
     landing: np.ndarray
+    impulse: np.ndarray
 
 
 @_inlined
 def active_set_work(na, passes=MAX_ACTIVE_SET_PASSES):
     """An :class:`ActiveSetWork` for ``na`` wheels, at most ``passes`` solves a step."""
-    v = np.zeros((9, na))
+    v = np.zeros((10, na))
     return ActiveSetWork(passes, np.empty((na, na)), np.empty(na), np.empty(na), v[0], v[1], v[2], v[3], v[4], v[5], v[6],
-                         v[7])
+                         v[7], v[8])
 
 
 @_jit
@@ -345,4 +346,8 @@ def active_set_step(law, coef, step, air, motion, work, F, z, zd):
         else:
             motion[0, ai], motion[1, ai], motion[2, ai] = work.z_rail[ai], work.zd_rail[ai], work.zdd_rail[ai]
         z[ai], zd[ai] = motion[0, ai], motion[1, ai]
+        work.impulse[ai] = 0.0
+        if landing[ai] != 0.0 and not air[ai]:  # m_w (zd_rail - v): the impact alone
+            work.impulse[ai] = landing_impulse(F[ai], law.m_w[ai], work.zd_rail[ai], work.zdd_rail[ai], work.hv[ai],
+                                               work.ha[ai], coef.h, ca, cv)
     return status

@@ -58,13 +58,18 @@ class Flight:
     landing_s : float or None
         End of the step in which it was back on the rail, s (None: still in the air at the end).
     landing_force_n : float or None
-        Contact force of that step, N (the landing impulse over the step).
+        Contact force of that step, N (the landing impulse over the step, and the step's
+        ordinary contact force).
+    landing_impulse_ns : float or None
+        The impulse of the impact itself, ``m_w (zd_rail - v)``, N s (None where the solver does
+        not report it: the co-simulation).
     """
 
     axle: int
     lift_off_s: float
     landing_s: float | None
     landing_force_n: float | None
+    landing_impulse_ns: float | None = None
 
     @property
     def duration_s(self) -> float | None:
@@ -73,7 +78,8 @@ class Flight:
 
     def as_dict(self) -> dict[str, Any]:
         return {"axle": self.axle, "lift_off_s": self.lift_off_s, "landing_s": self.landing_s,
-                "duration_s": self.duration_s, "landing_force_kN": _kn(self.landing_force_n)}
+                "duration_s": self.duration_s, "landing_force_kN": _kn(self.landing_force_n),
+                "landing_impulse_kNs": _kn(self.landing_impulse_ns)}
 
 
 def _kn(force_n: float | None) -> float | None:
@@ -122,9 +128,11 @@ class ContactEvents:
         for a in range(1, self.n_axles + 1):
             mine = [f for f in self.flights if f.axle == a]
             forces = [f.landing_force_n for f in mine if f.landing_force_n is not None]
+            impulses = [f.landing_impulse_ns for f in mine if f.landing_impulse_ns is not None]
             out.append({"axle": a, "flights": len(mine), "time_in_air_s": self.time_in_air_s(a),
                         "first_lift_off_s": mine[0].lift_off_s if mine else None,
-                        "largest_landing_force_kN": _kn(max(forces)) if forces else None})
+                        "largest_landing_force_kN": _kn(max(forces)) if forces else None,
+                        "largest_landing_impulse_kNs": _kn(max(impulses)) if impulses else None})
         return out
 
     def as_dict(self) -> dict[str, Any]:
@@ -132,13 +140,15 @@ class ContactEvents:
         flights = []
         for f in self.flights:  # rigid contact: the landing force is an impulse within one step
             d = f.as_dict()
-            d["landing_impulse_kNs"] = None if f.landing_force_n is None else f.landing_force_n * self.dt / 1e3
+            d["landing_force_x_dt_kNs"] = None if f.landing_force_n is None else f.landing_force_n * self.dt / 1e3
             flights.append(d)
         return {"law": self.law, "lift_off": self.occurred, "dt_s": self.dt,
                 "unsettled_steps": list(self.unsettled_steps),
                 "units": {"time": "s", "force": "kN", "impulse": "kN s"},
-                "note": "rigid contact: a landing is a plastic impact, its force the impulse spread over one step "
-                        "(landing_impulse_kNs = force x dt, the step's ordinary contact force included)",
+                "note": "rigid contact: a landing is a plastic impact, its force the impulse spread over one step; "
+                        "landing_impulse_kNs = m_w dv, the impact alone (null where the solver does not report it, "
+                        "on the FMUs); landing_force_x_dt_kNs = force x dt, the step's ordinary contact force "
+                        "included",
                 "axles": self.per_axle(), "flights": flights}
 
 
@@ -163,7 +173,8 @@ class ContactEventRecorder:
         self._unsettled: list[int] = []
         self._k = 0  # steps seen
 
-    def add(self, airborne: np.ndarray, contact: np.ndarray, unsettled: np.ndarray | None = None) -> None:
+    def add(self, airborne: np.ndarray, contact: np.ndarray, unsettled: np.ndarray | None = None,
+            impulse: np.ndarray | None = None) -> None:
         """Take the next ``m`` steps of the passage.
 
         Parameters
@@ -175,6 +186,9 @@ class ContactEventRecorder:
         unsettled : ndarray of bool (m,), optional
             Steps whose active set had not settled within :data:`MAX_ACTIVE_SET_PASSES` solves:
             each is logged as a warning and counted.
+        impulse : ndarray (m, na), optional
+            Each wheel's landing impulse ``m_w (zd_rail - v)`` in each step, N s (what a landing
+            flight records; without it, None).
 
         Further columns (spare slots of a co-simulation) are ignored.
         """
@@ -193,7 +207,8 @@ class ContactEventRecorder:
             if air[c, a]:
                 self._since[a] = k
             else:
-                self._flights.append(Flight(int(a) + 1, float(self._since[a] * self.dt), k * self.dt, float(F[c, a])))
+                J = None if impulse is None else float(impulse[c, a])
+                self._flights.append(Flight(int(a) + 1, float(self._since[a] * self.dt), k * self.dt, float(F[c, a]), J))
         self._air = air[-1].copy() if len(air) else self._air
         self._k += len(air)
 

@@ -76,3 +76,33 @@ def landing_impulse_rate(m_w, h):
     """``m_w / h`` (kg/s): a landing wheel's extra contact force per m/s of its velocity change,
     the average-acceleration rule spreading the end-of-step force over the step."""
     return m_w / h
+
+
+@rule
+def landing_impulse(force, m_w, zd_rail, zdd_rail, hv, ha, h, ca, cv):
+    """The impulse of a landing, ``m_w (zd_rail - v)`` (N s), from the landing step's solution.
+
+    The landing row is ``F = g F_car + m_w zdd + (m_w / h)(zd_rail - hv + cv ha / ca)`` with ``g``
+    the :func:`landing_factor` and ``F_car`` the vehicle's force; ``v = cv z_free + hv`` with
+    ``z_free = (-F_car / m_w - ha) / ca`` the velocity the wheel would have flown on. So
+    ``F_car = (F - m_w zdd - (m_w / h)(zd_rail - hv + cv ha / ca)) / g`` and the impulse is
+    ``m_w (zd_rail - hv + cv ha / ca) + cv F_car / ca``: the impact alone, without the step's
+    ordinary contact force (which ``F h`` includes). A massless wheel has none.
+
+    Parameters
+    ----------
+    force : float
+        The landing step's contact force, N.
+    m_w : float
+        Wheel mass, kg.
+    zd_rail, zdd_rail : float
+        The rail's velocity (m/s) and acceleration (m/s^2) under the wheel at the end of the step.
+    hv, ha : float
+        The wheel's Newmark histories at the start of the step (m/s, m/s^2).
+    h, ca, cv : float
+        Step (s) and the integrator's coefficients (1/s^2, 1/s).
+    """
+    rel = zd_rail - hv + cv * ha / ca
+    g = landing_factor(m_w, h, ca, cv)
+    car = (force - m_w * zdd_rail - landing_impulse_rate(m_w, h) * rel) / g
+    return (m_w > 0.0) * (m_w * rel + cv * car / ca)

@@ -39,6 +39,7 @@ from ..bridge.modal_bridge import Reduction, damping_summary, make_operator, res
 from ..bridge.responses import PointLoadCorrection, Response, response_matrix
 from ..contact.compiled import CSR, ContactLaw, StepCoefficients
 from ..contact.laws import ContactEventRecorder, active_set_solve, check_contact
+from ..contact.rules import landing_impulse
 from ..contact.rail import rail_acceleration, rail_elevation, rail_velocity, wheel_kinematics
 from ..integrators import make_integrator
 from ..vehicles.stepper import VehicleBlocks, VehicleStepper
@@ -297,21 +298,25 @@ class CoupledSolver:
 
         Returns
         -------
-        bstate, vstate, F, (air, motion, unsettled)
+        bstate, vstate, F, (air, motion, unsettled, impulse)
             At the end of the step; ``F`` the contact forces (N, 0 in the air); ``unsettled``:
-            a wheel still asked to switch after the last solve allowed.
+            a wheel still asked to switch after the last solve allowed; ``impulse`` each wheel's
+            landing impulse ``m_w (zd_rail - v)`` (N s, 0 but for a wheel landing in the step).
         """
         veh, cv, ca = self.veh, self.op.cv, self.op.ca
         t = self._wheel_terms(bstate, vstate, blk, c)
-        air, wst = wheels[0], wheels[1]
+        start, wst = np.asarray(wheels[0], dtype=bool), wheels[1]
+        hw = self.scheme.history(*wst, self.h)
         try:
             F, motion, air, unsettled = active_set_solve(self.coef, veh.A_z, veh.A_zd, veh.b.m_w, ca, cv, self.passage.speed,
                                                          self.h, t.F0, blk.r[c], blk.r1[c], blk.r2[c], t.Q, t.P3,
-                                                         air, self.scheme.history(*wst, self.h))
+                                                         start, hw)
         except np.linalg.LinAlgError:
             raise SolverDivergedError(k + 1, (k + 1) * self.h, "singular contact system") from None
         bstate, vstate = self._advance(bstate, vstate, t, F, motion[0], motion[1])
-        return bstate, vstate, F, (air, motion, unsettled)
+        impulse = np.where(start & ~air, landing_impulse(F, veh.b.m_w, motion[1], motion[2], hw[0], hw[1], self.h, ca, cv),
+                           0.0)
+        return bstate, vstate, F, (air, motion, unsettled, impulse)
 
     def _wheel_terms(self, bstate, vstate, blk: StepBlock, c: int) -> StepTerms:
         """What both contact laws' steps start from (:class:`StepTerms`)."""
@@ -429,9 +434,10 @@ class CoupledSolver:
                     if wheels is None:
                         bstate, vstate, F = self.step(bstate, vstate, blk, c, k)
                     else:
-                        bstate, vstate, F, (air, motion, unsettled) = self.step_unilateral(
+                        bstate, vstate, F, (air, motion, unsettled, impulse) = self.step_unilateral(
                             bstate, vstate, (wheels.air, wheels.motion), blk, c, k)
                         wheels.air[:], wheels.motion[:], wheels.air_out[c], wheels.unsettled[c] = air, motion, air, unsettled
+                        wheels.impulse_out[c] = impulse
                     x = xs[c]
                     if tau != 1.0:  # Wilson: forces at the end of the step, not at t + theta h
                         x, F = self._end_of_step_force(vstate, bstate, (k + 1) * h)
@@ -445,7 +451,7 @@ class CoupledSolver:
             finite = finite and bool(np.all(np.isfinite(r)))
             rec.add(r, F_buf[:m], x_buf[:m])
             if events is not None:
-                events.add(wheels.air_out[:m], F_buf[:m], wheels.unsettled[:m])
+                events.add(wheels.air_out[:m], F_buf[:m], wheels.unsettled[:m], impulse=wheels.impulse_out[:m])
             if progress is not None:
                 progress(k1, n_steps)
         if not finite or not self.op.within(bstate[0][None, :], self.options.divergence_bound)[0]:
@@ -464,16 +470,17 @@ class CoupledSolver:
                              damping=None if meter is None else damping_summary(self.bridge))
 
     def _wheels_at_rest(self, x0: np.ndarray):
-        """``(air, motion, air_out, unsettled_out)`` of unilateral contact at t = 0: every wheel on the
-        rail of the bridge at rest (``z = r``, ``zd = v r'``, ``zdd = v^2 r''``), buffers for a
-        block's flags (the wheels in the air, and the steps whose active set did not settle)."""
+        """``(air, motion, air_out, unsettled_out, impulse_out)`` of unilateral contact at t = 0: every
+        wheel on the rail of the bridge at rest (``z = r``, ``zd = v r'``, ``zdd = v^2 r''``), buffers
+        for a block's flags (the wheels in the air, the steps whose active set did not settle) and
+        landing impulses."""
         V = self.passage.speed
         r, r1, r2 = (np.asarray(a, dtype=float) for a in self.irregularity.evaluate(x0))
         flat = np.zeros_like(r)  # the deck at rest: the rail is the irregularity's (eqs. 17-19)
         motion = np.ascontiguousarray(np.stack((rail_elevation(flat, r), rail_velocity(0.0, flat, flat, flat, V, r1),
                                                 rail_acceleration(0.0, 0.0, flat, flat, flat, flat, flat, V, r2))))
         return Wheels(np.zeros(len(x0), dtype=np.int8), motion, np.zeros((BLOCK_STEPS, len(x0)), dtype=np.int8),
-                      np.zeros(BLOCK_STEPS, dtype=np.int8))
+                      np.zeros(BLOCK_STEPS, dtype=np.int8), np.zeros((BLOCK_STEPS, len(x0))))
 
 
 def solve_coupled(bridge: LinearBridge, train: Train, irregularity, passage: Passage, responses: list[Response],

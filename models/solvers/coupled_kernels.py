@@ -426,5 +426,6 @@ def unilateral_block(state, vstate, coef, bridge, law, veh, rows, meter, out, wh
             return c
         wheels.unsettled[c] = status
         wheels.air_out[c, :] = wheels.air
+        wheels.impulse_out[c, :] = aw.impulse
         _step_end(c, state, vstate, coef, bridge, veh, rows, meter, out, w)
     return -1

@@ -146,12 +146,15 @@ class Wheels(NamedTuple):
         The wheels in the air over each step of the block.
     unsettled : ndarray of int8 (>= m,)
         1 for a step whose active set had not settled after the last solve allowed.
+    impulse_out : ndarray (>= m, na)
+        Each wheel's landing impulse ``m_w (zd_rail - v)`` in each step, N s (0 but where it lands).
     """
 
     air: np.ndarray
     motion: np.ndarray
     air_out: np.ndarray
     unsettled: np.ndarray
+    impulse_out: np.ndarray
 
 
 class BlockWork(NamedTuple):
