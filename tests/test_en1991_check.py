@@ -164,3 +164,12 @@ def test_run_of_the_check_runs_its_first_train_with_the_static_load_models(tmp_p
     bending = [m for m in modes if m["bending"]]
     assert summary["damping"]["kind"] == "rayleigh" and len(bending) == 3
     assert all(m["ratio"] <= 0.01 * (1 + 1e-6) for m in bending)
+
+
+def test_a_study_scenario_as_one_run_is_its_first_train_not_the_paper_train(capsys):
+    from trainbridge.orchestrator.commands import single_run
+
+    run = single_run(SHIPPED)
+    assert (run.train.preset, run.train.model, run.solver.method) == ("hslm_a1", "moving_force", "coupled")
+    assert run.study is None and run.solver.dt == pytest.approx(0.00028)
+    assert "its first run, train hslm_a1" in capsys.readouterr().out
