@@ -41,7 +41,7 @@ def compare_methods(scenario: Scenario | dict[str, Any], out: Path, methods=("co
     methods = tuple(m for m in methods if m != "coupled" or coupled is not None)
     models = run_models(base)  # once: the same structure and train for every method
     by_method = {m: replace(coupled if m == "coupled" else base, solver=replace(base.solver, method=m)) for m in methods}
-    for m, s in by_method.items():  # every method's run checked (an HSLM train has no FMUs) before the first starts
+    for m, s in by_method.items():  # every method's run checked before the first starts
         budget.check(s, budget.estimate(s, models if s is not coupled else run_models(s)), allow_large)
     runs = {}
     for m, s in by_method.items():

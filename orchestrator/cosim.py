@@ -194,13 +194,16 @@ def _motion_scale(bridge, train) -> float:
 
 
 def with_deck_acceleration(result: PassageResult, bridge, h: float) -> PassageResult:
-    """The result with its deck acceleration from the recorded contact forces
-    (:func:`~trainbridge.models.solvers.deck_acceleration.deck_acceleration_of_loads`), when its
-    histories hold every step (the bridge FMU has no deck outputs); as it is otherwise."""
+    """The result with the bridge's damping per mode and, when its histories hold every step,
+    its deck acceleration from the recorded contact forces
+    (:func:`~trainbridge.models.solvers.deck_acceleration.deck_acceleration_of_loads`: the bridge
+    FMU has no deck outputs)."""
     from dataclasses import replace
 
+    from trainbridge.models.bridge.modal_bridge import damping_summary
     from trainbridge.models.solvers.deck_acceleration import deck_acceleration_of_loads
 
+    result = replace(result, damping=damping_summary(bridge))
     if result.extremes is not None or len(result.t) < 2:  # every k-th step only: the meter needs them all
         return result
     return replace(result, deck_acceleration=deck_acceleration_of_loads(bridge, h, result.axle_x, result.contact))

@@ -57,6 +57,7 @@ def test_hslm_on_the_explicit_master_is_coupled(fmu_cache):
     ex = run_cosimulation(s, "explicit", fmu_dir=fmu_cache)
     assert rel_diff(ex.contact, ref.contact) < 1e-9
     assert ex.deck_acceleration.peak.max() == pytest.approx(ref.deck_acceleration.peak.max(), rel=1e-6)
+    assert ex.damping == ref.damping  # the modes and ratios, as the coupled run writes them
 
 
 def test_an_hslm_train_builds_one_single_axle_fmu_instance_per_axle():
