@@ -261,8 +261,9 @@ def render_page(check: EnCheck, scenario: Scenario, tables: Sequence[Table], fig
     e = html.escape
     title = f"EN 1991-2 dynamic check: {check.name}"
     c = check.context
-    facts = [("Bridge", (f"{scenario.bridge.preset}; n0 = {c.n0_hz:.3f} Hz, L_Φ = {c.L_phi_m:g} m, modes up to "
-                         f"{c.cutoff_hz:.1f} Hz; damping {dict(scenario.bridge.damping.items)}")),
+    model = "the modal bridge" if scenario.bridge.reduction is not None else "the full FE model"
+    facts = [("Bridge", (f"{scenario.bridge.preset}, {model}; n0 = {c.n0_hz:.3f} Hz, L_Φ = {c.L_phi_m:g} m, modes "
+                         f"up to {c.cutoff_hz:.1f} Hz; damping {dict(scenario.bridge.damping.items)}")),
              ("Trains", ", ".join(train_label(t) for t in check.trains)),
              ("Speeds", describe_speeds(list(check.speeds_kmh))),
              ("Time step", f"{check.dt_s:g} s"),
