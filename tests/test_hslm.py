@@ -131,16 +131,20 @@ def test_an_hslm_study_reports_the_envelope_code_factors_and_deck_acceleration(t
     assert f"{float(best['I']):.3f}" in envelope and best["train"].upper().replace("_", "-") in envelope
 
 
-def test_compare_refuses_an_hslm_train_before_running_anything(tmp_path, capsys):
-    from trainbridge.orchestrator.cli import main
+def test_an_hslm_train_is_checked_for_the_fmus_like_any_other_train(tmp_path):
+    # HSLM trains run on the FMUs (tests/test_en1991_fmus.py): the checks before a compare or an
+    # iterative run pass, and its FMU system is one single-axle instance per axle
+    from trainbridge.orchestrator import budget
+    from trainbridge.orchestrator.fmu_system import scenario_system
+    from trainbridge.orchestrator.scenario import load
 
     path = tmp_path / "hslm.toml"
     path.write_text('[bridge]\npreset = "simple_beam"\nspan = 20.0\nE = 3.0e10\nI = 2.0\nmass_per_length = 15000.0\n'
-                    '[train]\npreset = "hslm_a1"\nspeed_kmh = 250.0\n')
-    assert main(["compare", str(path), "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "train.preset" in err and "method = 'coupled'" in err
-    assert not (tmp_path / "o").exists()
+                    '[train]\npreset = "hslm_a1"\nspeed_kmh = 250.0\n[solver]\nmethod = "iterative"\n')
+    s = load(str(path))
+    budget.refuse(s)
+    budget.check(s, budget.estimate(s))
+    assert len(scenario_system(s).vehicles) == 50
 
 
 # ----------------------------------------------------------------------------------- HSLM-B
