@@ -27,12 +27,13 @@ def test_a_run_reports_each_axles_flights_and_landings(tmp_path):
     assert axle["time_in_air_s"] == pytest.approx(sum(f["duration_s"] for f in flights if f["duration_s"]))
     assert axle["first_lift_off_s"] == flights[0]["lift_off_s"] == s["separation"]["first_time_s"]
     assert axle["largest_landing_force_kN"] == max(f["landing_force_kN"] for f in flights if f["landing_force_kN"])
-    for f in flights:
+    assert c["landing_impulse_measure"] == "m_w dv: the impact alone"  # the coupled solver reports it
+    for f, fdt in zip(flights, c["landing_force_x_dt_kNs"], strict=True):
         assert f["landing_s"] is None or f["landing_s"] > f["lift_off_s"]
         if f["landing_force_kN"] is not None:
-            assert f["landing_force_x_dt_kNs"] == pytest.approx(f["landing_force_kN"] * c["dt_s"])
+            assert fdt == pytest.approx(f["landing_force_kN"] * c["dt_s"])
             # the impact alone: less than the step's force x dt, which holds its ordinary contact force too
-            assert 0.0 < f["landing_impulse_kNs"] < f["landing_force_x_dt_kNs"]
+            assert 0.0 < f["landing_impulse_kNs"] < fdt
     assert s["contact_force"]["min"] == 0.0  # never tensile
     # the same scenario with the paper's contact: no flights, and the rail pulls the wheel down
     b = run_summary(HOP, tmp_path / "b", "--contact", "bilateral")

@@ -78,8 +78,7 @@ class Flight:
 
     def as_dict(self) -> dict[str, Any]:
         return {"axle": self.axle, "lift_off_s": self.lift_off_s, "landing_s": self.landing_s,
-                "duration_s": self.duration_s, "landing_force_kN": _kn(self.landing_force_n),
-                "landing_impulse_kNs": _kn(self.landing_impulse_ns)}
+                "duration_s": self.duration_s, "landing_force_kN": _kn(self.landing_force_n)}
 
 
 def _kn(force_n: float | None) -> float | None:
@@ -128,27 +127,43 @@ class ContactEvents:
         for a in range(1, self.n_axles + 1):
             mine = [f for f in self.flights if f.axle == a]
             forces = [f.landing_force_n for f in mine if f.landing_force_n is not None]
-            impulses = [f.landing_impulse_ns for f in mine if f.landing_impulse_ns is not None]
             out.append({"axle": a, "flights": len(mine), "time_in_air_s": self.time_in_air_s(a),
                         "first_lift_off_s": mine[0].lift_off_s if mine else None,
-                        "largest_landing_force_kN": _kn(max(forces)) if forces else None,
-                        "largest_landing_impulse_kNs": _kn(max(impulses)) if impulses else None})
+                        "largest_landing_force_kN": _kn(max(forces)) if forces else None})
         return out
 
+    @property
+    def impulse_reported(self) -> bool:
+        """Whether the solver reported each landing's impulse ``m_w dv`` (the coupled solver does,
+        the co-simulation does not)."""
+        landed = [f for f in self.flights if f.landing_force_n is not None]
+        return bool(landed) and all(f.landing_impulse_ns is not None for f in landed)
+
     def as_dict(self) -> dict[str, Any]:
-        """The summary's ``contact`` entry."""
-        flights = []
+        """The summary's ``contact`` entry.
+
+        Each flight's ``landing_impulse_kNs`` is ``m_w dv``, the impact alone, where the solver
+        reports it, else the landing step's force x dt (``landing_impulse_measure`` says which);
+        ``landing_force_x_dt_kNs`` lists the force x dt of every flight, in the flights' order.
+        """
+        flights, force_dt = [], []
+        reported = self.impulse_reported
         for f in self.flights:  # rigid contact: the landing force is an impulse within one step
             d = f.as_dict()
-            d["landing_force_x_dt_kNs"] = None if f.landing_force_n is None else f.landing_force_n * self.dt / 1e3
+            fdt = None if f.landing_force_n is None else f.landing_force_n * self.dt / 1e3
+            d["landing_impulse_kNs"] = _kn(f.landing_impulse_ns) if reported else fdt
             flights.append(d)
+            force_dt.append(fdt)
+        measure = ("m_w dv: the impact alone" if reported else
+                   "the landing step's force x dt (this solver reports no m_w dv): the step's ordinary contact force included")
         return {"law": self.law, "lift_off": self.occurred, "dt_s": self.dt,
                 "unsettled_steps": list(self.unsettled_steps),
                 "units": {"time": "s", "force": "kN", "impulse": "kN s"},
                 "note": "rigid contact: a landing is a plastic impact, its force the impulse spread over one step; "
-                        "landing_impulse_kNs = m_w dv, the impact alone (null where the solver does not report it, "
-                        "on the FMUs); landing_force_x_dt_kNs = force x dt, the step's ordinary contact force "
-                        "included",
+                        "landing_impulse_kNs is m_w dv, the impact alone, where the solver reports it (the coupled "
+                        "solver), else the force x dt; landing_force_x_dt_kNs the step's force x dt, its ordinary "
+                        "contact force included",
+                "landing_impulse_measure": measure, "landing_force_x_dt_kNs": force_dt,
                 "axles": self.per_axle(), "flights": flights}
 
 
