@@ -139,7 +139,8 @@ def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iter
     meta = {"keys": tuple(r.key for r in responses), "units": tuple(r.unit for r in responses),
             "x_range": bridge.x_range, "n_axles": train.n_axles, "method": method, "config": cfg,
             "bridge_model": _bridge_model(bridge, inputs.reduction)}
-    rows = HistoryRecorder(n_steps, len(responses), train.n_axles, bridge.x_range, record_every, h)
+    rows = MeteredRows(HistoryRecorder(n_steps, len(responses), train.n_axles, bridge.x_range, record_every, h),
+                       bridge, h, train.n_axles)
     try:
         out = Master(system, cfg, MasterOptions(dt=h, t_end=n_steps * h), fallback=fallback).run(progress, rows)
     except RunFailed as exc:
@@ -147,7 +148,7 @@ def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iter
             exc.partial = _passage_result(exc.partial, meta, status="partial", message=str(exc),
                                           extremes=rows.extremes())
         raise
-    return with_deck_acceleration(_passage_result(out, meta, extremes=rows.extremes()), bridge, h)
+    return with_deck_acceleration(_passage_result(out, meta, extremes=rows.extremes()), bridge, rows.meter)
 
 
 def _vehicle_instance(v, fmus, replaced: Mapping[str, str], pinned: Mapping[str, dict], train, s: Scenario) -> Instance:
@@ -193,20 +194,32 @@ def _motion_scale(bridge, train) -> float:
     return float(np.max(np.abs(train.static_loads))) / k_min
 
 
-def with_deck_acceleration(result: PassageResult, bridge, h: float) -> PassageResult:
-    """The result with the bridge's damping per mode and, when its histories hold every step,
-    its deck acceleration from the recorded contact forces
-    (:func:`~trainbridge.models.solvers.deck_acceleration.deck_acceleration_of_loads`: the bridge
-    FMU has no deck outputs)."""
+class MeteredRows:
+    """The master's row sink (a :class:`HistoryRecorder`) that also steps the deck-acceleration
+    meter on every row (:class:`~trainbridge.models.solvers.deck_acceleration.LoadMeter`): the
+    bridge FMU has no deck outputs, and the history may keep every k-th row only."""
+
+    def __init__(self, rows, bridge, h: float, n_axles: int):
+        from trainbridge.models.solvers.deck_acceleration import LoadMeter
+
+        self.rows, self.n_axles = rows, int(n_axles)
+        self.meter = LoadMeter(bridge, h)
+
+    def add(self, responses: np.ndarray, contact: np.ndarray, axle_x: np.ndarray) -> None:
+        self.rows.add(responses, contact, axle_x)
+        self.meter.add(axle_x[:, : self.n_axles], contact[:, : self.n_axles])  # spare slots carry nothing
+
+    def __getattr__(self, name: str):
+        return getattr(self.rows, name)
+
+
+def with_deck_acceleration(result: PassageResult, bridge, meter) -> PassageResult:
+    """The result with the bridge's damping per mode and the deck acceleration of its meter."""
     from dataclasses import replace
 
     from trainbridge.models.bridge.modal_bridge import damping_summary
-    from trainbridge.models.solvers.deck_acceleration import deck_acceleration_of_loads
 
-    result = replace(result, damping=damping_summary(bridge))
-    if result.extremes is not None or len(result.t) < 2:  # every k-th step only: the meter needs them all
-        return result
-    return replace(result, deck_acceleration=deck_acceleration_of_loads(bridge, h, result.axle_x, result.contact))
+    return replace(result, damping=damping_summary(bridge), deck_acceleration=meter.result())
 
 
 def _passage_result(out: MasterResult, meta: dict[str, Any], status: str = "complete",

@@ -108,7 +108,7 @@ def run_one(scenario: Scenario | Mapping[str, Any], spec: dict, fmu_dir: str | N
             # the impulse, not the force: with rigid contact the force is the impulse over one step
             forces = [f.landing_force_n for f in events.flights if f.landing_force_n is not None]
             landing = max(forces) * events.dt / 1e3 if forces else 0.0
-        acc = history.deck_acceleration  # None on the FMUs: the bridge FMU has no deck outputs
+        acc = history.deck_acceleration  # the co-simulation's from its contact forces (orchestrator/cosim.py)
         deck_acc = float(acc.peak.max()) if acc is not None else float("nan")
     units = {r.key: r.unit for r in responses}
     return {**spec, "results": rows, "units": units, "separation": separation, "landing_kNs": landing,

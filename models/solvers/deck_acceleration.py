@@ -124,46 +124,67 @@ class DeckAccelerationMeter:
                                 modes=int(self.modes), complete=self.complete)
 
 
-def deck_acceleration_of_loads(bridge: LinearBridge, h: float, x: np.ndarray, F: np.ndarray) -> DeckAcceleration:
-    """The deck acceleration of a passage from its wheel loads, as the coupled solver's meter has it.
+class LoadMeter:
+    """The deck acceleration of a passage from its wheel loads, fed row by row in blocks, as the
+    coupled solver's meter has it.
 
     The modes up to the Eurocode cutoff follow their own Newmark (average acceleration) steps
     under the loads ``N_b^T F`` of each step, exact for the full model with classical damping:
-    the same steps the compiled meter makes, so a co-simulation's recorded contact forces give
-    the same deck acceleration as a coupled run with those forces.
+    the steps the compiled meter makes, so a co-simulation's contact forces give the deck
+    acceleration a coupled run with those forces gives.
 
     Parameters
     ----------
     bridge : LinearBridge
     h : float
         Step, s.
-    x : ndarray (n_steps + 1, na)
-        Axle positions at every step, m (row 0 at t = 0, the bridge at rest).
-    F : ndarray (n_steps + 1, na)
-        Contact forces at every step, N (compression positive; off the deck they load nothing).
     """
-    from ..integrators import make_integrator
 
-    code = ModalBasis.of(bridge, Reduction("modal"))
-    xs, dof = deck_nodes(bridge)
-    free = dof < bridge.n
-    shapes = np.vstack([code.shapes, np.zeros((1, code.shapes.shape[1]))])  # padded row: restrained DOFs
-    steps, na = x.shape
-    pts = bridge.deck_interpolation(np.asarray(x, dtype=float).ravel())
-    phi = shapes[pts.index]  # (steps * na, 4, modes)
-    loads = np.einsum("pk,pkm->pm", pts.N * np.asarray(F, dtype=float).reshape(-1)[:, None], phi)
-    loads = loads.reshape(steps, na, -1).sum(axis=1)  # (steps, modes): Phi^T N_b^T F
-    scheme = make_integrator("newmark")
-    ca, cv = scheme.coefficients(h)
-    w2, c = code.omega ** 2, code.damping
-    keff = w2 + ca + cv * c
-    q, qd, qdd = (np.zeros(len(w2)) for _ in range(3))
-    B = np.zeros((len(w2), len(dof)))
-    B[:, free] = code.shapes[dof[free]].T
-    peak = np.zeros(len(dof))
-    for k in range(1, steps):
-        hv, ha = scheme.history(q, qd, qdd, h)
-        q = -(ha + c * hv + loads[k]) / keff
-        qd, qdd = cv * q + hv, ca * q + ha
-        np.maximum(peak, np.abs(qdd @ B), out=peak)
-    return DeckAcceleration(x=xs.copy(), peak=peak, cutoff_hz=float(code.cutoff_hz), modes=len(w2))
+    def __init__(self, bridge: LinearBridge, h: float):
+        from ..integrators import make_integrator
+
+        self.bridge, self.h = bridge, float(h)
+        self.code = ModalBasis.of(bridge, Reduction("modal"))
+        self.x, dof = deck_nodes(bridge)
+        free = dof < bridge.n
+        self.shapes = np.vstack([self.code.shapes, np.zeros((1, self.code.shapes.shape[1]))])  # padded: restrained
+        self.scheme = make_integrator("newmark")
+        self.ca, self.cv = self.scheme.coefficients(self.h)
+        self.w2, self.c = self.code.omega ** 2, self.code.damping
+        self.keff = self.w2 + self.ca + self.cv * self.c
+        self.state = tuple(np.zeros(len(self.w2)) for _ in range(3))  # at rest
+        self.B = np.zeros((len(self.w2), len(dof)))
+        self.B[:, free] = self.code.shapes[dof[free]].T
+        self.peak = np.zeros(len(dof))
+        self.rows = 0
+
+    def add(self, x: np.ndarray, F: np.ndarray) -> None:
+        """Consecutive rows (row 0 at t = 0, the bridge at rest): axle positions (m) and contact
+        forces (N, compression positive; off the deck they load nothing), (m, na) each."""
+        x, F = np.asarray(x, dtype=float), np.asarray(F, dtype=float)
+        skip = 1 if self.rows == 0 else 0
+        self.rows += len(x)
+        x, F = x[skip:], F[skip:]
+        if not len(x):
+            return
+        pts = self.bridge.deck_interpolation(x.ravel())
+        loads = np.einsum("pk,pkm->pm", pts.N * F.reshape(-1)[:, None], self.shapes[pts.index])
+        loads = loads.reshape(x.shape[0], x.shape[1], -1).sum(axis=1)  # (m, modes): Phi^T N_b^T F
+        q, qd, qdd = self.state
+        for f in loads:
+            hv, ha = self.scheme.history(q, qd, qdd, self.h)
+            q = -(ha + self.c * hv + f) / self.keff
+            qd, qdd = self.cv * q + hv, self.ca * q + ha
+            np.maximum(self.peak, np.abs(qdd @ self.B), out=self.peak)
+        self.state = (q, qd, qdd)
+
+    def result(self) -> DeckAcceleration:
+        return DeckAcceleration(x=self.x.copy(), peak=self.peak.copy(), cutoff_hz=float(self.code.cutoff_hz),
+                                modes=len(self.w2))
+
+
+def deck_acceleration_of_loads(bridge: LinearBridge, h: float, x: np.ndarray, F: np.ndarray) -> DeckAcceleration:
+    """:class:`LoadMeter` of a whole passage: ``x``, ``F`` (n_steps + 1, na), m and N, row 0 at t = 0."""
+    meter = LoadMeter(bridge, h)
+    meter.add(x, F)
+    return meter.result()

@@ -251,7 +251,7 @@ def verdicts(check: EnCheck) -> list[str]:
         out.append(f"Deck acceleration: {a.value:.3g} m/s² ({_at(a)}) {state} the limit of {check.limit_m_s2:g} m/s² "
                    f"({'ballasted' if check.options.ballasted else 'direct fastening'}).")
     else:
-        out.append("Deck acceleration: not computed (runs on the FMUs, whose bridge has no deck outputs).")
+        out.append("Deck acceleration: not computed (no run has one).")
     return out
 
 
