@@ -62,8 +62,13 @@ def expand(scenario: Scenario | Mapping[str, Any], quick: bool = False) -> list[
 
 def step_of(scenario: Scenario, speed_kmh: float) -> float:
     """The time step of a study run at ``speed_kmh`` (s): ``low_speed_dt`` up to its speed, else
-    ``[study] dt``, else ``[solver] dt``."""
+    ``[study] dt``, else ``[solver] dt``; an EN 1991-2 check's from its cutoff unless ``[study] dt``
+    is given (:func:`.en1991.check_time_step`)."""
     study = scenario.study
+    if study.kind == "en1991":
+        from .en1991 import check_time_step
+
+        return check_time_step(scenario)
     low = study.low_speed_dt
     if low is not None and speed_kmh <= low["up_to_kmh"]:
         return low["dt"]
@@ -116,6 +121,24 @@ def run_scenario_of(scenario: Scenario | Mapping[str, Any], spec: dict) -> Scena
     solver = replace(s.solver, method=spec["method"], dt=spec["dt_s"], contact=contact)
     return replace(with_seed(s, spec.get("seed")), bridge=bridge, train=train, solver=solver,
                    output=replace(s.output, plot=False), study=None, trains=Entries())
+
+
+def first_run_of(scenario: Scenario) -> Scenario:
+    """The one run ``trainbridge run`` and ``fmus build`` make of a study scenario: its first
+    group's first train, model, method, damping case and contact law, at ``[train] speed_kmh``
+    (else the group's first speed) and the study's step for that speed. A study's ``[train]``
+    holds only a speed (the trains are the groups'), so running it as it stands would run the
+    default train, not one of the study's."""
+    g = scenario.study.groups[0]
+    speed = scenario.train.speed_kmh if scenario.train is not None else g.speeds_kmh[0]
+    train = g.trains[0]
+    spec = {"speed_kmh": float(speed), "damping_case": g.damping_cases[0], "train": train,
+            "model": OWN_VEHICLES if train in scenario.trains else g.models[0], "method": g.methods[0],
+            "dt_s": step_of(scenario, float(speed))}
+    if g.contacts[0] != DEFAULT_CONTACT:
+        spec["contact"] = g.contacts[0]
+    run = run_scenario_of(scenario, spec)
+    return replace(run, output=scenario.output)  # the scenario's own plots
 
 
 def resolve_study(source: str) -> Scenario:

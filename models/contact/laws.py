@@ -58,13 +58,18 @@ class Flight:
     landing_s : float or None
         End of the step in which it was back on the rail, s (None: still in the air at the end).
     landing_force_n : float or None
-        Contact force of that step, N (the landing impulse over the step).
+        Contact force of that step, N (the landing impulse over the step, and the step's
+        ordinary contact force).
+    landing_impulse_ns : float or None
+        The impulse of the impact itself, ``m_w (zd_rail - v)``, N s (None where the solver does
+        not report it: the co-simulation).
     """
 
     axle: int
     lift_off_s: float
     landing_s: float | None
     landing_force_n: float | None
+    landing_impulse_ns: float | None = None
 
     @property
     def duration_s(self) -> float | None:
@@ -127,18 +132,38 @@ class ContactEvents:
                         "largest_landing_force_kN": _kn(max(forces)) if forces else None})
         return out
 
+    @property
+    def impulse_reported(self) -> bool:
+        """Whether the solver reported each landing's impulse ``m_w dv`` (the coupled solver does,
+        the co-simulation does not)."""
+        landed = [f for f in self.flights if f.landing_force_n is not None]
+        return bool(landed) and all(f.landing_impulse_ns is not None for f in landed)
+
     def as_dict(self) -> dict[str, Any]:
-        """The summary's ``contact`` entry."""
-        flights = []
+        """The summary's ``contact`` entry.
+
+        Each flight's ``landing_impulse_kNs`` is ``m_w dv``, the impact alone, where the solver
+        reports it, else the landing step's force x dt (``landing_impulse_measure`` says which);
+        ``landing_force_x_dt_kNs`` lists the force x dt of every flight, in the flights' order.
+        """
+        flights, force_dt = [], []
+        reported = self.impulse_reported
         for f in self.flights:  # rigid contact: the landing force is an impulse within one step
             d = f.as_dict()
-            d["landing_impulse_kNs"] = None if f.landing_force_n is None else f.landing_force_n * self.dt / 1e3
+            fdt = None if f.landing_force_n is None else f.landing_force_n * self.dt / 1e3
+            d["landing_impulse_kNs"] = _kn(f.landing_impulse_ns) if reported else fdt
             flights.append(d)
+            force_dt.append(fdt)
+        measure = ("m_w dv: the impact alone" if reported else
+                   "the landing step's force x dt (this solver reports no m_w dv): the step's ordinary contact force included")
         return {"law": self.law, "lift_off": self.occurred, "dt_s": self.dt,
                 "unsettled_steps": list(self.unsettled_steps),
                 "units": {"time": "s", "force": "kN", "impulse": "kN s"},
-                "note": "rigid contact: a landing is a plastic impact, its force the impulse spread over one step "
-                        "(landing_impulse_kNs = force x dt, the step's ordinary contact force included)",
+                "note": "rigid contact: a landing is a plastic impact, its force the impulse spread over one step; "
+                        "landing_impulse_kNs is m_w dv, the impact alone, where the solver reports it (the coupled "
+                        "solver), else the force x dt; landing_force_x_dt_kNs the step's force x dt, its ordinary "
+                        "contact force included",
+                "landing_impulse_measure": measure, "landing_force_x_dt_kNs": force_dt,
                 "axles": self.per_axle(), "flights": flights}
 
 
@@ -163,7 +188,8 @@ class ContactEventRecorder:
         self._unsettled: list[int] = []
         self._k = 0  # steps seen
 
-    def add(self, airborne: np.ndarray, contact: np.ndarray, unsettled: np.ndarray | None = None) -> None:
+    def add(self, airborne: np.ndarray, contact: np.ndarray, unsettled: np.ndarray | None = None,
+            impulse: np.ndarray | None = None) -> None:
         """Take the next ``m`` steps of the passage.
 
         Parameters
@@ -175,6 +201,9 @@ class ContactEventRecorder:
         unsettled : ndarray of bool (m,), optional
             Steps whose active set had not settled within :data:`MAX_ACTIVE_SET_PASSES` solves:
             each is logged as a warning and counted.
+        impulse : ndarray (m, na), optional
+            Each wheel's landing impulse ``m_w (zd_rail - v)`` in each step, N s (what a landing
+            flight records; without it, None).
 
         Further columns (spare slots of a co-simulation) are ignored.
         """
@@ -193,7 +222,8 @@ class ContactEventRecorder:
             if air[c, a]:
                 self._since[a] = k
             else:
-                self._flights.append(Flight(int(a) + 1, float(self._since[a] * self.dt), k * self.dt, float(F[c, a])))
+                J = None if impulse is None else float(impulse[c, a])
+                self._flights.append(Flight(int(a) + 1, float(self._since[a] * self.dt), k * self.dt, float(F[c, a]), J))
         self._air = air[-1].copy() if len(air) else self._air
         self._k += len(air)
 

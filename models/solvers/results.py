@@ -141,6 +141,9 @@ class PassageResult:
         (:mod:`~trainbridge.models.contact.laws`); None with bilateral contact.
     cpu_time_s : float
         Processor time of the solver's time loop, s (of this process).
+    damping : dict or None
+        The bridge's modes up to the Eurocode cutoff and the damping ratio each gets
+        (:func:`~trainbridge.models.bridge.modal_bridge.damping_summary`; coupled runs).
     """
 
     t: np.ndarray
@@ -160,6 +163,7 @@ class PassageResult:
     deck_acceleration: Any = field(default=None, repr=False)
     contact_events: Any = field(default=None, repr=False)
     cpu_time_s: float = 0.0
+    damping: dict | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
