@@ -206,7 +206,7 @@ def check_context(scenario: Scenario) -> CheckContext:
     from trainbridge.models.eurocode import code_factors as cf
 
     from .factory import bridge_spans, monitored_responses
-    from .study import _bridge_of
+    from .factory import shared_linear_bridge as _bridge_of
 
     bridge = _bridge_of(scenario.bridge, scenario.gravity)
     responses = monitored_responses(scenario, bridge)
@@ -231,7 +231,7 @@ def check_time_step(scenario: Scenario) -> float:
         expected_acceleration_error,
     )
 
-    from .study import _bridge_of
+    from .factory import shared_linear_bridge as _bridge_of
 
     options = scenario.study.en1991 or EnCheckSpec()
     cutoff = ModalBasis.of(_bridge_of(scenario.bridge, scenario.gravity), Reduction("modal")).cutoff_hz

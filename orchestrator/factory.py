@@ -6,6 +6,8 @@ check and to the solver.
 """
 from __future__ import annotations
 
+import functools
+
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -318,3 +320,10 @@ def make_passage(scenario: Scenario | Mapping[str, Any]):
     s = Scenario.of(scenario)
     t = train_of(s)
     return Passage(speed=t.speed_kmh / 3.6, start_x=t.start_x, tail=s.solver.tail)
+
+
+@functools.lru_cache(maxsize=8)
+def shared_linear_bridge(bridge: BridgeSpec, gravity: float):
+    """The linear bridge of a ``[bridge]`` at ``gravity`` (m/s^2): shared by every train, model
+    and speed of a damping case, so a worker builds each once."""
+    return linear_bridge(bridge, gravity)[0]

@@ -25,9 +25,10 @@ from pathlib import Path
 from typing import Any
 
 from .errors import RunFailed, ScenarioError, classify, portable
+from .factory import shared_linear_bridge as _bridge_of
 from .executors import DaskCluster, LocalProcesses, StudyProgress
 from .io import atomic_write_text
-from .spec import BridgeSpec, Scenario
+from .spec import Scenario
 from .study_plan import (
     check_trains,
     expand,
@@ -42,15 +43,6 @@ log = logging.getLogger(__name__)
 #: ``record_every`` of a study run: its extremes only (a study writes no history).
 EXTREMES_ONLY = 2**62
 
-
-
-@functools.lru_cache(maxsize=8)
-def _bridge_of(bridge: BridgeSpec, gravity: float):
-    """The linear bridge of a ``[bridge]`` at ``gravity`` (m/s^2): shared by every train, model
-    and speed of a damping case, so a worker builds each once."""
-    from .factory import linear_bridge
-
-    return linear_bridge(bridge, gravity)[0]
 
 
 @functools.lru_cache(maxsize=64)
