@@ -172,8 +172,8 @@ def _balance_estimate(structure: Structure, cables: np.ndarray, g: float) -> np.
     w = structure.mass_per_length[deck] * g
     out = np.zeros(len(cables))
     deck_node_x = {int(n): structure.coords[n, 0] for n in structure.conn[deck].ravel()}
-    xa = np.array(sorted({deck_node_x[int(structure.conn[e, 0])] for e in cables} |
-                         {deck_node_x[int(structure.conn[e, 1])] for e in cables if int(structure.conn[e, 1]) in deck_node_x}))
+    # a stay's deck end may be either of its nodes (a bridge file lists them in any order)
+    xa = np.array(sorted({deck_node_x[int(n)] for e in cables for n in structure.conn[e] if int(n) in deck_node_x}))
     for k, e in enumerate(cables):
         i, j = structure.conn[e]
         dnode, tnode = (i, j) if int(i) in deck_node_x else (j, i)
