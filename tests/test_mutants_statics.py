@@ -178,3 +178,53 @@ def test_a_stay_listed_tower_first_is_fitted_as_one_listed_deck_first():
     """The order of a stay's nodes is the file's, not the physics': the same forces either way."""
     np.testing.assert_allclose(fit_pretensions(two_stay_deck(True)), fit_pretensions(two_stay_deck(False)),
                                rtol=1e-12)
+
+
+def test_the_dead_load_solve_uses_the_options_gravity_and_pretension_fit():
+    s = stayed_cantilever()
+    opts = StaticsOptions(g=3.7, regularisation=0.0, min_stress=1e6)
+    state = solve_dead_load(s, opts)
+    assert state.pretension[N_EL] == pytest.approx(fit_pretensions(s, opts)[N_EL], rel=1e-12)
+    assert not state.pretension[:N_EL].any()  # beams carry no pretension
+    weight = 3.7 * (MB * L + MC * H)
+    assert state.reactions[1::3].sum() == pytest.approx(weight, rel=1e-9)
+
+
+def unloaded_cantilever() -> Structure:
+    """The deck of :func:`stayed_cantilever` alone, fixed at x = 0."""
+    s = stayed_cantilever()
+    return Structure(name="beam", coords=s.coords[:-1], conn=s.conn[:-1], kind=s.kind[:-1], E=s.E[:-1],
+                     A=s.A[:-1], I=s.I[:-1], mass_per_length=s.mass_per_length[:-1], group=s.group[:-1],
+                     cable_no=s.cable_no[:-1], supports=s.supports[:1], deck_elements=s.deck_elements)
+
+
+def test_without_load_the_first_iterate_is_the_equilibrium_and_is_logged(caplog):
+    """No weight (g = 0): the residual is measured against 1 N, zero at once, even with a zero
+    tolerance; one iteration, logged at debug level."""
+    with caplog.at_level(logging.DEBUG, logger=statics.__name__):
+        state = solve_dead_load(unloaded_cantilever(), StaticsOptions(g=0.0, tolerance=0.0))
+    assert state.iterations == 1 and state.residual == 0.0 and not state.displacement.any()
+    assert "dead load NR iteration 1: residual 0.000e+00" in caplog.messages
+
+
+def test_an_iteration_limit_is_refused_with_the_residual_reached():
+    s = unloaded_cantilever()
+    with pytest.raises(StaticsError) as err:
+        solve_dead_load(s, StaticsOptions(max_iterations=0))
+    assert str(err.value) == ("dead-load Newton-Raphson did not converge in 0 iterations "
+                              "(relative residual inf, tolerance 1.0e-07)")
+    used = solve_dead_load(s).iterations  # self weight on the corotational beam: a few iterations
+    assert used > 1 and solve_dead_load(s, StaticsOptions(max_iterations=used)).iterations == used
+    with pytest.raises(StaticsError, match=f"did not converge in {used - 1} iterations"):
+        solve_dead_load(s, StaticsOptions(max_iterations=used - 1))
+
+
+def test_a_stay_that_goes_slack_while_iterating_is_refused_after_three_iterations():
+    """A stay hanging from the tip to an anchor below it, 1 N pretension: the deck's weight
+    shortens it at the first step. Slack stays are let be for three iterations (the iteration
+    may pass through them), then refused by number."""
+    s = stayed_cantilever(height=-H)
+    with pytest.raises(StaticsError) as err:
+        solve_dead_load(s, pretension=np.r_[np.zeros(N_EL), 1.0])
+    assert str(err.value) == ("cable 1 goes slack in the dead-load solve (iteration 4); "
+                              "the pretensions cannot hold the structure")
