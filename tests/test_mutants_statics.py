@@ -9,13 +9,9 @@ import logging
 
 import numpy as np
 import pytest
+
 from trainbridge.models.bridge import statics
-from trainbridge.models.bridge.statics import (
-    StaticsError,
-    StaticsOptions,
-    fit_pretensions,
-    solve_dead_load,
-)
+from trainbridge.models.bridge.statics import StaticsError, StaticsOptions, fit_pretensions, solve_dead_load
 from trainbridge.models.bridge.structure import Structure, Support
 
 EB, IB, AB, MB = 2.0e11, 0.1, 0.05, 1000.0  # the beam: Pa, m^4, m^2, kg/m
