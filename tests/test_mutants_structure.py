@@ -54,14 +54,14 @@ def test_unknown_kinds_missing_nodes_and_zero_lengths_are_refused():
 def test_moduli_areas_and_masses_must_be_finite_and_positive(name):
     values = np.full(6, 5.0)
     values[2] = -1.0
-    assert refusal(**{name: values}) == f"Structure.{name} must be finite and positive, got {np.float64(-1.0)!r}"
+    assert refusal(**{name: values}) == f"Structure.{name} must be finite and positive, got -1.0"
     values[2] = np.inf
     assert refusal(**{name: values}).startswith(f"Structure.{name} must be finite and positive")
     values[2] = 0.0
     if name == "mass_per_length":  # a massless member is allowed
         assert frame(**{name: values}).mass_per_length[2] == 0.0
     else:
-        assert refusal(**{name: values}) == f"Structure.{name} must be finite and positive, got {np.float64(0.0)!r}"
+        assert refusal(**{name: values}) == f"Structure.{name} must be finite and positive, got 0.0"
 
 
 def test_every_beam_needs_a_second_moment_but_a_cable_none():

@@ -129,7 +129,7 @@ class Structure:
         for name in ("E", "A", "mass_per_length"):
             arr = getattr(self, name)
             if np.any(~np.isfinite(arr)) or np.any(arr < 0) or (name != "mass_per_length" and np.any(arr <= 0)):
-                raise ValueError(f"Structure.{name} must be finite and positive, got {arr.min()!r}")
+                raise ValueError(f"Structure.{name} must be finite and positive, got {float(arr.min())!r}")
         beams = np.array([k == BEAM for k in self.kind])
         if np.any(self.I[beams] <= 0):
             raise ValueError("every beam needs a positive second moment of area I")

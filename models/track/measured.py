@@ -132,7 +132,7 @@ class FileIrregularity(_OnBridge):
         lo, hi = max(xs, x[0]), min(xe, x[-1])
         if hi <= lo:
             raise ValueError(
-                f"irregularity file {str(self.path)!r}: x range [{x[0]!r}, {x[-1]!r}] m does not overlap "
+                f"irregularity file {str(self.path)!r}: x range [{float(x[0])!r}, {float(x[-1])!r}] m does not overlap "
                 f"the bridge [{xs!r}, {xe!r}] m"
             )
         set_(self, "_lo", lo)
