@@ -6,6 +6,7 @@ iteration and the refusals of a slack cable.
 from __future__ import annotations
 
 import logging
+import warnings
 
 import numpy as np
 import pytest
@@ -160,6 +161,9 @@ def test_the_newton_tangent_is_the_derivative_of_the_internal_forces():
         e[k] = eps
         fd[:, k] = (internal_forces(s, u + e, L0)[0] - internal_forces(s, u - e, L0)[0]) / (2 * eps)
     assert np.abs(K - fd).max() <= 1e-5 * np.abs(K).max()
+    anchor = [21, 22]  # node 7, held by stay 1 alone: its block is the stay's, geometric terms included
+    block = np.ix_(anchor, anchor)
+    np.testing.assert_allclose(K[block], fd[block], rtol=1e-6, atol=1e-6 * np.abs(K[block]).max())
 
 
 def test_a_stay_without_pretension_is_refused_as_slack():
@@ -181,7 +185,7 @@ def test_the_dead_load_solve_uses_the_options_gravity_and_pretension_fit():
     opts = StaticsOptions(g=3.7, regularisation=0.0, min_stress=1e6)
     state = solve_dead_load(s, opts)
     assert state.pretension[N_EL] == pytest.approx(fit_pretensions(s, opts)[N_EL], rel=1e-12)
-    assert not state.pretension[:N_EL].any()  # beams carry no pretension
+    assert state.pretension.dtype == float and np.all(state.pretension[:N_EL] == 0.0)  # beams: none
     weight = 3.7 * (MB * L + MC * H)
     assert state.reactions[1::3].sum() == pytest.approx(weight, rel=1e-9)
 
@@ -201,6 +205,7 @@ def test_without_load_the_first_iterate_is_the_equilibrium_and_is_logged(caplog)
         state = solve_dead_load(unloaded_cantilever(), StaticsOptions(g=0.0, tolerance=0.0))
     assert state.iterations == 1 and state.residual == 0.0 and not state.displacement.any()
     assert "dead load NR iteration 1: residual 0.000e+00" in caplog.messages
+    assert "dead load converged in 1 iterations (residual 0.00e+00)" in caplog.messages
 
 
 def test_an_iteration_limit_is_refused_with_the_residual_reached():
@@ -224,3 +229,22 @@ def test_a_stay_that_goes_slack_while_iterating_is_refused_after_three_iteration
         solve_dead_load(s, pretension=np.r_[np.zeros(N_EL), 1.0])
     assert str(err.value) == ("cable 1 goes slack in the dead-load solve (iteration 4); "
                               "the pretensions cannot hold the structure")
+
+
+def test_a_stay_left_slack_at_equilibrium_is_refused():
+    """The hanging stay under a stiff deck: the iteration converges within three iterations with
+    the stay slack, and the equilibrium is refused."""
+    s = stayed_cantilever(height=-H)
+    s = Structure(**{**s.__dict__, "I": np.r_[np.full(N_EL, 10.0), 0.0]})
+    with pytest.raises(StaticsError) as err:
+        solve_dead_load(s, pretension=np.r_[np.zeros(N_EL), 1.0])
+    assert str(err.value) == "cable 1 goes slack under dead load (T = 0 N)"
+
+
+def test_a_structure_free_to_move_is_refused_as_unstable():
+    free = Structure(**{**unloaded_cantilever().__dict__, "supports": ()})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # scipy warns of the singular matrix before the refusal
+        with pytest.raises(StaticsError) as err:
+            solve_dead_load(free)
+    assert str(err.value) == "dead-load iteration 1 produced non-finite displacements (unstable structure?)"
