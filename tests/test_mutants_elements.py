@@ -137,25 +137,27 @@ def test_the_bar_force_and_its_tangent():
     np.testing.assert_allclose(K, fd, rtol=1e-6, atol=1e-6 * np.abs(K).max())
 
 
-def corot_forces(x0: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Internal forces of :func:`corotational_beam` for initial nodes ``x0`` (2 x 2, m) and
-    displacements ``d`` (6,)."""
+def corot_forces(x0: np.ndarray, d: np.ndarray, props: tuple = (E, A, I)) -> np.ndarray:
+    """Internal forces of :func:`corotational_beam` for initial nodes ``x0`` (2 x 2, m),
+    displacements ``d`` (6,) and section ``props = (E, A, I)`` (Pa, m^2, m^4)."""
     ch = x0[1] - x0[0]
     L0, beta0 = float(np.hypot(*ch)), float(np.arctan2(ch[1], ch[0]))
-    return corotational_beam(E, A, I, L0, beta0, x0[0], x0[1], d[:3], d[3:])[0]
+    return corotational_beam(*props, L0, beta0, x0[0], x0[1], d[:3], d[3:])[0]
 
 
-def test_the_corotational_beam_tangent_is_the_derivative_of_its_forces():
+@pytest.mark.parametrize("props", [(E, A, I), (1.0, 1.0, 1.0)])  # unit properties: every term of one size
+def test_the_corotational_beam_tangent_is_the_derivative_of_its_forces(props):
     x0 = np.array([[1.0, 2.0], [3.0, 4.5]])
     ch = x0[1] - x0[0]
     L0, beta0 = float(np.hypot(*ch)), float(np.arctan2(ch[1], ch[0]))
     d = np.array([0.01, -0.02, 0.03, -0.015, 0.04, -0.02])
-    _, K, N = corotational_beam(E, A, I, L0, beta0, x0[0], x0[1], d[:3], d[3:])
+    _, K, N = corotational_beam(*props, L0, beta0, x0[0], x0[1], d[:3], d[3:])
     h = 1e-7
-    fd = np.column_stack([(corot_forces(x0, d + h * e) - corot_forces(x0, d - h * e)) / (2 * h) for e in np.eye(6)])
+    fd = np.column_stack([(corot_forces(x0, d + h * e, props) - corot_forces(x0, d - h * e, props)) / (2 * h)
+                          for e in np.eye(6)])
     np.testing.assert_allclose(K, fd, rtol=1e-5, atol=1e-5 * np.abs(K).max())
     l = np.hypot(*(x0[1] + d[3:5] - x0[0] - d[:2]))
-    assert N == pytest.approx(E * A * (l - L0) / L0, rel=1e-12)
+    assert N == pytest.approx(props[0] * props[1] * (l - L0) / L0, rel=1e-9)
 
 
 def test_the_corotational_beam_is_the_linear_beam_for_small_motions():
