@@ -98,6 +98,9 @@ def test_the_window_spans_the_touched_dofs_or_is_one_empty_slot():
     assert lo.tolist() == [3, 0] and hi.tolist() == [9, 1]
     lo, hi = deck_window(dd[0], valid[0])
     assert (int(lo), int(hi)) == (3, 9)
+    valid[1, 1, 0] = True  # two windows of their own
+    lo, hi = deck_window(dd, valid)
+    assert lo.tolist() == [3, 1] and hi.tolist() == [9, 2]
 
 
 def test_the_table_clamps_at_the_deck_ends_and_places_the_window(beam, op):
@@ -159,6 +162,10 @@ def test_the_dense_path_symmetrises_and_refuses_mechanisms_and_counts(beam):
     f2, _ = natural_modes(Kd, Md, 100)  # dense input and more modes than DOFs: all of them
     assert len(f2) == beam.n and np.all(np.diff(f2) >= 0)
     np.testing.assert_allclose(f2[:3], f, rtol=1e-10)
+    assert len(natural_modes(beam.K, beam.M)[0]) == 10  # ten modes unless asked
+    soft = linearise(simple_beam(L, 8, E, 6.5e-5, A, MU), None)  # f1 = 0.05 Hz: w^2 below 1 rad^2/s^2
+    f_soft, _ = natural_modes(soft.K, soft.M, 1)
+    assert f_soft[0] == pytest.approx(np.pi / (2 * L**2) * np.sqrt(E * 6.5e-5 / MU), rel=1e-3)
     with pytest.raises(ValueError) as err:
         natural_modes(beam.K, beam.M, 0)
     assert str(err.value) == "count must be >= 1, got 0"
@@ -175,7 +182,7 @@ def test_rayleigh_constants_give_the_ratios_at_both_frequencies():
     w = 2 * np.pi * 1.7
     assert rayleigh_ratio(alpha, beta, 1.7) == pytest.approx(alpha / (2 * w) + beta * w / 2, rel=1e-15)
     assert rayleigh_ratio(alpha, beta, 2).dtype == float
-    for f1, f2 in ((1.0, 1.0), (0.0, 2.0), (2.0, -1.0)):
+    for f1, f2 in ((1.0, 1.0), (0.0, 2.0), (2.0, -1.0), (2.0, 0.0)):
         with pytest.raises(ValueError) as err:
             rayleigh_from_modes(f1, f2, 0.02, 0.02)
         assert str(err.value) == f"Rayleigh damping needs two distinct positive frequencies, got {f1!r}, {f2!r} Hz"

@@ -88,11 +88,13 @@ def test_the_derived_geometry_of_the_frame():
 
 
 @pytest.mark.parametrize("x, element, xi", [(0.0, 0, 0.0), (2.0, 0, 0.5), (4.0, 0, 1.0), (4.0 + 1e-12, 0, 1.0),
-                                            (7.0, 1, 0.5), (10.0, 1, 1.0), (11.5, 2, 0.75), (12.0, 2, 1.0),
+                                            (4.5, 1, 0.5 / 6.0), (7.0, 1, 0.5), (10.0, 1, 1.0), (11.5, 2, 0.75), (12.0, 2, 1.0),
                                             (12.0 + 5e-10, 2, 1.0), (-5e-10, 0, 0.0)])
 def test_a_position_on_the_deck_is_an_element_and_a_fraction_of_it(x, element, xi):
     e, f = frame().locate_on_deck(x)
     assert e == element and f == pytest.approx(xi, abs=1e-9)
+    if xi in (0.0, 1.0):  # clamped to the element, exactly
+        assert f == xi
 
 
 @pytest.mark.parametrize("x", [-2e-9, 12.0 + 2e-9, 30.0])
