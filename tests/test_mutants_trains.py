@@ -207,3 +207,19 @@ def test_vehicle_specs_refuse_in_full_and_share_equal_vehicles():
     assert [s.preset for s in specs] == ["locomotive", "carriage", "carriage"]
     assert all(s.damping_case == 2 and s.g == 9.0 and s.model == "car_10dof" for s in specs)
     assert paper_train_specs(n_carriages=0) == (VehicleSpec("car_10dof", preset="locomotive"),)
+
+
+def test_the_shared_argument_checks_name_the_argument_in_full():
+    from trainbridge.models.checks import nonnegative, positive, real
+
+    assert real("x", "2.5") == 2.5 and type(real("x", np.float32(1.5))) is float
+    assert positive("x", 1e-300) == 1e-300 and nonnegative("x", 0) == 0.0
+    for fn, value, text in ((real, "a", "x = 'a': expected a finite real number"),
+                            (real, None, "x = None: expected a finite real number"),
+                            (real, float("inf"), "x = inf: expected a finite real number"),
+                            (positive, 0.0, "x = 0.0: expected a number > 0"),
+                            (positive, float("nan"), "x = nan: expected a finite real number"),
+                            (nonnegative, -1e-300, "x = -1e-300: expected a number >= 0")):
+        with pytest.raises(ModelInputError) as err:
+            fn("x", value)
+        assert str(err.value) == text
