@@ -73,3 +73,32 @@ def test_the_modal_factor_divides_by_each_modes_effective_stiffness():
     full = make_operator(b, 0.01)  # the defaults: the full model, Newmark
     assert isinstance(full, BridgeOperator)
     assert full.ca == pytest.approx(1 / (0.25 * 0.01**2), rel=1e-12)
+
+
+def test_a_first_axial_mode_is_not_the_first_bending_frequency(caplog):
+    """A slender section (A = 0.05 m^2): the first axial mode, ``sqrt(EA/m) / (4 L)`` = 4.4 Hz,
+    comes before the first bending mode, 5.55 Hz."""
+    L, E_, I_, A_, m_ = 20.0, 3.0e10, 0.8, 0.05, 1.2e4
+    b = linearise(simple_beam(L, 16, E_, I_, A_, m_), None)
+    with caplog.at_level("INFO", logger="trainbridge.models.bridge.modal_bridge"):
+        basis = ModalBasis.of(b, Reduction("modal"))
+    assert basis.freq_hz[0] == pytest.approx(np.sqrt(E_ * A_ / m_) / (4 * L), rel=1e-3)
+    assert first_bending_hz(b) == pytest.approx(np.pi / (2 * L**2) * np.sqrt(E_ * I_ / m_), rel=1e-3)
+    f = basis.freq_hz
+    assert (f"modal bridge: {len(f)} modes up to {f[-1]:.2f} Hz (cutoff {basis.cutoff_hz:.2f} Hz)"
+            in caplog.messages)
+
+
+def test_the_static_correction_takes_dense_or_sparse_response_rows():
+    import scipy.sparse as sp
+
+    from trainbridge.models.bridge.modal_bridge import residual_responses
+
+    b = linearise(simple_beam(25.0, 10, E, I, 1.0e3, MU), None)
+    basis = ModalBasis.of(b, Reduction("modal", modes=2))
+    R = np.zeros((2, b.n))
+    R[0, 5], R[1, 9] = 1.0, -2.0
+    dofs = np.arange(0, b.n, 3)
+    dense = residual_responses(b, basis, R, dofs)
+    np.testing.assert_array_equal(dense, residual_responses(b, basis, sp.csr_matrix(R), dofs))
+    assert dense.shape == (2, len(dofs) + 1) and not dense[:, -1].any()
