@@ -32,6 +32,8 @@ def test_the_first_separation_is_the_earliest_row_then_the_leading_axle_on_the_d
     F[0, :] = -1.0  # row 0, the static state, is not checked
     F[:, 2] = 0.0  # off the deck: no separation
     assert detect_separation(t, x, F, X_RANGE) == Separation(False)
+    F[2, 0] = 0.5  # a force of half a newton is contact still
+    assert detect_separation(t, x, F, X_RANGE) == Separation(False)
     F[3, 1] = 0.0  # a zero force is a separation
     F[4, 0] = -5.0
     assert detect_separation(t, x, F, X_RANGE) == Separation(True, pytest.approx(0.3), 2)
@@ -51,7 +53,7 @@ def test_a_wheel_within_the_tolerance_of_a_deck_end_is_on_the_deck(end):
 
 
 def test_coupling_statistics_leave_out_the_static_row():
-    stats = CouplingStats("jacobi", "aitken", 1e-6, np.array([99, 2, 4, 3]), np.array([False, True, False, True]))
+    stats = CouplingStats("jacobi", "aitken", 1e-6, np.array([99, 2, 4, 3]), np.array([False, False, True, True]))
     assert stats.as_dict() == {"scheme": "jacobi", "acceleration": "aitken", "tolerance": 1e-6,
                                "iterations_mean": 3.0, "iterations_max": 4, "nonconverged_steps": 1}
 
@@ -61,7 +63,7 @@ def passage(**kwargs) -> PassageResult:
     t = np.arange(5) * 0.5
     responses = np.array([[0.0, 1.0], [2.0, -3.0], [1.0, 5.0], [-4.0, 0.0], [0.5, 0.5]])
     axle_x = np.array([[0.0, 5.0], [10.0, 5.0], [30.0, 10.0], [61.0, 40.0], [70.0, 60.0]])
-    contact = np.array([[9.0, 9.0], [7.0, 100.0], [8.0, 3.0], [-50.0, 6.0], [-60.0, 2.0]])
+    contact = np.array([[9.0, 9.0], [1.5, 100.0], [8.0, 3.0], [-50.0, 6.0], [-60.0, 2.0]])
     return PassageResult(t, responses, contact, axle_x, ["a", "b"], ["m", "N"], (10, 60), **kwargs)
 
 
@@ -73,8 +75,8 @@ def test_a_passage_derives_its_extremes_and_separation_from_its_rows():
     lo, hi = r.response_range
     np.testing.assert_array_equal(lo, [-4.0, -3.0])
     np.testing.assert_array_equal(hi, [2.0, 5.0])
-    # on the deck [10, 60] m, ends included: 7, 8, 3, 6, 2 and 10 m's 3.0 ...; 61 and 70 m are off
-    assert r.contact_range == (2.0, 8.0)
+    # on the deck [10, 60] m, ends included (1.5 N at 10 m, 2 N at 60 m); 61 and 70 m are off
+    assert r.contact_range == (1.5, 8.0)
     assert r.separation == Separation(False)
     assert r.columns == {}
 
@@ -126,12 +128,13 @@ def brute_force(responses, contact, axle_x, dt):
             first or Separation(False))
 
 
-@pytest.mark.parametrize("every, blocks, lost", [(3, (1, 4, 5, 11), (6, 1)), (4, (2, 9, 10), (4, 0)),
-                                                (5, (1, 20), None), (1, (3, 18), (15, 1))])
+@pytest.mark.parametrize("every, blocks, lost", [(3, (1, 4, 5, 11), (5, 1)), (4, (2, 9, 10), (4, 0)),
+                                                (5, (1, 20), None), (1, (3, 18), (15, 1)), (2, (8, 13), (3, 0))])
 def test_a_recorder_keeps_every_kth_row_and_the_extremes_of_all(every, blocks, lost):
     n_steps, dt = 20, 0.01
     responses, contact, axle_x = made_up_history(n_steps, seed=every)
-    contact[0, :2] = -3.0  # the static row is never a separation
+    axle_x[0, :2] = 30.0
+    contact[0, :2] = -3.0  # the static row is never a separation, on the deck as it is
     contact[1, 0] = -2.0  # at 3.5 m, off the deck: no separation either
     if lost is not None:
         contact[lost] = 0.0
@@ -168,6 +171,11 @@ def test_a_recorder_of_a_train_never_on_the_deck_has_no_contact_range():
     rec.add(responses, contact, axle_x + 200.0)
     ext = rec.extremes()
     assert ext.contact_range is None and ext.separation == Separation(False)
+    one = HistoryRecorder(6, 3, 2, X_RANGE, 2, 0.1)
+    x_one = axle_x + 200.0
+    x_one[3, 0] = 30.0  # one force on the deck: the range is that force
+    one.add(responses, contact, x_one)
+    assert one.extremes().contact_range == (contact[3, 0], contact[3, 0])
     assert HistoryRecorder(6, 3, 2, X_RANGE, 2, 0.1).histories()[0].size == 0
     with pytest.raises(ValueError) as err:
         HistoryRecorder(6, 3, 2, X_RANGE, 0, 0.1)
