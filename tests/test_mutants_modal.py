@@ -102,3 +102,21 @@ def test_the_static_correction_takes_dense_or_sparse_response_rows():
     dense = residual_responses(b, basis, R, dofs)
     np.testing.assert_array_equal(dense, residual_responses(b, basis, sp.csr_matrix(R), dofs))
     assert dense.shape == (2, len(dofs) + 1) and not dense[:, -1].any()
+
+
+def test_the_eigensolution_grows_until_it_passes_the_cutoff(monkeypatch):
+    """A model above the dense limit solves for 40 modes, then twice as many, until the highest
+    passes the cutoff. The limit is lowered here so that a 454 m beam on 150 elements (45 bending
+    modes under 30 Hz, axial modes above 60 Hz) takes that path in a fraction of a second."""
+    from trainbridge.models.bridge import modal_bridge
+
+    monkeypatch.setattr(modal_bridge, "DENSE_MODES", 100)
+    L = 454.0
+    b = linearise(simple_beam(L, 150, E, I, 1.0e4, MU), None)
+    f = bending_hz(L, np.arange(1, 47))
+    assert b.n > 100 and f[44] < 29.9 and f[45] > 30.5
+    basis = ModalBasis.of(b, Reduction("modal"))
+    assert basis.cutoff_hz == 30.0
+    np.testing.assert_allclose(basis.freq_hz, f[:45], rtol=5e-3)  # 3 m elements
+    few = ModalBasis.of(b, Reduction("modal", cutoff_hz=2.0))  # under the first 40: one solve
+    np.testing.assert_allclose(few.freq_hz, f[f <= 2.0], rtol=2e-3)
