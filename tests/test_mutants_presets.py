@@ -159,6 +159,15 @@ def test_stays_given_their_masses_or_sized_by_stress():
     V = s.A[e] * 4.5e8 * d[:, 1] / s.lengths[e]
     np.testing.assert_allclose(V, MAIN.mass_per_length * 9.81 * 8.0, rtol=1e-12)
     np.testing.assert_allclose(m, 7850.0 * A, rtol=1e-15)
+    # a side anchor that would sit on the pier (30 m from the tower) is skipped: 18, 24, 36 m;
+    # each side stay still pulls back its main-span partner at the tower
+    skip = replace(sized, deck_anchor_offset=(18.0, 10.0))
+    s = cable_stayed_bridge(skip)
+    e = s.cable_elements[:6]
+    d = np.abs(s.coords[s.conn[e, 1]] - s.coords[s.conn[e, 0]])
+    np.testing.assert_allclose(d[:3, 0], [36.0, 24.0, 18.0])
+    H = s.A[e] * 4.5e8 * d[:, 0] / s.lengths[e]
+    np.testing.assert_allclose(H[:3][::-1], H[3:], rtol=1e-12)
 
 
 def refusal(**change) -> tuple[str, str]:
@@ -280,5 +289,8 @@ def test_the_paper_tables_by_their_rules():
     with pytest.raises(ValueError) as err:
         paper.paper_damping(0)
     assert str(err.value) == "damping_case must be 1, 2 or 3, got 0"
-    with pytest.raises(ModelInputError):
+    with pytest.raises(ModelInputError) as err:
         paper.carriage(g=0.0)
+    assert str(err.value) == "g = 0.0: expected a number > 0"
+    assert paper.table3_rayleigh("carriage") == (a1, b1)  # case 1 unless asked
+    assert paper.locomotive() == paper.locomotive(1) and paper.carriage() == paper.carriage(1, 9.81)
