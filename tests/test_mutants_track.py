@@ -50,6 +50,10 @@ def test_the_registry_refuses_by_kind_and_parameter_in_full():
 
 def test_the_range_and_the_sine_parameters_are_refused_by_name():
     assert message(NoIrregularity, 5.0, 5.0) == "x_end = 5.0: expected x_end > x_start = 5.0 m"
+    flat = NoIrregularity(np.int64(2), "7")
+    assert (flat.x_start, flat.x_end, flat._lo, flat._hi) == (2.0, 7.0, 2.0, 7.0) and type(flat.x_end) is float
+    for out in flat._raw(np.array([3.0, 4.0])):
+        assert out.shape == (2,) and not out.any()
     assert message(NoIrregularity, "a", 5.0) == "x_start = 'a': expected a finite real number"
     assert message(SineIrregularity, 0.01, 0.0, 0.0, 1.0) == "wavelength = 0.0: expected a number > 0"
     assert message(SineIrregularity, 0.01, 2.0, 0.0, 1.0, float("nan")) == "phase = nan: expected a finite real number"
@@ -90,6 +94,7 @@ def test_the_quintic_pieces_reproduce_a_quintic_and_its_derivatives(uniform):
 
 def test_track_spectra_state_their_units():
     assert message(TrackSpectrum, "x", "Hz", fra_psd) == "unit = 'Hz': expected 'cycles/m' or 'rad/m'"
+    assert TrackSpectrum("c", "cycles/m", fra_psd).unit == "cycles/m" and TrackSpectrum("r", "rad/m", fra_psd).unit == "rad/m"
     fra, ger = SPECTRA["fra3"], SPECTRA["german_low"]
     np.testing.assert_allclose(fra.frequency([2.0, 4.0]), [0.5, 0.25], rtol=1e-15)
     np.testing.assert_allclose(ger.frequency(2.0), math.pi, rtol=1e-15)
