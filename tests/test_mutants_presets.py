@@ -225,9 +225,25 @@ def refusal(**change) -> tuple[str, str]:
                                                         "bridge (['side_mid_1', 'pier_1', 'side_mid_2', 'tower_deck', "
                                                         "'M', 'tower_base', 'tower_below_deck'])")),
     ({"section_names": (("M", ""),)}, "section_names.M", "section_names.M = '': expected a non-empty name"),
+    ({"deck_anchor_offset": (10.0,)}, "deck_anchor_offset", "deck_anchor_offset = (10.0,): expected a sequence of 2 numbers"),
+    ({"side_piers": "30"}, "side_piers", "side_piers = '30': expected a sequence of numbers"),
+    ({"spans": (60.0, 150.0, 40.0), "side_piers": (45.0,)}, "side_piers",
+     "side_piers = (45.0,): expected distances from the deck end ascending within (0, 40) m"),  # the shorter side
+    ({"spans": (50.0, 150.0, 60.0), "deck_anchor_offset": (55.0, 10.0)}, "deck_anchor_offset[0]",
+     "deck_anchor_offset[0] = 55.0: expected a first side-span anchor within a side span (50 m from the tower)"),
+    ({"spans": (60.0, 90.0), "connections": ("hinge",), "deck_anchor_offset": (10.0, 95.0)}, "deck_anchor_offset[1]",
+     "deck_anchor_offset[1] = 95.0: expected a first main-span anchor within the main span (90 m from the tower)"),
 ])
 def test_bad_parameters_are_refused_in_full(change, parameter, text):
     assert refusal(**change) == (parameter, text)
+
+
+def test_the_smallest_counts_and_the_longest_pitch_that_fit_are_taken():
+    s = cable_stayed_bridge(replace(SMALL, tower_elements_below=1, tower_elements_free=1, tower_anchor_pitch=10.0))
+    tops = s.coords[s.conn[s.cable_elements, 1], 1]
+    np.testing.assert_allclose(np.unique(tops), [15.0, 25.0, 35.0])  # two pitches of 10 m under 35 m
+    nd = len(deck_nodes())
+    np.testing.assert_allclose(s.coords[nd:nd + 5, 1], [-15.0, 0.0, 15.0, 25.0, 35.0])
 
 
 def test_one_tower_reaches_to_the_deck_end_and_skips_anchors_on_a_pier():
