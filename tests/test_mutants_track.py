@@ -239,3 +239,44 @@ def test_a_file_profile_acts_where_the_file_overlaps_the_bridge(tmp_path):
     assert message(FileIrregularity, p, 20.0, 30.0) == (
         f"irregularity file {str(p)!r}: x range [-5.0, 20.0] m does not overlap the bridge [20.0, 30.0] m")
     assert message(FileIrregularity, p, 30.0, 20.0) == "x_end = 20.0: expected x_end > x_start = 30.0 m"
+
+
+def test_uniform_and_searched_pieces_agree_on_data_that_is_no_polynomial():
+    nodes = np.linspace(-1.0, 2.0, 13)
+    y = np.sin(3.0 * nodes)
+    coef = _quintic_hermite(nodes, y, 3.0 * np.cos(3.0 * nodes), -9.0 * y)
+    x = np.linspace(-1.0, 2.0, 41)
+    for a, b in zip(_Piecewise(nodes, coef, uniform=True)(x), _Piecewise(nodes, coef, uniform=False)(x)):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(_Piecewise(nodes, coef, uniform=True)(x)[0], np.sin(3.0 * x), atol=1e-4)
+
+
+def test_numbers_given_as_text_or_integers_are_stored_as_floats():
+    irr = SineIrregularity("0.004", 8, 2, np.float32(30.0), np.int64(1))
+    assert (irr.amplitude, irr.wavelength, irr.x_start, irr.x_end, irr.phase) == (0.004, 8.0, 2.0, 30.0, 1.0)
+    assert all(type(v) is float for v in (irr.amplitude, irr.wavelength, irr.x_start, irr.x_end, irr.phase))
+    r, _, _ = irr.evaluate(np.array([2.0 - END_TOLERANCE, 40.0]))  # exactly the tolerance: inside
+    assert r[0] == pytest.approx(0.004 * math.sin(2 * math.pi * 2.0 / 8 + 1.0), rel=1e-6) and r[1] == 0.0
+
+
+def test_a_profile_file_sampled_unevenly_from_inside_the_bridge(tmp_path):
+    x = np.array([3.0, 3.5, 5.0, 8.0, 8.25])
+    p = write(tmp_path, "".join(f"{a} {b}\n" for a, b in zip(x, [0.0, 0.002, -0.001, 0.003, 0.0])))
+    lin = FileIrregularity(p, 0.0, 20.0, "linear")
+    assert (lin.x_start, lin.x_end, lin._lo, lin._hi) == (0.0, 20.0, 3.0, 8.25)
+    r, r1, _ = lin.evaluate(np.array([2.9, 3.25, 4.0, 6.5, 8.125, 8.3]))
+    np.testing.assert_allclose(r, [0.0, 0.001, 0.002 - 0.003 / 1.5 * 0.5, 0.001, 0.0015, 0.0], atol=1e-15)
+    np.testing.assert_allclose(r1, [0.0, 0.004, -0.002, 0.004 / 3.0, -0.012, 0.0], rtol=1e-12, atol=1e-15)
+
+
+def test_a_profile_file_over_the_size_or_row_limits_is_refused(tmp_path, monkeypatch):
+    from trainbridge.models.track import measured
+
+    p = write(tmp_path, "0 0\n1 0\n2 0\n")
+    monkeypatch.setattr(measured, "MAX_PROFILE_ROWS", 3)
+    assert read_profile(p)[0].size == 3  # as many rows as allowed
+    monkeypatch.setattr(measured, "MAX_PROFILE_ROWS", 2)
+    assert message(read_profile, p) == f"irregularity file {str(p)!r}: more than 2 rows"
+    monkeypatch.setattr(measured, "MAX_PROFILE_BYTES", 2_000_000)
+    big = write(tmp_path, "0 0\n" + " " * 2_000_000, "big.csv")
+    assert message(read_profile, big) == f"irregularity file {str(big)!r}: larger than 2 MB"
