@@ -264,8 +264,8 @@ def test_the_paper_bridge_is_the_parametric_bridge_of_its_numbers():
     np.testing.assert_array_equal(b.conn, a.conn)
     for key in ("E", "A", "I", "mass_per_length", "cable_no", "deck_elements"):
         np.testing.assert_array_equal(getattr(b, key), getattr(a, key), err_msg=key)
-    assert (b.kind, b.group, b.supports, b.ties, b.sections, b.name) == (a.kind, a.group, a.supports, a.ties,
-                                                                          a.sections, "paper")
+    assert (b.kind, b.group, b.supports, b.ties, b.sections) == (a.kind, a.group, a.supports, a.ties, a.sections)
+    assert a.name == b.name == "paper" and a.cable_no.dtype.kind == "i"
     assert [m.name for m in a.sections] == ["G", "H", "B", "S", "M", "R", "S_tower"]
 
 
