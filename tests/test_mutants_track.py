@@ -280,3 +280,20 @@ def test_a_profile_file_over_the_size_or_row_limits_is_refused(tmp_path, monkeyp
     monkeypatch.setattr(measured, "MAX_PROFILE_BYTES", 2_000_000)
     big = write(tmp_path, "0 0\n" + " " * 2_000_000, "big.csv")
     assert message(read_profile, big) == f"irregularity file {str(big)!r}: larger than 2 MB"
+
+
+def test_a_psd_profile_keeps_its_parameters_as_given_and_takes_the_smallest_allowed(caplog):
+    irr = psd(seed=0, points_per_wavelength=3, x_start=100.0, x_end=150.0, n_components=None,
+              wavelength_min=np.float64(2.0), wavelength_max=40)
+    assert irr.spectrum is SPECTRA["fra5"] and (irr.seed, irr.points_per_wavelength) == (0, 3)
+    assert (irr.x_start, irr.x_end, irr.wavelength_min, irr.wavelength_max) == (100.0, 150.0, 2.0, 40.0)
+    assert type(irr.wavelength_max) is float and irr.n_components == 1024
+    x = np.array([[101.0, 120.0, 149.0]])
+    for got, want in zip(irr.evaluate(x), irr.exact(x)):
+        assert got.shape == want.shape == (1, 3)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-2 * np.abs(want).max())
+    # 25 bins over (1/40, 1/2) cycles/m repeat every 52.6 m: longer than the bridge's 50 m, no
+    # warning (the bridge is x_end - x_start long)
+    with caplog.at_level(logging.WARNING, logger=psd_module.__name__):
+        psd(n_components=25, x_start=100.0, x_end=150.0, wavelength_min=2.0, wavelength_max=40.0)
+    assert caplog.messages == []
