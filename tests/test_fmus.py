@@ -985,7 +985,8 @@ def _lag_gap(F, R, reference, force_from: int = 0):
     dyn = np.max(np.abs(reference.contact[:, 0] - reference.contact[0, 0]))
     peak = np.max(np.abs(Rr))
     force = np.max(np.abs(F - Fr)[force_from:]) / dyn
-    return np.max(np.abs(R - Rr)) / peak, np.max(np.abs(R)) / peak - 1.0, force
+    # plain floats: the recorded properties travel between pytest-xdist's processes
+    return float(np.max(np.abs(R - Rr)) / peak), float(np.max(np.abs(R)) / peak - 1.0), float(force)
 
 
 @pytest.fixture(scope="module", params=["massless_wheel", "heavy_wheel"])
