@@ -37,7 +37,7 @@ from .factory import (
     train_of,
 )
 from .io import atomic_write_text
-from .isolation import run_watched
+from .isolation import can_watch, run_watched
 from .outdir import StagedFolder
 from .progress import RunProgress
 from .report.figures import plain_text
@@ -104,6 +104,19 @@ def has_user_fmus(scenario: Scenario) -> bool:
 
     vehicles = scenario.train.vehicles if scenario.train is not None and scenario.train.vehicles else ()
     return bool(scenario.fmus.vehicles.items) or any(is_fmu_vehicle(v.as_dict()) for v in vehicles)
+
+
+def solve(scenario: Scenario, method: str, progress=None, fmu_dir: Path | None = None, record_every: int = 1,
+          models: RunModels | None = None, bridge=None) -> PassageResult:
+    """:func:`simulate`, in a child process under the watchdog (:func:`~.isolation.run_watched`)
+    when the run steps a user's FMUs and this process may start one (then without progress)."""
+    if method != "coupled" and has_user_fmus(scenario) and can_watch():  # foreign code: watched
+        log.info("run: the FMUs run in a child process under a watchdog (%g s a step at most)",
+                 scenario.fmus.step_timeout_s)
+        return run_watched(watched_simulation, (scenario, method, fmu_dir, record_every, models),
+                           scenario.fmus.step_timeout_s)
+    return simulate(scenario, method, progress=progress, bridge=bridge, fmu_dir=fmu_dir, record_every=record_every,
+                    models=models)
 
 
 def watched_simulation(scenario: Scenario, method: str, fmu_dir: Path | None, record_every: int,
@@ -273,14 +286,8 @@ def run_scenario(scenario: Scenario | Mapping[str, Any], out: Path, method: str 
             with warnings.catch_warnings():  # divergence is detected and reported as such
                 warnings.simplefilter("ignore", RuntimeWarning)
                 t_solve = time.perf_counter()
-                if method != "coupled" and has_user_fmus(s):  # foreign code: in a child process, watched
-                    log.info("run: the FMUs run in a child process under a watchdog (%g s a step at most)",
-                             s.fmus.step_timeout_s)
-                    history = run_watched(watched_simulation, (s, method, fmu_dir, s.output.history_every, models),
-                                          s.fmus.step_timeout_s)
-                else:
-                    history = simulate(s, method, progress=progress, fmu_dir=fmu_dir,
-                                       record_every=s.output.history_every, models=models)
+                history = solve(s, method, progress=progress, fmu_dir=fmu_dir, record_every=s.output.history_every,
+                                models=models)
                 elapsed = time.perf_counter() - t_solve
         except ScenarioError:
             raise

@@ -76,8 +76,7 @@ def run_one(scenario: Scenario | Mapping[str, Any], spec: dict, fmu_dir: str | N
     from trainbridge.models.eurocode.impact import impact_factors
 
     from .factory import RunModels, make_passage
-    from .isolation import can_watch, run_watched
-    from .run import has_user_fmus, simulate, watched_simulation
+    from .run import solve
 
     scenario = Scenario.of(scenario)
     bridge, responses, env, train = _static(scenario, spec)
@@ -94,12 +93,8 @@ def run_one(scenario: Scenario | Mapping[str, Any], spec: dict, fmu_dir: str | N
         run = run_scenario_of(scenario, spec)
         models = RunModels(bridge.structure, train, make_passage(run))  # the configuration's, built once
         # no history is written: keep only the extremes of every step, not the rows
-        fmus = Path(fmu_dir) if fmu_dir else None
-        if run.solver.method != "coupled" and has_user_fmus(run) and can_watch():  # foreign code: watched
-            history = run_watched(watched_simulation, (run, run.solver.method, fmus, EXTREMES_ONLY, models),
-                                  run.fmus.step_timeout_s)
-        else:
-            history = simulate(run, bridge=bridge, models=models, fmu_dir=fmus, record_every=EXTREMES_ONLY)
+        history = solve(run, run.solver.method, bridge=bridge, models=models,
+                        fmu_dir=Path(fmu_dir) if fmu_dir else None, record_every=EXTREMES_ONLY)
         rows = impact_factors(env, np.vstack(history.response_range), list(history.response_keys))
         separation = bool(history.separation.occurred)
         events = history.contact_events
