@@ -111,10 +111,13 @@ def _peak_acceleration(train: str, speed: float, dt: float) -> float:
     return float(simulate(run).deck_acceleration.peak.max())
 
 
-@pytest.mark.parametrize("train, speed, off_at_1ms", [
-    ("hslm_a5", 260.0, False),  # its resonance: the first mode carries the acceleration
-    ("hslm_a8", 300.0, True),   # the higher modes carry much of it
-])
+#: Every HSLM-A train at its resonance v = n0 d / 2 on the shipped span (n0 = 6.57 Hz, coach length
+#: d = 17 + i m for HSLM-Ai), km/h; HSLM-A8 also at 300 km/h, where the higher modes carry much of
+#: the acceleration and the old step of 1 ms is off by more than 2 %.
+_RESONANT = [(f"hslm_a{i}", round(3.6 * 6.57 * (17 + i) / 2, 1), False) for i in range(1, 11)]
+
+
+@pytest.mark.parametrize("train, speed, off_at_1ms", [*_RESONANT, ("hslm_a8", 300.0, True)])
 def test_the_shipped_checks_deck_acceleration_is_converged_in_the_time_step(train, speed, off_at_1ms):
     dt = check_time_step(SHIPPED)
     a, a4 = _peak_acceleration(train, speed, dt), _peak_acceleration(train, speed, dt / 4)
