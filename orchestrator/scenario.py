@@ -38,7 +38,7 @@ from .schema import (
     VEHICLE_MODELS,
     Table,
 )
-from .spec import OutputSpec, ReductionSpec, Scenario, SolverSpec
+from .spec import FmuSpec, OutputSpec, ReductionSpec, Scenario, SolverSpec
 from .study_schema import validate_study
 from .train_schema import existing_file, is_fmu_vehicle, trains_table, vehicle_list
 
@@ -317,10 +317,10 @@ def _fmus(t: Table, base_dir: Path | None) -> dict:
                 raise ScenarioError(f"{t.path}.parameters.{inst}.{name}", value, "a finite number, boolean or string")
         extra[inst] = dict(table)
     slots = t.integer("slots", None, low=1, high=10000)
-    timeout = t.number("step_timeout_s", 60.0, low=0, high=86400, low_open=True, unit="s")
+    timeout = t.number("step_timeout_s", FmuSpec.step_timeout_s, low=0, high=86400, low_open=True, unit="s")
     t.done()
     out_d = {"vehicles": out, "parameters": extra, "slots": slots}
-    if timeout != 60.0:
+    if timeout != FmuSpec.step_timeout_s:  # scenarios without it (and their run ids) stay as they were
         out_d["step_timeout_s"] = timeout
     return out_d
 

@@ -236,7 +236,7 @@ def result_digest(res: dict) -> str:
 def _succeeded(store: Path, spec: dict, res: dict) -> dict:
     """Store a finished run (with its :func:`result_digest`); returns it as it reads back from its file."""
     res["groups"] = spec["groups"]
-    res["digest"] = result_digest(json.loads(json.dumps(res, sort_keys=True)))
+    res["digest"] = result_digest(res)
     text = json.dumps(res, sort_keys=True)
     atomic_write_text(store / f"{spec['run_id']}.json", text)
     stale = store / f"{spec['run_id']}.failed.json"

@@ -40,7 +40,6 @@ class ResponseRecorder:
         if not self._one:
             return self(d[None], np.asarray(x, dtype=float)[None], np.asarray(F, dtype=float)[None])[0]
         kernels, R, corr, residual, deck, work = self._one
-        x, F = np.asarray(x, dtype=float), np.asarray(F, dtype=float)
         w = work.get(len(x))
         if w is None:
             w = work[len(x)] = MapWork.of(len(x), self._op.n_dd)
