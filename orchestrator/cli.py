@@ -116,7 +116,7 @@ def _interrupt_once(_signum, _frame) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``trainbridge`` console script."""
     previous = signal.getsignal(signal.SIGINT)
-    if previous is signal.default_int_handler:  # not when a host program set its own
+    if previous is signal.default_int_handler:  # not when a host program (or program()) set its own
         signal.signal(signal.SIGINT, _interrupt_once)
     try:
         return _main(argv)
@@ -146,5 +146,23 @@ def _main(argv: list[str] | None) -> int:
         return code
 
 
+def program() -> int:
+    """Entry point of the ``trainbridge`` program (console script and ``python -m``).
+
+    As :func:`main`, and once the command has ended, Ctrl-C is ignored: an interruption that lands
+    while the interpreter shuts down would otherwise kill the process by SIGINT after its results
+    are complete, or print a traceback.
+    """
+    signal.signal(signal.SIGINT, _interrupt_once)
+    code = 130
+    try:
+        code = main()
+    except KeyboardInterrupt:  # between the command's end and this frame: it was interrupted
+        sys.stderr.write("trainbridge: interrupted\n")
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return code
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(program())

@@ -126,6 +126,32 @@ def test_ctrl_c_while_starting_is_an_interruption_not_a_traceback(monkeypatch, c
     assert capsys.readouterr().err == "trainbridge: interrupted\n"
 
 
+def test_ctrl_c_after_the_command_ended_changes_nothing(monkeypatch, capsys):
+    """The program's entry point: once the command has returned, SIGINT is ignored (the interpreter's
+    shutdown must not turn a complete study into death by SIGINT); an interruption caught between
+    the command's end and the entry point's frame is one line and 130."""
+    import signal
+
+    import trainbridge.orchestrator.cli as cli
+
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        monkeypatch.setattr(cli, "main", lambda: 0)
+        assert cli.program() == 0
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        os.kill(os.getpid(), signal.SIGINT)  # ignored: the test goes on
+        assert capsys.readouterr().err == ""
+
+        def late():
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(cli, "main", late)
+        assert cli.program() == 130
+        assert capsys.readouterr().err == "trainbridge: interrupted\n"
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
 # ----------------------------------------------------------------------------- output folders
 def test_a_failed_run_leaves_no_file_of_the_previous_run(tmp_path, monkeypatch, capsys):
     import trainbridge.orchestrator.run as run_module
