@@ -45,3 +45,19 @@ def paper_bridge_model():
     from trainbridge.orchestrator import factory, scenario
 
     return factory.make_bridge(scenario.load("paper"))
+
+
+def pytest_addoption(parser):
+    parser.addoption("--slow", action="store_true", default=False,
+                     help="also run the tests marked slow (the default run leaves them out; CI runs them)")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests marked ``slow`` are deselected unless ``--slow`` is given: the everyday run stays short
+    and CI (``.ci/run``) runs the whole suite."""
+    if config.getoption("--slow"):
+        return
+    slow = [item for item in items if item.get_closest_marker("slow")]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if not item.get_closest_marker("slow")]
