@@ -139,6 +139,17 @@ class ContactEvents:
         landed = [f for f in self.flights if f.landing_force_n is not None]
         return bool(landed) and all(f.landing_impulse_ns is not None for f in landed)
 
+    def largest_landing_kns(self) -> float:
+        """The largest landing impulse of the passage, kN s: ``m_w dv`` (the impact alone) where the
+        solver reports it, else the landing step's force x dt (as :meth:`as_dict`'s
+        ``landing_impulse_kNs``); 0 when no wheel landed."""
+        landed = [f for f in self.flights if f.landing_force_n is not None]
+        if not landed:
+            return 0.0
+        if self.impulse_reported:
+            return max(f.landing_impulse_ns for f in landed) / 1e3
+        return max(f.landing_force_n for f in landed) * self.dt / 1e3
+
     def as_dict(self) -> dict[str, Any]:
         """The summary's ``contact`` entry.
 
