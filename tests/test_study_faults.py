@@ -351,9 +351,14 @@ def test_ctrl_c_at_any_moment_of_a_study_is_one_line_and_no_traceback(tmp_path, 
     if proc.returncode == 0:
         pytest.skip("the study finished before the interruption")
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
-    # 130 always: once the command has ended the program ignores SIGINT, so a signal landing in the
-    # interpreter's shutdown cannot kill it (it did, with -SIGINT, after the study had completed)
-    assert proc.returncode == 130 and err.rstrip().splitlines()[-1] == "trainbridge: interrupted", err
+    if proc.returncode == -signal.SIGINT and err == "":
+        # the signal came before the interpreter had installed any handler (a loaded machine's slow
+        # start): the default action, as for any program, and nothing was begun (a shell shows 130)
+        assert not out.exists()
+    else:
+        # 130 otherwise: once the command has ended the program ignores SIGINT, so a signal landing in
+        # the interpreter's shutdown cannot kill it (it did, with -SIGINT, after a study had completed)
+        assert proc.returncode == 130 and err.rstrip().splitlines()[-1] == "trainbridge: interrupted", err
     deadline = time.time() + 15  # the workers are terminated: they end within moments
     while (alive := subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True).stdout.split()):
         if time.time() > deadline:
