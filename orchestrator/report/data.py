@@ -3,13 +3,13 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from .layout import METHOD_ORDER, Series
+from .layout import METHOD_ORDER, REFERENCE_MODEL, TABLE4_PAPER, TABLE5_PAPER, Series
 
 log = logging.getLogger(__name__)
 
@@ -160,3 +160,116 @@ def peak_ratio(p: Peak, ref: Peak) -> float:
     """Ratio of two maximum impact factors, NaN when either is missing or ``ref`` is not positive."""
     return p.I / ref.I if p.ok and ref.ok and ref.I > 0 else math.nan
 
+
+# ----------------------------------------------------------------------------- counts of runs
+@dataclass(frozen=True)
+class RunCounts:
+    """Every run of a study, whatever its contact law or method (the page's "what was run").
+
+    Attributes
+    ----------
+    with_results : int
+        Distinct runs with results (rows of any contact law).
+    failed : int
+        Failed runs.
+    by_contact : tuple of (str, int, int)
+        Contact law, runs with results, failed runs; in the order first seen.
+    by_method : tuple of (str, int, int)
+        The same per solution method.
+    """
+
+    with_results: int
+    failed: int
+    by_contact: tuple[tuple[str, int, int], ...]
+    by_method: tuple[tuple[str, int, int], ...]
+
+    @property
+    def total(self) -> int:
+        """Runs of the study: with results and failed."""
+        return self.with_results + self.failed
+
+
+def _tally(ok: dict[str, str], bad: dict[str, str]) -> tuple[tuple[str, int, int], ...]:
+    """(kind, runs with results, failed runs) per kind, from run id -> kind of each."""
+    kinds = list(dict.fromkeys(list(ok.values()) + list(bad.values())))
+    return tuple((k, sum(v == k for v in ok.values()), sum(v == k for v in bad.values())) for k in kinds)
+
+
+def run_counts(rows: Iterable[dict], failures: Iterable[dict]) -> RunCounts:
+    """Count the runs of a study by their ids: the rows (one per run and response) of every
+    contact law and method, and the failed runs (their specs).
+
+    A run without ``contact`` is bilateral (the paper's contact law, whose run ids predate the key).
+    """
+    contact, method = {}, {}
+    for r in rows:
+        rid = str(r.get("run_id"))
+        contact[rid] = str(r.get("contact") or "bilateral")
+        method[rid] = str(r.get("method"))
+    f_contact, f_method = {}, {}
+    for f in failures:
+        rid = str(f.get("run_id"))
+        if rid in contact:  # a stored result wins over a stale failure record of the same run
+            continue
+        f_contact[rid] = str(f.get("contact") or "bilateral")
+        f_method[rid] = str(f.get("method"))
+    return RunCounts(len(contact), len(f_contact), _tally(contact, f_contact), _tally(method, f_method))
+
+
+# ----------------------------------------------------------------------------- the paper's points
+@dataclass(frozen=True)
+class PaperPoint:
+    """The paper's maximum impact factor of one curve and its speed (Tables 4 and 5).
+
+    Attributes
+    ----------
+    I : float
+        Maximum impact factor as published (dimensionless); an upper bound when ``upper``.
+    speed : float
+        Its speed, km/h.
+    upper : bool
+        The paper gives only a bound (``< 0.01``).
+    source : str
+        ``"Table 4"`` or ``"Table 5"``.
+    """
+
+    I: float
+    speed: float
+    upper: bool
+    source: str
+
+
+def _point(text: str, speed: float, source: str) -> PaperPoint:
+    """A published cell (``"0.93"`` or ``"< 0.01"``) as a point."""
+    bound = text.strip().startswith("<")
+    return PaperPoint(float(text.strip().lstrip("<").strip()), float(speed), bound, source)
+
+
+def paper_point(response: str, s: Series, tables: Sequence[str] = ("Table 4", "Table 5")) -> PaperPoint | None:
+    """The paper's maximum of one response and series, where Table 4 or 5 gives it.
+
+    Table 4 gives damping cases 1-3 of the whole train, Table 5 the whole train and the solitary
+    locomotive in damping case 2 (the train's values equal Table 4's case 2), both for the 10-DOF
+    car model; other series (the simplified train models, a deflection) have no published value.
+
+    Parameters
+    ----------
+    response : str
+        Response key, e.g. ``moment:G``.
+    s : Series
+        The curve's configuration.
+    tables : sequence of str
+        The tables to look in, first match wins.
+
+    Returns
+    -------
+    PaperPoint or None
+    """
+    if s.model != REFERENCE_MODEL:
+        return None
+    for table in tables:
+        if table == "Table 4" and s.train == "paper" and response in TABLE4_PAPER and s.case in (1, 2, 3):
+            return _point(*TABLE4_PAPER[response][s.case - 1], "Table 4")
+        if table == "Table 5" and s.case == 2 and response in TABLE5_PAPER and s.train in ("paper", "locomotive"):
+            return _point(*TABLE5_PAPER[response][0 if s.train == "paper" else 1], "Table 5")
+    return None

@@ -28,6 +28,7 @@ import numpy as np
 from ..en1991 import EnCheck, ResponseCheck, Where, natural_key, train_label
 from ..io import atomic_write_bytes, atomic_write_text
 from ..spec import Scenario
+from .data import run_counts
 from .figures import agg_figure, plain_text, png_bytes
 from .page import CSS, hms
 from .tables import Table, describe_speeds, quick_note
@@ -309,7 +310,7 @@ def write_en_report(check: EnCheck, rows: list[dict], out: Path, *, scenario: Sc
         atomic_write_text(out / f"{t.name}.md", t.markdown())
     figures = write_en_figures(check, rows, out)
     atomic_write_text(out / "en1991.json", json.dumps(_finite(check.as_dict()), indent=1, allow_nan=False) + "\n")
-    n_runs = len({(r["train"], r["speed_kmh"]) for r in rows})
+    n_runs = run_counts(rows, failures).with_results  # by run id: every damping case, contact and method
     atomic_write_text(out / "report.html", render_page(check, scenario, tables, figures, quick, failures, wall_time_s,
                                                        n_runs))
     log.info("report: wrote %s (EN 1991-2 check, %d figures)", out / "report.html", len(figures))

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..io import atomic_write_bytes
-from .data import StudyData
+from .data import PaperPoint, StudyData, paper_point
 from .layout import (
     ALONG_FILE,
     DECK_ORDER,
@@ -108,8 +108,69 @@ def _style_axes(ax, title: str) -> None:
     ax.grid(alpha=0.2)
 
 
+#: A curve whose peak exceeds this many times the peaks of others gets those others a second panel
+#: of their own scale (the undamped case's resonance, I ~ 40, flattens the damped curves, I ~ 1,
+#: into the bottom eighth of the axes; a curve of a fifth of the axes still reads well).
+DOMINANCE = 8.0
+#: Colour of the paper's published points (our curves are black).
+PAPER_COLOR = "tab:red"
+
+
+def _peak(i: np.ndarray) -> float:
+    """Largest finite value of a curve (-inf when it has none)."""
+    ok = np.isfinite(i)
+    return float(np.max(i[ok])) if ok.any() else -np.inf
+
+
+def zoomed(curves: Sequence[tuple]) -> list[int]:
+    """Indices of the curves a dominant curve would flatten: those whose peak is at most
+    1/:data:`DOMINANCE` of the largest peak, when they are more than half of the curves (else
+    empty: nothing to zoom on).
+
+    Parameters
+    ----------
+    curves : sequence of (label, marker, speeds, impact factors, ...)
+
+    Returns
+    -------
+    list of int
+    """
+    peaks = [_peak(np.asarray(c[3], dtype=float)) for c in curves]
+    top = max(peaks, default=-np.inf)
+    if not np.isfinite(top) or top <= 0:
+        return []
+    small = [j for j, p in enumerate(peaks) if p * DOMINANCE <= top]
+    # only when a few curves flatten most of the others: a lone curve near zero (the moving force
+    # model's) is a finding in its own right, read well enough beside the rest
+    return small if 2 * len(small) > len(curves) else []
+
+
+def _names(curves: Sequence[tuple]) -> str:
+    """The labels of some curves as text ("damping case 3" or "a, b and c")."""
+    labels = [c[0] for c in curves]
+    return labels[0] if len(labels) == 1 else ", ".join(labels[:-1]) + " and " + labels[-1]
+
+
+def _draw_lines(ax, curves: Sequence[tuple]) -> None:
+    """Black lines with the paper's markers, non-finite points left out."""
+    for label, marker, v, i, *style in curves:
+        ok = np.isfinite(i)
+        ax.plot(v[ok], i[ok], color="black", lw=0.9, marker=marker, ms=5, mfc="white", mec="black",
+                label=f"{label}", ls=style[0] if style else "-")
+
+
+def _draw_paper(ax, paper: Sequence[tuple]) -> None:
+    """The paper's maxima as filled red markers of the series' symbol (one legend entry); a bound
+    (``< 0.01``) as a downward triangle at the bound."""
+    sources = " and ".join(dict.fromkeys(p.source for _, _, p in paper))
+    for j, (label, marker, p) in enumerate(paper):
+        ax.scatter([p.speed], [p.I], s=42, marker="v" if p.upper else marker, color=PAPER_COLOR, zorder=5,
+                   edgecolors=PAPER_COLOR, label=f"paper's maxima ({sources})" if j == 0 else "_nolegend_")
+
+
 @plain_text
-def plot_curves(curves: Sequence[tuple[str, str, np.ndarray, np.ndarray]], title: str) -> bytes:
+def plot_curves(curves: Sequence[tuple[str, str, np.ndarray, np.ndarray]], title: str,
+                paper: Sequence[tuple] = ()) -> bytes:
     """PNG of :func:`draw_curves` (the text still shown as written when it is rasterised).
 
     Returns
@@ -117,12 +178,13 @@ def plot_curves(curves: Sequence[tuple[str, str, np.ndarray, np.ndarray]], title
     bytes
         The PNG file.
     """
-    return png_bytes(draw_curves(curves, title))
+    return png_bytes(draw_curves(curves, title, paper))
 
 
 @plain_text
-def draw_curves(curves: Sequence[tuple[str, str, np.ndarray, np.ndarray]], title: str) -> Figure:
-    """Impact factor against speed, black lines with the paper's markers.
+def draw_curves(curves: Sequence[tuple[str, str, np.ndarray, np.ndarray]], title: str,
+                paper: Sequence[tuple] = ()) -> Figure:
+    """Impact factor against speed, black lines with the paper's markers, the paper's maxima in red.
 
     Parameters
     ----------
@@ -131,22 +193,32 @@ def draw_curves(curves: Sequence[tuple[str, str, np.ndarray, np.ndarray]], title
         joins its neighbours); the line is solid unless a fifth entry says otherwise (``"--"``:
         unilateral contact).
     title : str
+    paper : sequence of (label, marker, PaperPoint)
+        The paper's maximum of a curve (label as the curve's), drawn as a filled red marker.
 
     Returns
     -------
     matplotlib.figure.Figure
-        One axes, one line per curve in the order given, labelled as the curve.
+        The first axes holds every curve, one line each in the order given, labelled as the curve.
+        When one curve dominates (see :func:`zoomed`), a second axes below holds the curves it
+        would flatten, on their own scale, with their paper points.
     """
-    fig = agg_figure()
-    ax = fig.add_subplot()
-    for label, marker, v, i, *style in curves:
-        ok = np.isfinite(i)
-        ax.plot(v[ok], i[ok], color="black", lw=0.9, marker=marker, ms=5, mfc="white", mec="black",
-                label=f"{label}", ls=style[0] if style else "-")
-    _style_axes(ax, title)
-    if all(np.nanmin(c[2]) >= 0 for c in curves if len(c[2])):
-        ax.set_xlim(left=0)
-    ax.legend(frameon=False, fontsize=8)
+    small = zoomed(curves)
+    fig = agg_figure((6.0, 7.4) if small else (6.0, 4.2))
+    axes = fig.subplots(2, 1, sharex=True) if small else [fig.add_subplot()]
+    panels = [(axes[0], list(curves), title)]
+    if small:
+        kept = [curves[j] for j in small]
+        panels.append((axes[1], kept, f"Without {_names([c for j, c in enumerate(curves) if j not in small])}, "
+                                      "on their own scale"))
+    for ax, shown, text in panels:
+        _draw_lines(ax, shown)
+        labels = {c[0] for c in shown}
+        _draw_paper(ax, [p for p in paper if p[0] in labels])
+        _style_axes(ax, text)
+        if all(np.nanmin(c[2]) >= 0 for c in shown if len(c[2])):
+            ax.set_xlim(left=0)
+        ax.legend(frameon=False, fontsize=8)
     fig.tight_layout()
     return fig
 
@@ -194,9 +266,30 @@ def write_paper_figure(spec: FigureSpec, data: StudyData, method: str | None, qu
     if missing:
         log.info("report: figure %d: no data for %s", spec.number, ", ".join(missing))
         caption += f" No data for: {', '.join(missing)}."
+    paper = paper_points(spec, {c[0] for c in curves})
+    if paper:
+        sources = " and ".join(dict.fromkeys(p.source for _, _, p in paper))
+        caption += f" Filled red markers: the paper's maxima and their speeds ({sources})."
+    small = zoomed(curves)
+    if small:
+        caption += (f" Lower panel: the curves without {_names([c for j, c in enumerate(curves) if j not in small])}"
+                    f" on their own scale (the largest peak, {max(_peak(c[3]) for c in curves):.3g}, flattens them above).")
     title = f"Figure {spec.number}: {describe(spec.response)}"
-    atomic_write_bytes(out / spec.file, plot_curves(curves, title))
+    atomic_write_bytes(out / spec.file, plot_curves(curves, title, paper))
     return FigureOut(spec.file, caption)
+
+
+def paper_points(spec: FigureSpec, labels: set[str]) -> list[tuple[str, str, PaperPoint]]:
+    """The paper's maxima of a figure's series that are drawn (``labels``), as
+    (label, marker, point), where Table 4 or 5 gives them."""
+    # the train-length figures (9-12) come with Table 5; its train column repeats Table 4's case 2
+    tables = ("Table 5", "Table 4") if any(s.train == "locomotive" for s in spec.series) else ("Table 4", "Table 5")
+    out = []
+    for s in spec.series:
+        p = paper_point(spec.response, s, tables)
+        if p is not None and s.label in labels:
+            out.append((s.label, s.marker, p))
+    return out
 
 
 def remove_stale(path: Path) -> None:

@@ -6,7 +6,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from ..spec import Scenario
-from .data import StudyData
+from .data import RunCounts, StudyData
 from .figures import FigureOut
 from .findings import Finding
 from .layout import PAPER
@@ -35,21 +35,47 @@ def _e(x: Any) -> str:
     return html.escape(str(x))
 
 
+def runs_by_kind(counts: RunCounts, primary: str) -> str:
+    """How many runs of each contact law (and method, when several), e.g. "112 with bilateral
+    contact (the tables, figures and findings), 42 with unilateral contact"."""
+    def part(kind: str, ok: int, bad: int, what: str) -> str:
+        return f"{ok + bad} {what(kind)}" + (f" ({bad} failed)" if bad else "")
+
+    several = len(counts.by_contact) > 1
+
+    def contact_kind(k: str) -> str:
+        if not several:
+            return f"with {k} contact"
+        return f"with {k} contact" + (" (the tables, figures and findings)" if k == primary else
+                                      " (beside them: Table 4 with contact, the dashed curves)")
+
+    contact = [part(k, ok, bad, contact_kind) for k, ok, bad in counts.by_contact]
+    text = ", ".join(contact)
+    if len(counts.by_method) > 1:
+        text += "; " + ", ".join(part(k, ok, bad, lambda k: f"by the {k} method") for k, ok, bad in counts.by_method)
+    return text
+
+
 def html_run_summary(data: StudyData, scenario: Scenario, quick: bool, failures: Sequence[dict],
-                     wall_time_s: float) -> str:
-    """The "what was run" section: the study's scenario, its runs, step and groups."""
+                     wall_time_s: float, counts: RunCounts | None = None) -> str:
+    """The "what was run" section: the study's scenario, its runs (all of them, per contact law
+    and method), step and groups; ``counts`` of :func:`~.data.run_counts` (default: the runs of
+    ``data`` and the failures)."""
     n_sep, n_flags = data.all_separations()
     solver, study = scenario.solver, scenario.study
     dt = study.dt if study is not None and study.dt is not None else solver.dt  # s, the study's or the scenario's
+    if counts is None:
+        counts = RunCounts(data.n_runs, len(failures), ((data.contact, data.n_runs, len(failures)),), ())
     items = [
         ("Scenario", scenario.name),
-        ("Runs", f"{data.n_runs} with results, {len(failures)} failed"),
+        ("Runs", f"{counts.with_results} with results, {counts.failed} failed"),
+        ("Runs by kind", runs_by_kind(counts, data.contact)),
         ("Speeds", describe_speeds(data.speeds)),
         ("Quick (--quick)", "yes: coarse speed grid" if quick else "no"),
         ("Methods", f"{', '.join(data.methods)} (tables and figures use {data.primary})" if data.primary else "none"),
         ("Time step", f"{dt} s, integrator {solver.integrator}"),
         ("Wall time", f"{wall_time_s:.1f} s ({hms(wall_time_s)})"),
-        ("Wheel-rail separation", f"in {n_sep} of {n_flags} runs"),
+        ("Wheel-rail separation", f"in {n_sep} of {n_flags} runs with {data.contact} contact"),
     ]
     out = ["<h2>What was run</h2>"]
     if quick:
@@ -119,15 +145,16 @@ def html_findings(findings: Sequence[Finding]) -> str:
 def render_html(*, data: StudyData, scenario: Scenario, quick: bool, failures: Sequence[dict], wall_time_s: float,
                 tables: Sequence[Table], figures: Sequence[FigureOut], findings: Sequence[Finding],
                 extra_files: Sequence[str], trains: Mapping[str, Sequence[str]] | None = None,
-                sections: Sequence[str] = ()) -> str:
+                sections: Sequence[str] = (), counts: RunCounts | None = None) -> str:
     """The whole ``report.html`` (self-contained: inline style, relative links); ``sections`` are
-    further HTML sections placed after the tables (e.g. the statistics of a seed study)."""
+    further HTML sections placed after the tables (e.g. the statistics of a seed study); ``counts``
+    every run of the study (:func:`~.data.run_counts`)."""
     title = "Impact study of a cable-stayed bridge under railway traffic: reproduction of Au, Wang & Cheung (2001)"
     files = [f"{t.name}.md" for t in tables] + ["findings.json"] + list(extra_files)
     return "\n".join([
         "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">', f"<title>{_e(title)}</title>",
         f"<style>{CSS}</style></head><body>", f"<h1>{_e(title)}</h1>", f"<p>{_e(PAPER)}</p>",
-        html_run_summary(data, scenario, quick, failures, wall_time_s),
+        html_run_summary(data, scenario, quick, failures, wall_time_s, counts),
         html_trains(trains or {}),
         "<h2>Tables</h2>", *[t.html() for t in tables],
         *sections,

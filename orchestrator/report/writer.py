@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..io import atomic_write_text
 from ..spec import Scenario
-from .data import StudyData
+from .data import RunCounts, StudyData, run_counts
 from .figures import remove_stale, write_figures
 from .findings import compute_findings, findings_document
 from .layout import METHODS_TABLE
@@ -46,8 +46,9 @@ def write_report(rows: list[dict], out: Path, *, scenario: Scenario, quick: bool
     unilateral = StudyData(rows, contact="unilateral")
     if not data.n_runs and unilateral.n_runs:  # a study of unilateral contact only: its report is of those runs
         data, unilateral = unilateral, None
-    log.info("report: %d rows, %d runs (%d with unilateral contact), methods %s", len(rows), data.n_runs,
-             0 if unilateral is None else unilateral.n_runs, data.methods)
+    counts = run_counts(rows, failures)
+    log.info("report: %d rows, %d runs with results (%s), %d failed, methods %s", len(rows), counts.with_results,
+             ", ".join(f"{k} {ok}" for k, ok, _ in counts.by_contact), counts.failed, data.methods)
     tables = build_tables(data, quick, unilateral)
     for t in tables:
         atomic_write_text(out / f"{t.name}.md", t.markdown())
@@ -57,11 +58,20 @@ def write_report(rows: list[dict], out: Path, *, scenario: Scenario, quick: bool
     seeds = seed_section(rows, out, scenario.study.fractile if scenario.study is not None else None)
     findings = compute_findings(data, data.primary)
     doc = findings_document(findings, tables, data, quick=quick, failures=failures)
+    doc["runs"] = runs_document(counts)
     atomic_write_text(out / "findings.json", json.dumps(doc, indent=2, allow_nan=False) + "\n")
     extra = [f for f in ("impact_factors.csv", "statistics.csv") if (out / f).is_file()]
     page = render_html(data=data, scenario=scenario, quick=quick, failures=failures, wall_time_s=wall_time_s,
                        tables=tables, figures=figures, findings=findings, extra_files=extra, trains=trains or {},
-                       sections=[seeds] if seeds else [])
+                       sections=[seeds] if seeds else [], counts=counts)
     atomic_write_text(out / "report.html", page)
     log.info("report: wrote %s (%d figures, %d findings: %s)", out / "report.html",
              sum(f.file is not None for f in figures), len(findings), doc["summary"])
+
+
+def runs_document(counts: RunCounts) -> dict:
+    """Every run of the study for ``findings.json`` (its ``n_runs`` counts the runs the findings
+    rest on: one contact law)."""
+    return {"with_results": counts.with_results, "failed": counts.failed, "total": counts.total,
+            "by_contact": {k: {"with_results": ok, "failed": bad} for k, ok, bad in counts.by_contact},
+            "by_method": {k: {"with_results": ok, "failed": bad} for k, ok, bad in counts.by_method}}
