@@ -206,34 +206,76 @@ class DaskCluster:
         self.client.close()
 
 
+#: Share of the study's work measured before its time left is shown.
+MIN_WORK_FRACTION = 0.01
+
+
 class StudyProgress:
-    """Runs done, failed and ETA on stderr (one updating line on a terminal, log lines otherwise)."""
+    """Runs done, failed and the time left on stderr (one updating line on a terminal, a line
+    every 10 s otherwise).
 
-    def __init__(self, total: int, skipped: int):
-        self.total, self.done, self.failed, self.t0 = total, skipped, 0, time.perf_counter()
+    The time left rests on the rate of the runs finished after the first ``warmup`` (those
+    include the start of the worker processes and the compilation of their kernels): before that
+    the line says ``ETA estimating...``.
+
+    Parameters
+    ----------
+    total : int
+        Runs of the study.
+    skipped : int
+        Runs already stored (a resumed study), counted done.
+    warmup : int, optional
+        Runs of the start-up, the first wave of the workers (default: one per CPU, the default
+        number of local workers); the time left also waits for as many runs after them, and for
+        :data:`MIN_WORK_FRACTION` of ``todo_work``.
+    todo_work : float, optional
+        Work of the runs to compute, e.g. the sum of :func:`~.progress.run_work` of each (default:
+        one unit per run); :meth:`update` then takes each run's own.
+    stream : file, optional
+        Where the line goes (default ``sys.stderr``).
+    clock : callable, optional
+        Seconds (``time.perf_counter``), replaceable in tests.
+    """
+
+    def __init__(self, total: int, skipped: int, *, warmup: int | None = None, todo_work: float | None = None,
+                 stream=None, clock=time.perf_counter):
+        from .progress import Rate
+
+        self.total, self.done, self.failed = total, skipped, 0
+        self.stream, self.clock = stream or sys.stderr, clock
+        self.t0 = clock()
         self.start_done = skipped
-        self.tty = sys.stderr.isatty()
-        self.last = 0.0
+        self.todo_work = float(total - skipped if todo_work is None else todo_work)
+        self.work_done = 0.0
+        n = max(int(warmup if warmup is not None else (os.cpu_count() or 1)), 1)
+        # and a hundredth of the work measured: the zero-speed runs come first and cost little
+        self.rate = Rate(warmup=n, min_events=n, min_work=MIN_WORK_FRACTION * self.todo_work)
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.last: float | None = None
 
-    def update(self, ok: bool) -> None:
+    def update(self, ok: bool, work: float = 1.0) -> None:
+        """A run finished (``ok``: with results; else it failed); ``work`` is its share of
+        ``todo_work``."""
         self.done += ok
         self.failed += not ok
-        now = time.perf_counter()
-        new = self.done - self.start_done + self.failed
-        rate = new / max(now - self.t0, 1e-9)
+        now = self.clock()
+        self.work_done += work
+        self.rate.add(now, self.work_done)
         left = self.total - self.done - self.failed
-        eta = left / rate if rate > 0 else float("inf")
-        msg = f"study: {self.done}/{self.total} runs done, {self.failed} failed, ETA {_hms(eta)}"
+        eta = 0.0 if left == 0 else self.rate.left_s(now, max(self.todo_work - self.work_done, 0.0))
+        msg = (f"study: {self.done}/{self.total} runs done, {self.failed} failed, "
+               f"ETA {'estimating...' if eta is None else _hms(eta)}")
         if self.tty:
-            sys.stderr.write("\r" + msg + " " * 8)
-            sys.stderr.flush()
-        elif now - self.last > 10 or left == 0:
-            sys.stderr.write(msg + "\n")
+            self.stream.write("\r" + msg + " " * 8)
+            self.stream.flush()
+        elif self.last is None or now - self.last > 10 or left == 0:
+            self.stream.write(msg + "\n")
+            self.stream.flush()
             self.last = now
 
     def close(self) -> None:
         if self.tty:
-            sys.stderr.write("\n")
+            self.stream.write("\n")
 
 
 def _hms(s: float) -> str:
