@@ -144,3 +144,18 @@ def test_paper_point_reads_the_tables_and_their_bounds():
     assert paper_point("moment:G", Series("x", "o", 2, "paper", "sprung_4axle")) is None
     assert paper_point("deflection:M", train) is None
     assert paper_point("moment:G", Series("x", "o", 3, "locomotive", REFERENCE_MODEL)) is None
+
+
+def test_the_along_the_bridge_bars_carry_the_papers_table_4(tmp_path, drawn):
+    """Case 2 of the whole train, 10-DOF car: a red tick per bar at Table 4's value, on the bar
+    of its response; no tick on the deflection (no published value)."""
+    write_report(curves(lambda c, t, m: 1.0), tmp_path, scenario=SCENARIO, quick=False, failures=[],
+                 wall_time_s=1.0)
+    ax = drawn["Maximum impact factor along the bridge (damping case 2, locomotive + 7 carriages, car_10dof)"].axes[0]
+    ticks = [lab.get_text() for lab in ax.get_xticklabels()]
+    marks = {ticks[int(round(x))]: y for x, y in scattered(ax)}
+    case2 = {k: float(cells[1][0]) for k, cells in TABLE4_MAX_IMPACT.items()}
+    assert marks == {"G": case2["moment:G"], "H": case2["moment:H"], "R (tower)": case2["moment:R"],
+                     "cable 22": case2["tension:cable22"], "cable 23": case2["tension:cable23"]}
+    assert "M (defle.)" in ticks  # drawn, without a tick
+    assert "Red ticks: the paper&#x27;s maxima" in (tmp_path / "report.html").read_text()

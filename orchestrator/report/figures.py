@@ -348,13 +348,15 @@ def along_values(data: StudyData, s: Series, method: str | None) -> list[tuple[s
 
 
 @plain_text
-def plot_along(values: Sequence[tuple[str, str, float]], title: str, code: tuple[float, float] | None = None) -> bytes:
+def plot_along(values: Sequence[tuple[str, str, float]], title: str, code: tuple[float, float] | None = None,
+               paper: Sequence[PaperPoint | None] = ()) -> bytes:
     """PNG of :func:`draw_along` (the text still shown as written when it is rasterised)."""
-    return png_bytes(draw_along(values, title, code))
+    return png_bytes(draw_along(values, title, code, paper))
 
 
 @plain_text
-def draw_along(values: Sequence[tuple[str, str, float]], title: str, code: tuple[float, float] | None = None) -> Figure:
+def draw_along(values: Sequence[tuple[str, str, float]], title: str, code: tuple[float, float] | None = None,
+               paper: Sequence[PaperPoint | None] = ()) -> Figure:
     """Bar chart of max impact factor per section and cable, grouped and shaded by kind.
 
     Parameters
@@ -364,11 +366,15 @@ def draw_along(values: Sequence[tuple[str, str, float]], title: str, code: tuple
     title : str
     code : (float, float), optional
         EN 1991-2's ``Phi_2`` and ``Phi_3``, drawn as the lines ``Phi - 1`` (dashed and dotted).
+    paper : sequence of PaperPoint or None
+        The paper's maximum of each bar (None where it gives none), drawn as a red bar-wide tick
+        (a downward triangle for a bound such as ``< 0.01``).
 
     Returns
     -------
     matplotlib.figure.Figure
     """
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     shades = ["0.15", "0.55", "0.35", "1.0", "0.8", "0.7"]
@@ -390,6 +396,16 @@ def draw_along(values: Sequence[tuple[str, str, float]], title: str, code: tuple
     if code is not None:  # EN 1991-2 6.4.5.2 as an impact factor, Phi - 1
         for phi, name, style in zip(code, ("Φ2 − 1 (careful maintenance)", "Φ3 − 1 (standard)"), ("--", ":")):
             handles.append(ax.axhline(phi - 1.0, color="black", ls=style, lw=0.9, label=f"{name}: {phi - 1:.3f}"))
+    marks = [(xi, p) for xi, p in zip(x, paper) if p is not None]
+    if marks:
+        sources = " and ".join(dict.fromkeys(p.source for _, p in marks))
+        ax.scatter([xi for xi, _ in marks], [p.I for _, p in marks], marker="_", s=220, linewidths=2.0,
+                   color=PAPER_COLOR, zorder=5)
+        bounds = [(xi, p) for xi, p in marks if p.upper]
+        if bounds:
+            ax.scatter([xi for xi, _ in bounds], [p.I for _, p in bounds], marker="v", s=30, color=PAPER_COLOR, zorder=5)
+        handles.append(Line2D([], [], color=PAPER_COLOR, marker="_", ls="none", ms=14, mew=2.0,
+                              label=f"paper's maximum ({sources})"))
     ax.legend(handles=handles, frameon=False, fontsize=8)
     fig.tight_layout()
     return fig
@@ -407,7 +423,11 @@ def write_along(data: StudyData, method: str | None, quick: bool, out: Path) -> 
         return FigureOut(None, caption, "no data")
     codes = [c for (cfg, _), c in data.code.items() if cfg == (s.case, s.train, s.model, method)]
     code = (codes[0][0], codes[0][1]) if codes and np.isfinite(codes[0][:2]).all() else None
-    atomic_write_bytes(out / ALONG_FILE, plot_along(values, f"Maximum impact factor along the bridge ({s.label})", code))
+    paper = [paper_point(k, s) for k, _, _ in values]
+    if any(p is not None for p in paper):
+        caption += " Red ticks: the paper's maxima of the same configuration (▼: the paper gives a bound, < 0.01)."
+    atomic_write_bytes(out / ALONG_FILE, plot_along(values, f"Maximum impact factor along the bridge ({s.label})", code,
+                                                    paper))
     return FigureOut(ALONG_FILE, caption)
 
 
