@@ -144,8 +144,8 @@ def hms_s(text: str) -> float:
 
 def test_a_study_weighs_its_runs_by_their_steps_and_waits_for_the_start_up():
     """The quick paper study's 154 runs on 2 workers: "ETA estimating..." through the start-up
-    and the cheap zero-speed runs, then within a factor 0.8-1.8 of the time really left (the
-    count of runs, with the slow runs first, said 27 min for 7)."""
+    and the zero-speed runs, then within a factor 0.8-1.5 of the time really left (the count of
+    runs, with the slow runs first, said 27 min for 7)."""
     lines, end = study_lines(weighted=True)
     shown = [(t, ln) for t, ln in lines if ln]
     assert shown[0][1].startswith("study: 1/154 runs done, 0 failed, ETA estimating...")
@@ -155,7 +155,7 @@ def test_a_study_weighs_its_runs_by_their_steps_and_waits_for_the_start_up():
         eta = hms_s(re.search(r"ETA (\S+)", ln).group(1))
         truth = end - t
         if truth > 10:
-            assert 0.8 * truth <= eta <= 1.8 * truth, (t, ln, truth)
+            assert 0.8 * truth <= eta <= 1.5 * truth, (t, ln, truth)
     assert shown[-1][1] == "study: 154/154 runs done, 0 failed, ETA 0m00s\n"
 
 
