@@ -33,6 +33,12 @@ def compare_methods(scenario: Scenario | dict[str, Any], out: Path, methods=("co
                     fmu_dir: Path | None = None, allow_large: bool = False) -> dict[str, Any]:
     """Run ``scenario`` by each method; write ``comparison.json``, ``comparison.md`` and ``comparison.png``.
 
+    ``comparison.md`` names each method's coupling scheme and acceleration and its iterations per
+    step (mean, max), the peak of every response and of axle 1's contact force with its unit and
+    time, and the largest differences from the reference (the first method); ``comparison.png``
+    draws a deflection, a moment and axle 1's force of every method (left) and their differences
+    from the reference (right), in mm, MN m and kN.
+
     ``fmu_dir`` is the FMU build cache of the co-simulation methods; ``allow_large`` lifts the
     limits of :mod:`.budget`, checked before the first run.
     """
