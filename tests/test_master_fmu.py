@@ -99,26 +99,10 @@ def test_run_and_compare_commands(tmp_path, monkeypatch, fmu_dir):
     assert rep["methods"]["iterative"]["max_rel_diff"]["contact_force"] < 1e-6
     assert (tmp_path / "cmp" / "comparison.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (tmp_path / "cmp" / "comparison.md").is_file()
-    # the figure plots each method's history as its CSV holds it: a deflection, a moment, axle 1's force in kN
+    # one figure: each method's history and its difference from coupled, checked against the
+    # history CSVs in tests/test_compare.py
     (fig,) = drawn
-    *panels, contact = fig.axes
-    assert [ax.get_ylabel().split(":")[0] for ax in panels] == ["deflection", "moment"]
-    histories = {}
-    for m in rep["methods"]:
-        with open(tmp_path / "cmp" / f"history_{m}.csv") as fh:
-            names = fh.readline().strip().split(",")
-        histories[m] = dict(zip(names, np.loadtxt(tmp_path / "cmp" / f"history_{m}.csv", delimiter=",", skiprows=1).T))
-    for ax in panels:
-        lines = {ln.get_label(): ln for ln in ax.get_lines()}
-        assert set(lines) == set(rep["methods"])
-        for m, h in histories.items():
-            column = next(v for k, v in h.items() if k.startswith(ax.get_ylabel() + "["))
-            np.testing.assert_allclose(lines[m].get_ydata(), column, rtol=1e-9, atol=1e-12 * np.abs(column).max())
-            np.testing.assert_allclose(lines[m].get_xdata(), h["t_s"], rtol=1e-9)
-    lines = {ln.get_label(): ln for ln in contact.get_lines()}
-    for m, h in histories.items():
-        np.testing.assert_allclose(lines[m].get_ydata(), h["F1[N]"] / 1e3, rtol=1e-9)
-    assert lines["coupled"].get_linestyle() == "-" and lines["iterative"].get_linestyle() == "--"
+    assert len(fig.axes) == 6 and fig.axes[0].get_ylabel() == "deflection:mid (mm)"
 
 
 def test_spare_contact_slots_carry_nothing(fmu_dir):
