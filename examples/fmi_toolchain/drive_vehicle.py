@@ -13,7 +13,6 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-LOG = logging.getLogger("drive_vehicle")
 
 
 def main(folder: Path, steps: int = 20, h: float = 0.005) -> None:

@@ -15,7 +15,6 @@ from fmpy.ssp.simulation import simulate_ssp
 
 from trainbridge.fmus.ssp import fmpy_parameter_set
 
-LOG = logging.getLogger("fmpy_ssp")
 STEP = 0.005  # s, the step the scenario's FMUs were built for ([solver] dt)
 STOP = 1.6  # s: the locomotive's last axle leaves the 25 m beam at about 1.46 s at 100 km/h
 
