@@ -8,7 +8,9 @@ its lines (a line ``...`` skips any number) must appear, in order, in what the c
 
 Nothing can be added untested by accident: a fence without a known language fails, a command
 runs unless it is marked, and the only marks are ``slow`` (run where the slow tests run),
-``quickstart`` and ``ci`` (the two Quick-start lines, checked against what CI runs, ``.ci/run``).
+``quickstart`` and ``ci`` (the two Quick-start lines, checked against what CI runs, ``.ci/run``),
+and, on a ``toml`` block, ``scenario`` (a whole scenario: it must load). Every ``toml`` block
+must parse.
 A README command that is the command list of an example (``cd examples/NAME && ...``) must be
 that example's own, which ``tests/test_examples.py`` runs.
 """
@@ -27,7 +29,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 COMMAND_LANGUAGES = {"bash", "python"}
 OTHER_LANGUAGES = {"text", "toml", "json"}
-MARKS = {"slow", "quickstart", "ci"}  # <!-- snippet: MARK -->
+MARKS = {"slow", "quickstart", "ci", "scenario"}  # <!-- snippet: MARK -->
 QUICKSTART = "python -m pip install . && trainbridge study paper --quick --out results/quick"
 CI_TEST = 'python -m pip install ".[test]" && python -m pytest -q'
 TIMEOUT = 600  # s for one block
@@ -175,7 +177,10 @@ def check_fences(path: Path) -> None:
         assert known, f"{b.name}: fence language {b.language!r} is not one of " \
                       f"{sorted(COMMAND_LANGUAGES | OTHER_LANGUAGES)} or a MyST directive"
         assert not b.mark or b.mark in MARKS, f"{b.name}: unknown mark {b.mark!r}, expected one of {sorted(MARKS)}"
-        assert not b.mark or b.language in COMMAND_LANGUAGES, f"{b.name}: a mark belongs to a command"
+        if b.mark == "scenario":
+            assert b.language == "toml", f"{b.name}: the mark scenario belongs to a toml block"
+        else:
+            assert not b.mark or b.language in COMMAND_LANGUAGES, f"{b.name}: a mark belongs to a command"
 
 
 EXAMPLE_CD = re.compile(r"^cd (examples/[\w-]+) && (.+)$", re.S)
@@ -201,6 +206,33 @@ def test_readme_is_short():
 @pytest.mark.parametrize("path", [README, *DOCS, *EXAMPLE_READMES], ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_fence_is_known(path):
     check_fences(path)
+
+
+@pytest.mark.parametrize("path", [README, *DOCS, *EXAMPLE_READMES], ids=lambda p: str(p.relative_to(ROOT)))
+def test_every_toml_block_parses(path):
+    """A scenario fragment that is not TOML would fail in the user's file."""
+    import tomllib
+
+    for b in blocks(path):
+        if b.language == "toml":
+            try:
+                tomllib.loads(b.text)
+            except tomllib.TOMLDecodeError as error:
+                pytest.fail(f"{b.name}: not TOML: {error}")
+
+
+SCENARIOS = [b for p in [README, *DOCS] for b in blocks(p) if b.mark == "scenario"]
+
+
+def test_the_scenario_reference_is_marked():
+    assert {b.path.name for b in SCENARIOS} >= {"scenario.md", "bridges.md"}
+
+
+@pytest.mark.parametrize("block", SCENARIOS, ids=lambda b: b.name)
+def test_scenario_block_is_a_scenario(block, tmp_path):
+    """A block marked as a whole scenario loads and its bridge stands (``trainbridge modes``)."""
+    (tmp_path / "scenario.toml").write_text(block.text)
+    run_block(Block(block.path, block.line, "bash", "trainbridge modes scenario.toml --count 1"), tmp_path)
 
 
 def test_quickstart_is_what_ci_runs():
