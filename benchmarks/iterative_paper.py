@@ -31,18 +31,18 @@ import numpy as np  # noqa: E402
 
 from trainbridge.orchestrator import fmpy_slave, master, scenario  # noqa: E402
 from trainbridge.orchestrator.cosim import run_cosimulation  # noqa: E402
-from trainbridge.orchestrator.coupling import engine  # noqa: E402
+from trainbridge.orchestrator.coupling import lean  # noqa: E402
 from trainbridge.orchestrator.run import simulate  # noqa: E402
 
 #: (class, method, phase): what ``--phases`` times. The bridge and vehicle halves include their
 #: FMI calls; the engine's own work is its step less the halves.
-PHASES = [(master._Exchange, "bridge_half", "bridge: restore, set F, doStep, get z"),
-          (master._Exchange, "vehicle_half", "vehicles: restore, set z, doStep, get F"),
-          (master._Exchange, "read_record", "bridge: end state and responses (get)"),
-          (master._Exchange, "read_positions", "vehicles: get x, v"),
-          (master._Exchange, "begin_step", "bridge: set x, v"),
+PHASES = [(master.Exchange, "bridge_half", "bridge: restore, set F, doStep, get z"),
+          (master.Exchange, "vehicle_half", "vehicles: restore, set z, doStep, get F"),
+          (master.Exchange, "read_record", "bridge: end state and responses (get)"),
+          (master.Exchange, "read_positions", "vehicles: get x, v"),
+          (master.Exchange, "begin_step", "bridge: set x, v"),
           (fmpy_slave.FmpySlave, "save", "save states (the bridge's history solve included)"),
-          (engine.CouplingEngine, "step", "coupling engine, whole step")]
+          (lean.LeanCoupling, "step", "coupling, whole step")]
 
 #: Targets of the issue this benchmark answers: iterative and explicit per step over coupled.
 TARGETS = {"iterative": 2.0, "explicit": 1.5}
@@ -82,7 +82,7 @@ def phases(sc, d: str) -> None:
     print(f"where the time goes (us of processor time per step, timers on: {1e6 * it.cpu_time_s / n:.0f} in all):")
     for key, value in spent.items():
         print(f"  {key:52s} {1e6 * value / n:7.1f}")
-    print(f"  {'coupling engine and acceleration, own work':52s} {1e6 * (whole - halves) / n:7.1f}")
+    print(f"  {'coupling algebra (compiled) and its Python':52s} {1e6 * (whole - halves) / n:7.1f}")
     rest = it.cpu_time_s - whole - sum(v for k, v in spent.items() if k not in (PHASES[0][2], PHASES[1][2]))
     print(f"  {'master loop, rest':52s} {1e6 * rest / n:7.1f}")
 

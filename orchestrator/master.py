@@ -33,25 +33,16 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from trainbridge.fmus.interface import (
-    AIRBORNE_SIGNAL,
-    BRIDGE_JACOBIAN,
-    CONTACT_CODES,
-    CONTACT_PARAMETER,
-    CONTACT_SIGNAL,
-    RAIL_SIGNALS,
-    VEHICLE_JACOBIAN,
-    WHEEL_SIGNALS,
-    jacobian_names,
-    signal_names,
-)
+from trainbridge.fmus.interface import CONTACT_CODES, CONTACT_PARAMETER
 from trainbridge.models.contact.laws import ContactEventRecorder
 
 from . import isolation
 from .coupling import CouplingConfig, CouplingEngine, extrapolate
+from .coupling.lean import LeanCoupling, supports
 from .errors import FMUError, RunFailed
 from .fmpy_slave import FmpyLoader
 from .fmu_checks import Requirements, bridge_requirements, vehicle_requirements
+from .master_exchange import MAX_WHEEL_FORCE_N, Exchange  # noqa: F401 (re-exported)
 from .master_rows import BLOCK_ROWS, AllRows, RowBlock, RowSink
 
 log = logging.getLogger(__name__)
@@ -150,12 +141,17 @@ class MasterOptions:
     deck : (float, float), optional
         The deck's extent, m: an axle that never reaches it fails the run (a vehicle FMU whose
         positions are wrong would otherwise give a passage with no response).
+    lean : bool
+        Couple with :class:`~trainbridge.orchestrator.coupling.lean.LeanCoupling` (one compiled
+        call per iteration) where it supports the configuration; False: always with the general
+        :class:`~trainbridge.orchestrator.coupling.CouplingEngine` (the reference).
     """
 
     dt: float
     t_end: float
     predictor_order: int = 1
     deck: tuple[float, float] | None = None
+    lean: bool = True
 
 
 @dataclass(frozen=True)
@@ -193,165 +189,6 @@ class MasterResult:
     cpu_time_s: float = 0.0
 
 
-#: A wheelset force beyond this (N; some hundred thousand tonnes) is not a vehicle's but a fault.
-MAX_WHEEL_FORCE_N = 1e9
-
-
-class _Exchange:
-    """The slaves of one run with their value references and buffers: the two coupling halves.
-
-    :meth:`bridge_half` maps the vehicles' wheelset forces at ``t + h`` to the rail motion under
-    the wheels; :meth:`vehicle_half` maps rail motion to wheelset forces. Both restore their slaves
-    first, so the coupling engine may call them repeatedly within one step. The contact forces
-    (wheelset forces plus the wheelsets' inertia, which the bridge carries) are the bridge's.
-    """
-
-    def __init__(self, system: System, bridge: Slave, vehicles: list[Slave]):
-        self.bridge, self.vehicles, K = bridge, vehicles, system.n_slots
-        self.K = K
-        self.offs = np.concatenate([[0], np.cumsum(system.axles)]).astype(int)
-        pos, force = WHEEL_SIGNALS[:2], WHEEL_SIGNALS[2:]
-        self.b_xv = bridge.vr(signal_names(pos, K))  # set once per step, before the state is saved
-        self.b_F = bridge.vr(signal_names(force, K))  # set every iteration
-        self.b_out = bridge.vr(signal_names(RAIL_SIGNALS, K))
-        # contact forces and responses (and the airborne flags) in one getReal per step
-        self.unilateral = system.unilateral
-        airborne = signal_names((AIRBORNE_SIGNAL,), K) if self.unilateral else []
-        self.b_rec = bridge.vr(signal_names((CONTACT_SIGNAL,), K) + list(system.responses) + airborne)
-        self.v_in = [s.vr(signal_names(RAIL_SIGNALS, na)) for s, na in zip(vehicles, system.axles)]
-        self.v_F = [s.vr(signal_names(("F",), na)) for s, na in zip(vehicles, system.axles)]
-        self.v_xv = [s.vr(signal_names(("x", "v"), na)) for s, na in zip(vehicles, system.axles)]
-        n_rail = len(RAIL_SIGNALS)
-        self.y_buf, self.F_buf = np.zeros(n_rail * K), np.zeros(K)
-        self.F_views = [self.F_buf[a:b] for a, b in zip(self.offs[:-1], self.offs[1:])]  # made once: stable pointers
-        n_resp = len(system.responses)
-        self.rec_buf = np.zeros(len(self.b_rec))
-        self.Fc, self.resp = self.rec_buf[:K], self.rec_buf[K : K + n_resp]
-        self.airborne = self.rec_buf[K + n_resp :] if self.unilateral else None
-        self.xv = np.zeros(2 * K)  # positions and speeds of every slot, from the vehicles
-        self.tmp_xv = [np.zeros(2 * na) for na in system.axles]
-        # rail motion under each vehicle: its z, zd blocks gathered from the bridge's by one take
-        self.w_index = [np.concatenate([q * K + np.arange(a, b) for q in range(n_rail)])
-                        for a, b in zip(self.offs[:-1], self.offs[1:])]
-        self.tmp_w = [np.zeros(n_rail * na) for na in system.axles]
-        self.xv_end = np.zeros(2 * K)  # slot positions and speeds at t + h
-        self.x_end, self.v_end = self.xv_end[:K], self.xv_end[K:]
-        self.k, self.t, self.h = 0, 0.0, 0.0  # the step being computed, its start time and size
-        self.b_J, self.v_J = self._jacobian_references(system)
-        self.Jb = np.zeros(len(RAIL_SIGNALS) * K * K)
-        self.Jv: np.ndarray | None = None  # (K, 2K) d F / d [z; zd], read at the first use
-
-    def _jacobian_references(self, system: System):
-        """Value references of the step Jacobian outputs, or ``(None, None)`` if a slave lacks them."""
-        self.without_jacobian = []  # the slaves that lack them, by name (for the log)
-        names = [(self.bridge, jacobian_names(BRIDGE_JACOBIAN, self.K))]
-        names += [(s, jacobian_names(VEHICLE_JACOBIAN, na)) for s, na in zip(self.vehicles, system.axles)]
-        refs = []
-        for slave, wanted in names:
-            try:
-                refs.append(slave.vr(wanted))
-            except (FMUError, KeyError):
-                self.without_jacobian.append(slave.name)
-        if self.without_jacobian:
-            return None, None
-        return refs[0], refs[1:]
-
-    @property
-    def has_jacobian(self) -> bool:
-        """Whether every slave offers its step Jacobian outputs (:data:`BRIDGE_JACOBIAN`, ...)."""
-        return self.b_J is not None
-
-    def interface_jacobian(self) -> np.ndarray:
-        """``d F~ / d F`` (K, K) of the current step: the vehicles' ``d F / d [z; zd]`` times the
-        bridge's ``d [z; zd] / d F``, from the slaves' step Jacobian outputs."""
-        k, t, K = self.k, self.t, self.K
-        if self.Jv is None:  # constant while the step size is: read once, after a step of h
-            Jv = np.zeros((K, len(RAIL_SIGNALS) * K))
-            for j, (s, vr) in enumerate(zip(self.vehicles, self.v_J)):
-                a, b = self.offs[j], self.offs[j + 1]
-                na = b - a
-                blocks = s.get_real(vr, np.zeros(len(vr)), k, t).reshape(len(RAIL_SIGNALS), na, na)
-                for q in range(len(RAIL_SIGNALS)):
-                    Jv[a:b, q * K + a : q * K + b] = blocks[q]
-            self.Jv = Jv
-        Jb = self.bridge.get_real(self.b_J, self.Jb, k, t).reshape(len(RAIL_SIGNALS) * K, K)
-        return self.Jv @ Jb
-
-    def read_positions(self, step: int, t: float) -> None:
-        K = self.K
-        for j, s in enumerate(self.vehicles):
-            buf, a, b = self.tmp_xv[j], self.offs[j], self.offs[j + 1]
-            s.get_real(self.v_xv[j], buf, step, t)
-            self.xv[a:b], self.xv[K + a:K + b] = buf[: b - a], buf[b - a:]
-
-    def read_forces(self, step: int, t: float) -> np.ndarray:
-        """The wheelset forces of every slot (N), in a buffer reused by the next call.
-
-        Raises
-        ------
-        FMUError
-            A force that is not finite or beyond :data:`MAX_WHEEL_FORCE_N`, naming the vehicle, the
-            variable and the step.
-        """
-        for j, s in enumerate(self.vehicles):
-            s.get_real(self.v_F[j], self.F_views[j], step, t)
-        if not float(np.max(np.abs(self.F_buf))) <= MAX_WHEEL_FORCE_N:  # one check for all vehicles (NaN fails it)
-            for j, F in enumerate(self.F_views):
-                bad = np.flatnonzero(~(np.abs(F) <= MAX_WHEEL_FORCE_N))
-                if bad.size:
-                    i = int(bad[0])
-                    raise FMUError(self.vehicles[j].name, f"fmi2GetReal F[{i + 1}]", "non-finite or absurd output",
-                                   step, t, f"F[{i + 1}] = {F[i]!r} N, expected a finite wheelset force of at most "
-                                            f"{MAX_WHEEL_FORCE_N:.0e} N")
-        return self.F_buf
-
-    def read_record(self, step: int, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """The contact forces of every slot (N) and the responses, from the bridge (one getReal)."""
-        self.bridge.get_real(self.b_rec, self.rec_buf, step, t)
-        return self.resp, self.Fc
-
-    def read_responses(self, step: int, t: float) -> np.ndarray:
-        return self.read_record(step, t)[0]
-
-    def read_contact(self, step: int, t: float) -> np.ndarray:
-        """The contact forces of every slot, from the bridge (N)."""
-        return self.read_record(step, t)[1]
-
-    def begin_step(self, k: int, t: float, h: float) -> None:
-        """Step ``k`` (1-based) from ``t``: wheels at ``t + h`` predicted as ``x + v h`` (exact at constant speed).
-
-        The slot positions and speeds are set on the bridge here, before its state is saved: they
-        are the same in every iteration of the step, which then sets only the forces.
-        """
-        K = self.K
-        self.k, self.t, self.h = k, t, h
-        np.multiply(self.xv[K:], h, out=self.x_end)
-        self.x_end += self.xv[:K]
-        self.v_end[:] = self.xv[K:]
-        self.bridge.set_real(self.b_xv, self.xv_end, k, t)
-
-    def bridge_half(self, F: np.ndarray) -> np.ndarray:
-        """Wheelset forces at ``t + h`` -> rail motion under the wheels (blocks of :data:`RAIL_SIGNALS`)."""
-        k, t, b = self.k, self.t, self.bridge
-        b.restore(k, t)
-        b.set_real(self.b_F, F, k, t)
-        b.do_step(t, self.h, k)
-        y = b.get_real(self.b_out, self.y_buf, k, t)
-        if not math.isfinite(float(np.dot(y, y))):
-            raise FMUError(b.name, "fmi2GetReal z", "non-finite output", k, t)
-        return y
-
-    def vehicle_half(self, y: np.ndarray) -> np.ndarray:
-        """Rail motion at ``t + h`` -> wheelset forces of every slot."""
-        k, t, h = self.k, self.t, self.h
-        for s, vr, index, w in zip(self.vehicles, self.v_in, self.w_index, self.tmp_w):
-            np.take(y, index, out=w)
-            s.restore(k, t)
-            s.set_real(vr, w, k, t)
-            s.do_step(t, h, k)
-        return self.read_forces(k, t)
-
-
 class Master:
     """Steps a :class:`System` with iterative (or explicit) coupling.
 
@@ -376,23 +213,41 @@ class Master:
             absolute_tolerance=coupling.absolute_tolerance, max_iterations=coupling.max_iterations,
             on_nonconvergence=coupling.on_nonconvergence)
 
-    def _engine(self, ex: _Exchange) -> CouplingEngine:
-        """The coupling engine; Newton's acceleration gets the slaves' step Jacobians, or the
-        fallback configuration is used if a slave does not offer them."""
-        if self.coupling.acceleration_name != "newton":
-            return CouplingEngine(self.coupling)
-        if not ex.has_jacobian:
+    def _config(self, ex: Exchange) -> CouplingConfig:
+        """The configuration used: the fallback's when Newton's acceleration has no Jacobians."""
+        if self.coupling.acceleration_name == "newton" and not ex.has_jacobian:
             log.info("%s offer%s no step Jacobian outputs: coupling with %s instead of newton",
                      ", ".join(f"instance '{n}'" for n in ex.without_jacobian), "s" if len(ex.without_jacobian) == 1 else "",
                      self.fallback.acceleration_name)
-            return CouplingEngine(self.fallback)
-        engine = CouplingEngine(self.coupling)
-        engine.acceleration.jacobian_source = ex.interface_jacobian
-        # unilateral: the bridge is affine per set of wheels in the air, which may change between iterations
-        engine.acceleration.piecewise = ex.unilateral
-        return engine
+            return self.fallback
+        return self.coupling
 
-    def _start(self, work: Path, slaves: list[Slave], factory: Callable[[Instance, Path], Slave]) -> _Exchange:
+    def _coupler(self, ex: Exchange, cfg: CouplingConfig, F0: np.ndarray, h: float) -> Callable:
+        """``couple(k, t) -> (forces, iterations, converged)`` of step ``k + 1`` from ``t``: the lean
+        loop where it supports ``cfg``, else the general engine with the extrapolation of the forces."""
+        order = self.options.predictor_order
+        newton = cfg.acceleration_name == "newton"
+        if self.options.lean and supports(cfg, ex.has_jacobian):
+            lean = LeanCoupling(cfg, ex.K, order, ex.bridge_jacobian if newton else None,
+                                ex.vehicle_jacobian if newton else None, piecewise=ex.unilateral)
+            lean.start(F0)
+            return lambda k, t: lean.step(ex.bridge_half, ex.vehicle_half, k + 1, t + h)
+        engine = CouplingEngine(cfg)
+        if newton:
+            engine.acceleration.jacobian_source = ex.interface_jacobian
+            # unilateral: the bridge is affine per set of wheels in the air, which may change between iterations
+            engine.acceleration.piecewise = ex.unilateral
+        history = [F0]
+
+        def couple(k: int, t: float):
+            res = engine.step(ex.bridge_half, ex.vehicle_half, extrapolate(history, order=order), step_index=k + 1,
+                              time=t + h)
+            history.append(np.array(res.x, dtype=float))  # the slaves hold the last iteration
+            del history[:-3]
+            return history[-1], res.iterations, res.converged
+        return couple
+
+    def _start(self, work: Path, slaves: list[Slave], factory: Callable[[Instance, Path], Slave]) -> Exchange:
         """Make and check every slave, then initialise them (appended to ``slaves`` so they are
         always closed): no FMU is loaded or instantiated unless all of them pass."""
         for inst in (self.system.bridge, *self.system.vehicles):
@@ -405,7 +260,7 @@ class Master:
                                       "roll back (use method = 'explicit' for such FMUs)")
         for s in slaves:
             s.start(0.0)
-        return _Exchange(self.system, slaves[0], slaves[1:])
+        return Exchange(self.system, slaves[0], slaves[1:])
 
     def run(self, progress=None, rows: RowSink | None = None) -> MasterResult:
         """Run to ``options.t_end``; ``progress(step, n_steps)`` is called every 500 steps.
@@ -430,7 +285,7 @@ class Master:
                 loader.close()
             shutil.rmtree(work, ignore_errors=True)
 
-    def _never_on_deck(self, ex: _Exchange, reached: np.ndarray, step: int, t: float) -> None:
+    def _never_on_deck(self, ex: Exchange, reached: np.ndarray, step: int, t: float) -> None:
         """Fail the run for the first slot whose axle never reached the deck, naming its vehicle FMU."""
         slot, (lo, hi) = int(np.flatnonzero(~reached)[0]), self.options.deck
         j = int(np.searchsorted(ex.offs, slot, side="right")) - 1
@@ -439,7 +294,7 @@ class Master:
                        f"axle {i} never reached the deck [{lo:g}, {hi:g}] m in the whole passage (x[{i}] = "
                        f"{ex.xv[slot]!r} m at the end): the vehicle FMU's positions do not follow its speed")
 
-    def _loop(self, ex: _Exchange, slaves: list[Slave], progress, rows: RowSink | None) -> MasterResult:
+    def _loop(self, ex: Exchange, slaves: list[Slave], progress, rows: RowSink | None) -> MasterResult:
         h = float(self.options.dt)
         n_steps = int(np.ceil(self.options.t_end / h - 1e-9))
         K, n_resp = ex.K, len(self.system.responses)
@@ -452,8 +307,9 @@ class Master:
         F0 = ex.read_forces(0, 0.0).copy()
         # at rest the contact forces are the wheelset forces (no inertia yet)
         block.put(ex.read_responses(0, 0.0), F0, ex.xv[:K], ex.airborne)
-        engine = self._engine(ex)
-        history = [F0]
+        cfg = self._config(ex)
+        couple = self._coupler(ex, cfg, F0, h)
+        saving = slaves if self.coupling.iterates else ()  # an explicit pass never rolls back: no states
         done = 0  # steps completed
         deck = self.options.deck
         reached = np.zeros(K, dtype=bool)  # the slots whose axle was on the deck at some step
@@ -464,14 +320,9 @@ class Master:
             for k in range(n_steps):
                 t = k * h
                 ex.begin_step(k + 1, t, h)  # messages name the step being computed (1-based)
-                if self.coupling.iterates:  # an explicit pass never rolls back: no states to save
-                    for s in slaves:
-                        s.save(k, t)
-                guess = extrapolate(history[-3:], order=self.options.predictor_order)
-                res = engine.step(ex.bridge_half, ex.vehicle_half, guess, step_index=k + 1, time=t + h)
-                iterations[k + 1], converged[k + 1] = res.iterations, res.converged
-                Fk = np.asarray(res.x, dtype=float)  # the slaves hold the last iteration
-                history = (history + [Fk.copy()])[-3:]
+                for s in saving:
+                    s.save(k, t)
+                _, iterations[k + 1], converged[k + 1] = couple(k, t)
                 ex.read_positions(k + 1, t + h)
                 if deck is not None:
                     reached |= (ex.xv[:K] >= deck[0]) & (ex.xv[:K] <= deck[1])
@@ -487,7 +338,7 @@ class Master:
         except RunFailed as exc:  # keep what was computed, for the run's output folder
             block.flush()
             exc.partial = MasterResult(*sink.histories(), iterations[: done + 1], converged[: done + 1],
-                                       time.perf_counter() - t_wall, engine.config.acceleration_name,
+                                       time.perf_counter() - t_wall, cfg.acceleration_name,
                                        events.result() if events is not None else None, time.process_time() - t_cpu)
             raise
         block.flush()
@@ -496,5 +347,5 @@ class Master:
         wall = time.perf_counter() - t_wall
         log.info("co-simulation: %d steps in %.2f s, %.2f iterations per step", n_steps, wall,
                  iterations[1:].mean())
-        return MasterResult(*sink.histories(), iterations, converged, wall, engine.config.acceleration_name,
+        return MasterResult(*sink.histories(), iterations, converged, wall, cfg.acceleration_name,
                             events.result() if events is not None else None, time.process_time() - t_cpu)
