@@ -8,10 +8,9 @@ map probed from ``models.vehicles.stepper.VehicleStepper``.
 """
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
-from tb_slavebase import TrainbridgeSlave, all_finite
+from tb_slavebase import TrainbridgeSlave
 from tb_store import remember
 
 
@@ -46,6 +45,7 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         self._n = self._nu = self._na = 0
         self._maps: dict[float, np.ndarray] = {}
         self._jacobian_h = None
+        self._affine = None
 
     @property
     def n_cars(self) -> int:
@@ -80,26 +80,7 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         return T
 
     def _probe(self, h: float) -> np.ndarray:
-        P = self.models().vehicles.stepper
-        b = self._blocks
-        st = P.VehicleStepper(dataclasses.replace(b, static_loads=np.zeros_like(b.static_loads)), h, "newmark")
-        nu, na = self._nu, self._na
-        T = np.zeros((3 * nu + 2 * na + 1, na + 3 * nu))
-        zero_u, zero_a = np.zeros(nu), np.zeros(na)
-        for j in range(3 * nu):  # response to a unit state component
-            e = np.zeros(3 * nu)
-            e[j] = 1.0
-            new, F = st.step((e[:nu], e[nu : 2 * nu], e[2 * nu :]), zero_a, zero_a, zero_a)
-            T[j] = np.concatenate([F, *new])
-        for j in range(2 * na):  # response to a unit wheel motion component (no inertia: z'' = 0)
-            e = np.zeros(2 * na)
-            e[j] = 1.0
-            new, F = st.step((zero_u, zero_u.copy(), zero_u.copy()), e[:na], e[na:], zero_a)
-            T[3 * nu + j] = np.concatenate([F, *new])
-        T[-1, :na] = b.static_loads  # times the constant 1 of every row
-        if not np.all(np.isfinite(T)):
-            raise ValueError(f"the vehicle's step map for h = {h!r} s is not finite")
-        return T
+        return self.models().vehicles.stepper.affine_map(self._blocks, h, "newmark")
 
     # --- set-up ----------------------------------------------------------------------------
     def initialize(self) -> None:
@@ -120,6 +101,8 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         consist = models.vehicles.trains.train_from_vehicles([car] * n)  # axle offsets behind the leading axle
         self._offsets = np.array(consist.axle_offsets, dtype=float)
         self._blocks = models.vehicles.stepper.VehicleBlocks.of(car)
+        # the compiled step where numba is there, else its numpy reference (models.vehicles.stepper)
+        self._affine = models.jit.Bound(models.vehicles.stepper.affine_step)
         self._nu, self._na, self._n = car.n_upper, na, n
         self._x0, self._speed = p["x0"], p["speed"]
         self._maps = {}
@@ -146,12 +129,8 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         N = n * na
         w = self.work
         self._w_in = self.buf[3 * N : 5 * N]  # z, zd blocks, train order
-        self._w_src = self._w_in.reshape(2, n, na).transpose(1, 0, 2)  # (car, z/zd, axle)
-        self._w_dst = w[:n, 3 * nu : 3 * nu + 2 * na].reshape(n, 2, na)
-        self._s_dst = w[:, : 3 * nu]
         self._Y = np.zeros((w.shape[0], na + 3 * nu))
-        self._F_src, self._F_dst = self._Y[:n, :na], self.buf[2 * N : 3 * N].reshape(n, na)
-        self._s_src = self._Y[:, na:]
+        self._F_out = self.buf[2 * N : 3 * N]
         self._x_out = self.buf[:N]
 
     def _jacobian_at(self, h: float) -> None:
@@ -176,15 +155,11 @@ class TrainbridgeVehicle(TrainbridgeSlave):
             self._jacobian_at(h)
         if not self._bound:
             raise ValueError("the FMU state does not fit this instance (set a state saved after initialisation)")
-        if not all_finite(self._w_in):
-            raise ValueError(f"non-finite wheel motion inputs z, zd: {self._w_in.tolist()}")
-        np.copyto(self._w_dst, self._w_src)
-        np.matmul(self.work, T, out=self._Y)
-        np.copyto(self._F_dst, self._F_src)
-        np.copyto(self._s_dst, self._s_src)
         t1 = t + h
+        if not self._affine(0, self.work, T, self._Y, self._w_in, self._F_out, self._x_out, self._nu,
+                            self._x0 + self._speed * t1, self._offsets):
+            raise ValueError(f"non-finite wheel motion inputs z, zd: {self._w_in.tolist()}")
         self.state["t"] = t1
-        np.subtract(self._x0 + self._speed * t1, self._offsets, out=self._x_out)
 
 
 def _rows(n_cars: int) -> int:

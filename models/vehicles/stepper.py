@@ -7,8 +7,11 @@ plain tuples of arrays, passed in and returned: nothing is stored between steps.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from .. import jit as _jit
 from ..integrators import make_integrator
 from .base import wheel_force
 from .trains import TrainMatrices
@@ -78,3 +81,124 @@ class VehicleStepper:
         """Contact force (N) of a state with the given wheel motion (eq. 9)."""
         q, qd, _ = state
         return wheel_force(self.b, q, qd, z, zd, zdd)
+
+
+# --- the affine step of a consist of identical cars (the vehicle FMUs) ---------------------------
+def affine_map(blocks: VehicleBlocks, h: float, integrator="newmark") -> np.ndarray:
+    """The step map ``T (3 nu + 2 na + 1, na + 3 nu)`` of one car for step ``h`` (s).
+
+    Row ``j < 3 nu`` is the response (forces, then ``q, qd, qdd``) to a unit state component,
+    row ``3 nu + j`` to a unit ``z`` then ``zd`` component (no wheelset inertia: ``z'' = 0``,
+    the bridge carries it), the last row the static loads (times the constant 1). Probed from
+    :class:`VehicleStepper` with the static loads set apart.
+
+    Raises
+    ------
+    ValueError
+        If the map is not finite.
+    """
+    import dataclasses
+
+    st = VehicleStepper(dataclasses.replace(blocks, static_loads=np.zeros_like(blocks.static_loads)), h, integrator)
+    nu, na = st.n_upper, st.n_axles
+    T = np.zeros((3 * nu + 2 * na + 1, na + 3 * nu))
+    zero_u, zero_a = np.zeros(nu), np.zeros(na)
+    for j in range(3 * nu):  # response to a unit state component
+        e = np.zeros(3 * nu)
+        e[j] = 1.0
+        new, F = st.step((e[:nu], e[nu : 2 * nu], e[2 * nu :]), zero_a, zero_a, zero_a)
+        T[j] = np.concatenate([F, *new])
+    for j in range(2 * na):  # response to a unit wheel motion component
+        e = np.zeros(2 * na)
+        e[j] = 1.0
+        new, F = st.step((zero_u, zero_u.copy(), zero_u.copy()), e[:na], e[na:], zero_a)
+        T[3 * nu + j] = np.concatenate([F, *new])
+    T[-1, :na] = blocks.static_loads
+    if not np.all(np.isfinite(T)):
+        raise ValueError(f"the vehicle's step map for h = {h!r} s is not finite")
+    return T
+
+
+def _affine_step(work, T, Y, w_in, F_out, x_out, n_upper, x_end, offsets):
+    """One step of ``n`` identical cars by their affine map ``T``, over preallocated arrays.
+
+    A linear one-step scheme makes a car's forces and end state affine in its state at ``t``
+    and its wheel motion at ``t + h``: ``[F | q, qd, qdd](t + h) = [q, qd, qdd (t) | z, zd | 1] T``.
+
+    Parameters
+    ----------
+    work : ndarray (rows, 3 nu + 2 na + 1)
+        One row per car (rows >= n; spare rows are stepped too): the state part (the first
+        ``3 nu`` columns) is updated in place, the wheel-motion part is overwritten from
+        ``w_in``, the last column holds 1.
+    T : ndarray (3 nu + 2 na + 1, na + 3 nu)
+        The car's step map.
+    Y : ndarray (rows, na + 3 nu)
+        Work: the product.
+    w_in : ndarray (2 n na,)
+        ``z`` (m) then ``zd`` (m/s) of every axle, in train order.
+    F_out : ndarray (n na,)
+        Out: the cars' forces on their wheelsets, N.
+    x_out : ndarray (n na,)
+        Out: the axle positions ``x_end - offsets``, m.
+    n_upper : int
+        Upper DOFs of a car (``nu``).
+    x_end : float
+        Position of the leading axle at ``t + h``, m.
+    offsets : ndarray (n na,)
+        Distances of the axles behind the leading one, m.
+
+    Returns
+    -------
+    bool
+        False (and nothing changed) if an input is not finite.
+    """
+    s = 0.0
+    for i in range(w_in.shape[0]):
+        s += w_in[i] * w_in[i]
+    if not math.isfinite(s):
+        return False
+    N, nu = F_out.shape[0], n_upper
+    rows, cols = work.shape
+    m = T.shape[1]
+    na = m - 3 * nu
+    n = N // na
+    for c in range(n):
+        for q in range(2):
+            for a in range(na):
+                work[c, 3 * nu + q * na + a] = w_in[q * N + c * na + a]
+    for c in range(rows):
+        for j in range(m):
+            Y[c, j] = 0.0
+        for k in range(cols):
+            v = work[c, k]
+            for j in range(m):
+                Y[c, j] += v * T[k, j]
+    for c in range(n):
+        for a in range(na):
+            F_out[c * na + a] = Y[c, a]
+    for c in range(rows):
+        for j in range(3 * nu):
+            work[c, j] = Y[c, na + j]
+    for i in range(N):
+        x_out[i] = x_end - offsets[i]
+    return True
+
+
+def affine_step_reference(work, T, Y, w_in, F_out, x_out, n_upper, x_end, offsets):
+    """:func:`affine_step` in numpy (one BLAS product): the reference, and the path without numba."""
+    if not math.isfinite(float(np.dot(w_in, w_in))):
+        return False
+    N, nu = F_out.shape[0], n_upper
+    na = T.shape[1] - 3 * nu
+    n = N // na
+    work[:n, 3 * nu : 3 * nu + 2 * na] = w_in.reshape(2, n, na).transpose(1, 0, 2).reshape(n, 2 * na)
+    np.matmul(work, T, out=Y)
+    F_out[:] = Y[:n, :na].ravel()
+    work[:, : 3 * nu] = Y[:, na:]
+    np.subtract(x_end, offsets, out=x_out)
+    return True
+
+
+#: The compiled :func:`_affine_step` (``models.jit``), or the numpy reference where numba is missing.
+affine_step = _jit.jit(_affine_step) if _jit.available() else affine_step_reference
