@@ -7,9 +7,12 @@ communication step ``k`` (time ``t = k h``, integer counter):
 1. save the state of every slave once (iterating schemes only);
 2. wheel positions at ``t + h`` from the vehicles' outputs at ``t`` (``x + v h``); predict the
    contact forces by extrapolation from past steps;
-3. iterate with :class:`~trainbridge.orchestrator.coupling.CouplingEngine`: restore -> set inputs
-   -> doStep -> get outputs, for the bridge (forces -> rail motion) and the vehicles (rail motion
-   -> forces), until the convergence measure holds;
+3. iterate: restore -> set inputs -> doStep -> get outputs, for the bridge (forces -> rail
+   motion) and the vehicles (rail motion -> forces), until the convergence measure holds. Gauss-
+   Seidel with Newton's acceleration (or none) and the explicit pass run in
+   :class:`~trainbridge.orchestrator.coupling.lean.LeanCoupling` (the FMI calls and one compiled
+   call per iteration); every other configuration, and any where numba is missing, in the general
+   :class:`~trainbridge.orchestrator.coupling.CouplingEngine`, which is also the reference;
 4. record the responses, the contact forces and the iteration count (with unilateral contact,
    the bridge's ``airborne`` flags too: the flights of :class:`~trainbridge.models.contact.laws.ContactEvents`).
 

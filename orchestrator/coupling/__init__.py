@@ -22,7 +22,9 @@ Jacobi), ``v~_k`` what they return, and ``r_k = v~_k - v_k`` the residual.
 
 Modules: :mod:`.schemes`, :mod:`.accelerations`, :mod:`.convergence`, :mod:`.config`
 (:class:`CouplingConfig`), :mod:`.engine` (:class:`CouplingEngine`), :mod:`.predictor`
-(:func:`extrapolate`) and :mod:`.errors`.
+(:func:`extrapolate`) and :mod:`.errors`; :mod:`.lean` (:class:`~.lean.LeanCoupling`) runs the
+commonest configurations (Gauss-Seidel with Newton's acceleration or none, the explicit pass) as
+one compiled call per iteration (:mod:`.lean_kernels`), the engine being their reference.
 """
 
 from __future__ import annotations
