@@ -21,7 +21,11 @@ component and, once the slave has asked for them (:data:`FAST_FUNCTION`, called 
 slave's constructor inside ``fmi2Instantiate`` on the same thread), the variable values (one
 ``double`` per value reference, owned by the front library and freed in ``fmi2FreeInstance``),
 a flag byte per value reference (:data:`FAST_READ`, :data:`FAST_WRITE`, kept current by the
-slave) and three control integers (enabled, lazy outputs stale, first lazy value reference).
+slave) and four control integers (enabled, lazy outputs stale, first lazy value reference,
+``fmi2DoStep`` served here). A slave may register a compiled step function and its context in the
+structure: ``fmi2DoStep`` then calls it without entering Python, and forwards the call to
+PythonFMU's library whenever the function declines it (it returns non-zero, having changed
+nothing), so that errors, logging and discarded steps stay the slave's.
 A call that is not plainly valid (an unknown reference, a variable that cannot be written now,
 a stale lazy output, a disabled instance) goes to PythonFMU's library as before, so every error
 is still reported by the slave.
@@ -47,7 +51,7 @@ INNER_NAME = "pythonfmu-export.so"
 #: Function of the front library that marks the current call as rejected (fmi2Error).
 FLAG_FUNCTION = "tb_fmi2_reject_call"
 #: Function of the front library that gives the slave its value buffers (``tb_fast *`` or NULL).
-FAST_FUNCTION = "tb_fmi2_fast_buffers"
+FAST_FUNCTION = "tb_fmi2_fast_buffers_v2"  # v2: the structure holds a step function
 #: Flag bits of a value reference in the front library's table.
 FAST_READ, FAST_WRITE = 1, 2
 #: Platform folders (FMI 2.0 names) the front library is compiled for.
@@ -120,7 +124,9 @@ typedef struct {
     size_t n;
     double *values;
     unsigned char *flags;
-    int ctl[4]; /* enabled, lazy outputs stale, first lazy value reference, spare */
+    int ctl[4]; /* enabled, lazy outputs stale, first lazy value reference, doStep served here */
+    int (*step)(void *, double, double); /* the slave's compiled step: 0 done, else go to Python */
+    void *step_ctx;
 } tb_fast;
 
 static void *tb_inner;
@@ -208,6 +214,17 @@ __attribute__((visibility("default"))) void fmi2FreeInstance(void *c)
     free(w);
 }
 
+/* A step the slave's compiled function can take (enabled, registered, it returns 0) is served
+   here; any other, or one it declines (non-finite inputs, another step size), goes to Python. */
+__attribute__((visibility("default"))) int fmi2DoStep(void *c, double t, double h, int no_prior)
+{
+    static int (*f)(void *, double, double, int);
+    tb_fast *w = c;
+    if (w != NULL && w->ctl[0] && w->ctl[3] && w->step != NULL && w->step(w->step_ctx, t, h) == 0) return 0;
+    if (f == NULL && (*(void **)&f = tb_symbol("fmi2DoStep")) == NULL) return TB_FATAL;
+    return f(tb_in(c), t, h, no_prior);
+}
+
 /* Valid real access served here: every reference known and allowed (1), else 0 (go to Python). */
 static int tb_fast_get(tb_fast *w, const unsigned *vr, size_t n, double *v)
 {
@@ -268,7 +285,7 @@ def source() -> str:
     """The C source of the front library."""
     parts = [_HEAD % {"flag": FLAG_FUNCTION, "inner": INNER_NAME, "fast": FAST_FUNCTION, "read": FAST_READ,
                       "write": FAST_WRITE}]
-    parts += [_forwarder(*f) for f in _FORWARD if f[1] not in ("fmi2Instantiate", "fmi2FreeInstance")]
+    parts += [_forwarder(*f) for f in _FORWARD if f[1] not in ("fmi2Instantiate", "fmi2FreeInstance", "fmi2DoStep")]
     parts += [_checked(*f) for f in _CHECKED]
     return "\n".join(parts)
 

@@ -116,17 +116,19 @@ class _FastBuffers(ctypes.Structure):
     """The front library's ``tb_fast`` structure of one instance (``trainbridge.fmus.status_shim``)."""
 
     _fields_ = [("inner", ctypes.c_void_p), ("n", ctypes.c_size_t), ("values", ctypes.POINTER(ctypes.c_double)),
-                ("flags", ctypes.POINTER(ctypes.c_uint8)), ("ctl", ctypes.c_int * 4)]
+                ("flags", ctypes.POINTER(ctypes.c_uint8)), ("ctl", ctypes.c_int * 4), ("step", ctypes.c_void_p),
+                ("step_ctx", ctypes.c_void_p)]
 
 
 def front_buffers(resources: Path, model_identifier: str, front: Mapping[str, Any] | None, n: int):
-    """``(values, flags, ctl)`` arrays owned by the front library for ``n`` variables, or None.
+    """``(values, flags, ctl, structure)`` owned by the front library for ``n`` variables, or None.
 
     Only inside ``fmi2Instantiate`` of a front library (the call that creates this slave) does
     the front library hand them out; they live until ``fmi2FreeInstance``. ``values`` is the
     slave's variable buffer, ``flags`` a byte per value reference (the bits
     ``front["fast_flags"]``: readable as Real, writable now) and ``ctl`` the three integers
-    enabled, lazy outputs stale and first lazy value reference.
+    enabled, lazy outputs stale and first lazy value reference (the fourth: ``fmi2DoStep`` served by
+    the compiled function registered in ``structure``, see :meth:`TrainbridgeSlave.serve_steps`).
     """
     address = front_symbol(resources, model_identifier, front, "fast")
     if not address or n <= 0:
@@ -140,7 +142,7 @@ def front_buffers(resources: Path, model_identifier: str, front: Mapping[str, An
     flags = np.ctypeslib.as_array(s.flags, shape=(n,))
     ctl = np.ctypeslib.as_array(ctypes.cast(ctypes.addressof(s) + _FastBuffers.ctl.offset,
                                             ctypes.POINTER(ctypes.c_int)), shape=(4,))
-    return values, flags, ctl
+    return values, flags, ctl, s
 
 
 #: Inputs each output block depends on at initialisation, by FMU kind: output block -> input
@@ -295,6 +297,22 @@ class TrainbridgeSlave(VariableStore):
     def step(self, t: float, h: float) -> None:
         """Advance from ``t`` to ``t + h``; raise (nothing changed) to discard the step."""
         raise NotImplementedError
+
+    def serve_steps(self, function: int | None, context: int | None) -> bool:
+        """Let the front library serve ``fmi2DoStep`` by the compiled ``function`` (its address;
+        ``int (void *context, double t, double h)``, 0 when it took the step, else it changed
+        nothing and the call goes to :meth:`do_step`), or stop it (None). False without a front
+        library. The function must step exactly as :meth:`step` and keep every output and the
+        rollback state where :meth:`step` keeps them (``buf``, ``work``): the state dict is not
+        updated on that path.
+        """
+        fast, ctl = getattr(self, "_fast_struct", None), self._fast_ctl
+        if fast is None or ctl is None:
+            return False
+        ctl[3] = 0
+        fast.step, fast.step_ctx = (function, context) if function else (None, None)
+        ctl[3] = 1 if function else 0
+        return True
 
     @staticmethod
     def finite(name: str, *arrays: np.ndarray) -> None:

@@ -49,7 +49,8 @@ class VariableStore(Fmi2Slave):
         fast = source(n) if source is not None else None
         # with a front library the values live in its memory, so that it serves valid real
         # access without entering Python (``trainbridge.fmus.status_shim``); buf is never replaced
-        self.buf, self._fast_flags, self._fast_ctl = fast if fast is not None else (np.zeros(n), None, None)
+        self.buf, self._fast_flags, self._fast_ctl, self._fast_struct = (fast if fast is not None
+                                                                         else (np.zeros(n), None, None, None))
         self.vr = {v.name: k for k, v in enumerate(self.variables)}
         self._var_blocks: dict[str, list[int]] = {}  # "z" -> value references of z[1], z[2], ...
         for name, k in self.vr.items():

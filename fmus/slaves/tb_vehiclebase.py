@@ -46,6 +46,8 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         self._maps: dict[float, np.ndarray] = {}
         self._jacobian_h = None
         self._affine = None
+        self._served_h = None  # the step size whose steps the front library takes (None: every step here)
+        self._served = None  # what its context points to, kept alive
 
     @property
     def n_cars(self) -> int:
@@ -119,12 +121,15 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         self.buf[N : 2 * N] = self._speed
         self.buf[2 * N : 3 * N] = F
         np.subtract(self._x0 + self._speed * self.state["t"], self._offsets, out=self._x_out)
+        self.serve(p["dt"])
 
     def bind_work(self) -> None:
         """Views of :attr:`work` and :attr:`buf` used by :meth:`step`."""
         n, nu, na = self._n, self._nu, self._na
         self._bound = n > 0 and self.work.shape == (_rows(n), 3 * nu + 2 * na + 1)
         if not self._bound:
+            if self._served_h is not None:  # its context points to the arrays replaced
+                self.serve(self._served_h)
             return
         N = n * na
         w = self.work
@@ -132,6 +137,27 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         self._Y = np.zeros((w.shape[0], na + 3 * nu))
         self._F_out = self.buf[2 * N : 3 * N]
         self._x_out = self.buf[:N]
+        if self._served_h is not None:  # new arrays: a new context
+            self.serve(self._served_h)
+
+    def serve(self, h: float) -> None:
+        """Let the front library take the steps of size ``h`` (s) by the compiled step
+        (``models.vehicles.stepper.served_step``, the same function as :meth:`step`'s), without
+        entering Python; a step it declines (another size, non-finite inputs) comes to :meth:`step`.
+        Nothing is registered without a front library or numba.
+        """
+        stepper = self.models().vehicles.stepper
+        address = stepper.served_step() if self._bound and self._fast_struct is not None else None
+        if address is None:
+            self.serve_steps(None, None)
+            self._served_h = self._served = None
+            return
+        T, params = self.step_map(h), np.array([self._x0, self._speed, h], dtype=float)
+        ctx = stepper.step_context(self.work, T, self._Y, self._w_in, self._F_out, self._x_out, self._nu,
+                                   self._offsets, params)
+        self._served = (T, params, ctx)
+        self._served_h = h
+        self.serve_steps(address, int(ctx.ctypes.data))
 
     def _jacobian_at(self, h: float) -> None:
         """The step Jacobian outputs ``dF_dz[i,j]``, ``dF_dzd[i,j]`` (block-diagonal over the cars) for step ``h``.
@@ -155,6 +181,8 @@ class TrainbridgeVehicle(TrainbridgeSlave):
             self._jacobian_at(h)
         if not self._bound:
             raise ValueError("the FMU state does not fit this instance (set a state saved after initialisation)")
+        if self._served_h is not None and h != self._served_h:  # the front library takes this size from now on
+            self.serve(h)
         t1 = t + h
         if not self._affine(0, self.work, T, self._Y, self._w_in, self._F_out, self._x_out, self._nu,
                             self._x0 + self._speed * t1, self._offsets):

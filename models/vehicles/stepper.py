@@ -202,3 +202,76 @@ def affine_step_reference(work, T, Y, w_in, F_out, x_out, n_upper, x_end, offset
 
 #: The compiled :func:`_affine_step` (``models.jit``), or the numpy reference where numba is missing.
 affine_step = _jit.jit(_affine_step) if _jit.available() else affine_step_reference
+
+
+# --- the affine step served without Python (the vehicle FMUs' front library) ---------------------
+#: Layout of the context of :func:`served_step`: an int64 array of addresses and sizes.
+CTX_WORK, CTX_ROWS, CTX_COLS, CTX_T, CTX_T_ROWS, CTX_T_COLS, CTX_Y, CTX_W_IN, CTX_F, CTX_X, CTX_N, CTX_NU, \
+    CTX_OFFSETS, CTX_PARAMS = range(14)
+CTX_SIZE = 14
+
+
+def step_context(work, T, Y, w_in, F_out, x_out, n_upper, offsets, params) -> np.ndarray:
+    """The context of :func:`served_step` for the arrays of :func:`affine_step` (int64 array).
+
+    ``params`` is a float64 array ``(x0, speed, h)``: the leading axle's start position (m), the
+    speed (m/s) and the one step size (s) the map ``T`` is for. The arrays must stay alive and in
+    place while the context is used (the caller keeps them).
+    """
+    for a in (work, T, Y, w_in, F_out, x_out, offsets, params):
+        if a.dtype != np.float64 or not a.flags.c_contiguous:
+            raise ValueError("step_context needs C-contiguous float64 arrays")
+    ctx = np.zeros(CTX_SIZE, dtype=np.int64)
+    ctx[CTX_WORK], ctx[CTX_ROWS], ctx[CTX_COLS] = work.ctypes.data, work.shape[0], work.shape[1]
+    ctx[CTX_T], ctx[CTX_T_ROWS], ctx[CTX_T_COLS] = T.ctypes.data, T.shape[0], T.shape[1]
+    ctx[CTX_Y], ctx[CTX_W_IN], ctx[CTX_F], ctx[CTX_X] = Y.ctypes.data, w_in.ctypes.data, F_out.ctypes.data, \
+        x_out.ctypes.data
+    ctx[CTX_N], ctx[CTX_NU] = F_out.shape[0], n_upper
+    ctx[CTX_OFFSETS], ctx[CTX_PARAMS] = offsets.ctypes.data, params.ctypes.data
+    return ctx
+
+
+if _jit.available():
+    from numba import carray as _carray
+    from numba import cfunc as _cfunc
+    from numba import types as _types
+    from numba.extending import intrinsic as _intrinsic
+
+    @_intrinsic
+    def _pointer(typingctx, address):
+        """An int64 address as ``void *`` (numba has no such cast)."""
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(_types.voidptr))
+        return _types.voidptr(_types.int64), codegen
+
+
+def _served(ctx, t, h):
+    """Body of :func:`served_step`: 0 after :func:`affine_step` of ``t + h``, 1 (nothing changed)
+    for another step size or non-finite inputs."""
+    c = _carray(ctx, (CTX_SIZE,), np.int64)
+    p = _carray(_pointer(c[CTX_PARAMS]), (3,), np.float64)
+    if h != p[2]:
+        return 1
+    rows, N = c[CTX_ROWS], c[CTX_N]
+    work = _carray(_pointer(c[CTX_WORK]), (rows, c[CTX_COLS]), np.float64)
+    T = _carray(_pointer(c[CTX_T]), (c[CTX_T_ROWS], c[CTX_T_COLS]), np.float64)
+    Y = _carray(_pointer(c[CTX_Y]), (rows, c[CTX_T_COLS]), np.float64)
+    w_in = _carray(_pointer(c[CTX_W_IN]), (2 * N,), np.float64)
+    F = _carray(_pointer(c[CTX_F]), (N,), np.float64)
+    x = _carray(_pointer(c[CTX_X]), (N,), np.float64)
+    offsets = _carray(_pointer(c[CTX_OFFSETS]), (N,), np.float64)
+    ok = affine_step(work, T, Y, w_in, F, x, c[CTX_NU], p[0] + p[1] * (t + h), offsets)
+    return 0 if ok else 1
+
+
+_SERVED = []  # the cfunc, compiled (or loaded from the cache) at the first use
+
+
+def served_step() -> int | None:
+    """Address of ``int step(void *ctx, double t, double h)``: :func:`affine_step` over the arrays
+    of a :func:`step_context`, for a C caller (the FMUs' front library), or None without numba."""
+    if not _SERVED:
+        _SERVED.append(_cfunc(_types.int32(_types.voidptr, _types.float64, _types.float64), cache=True,
+                              nogil=True)(_served) if _jit.available() else None)
+    fn = _SERVED[0]
+    return None if fn is None else int(fn.address)
