@@ -35,7 +35,8 @@ from trainbridge.orchestrator.coupling import lean  # noqa: E402
 from trainbridge.orchestrator.run import simulate  # noqa: E402
 
 #: (class, method, phase): what ``--phases`` times. The bridge and vehicle halves include their
-#: FMI calls; the engine's own work is its step less the halves.
+#: FMI calls; the coupling's own work (the lean loop's Python, its compiled calls and the bridge's
+#: Jacobian read) is its step less the halves.
 PHASES = [(master.Exchange, "bridge_half", "bridge: restore, set F, doStep, get z"),
           (master.Exchange, "vehicle_half", "vehicles: restore, set z, doStep, get F"),
           (master.Exchange, "read_record", "bridge: end state and responses (get)"),
