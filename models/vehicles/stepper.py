@@ -238,7 +238,7 @@ if _jit.available():
     from numba.extending import intrinsic as _intrinsic
 
     @_intrinsic
-    def _pointer(typingctx, address):
+    def _pointer(_typingctx, address):
         """An int64 address as ``void *`` (numba has no such cast)."""
         def codegen(context, builder, signature, args):
             return builder.inttoptr(args[0], context.get_value_type(_types.voidptr))
