@@ -35,6 +35,11 @@ class TrainbridgeVehicle(TrainbridgeSlave):
     input part is scratch) with at least two rows (a spare one for a single car), so that the
     product takes the same BLAS path whatever the number of cars: a consist of ``n`` cars gives
     bitwise the forces of ``n`` single-car FMUs stepped with the same inputs.
+
+    The product is ``models.vehicles.stepper.affine_step`` (compiled where numba is, else its
+    numpy reference). With the FMU's front library, steps of the registered size are taken by
+    the same compiled step called from C (:meth:`serve`), without entering Python; any other
+    step (another size, non-finite inputs) comes to :meth:`step`.
     """
 
     MODEL = ""
