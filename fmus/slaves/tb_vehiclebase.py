@@ -8,10 +8,9 @@ map probed from ``models.vehicles.stepper.VehicleStepper``.
 """
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
-from tb_slavebase import TrainbridgeSlave, all_finite
+from tb_slavebase import TrainbridgeSlave
 from tb_store import remember
 
 
@@ -36,6 +35,11 @@ class TrainbridgeVehicle(TrainbridgeSlave):
     input part is scratch) with at least two rows (a spare one for a single car), so that the
     product takes the same BLAS path whatever the number of cars: a consist of ``n`` cars gives
     bitwise the forces of ``n`` single-car FMUs stepped with the same inputs.
+
+    The product is ``models.vehicles.stepper.affine_step`` (compiled where numba is, else its
+    numpy reference). With the FMU's front library, steps of the registered size are taken by
+    the same compiled step called from C (:meth:`serve`), without entering Python; any other
+    step (another size, non-finite inputs) comes to :meth:`step`.
     """
 
     MODEL = ""
@@ -46,6 +50,9 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         self._n = self._nu = self._na = 0
         self._maps: dict[float, np.ndarray] = {}
         self._jacobian_h = None
+        self._affine = None
+        self._served_h = None  # the step size whose steps the front library takes (None: every step here)
+        self._served = None  # what its context points to, kept alive
 
     @property
     def n_cars(self) -> int:
@@ -80,26 +87,7 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         return T
 
     def _probe(self, h: float) -> np.ndarray:
-        P = self.models().vehicles.stepper
-        b = self._blocks
-        st = P.VehicleStepper(dataclasses.replace(b, static_loads=np.zeros_like(b.static_loads)), h, "newmark")
-        nu, na = self._nu, self._na
-        T = np.zeros((3 * nu + 2 * na + 1, na + 3 * nu))
-        zero_u, zero_a = np.zeros(nu), np.zeros(na)
-        for j in range(3 * nu):  # response to a unit state component
-            e = np.zeros(3 * nu)
-            e[j] = 1.0
-            new, F = st.step((e[:nu], e[nu : 2 * nu], e[2 * nu :]), zero_a, zero_a, zero_a)
-            T[j] = np.concatenate([F, *new])
-        for j in range(2 * na):  # response to a unit wheel motion component (no inertia: z'' = 0)
-            e = np.zeros(2 * na)
-            e[j] = 1.0
-            new, F = st.step((zero_u, zero_u.copy(), zero_u.copy()), e[:na], e[na:], zero_a)
-            T[3 * nu + j] = np.concatenate([F, *new])
-        T[-1, :na] = b.static_loads  # times the constant 1 of every row
-        if not np.all(np.isfinite(T)):
-            raise ValueError(f"the vehicle's step map for h = {h!r} s is not finite")
-        return T
+        return self.models().vehicles.stepper.affine_map(self._blocks, h, "newmark")
 
     # --- set-up ----------------------------------------------------------------------------
     def initialize(self) -> None:
@@ -120,6 +108,8 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         consist = models.vehicles.trains.train_from_vehicles([car] * n)  # axle offsets behind the leading axle
         self._offsets = np.array(consist.axle_offsets, dtype=float)
         self._blocks = models.vehicles.stepper.VehicleBlocks.of(car)
+        # the compiled step where numba is there, else its numpy reference (models.vehicles.stepper)
+        self._affine = models.jit.Bound(models.vehicles.stepper.affine_step)
         self._nu, self._na, self._n = car.n_upper, na, n
         self._x0, self._speed = p["x0"], p["speed"]
         self._maps = {}
@@ -136,23 +126,43 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         self.buf[N : 2 * N] = self._speed
         self.buf[2 * N : 3 * N] = F
         np.subtract(self._x0 + self._speed * self.state["t"], self._offsets, out=self._x_out)
+        self.serve(p["dt"])
 
     def bind_work(self) -> None:
         """Views of :attr:`work` and :attr:`buf` used by :meth:`step`."""
         n, nu, na = self._n, self._nu, self._na
         self._bound = n > 0 and self.work.shape == (_rows(n), 3 * nu + 2 * na + 1)
         if not self._bound:
+            if self._served_h is not None:  # its context points to the arrays replaced
+                self.serve(self._served_h)
             return
         N = n * na
         w = self.work
         self._w_in = self.buf[3 * N : 5 * N]  # z, zd blocks, train order
-        self._w_src = self._w_in.reshape(2, n, na).transpose(1, 0, 2)  # (car, z/zd, axle)
-        self._w_dst = w[:n, 3 * nu : 3 * nu + 2 * na].reshape(n, 2, na)
-        self._s_dst = w[:, : 3 * nu]
         self._Y = np.zeros((w.shape[0], na + 3 * nu))
-        self._F_src, self._F_dst = self._Y[:n, :na], self.buf[2 * N : 3 * N].reshape(n, na)
-        self._s_src = self._Y[:, na:]
+        self._F_out = self.buf[2 * N : 3 * N]
         self._x_out = self.buf[:N]
+        if self._served_h is not None:  # new arrays: a new context
+            self.serve(self._served_h)
+
+    def serve(self, h: float) -> None:
+        """Let the front library take the steps of size ``h`` (s) by the compiled step
+        (``models.vehicles.stepper.served_step``, the same function as :meth:`step`'s), without
+        entering Python; a step it declines (another size, non-finite inputs) comes to :meth:`step`.
+        Nothing is registered without a front library or numba.
+        """
+        stepper = self.models().vehicles.stepper
+        address = stepper.served_step() if self._bound and self._fast_struct is not None else None
+        if address is None:
+            self.serve_steps(None, None)
+            self._served_h = self._served = None
+            return
+        T, params = self.step_map(h), np.array([self._x0, self._speed, h], dtype=float)
+        ctx = stepper.step_context(self.work, T, self._Y, self._w_in, self._F_out, self._x_out, self._nu,
+                                   self._offsets, params)
+        self._served = (T, params, ctx)
+        self._served_h = h
+        self.serve_steps(address, int(ctx.ctypes.data))
 
     def _jacobian_at(self, h: float) -> None:
         """The step Jacobian outputs ``dF_dz[i,j]``, ``dF_dzd[i,j]`` (block-diagonal over the cars) for step ``h``.
@@ -176,15 +186,13 @@ class TrainbridgeVehicle(TrainbridgeSlave):
             self._jacobian_at(h)
         if not self._bound:
             raise ValueError("the FMU state does not fit this instance (set a state saved after initialisation)")
-        if not all_finite(self._w_in):
-            raise ValueError(f"non-finite wheel motion inputs z, zd: {self._w_in.tolist()}")
-        np.copyto(self._w_dst, self._w_src)
-        np.matmul(self.work, T, out=self._Y)
-        np.copyto(self._F_dst, self._F_src)
-        np.copyto(self._s_dst, self._s_src)
+        if self._served_h is not None and h != self._served_h:  # the front library takes this size from now on
+            self.serve(h)
         t1 = t + h
+        if not self._affine(0, self.work, T, self._Y, self._w_in, self._F_out, self._x_out, self._nu,
+                            self._x0 + self._speed * t1, self._offsets):
+            raise ValueError(f"non-finite wheel motion inputs z, zd: {self._w_in.tolist()}")
         self.state["t"] = t1
-        np.subtract(self._x0 + self._speed * t1, self._offsets, out=self._x_out)
 
 
 def _rows(n_cars: int) -> int:
