@@ -36,18 +36,25 @@ git clone -q "$here" "$work/repo"
 cd "$work/repo"
 mkdir trainbridge
 mv models fmus orchestrator trainbridge/
-if [ -n "${MUTATION_TESTS:-}" ]; then
-    MUTATION_TESTS="$MUTATION_TESTS" "$python" - <<'PY'
+# The clone's [tool.mutmut]: the test selection replaced by MUTATION_TESTS if given, and
+# only_mutate narrowed to the modules of this run (generating the mutants of every module of
+# models/ takes minutes, of one module seconds).
+MUTATION_TESTS="${MUTATION_TESTS:-}" "$python" - "${modules[@]}" <<'PY'
 import os
 import re
+import sys
 from pathlib import Path
 
 p = Path("pyproject.toml")
-tests = ", ".join(f'"{t}"' for t in os.environ["MUTATION_TESTS"].split())
-p.write_text(re.sub(r"pytest_add_cli_args_test_selection = \[[^\]]*\]",
-                    f"pytest_add_cli_args_test_selection = [{tests}]", p.read_text()))
+text = p.read_text()
+if os.environ["MUTATION_TESTS"]:
+    tests = ", ".join(f'"{t}"' for t in os.environ["MUTATION_TESTS"].split())
+    text = re.sub(r"pytest_add_cli_args_test_selection = \[[^\]]*\]",
+                  f"pytest_add_cli_args_test_selection = [{tests}]", text)
+paths = ", ".join(f'"{m.replace(".", "/")}.py"' for m in sys.argv[1:])
+text = re.sub(r"only_mutate = \[[^\]]*\]", f"only_mutate = [{paths}]", text)
+p.write_text(text)
 PY
-fi
 
 if [ ! -x "$work/venv/bin/python" ]; then
     "$python" -m venv "$work/venv"
