@@ -11,10 +11,15 @@ try:  # numba is a dependency; without it (a platform it does not support yet) n
     from numba import njit
     from numba import uintp as u
     from numba.extending import overload
+    NUMBA = True
 except ImportError:  # pragma: no cover - exercised only where numba is missing
-    njit = None
+    NUMBA = False
     overload = None
     u = int
+
+    def njit(**options):
+        """Without numba a function is left as it is."""
+        return lambda fn: fn
 
 log = logging.getLogger(__name__)
 
@@ -90,7 +95,7 @@ def _register_cache_locator() -> None:
         impl._locator_classes.insert(0, PackageContentLocator)
 
 
-if njit is not None:
+if NUMBA:
     _register_cache_locator()
 
 #: Reassociation and contraction let the compiler vectorise the sums; no assumptions about NaN
@@ -100,7 +105,7 @@ FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 
 def available() -> bool:
     """Whether the compiled step can be used here."""
-    return njit is not None
+    return NUMBA
 
 
 def jit(fn):
@@ -112,7 +117,7 @@ def jit(fn):
     Indices are cast to unsigned (``u``) in inner loops: no negative-index wraparound branch, so
     the loops vectorise.
     """
-    return njit(cache=True, nogil=True, fastmath=FASTMATH)(fn) if njit is not None else fn
+    return njit(cache=True, nogil=True, fastmath=FASTMATH)(fn)
 
 
 def jit_inlined(fn):
@@ -122,7 +127,7 @@ def jit_inlined(fn):
     such a tuple is copied and each of its arrays' references counted, every step, and the
     compiler no longer sees that the work arrays are distinct allocations.
     """
-    return njit(cache=True, nogil=True, fastmath=FASTMATH, inline="always")(fn) if njit is not None else fn
+    return njit(cache=True, nogil=True, fastmath=FASTMATH, inline="always")(fn)
 
 
 def rule(fn):
@@ -139,7 +144,9 @@ def rule(fn):
         def typing(*args):
             return fn
 
-        overload(fn, jit_options={"fastmath": FASTMATH}, inline="always")(typing)
+        # inlined at numba's IR level, its operations take the caller's fastmath flags: no
+        # jit_options of its own
+        overload(fn, inline="always")(typing)
     return fn
 
 

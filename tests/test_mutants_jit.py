@@ -9,7 +9,7 @@ import pytest
 
 from trainbridge.models import jit as jit_module
 
-pytestmark = pytest.mark.skipif(not jit_module.available(), reason="numba is not installed here")
+numba = pytest.importorskip("numba")  # a dependency; the compiled steps need it
 
 
 def add_one(x):
@@ -37,4 +37,70 @@ def test_a_rule_is_the_function_itself_and_compiled_callers_inline_it():
     def caller(x):
         return rule(x) + 1.0
 
-    assert jit_module.jit(caller)(3.0) == 6.0
+    # compiled afresh (numba's cache would load a caller compiled before without typing the rule)
+    compiled = numba.njit(cache=False)(caller)
+    assert compiled(3.0) == 6.0
+    # inlined into the caller at numba's IR level: the caller's IR holds the rule's arithmetic,
+    # not a call
+    ir = next(iter(compiled.inspect_llvm().values()))
+    assert "twice_minus_one" not in ir
+
+
+def test_the_cache_root_follows_numba_then_xdg_then_home(monkeypatch, tmp_path):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert jit_module.cache_root() == tmp_path / "numba" / "trainbridge"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", "")  # set but empty: not a folder
+    assert jit_module.cache_root() == tmp_path / "xdg" / "trainbridge" / "numba"
+    monkeypatch.delenv("NUMBA_CACHE_DIR")
+    assert jit_module.cache_root() == tmp_path / "xdg" / "trainbridge" / "numba"
+    monkeypatch.setenv("XDG_CACHE_HOME", "")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert jit_module.cache_root() == tmp_path / "home" / ".cache" / "trainbridge" / "numba"
+
+
+def _ours(impl) -> list:
+    return [c for c in impl._locator_classes if getattr(c, "root", None) == jit_module.PACKAGE_ROOT]
+
+
+def test_the_package_locator_keys_the_cache_by_content_and_folder(monkeypatch, tmp_path):
+    """Registered once, first; a function of the package is cached under
+    cache_root / <package>-<digest> / <its folder>, one outside it is left to numba."""
+    from numba.core import caching
+
+    from trainbridge.models.solvers import partitioned_kernels
+
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")
+    assert len(_ours(impl)) == 1 and impl._locator_classes[0] is _ours(impl)[0]  # at import
+    saved = list(impl._locator_classes)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    try:
+        impl._locator_classes.remove(_ours(impl)[0])
+        jit_module._register_cache_locator()
+        jit_module._register_cache_locator()  # a second time: still one
+        assert len(_ours(impl)) == 1 and impl._locator_classes[0] is _ours(impl)[0]
+        assert impl._locator_classes[1:] == [c for c in saved if c not in _ours(impl) and getattr(
+            c, "root", None) != jit_module.PACKAGE_ROOT]
+        locator = _ours(impl)[0]
+        py = partitioned_kernels.history.py_func
+        found = locator.from_function(py, py.__code__.co_filename)
+        expected = tmp_path / "trainbridge" / f"{jit_module.PACKAGE_NAME}-{jit_module.package_digest()}" / "solvers"
+        assert found.get_cache_path() == str(expected) and expected.is_dir()
+        assert found.get_disambiguator() == str(py.__code__.co_firstlineno)
+        assert found.get_source_stamp() == locator(py, py.__code__.co_filename).get_source_stamp()
+        assert locator.from_function(add_one, __file__) is None  # not of the package
+    finally:
+        impl._locator_classes[:] = saved
+
+
+def test_a_bound_function_calls_the_compiled_entry_of_its_key():
+    f = numba.njit(cache=False)(add_one)
+    bound = jit_module.Bound(f)
+    assert bound.fn is f and bound("k", 1.0) == 2.0
+    entry = bound._entries["k"]
+    assert entry is f.overloads[(numba.float64,)].entry_point and entry(2.5) == 3.5
+    bound._entries["k"] = lambda x: -x  # later calls of the key go straight to its entry
+    assert bound("k", 1.0) == -1.0 and bound("other", 1.0) == 2.0
+    assert set(bound._entries) == {"k", "other"}
+    plain = jit_module.Bound(add_one)  # no numba dispatcher: called as it is, nothing kept
+    assert plain("k", 1.0) == 2.0 and plain._entries == {}

@@ -223,3 +223,14 @@ def test_the_shared_argument_checks_name_the_argument_in_full():
         with pytest.raises(ModelInputError) as err:
             fn("x", value)
         assert str(err.value) == text
+
+
+def test_an_external_vehicle_without_axles_is_refused_by_name():
+    """No axles: the vehicle is refused for having none (not an index error on its span)."""
+    for offsets in ([], np.zeros(0)):
+        with pytest.raises(ValueError, match="m_w = .*: expected at least one axle"):
+            external_vehicle("empty", offsets, [])
+    v = external_vehicle("nested", [[0.0], [4.0]], [1e4, 2e4], [[100.0], [50.0]])
+    np.testing.assert_array_equal(v.axle_offsets, [0.0, 4.0])  # any layout of na numbers
+    np.testing.assert_array_equal(v.m_w, [100.0, 50.0])
+    assert v.length == 4.0 and v.upper_names == ()

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..vehicles.base import Vehicle
+from ..vehicles.external import axle_vehicle
 from ..vehicles.trains import Train
 
 #: Table E.1: number of intermediate coaches N, coach length D (m), bogie axle spacing d (m),
@@ -124,11 +125,8 @@ def hslm_vehicle(preset: str, model: str = "moving_force", g: float = 9.81,
         offsets, loads = hslm_b_axles(*hslm_b)
     else:
         offsets, loads = hslm_axles(hslm_number(preset))
-    na = len(offsets)
-    mass = loads / g if model == "moving_mass" else np.zeros(na)
-    return Vehicle(name=preset.upper().replace("_", "-"), model=model, M_uu=np.zeros((0, 0)), m_w=mass,
-                   C=np.zeros((na, na)), K=np.zeros((na, na)), axle_offsets=offsets, static_loads=loads,
-                   length=float(offsets[-1]), upper_names=())
+    mass = loads / g if model == "moving_mass" else None
+    return axle_vehicle(preset.upper().replace("_", "-"), model, offsets, loads, mass)
 
 
 def is_point_train(train: Train) -> bool:

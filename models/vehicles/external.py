@@ -12,7 +12,7 @@ import numpy as np
 from ..checks import ModelInputError
 from .base import Vehicle
 
-__all__ = ["EXTERNAL_MODEL", "external_vehicle", "is_external", "refuse_external"]
+__all__ = ["EXTERNAL_MODEL", "axle_vehicle", "external_vehicle", "is_external", "refuse_external"]
 
 #: The ``model`` of a vehicle known by its axles alone.
 EXTERNAL_MODEL = "fmu"
@@ -35,13 +35,23 @@ def external_vehicle(name: str, axle_offsets, static_loads, wheel_masses=None, l
         Distance from the leading axle to the front end of the next vehicle, m (default the
         wheelbase: nothing follows). The vehicle's front end is at its leading axle.
     """
-    offsets = np.asarray(axle_offsets, dtype=float).reshape(-1)
+    return axle_vehicle(name, EXTERNAL_MODEL, axle_offsets, static_loads, wheel_masses, length)
+
+
+def axle_vehicle(name: str, model: str, axle_offsets, static_loads, wheel_masses=None,
+                 length: float | None = None) -> Vehicle:
+    """A vehicle of axles alone: no upper DOFs, no springs or dampers, ``model`` its registry key.
+
+    The parameters are those of :func:`external_vehicle`; :class:`Vehicle` converts the arrays
+    to float and checks them.
+    """
+    offsets = np.ravel(axle_offsets)
     na = offsets.size
-    masses = np.zeros(na) if wheel_masses is None else np.asarray(wheel_masses, dtype=float).reshape(-1)
-    span = float(offsets[-1]) if na else 0.0
-    return Vehicle(name=name, model=EXTERNAL_MODEL, M_uu=np.zeros((0, 0)), m_w=masses, C=np.zeros((na, na)),
-                   K=np.zeros((na, na)), axle_offsets=offsets, static_loads=np.asarray(static_loads, dtype=float),
-                   length=span if length is None else float(length), upper_names=())
+    masses = np.zeros(na) if wheel_masses is None else np.ravel(wheel_masses)
+    span = float(offsets[-1]) if na else 0.0  # no axles: Vehicle refuses the vehicle by name
+    return Vehicle(name=name, model=model, M_uu=np.zeros((0, 0)), m_w=masses, C=np.zeros((na, na)),
+                   K=np.zeros((na, na)), axle_offsets=offsets, static_loads=static_loads,
+                   length=span if length is None else float(length))
 
 
 def is_external(vehicle: Vehicle) -> bool:
