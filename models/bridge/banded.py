@@ -45,7 +45,7 @@ class BandCholesky:
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         """``A^-1 b`` for ``b`` of shape (n,) or (n, k)."""
-        x, info = dpbtrs(self.factor, b[self.perm], lower=0)
+        x, info = dpbtrs(self.factor, b[self.perm])  # upper band storage, LAPACK's default
         if info != 0:  # pragma: no cover - only for malformed arguments
             raise np.linalg.LinAlgError(f"band Cholesky solve failed (info = {info})")
         return x[self.inverse]
@@ -57,7 +57,7 @@ def band_storage(A: sp.spmatrix, perm: np.ndarray) -> np.ndarray:
     upper = P.row <= P.col
     rows, cols, vals = P.row[upper], P.col[upper], P.data[upper]
     kd = int((cols - rows).max()) if len(rows) else 0
-    ab = np.zeros((kd + 1, A.shape[0]))
+    ab = np.zeros((kd + 1, len(perm)))
     ab[kd + rows - cols, cols] = vals
     return ab
 
@@ -75,8 +75,8 @@ def factor_spd(A: sp.spmatrix):
     n = A.shape[0]
     perm = reverse_cuthill_mckee(A, symmetric_mode=True).astype(np.intp)
     ab = band_storage(A, perm)
-    if n > 0 and ab.shape[0] - 1 <= MAX_BAND_FRACTION * n:
-        factor, info = dpbtrf(ab, lower=0)
+    if ab.shape[0] - 1 <= MAX_BAND_FRACTION * n:  # (an empty matrix: the ordering refuses it)
+        factor, info = dpbtrf(ab)  # upper, as band_storage stores it
         if info == 0:
             return BandCholesky(factor, perm)
         log.info("effective matrix not positive definite (dpbtrf info %d): sparse LU instead", info)
