@@ -182,13 +182,17 @@ class Bound:
         if entry is not None:
             return entry(*args)
         result = self.fn(*args)
-        overloads = getattr(self.fn, "overloads", None)
-        if overloads is not None:
-            try:
-                compiled = overloads.get(tuple(self.fn.typeof_pyval(a) for a in args))
-            except Exception:  # pragma: no cover - another numba layout: keep dispatching
-                compiled = None
-            entry = getattr(compiled, "entry_point", None)
-            if entry is not None:
-                self._entries[key] = entry
+        entry = self._entry_point(args)
+        if entry is not None:
+            self._entries[key] = entry
         return result
+
+    def _entry_point(self, args):
+        """The machine code ``fn`` was compiled to for the types of ``args``, or None."""
+        overloads = getattr(self.fn, "overloads", None)
+        if overloads is None:
+            return None
+        try:
+            return getattr(overloads.get(tuple(self.fn.typeof_pyval(a) for a in args)), "entry_point", None)
+        except Exception:  # another numba layout: keep dispatching
+            return None

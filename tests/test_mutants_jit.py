@@ -104,3 +104,75 @@ def test_a_bound_function_calls_the_compiled_entry_of_its_key():
     assert set(bound._entries) == {"k", "other"}
     plain = jit_module.Bound(add_one)  # no numba dispatcher: called as it is, nothing kept
     assert plain("k", 1.0) == 2.0 and plain._entries == {}
+
+
+class _Dispatcher:
+    """A stand-in for a numba dispatcher: ``overloads`` by argument types, ``typeof_pyval``."""
+
+    def __init__(self, overloads, typeof=type):
+        self.overloads, self._typeof = overloads, typeof
+
+    def __call__(self, x):
+        return x + 1.0
+
+    def typeof_pyval(self, a):
+        return self._typeof(a)
+
+
+class _Compiled:
+    def __init__(self, entry_point):
+        self.entry_point = entry_point
+
+
+def _raise(a):
+    raise TypeError("no numba type")
+
+
+def test_a_bound_function_keeps_dispatching_where_no_machine_code_is_found():
+    unknown = jit_module.Bound(_Dispatcher({}))  # no entry of these types
+    assert unknown("k", 1.0) == 2.0 and unknown("k", 1.0) == 2.0 and unknown._entries == {}
+    untyped = jit_module.Bound(_Dispatcher({(float,): _Compiled(abs)}, typeof=_raise))
+    assert untyped("k", 1.0) == 2.0 and untyped("k", 1.0) == 2.0 and untyped._entries == {}
+    no_entry = jit_module.Bound(_Dispatcher({(float,): object()}))  # a compiled result without one
+    assert no_entry("k", 1.0) == 2.0 and no_entry._entries == {}
+    found = jit_module.Bound(_Dispatcher({(float,): _Compiled(abs)}))
+    assert found("k", -1.0) == 0.0 and found._entries == {"k": abs} and found("k", -1.0) == 1.0
+
+
+def _reregistered(monkeypatch, caching, impl, **layout):
+    """Register the package locator again with numba's ``caching`` laid out as ``layout``
+    (None: the attribute missing); return the locator classes it leaves."""
+    saved = list(impl._locator_classes)
+    impl._locator_classes[:] = [c for c in saved if getattr(c, "root", None) != jit_module.PACKAGE_ROOT]
+    try:
+        with monkeypatch.context() as m:
+            for name, value in layout.items():
+                if value is None:
+                    m.delattr(caching, name, raising=False)
+                else:
+                    m.setattr(caching, name, value, raising=False)
+            jit_module._register_cache_locator()
+        return list(impl._locator_classes)
+    finally:
+        impl._locator_classes[:] = saved
+
+
+def test_the_locator_is_registered_in_either_numba_layout_and_skipped_in_another(monkeypatch, caplog):
+    import logging
+
+    from numba.core import caching
+
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")
+    others = [c for c in impl._locator_classes if getattr(c, "root", None) != jit_module.PACKAGE_ROOT]
+    # the cache implementation under its older, private name
+    after = _reregistered(monkeypatch, caching, impl, CacheImpl=None, _CacheImpl=impl)
+    assert getattr(after[0], "root", None) == jit_module.PACKAGE_ROOT and after[1:] == others
+    with caplog.at_level(logging.DEBUG, logger="trainbridge.models.jit"):
+        for missing in ("_CacheLocator", "_SourceFileBackedLocatorMixin"):
+            caplog.clear()
+            assert _reregistered(monkeypatch, caching, impl, **{missing: None}) == others
+            assert [r.getMessage() for r in caplog.records] == [
+                "numba has no cache locator hook here: compiled functions cached beside the sources"]
+        caplog.clear()
+        after = _reregistered(monkeypatch, caching, impl, CacheImpl=None, _CacheImpl=None)
+        assert after == others and len(caplog.records) == 1
