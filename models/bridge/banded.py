@@ -72,10 +72,9 @@ def factor_spd(A: sp.spmatrix):
         Symmetric (only its upper triangle is read by the band factor).
     """
     A = sp.csr_matrix(A)
-    n = A.shape[0]
     perm = reverse_cuthill_mckee(A, symmetric_mode=True).astype(np.intp)
     ab = band_storage(A, perm)
-    if ab.shape[0] - 1 <= MAX_BAND_FRACTION * n:  # (an empty matrix: the ordering refuses it)
+    if ab.shape[0] - 1 <= MAX_BAND_FRACTION * len(perm):  # (an empty matrix: the ordering refuses it)
         factor, info = dpbtrf(ab)  # upper, as band_storage stores it
         if info == 0:
             return BandCholesky(factor, perm)
