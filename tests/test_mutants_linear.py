@@ -1,0 +1,126 @@
+"""The linear bridge (bridge/linear) of a simply supported beam against closed forms: its
+frequencies ``f_n = n^2 pi / (2 L^2) sqrt(EI / m)``, Rayleigh damping ``C = alpha M + beta K``
+from either form of ``Damping``, the deck's Hermite interpolation reproducing a cubic deflection
+exactly, and the code check's one ratio fitted at f1 and at the cutoff of EN 1991-2.
+"""
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+from trainbridge.models.bridge.damping import eurocode_cutoff_hz
+from trainbridge.models.bridge.linear import DECK_END_TOLERANCE, Damping, build_bridge, linearise
+from trainbridge.models.presets.beams import continuous_beam, simple_beam
+
+L, E, I, A, MASS = 20.0, 3.0e10, 0.8, 1.0, 12000.0  # m, Pa, m^4, m^2, kg/m
+
+
+def closed_form_hz(n):
+    return n ** 2 * np.pi / (2 * L ** 2) * np.sqrt(E * I / MASS)
+
+
+@pytest.fixture(scope="module")
+def beam():
+    return simple_beam(L, 24, E, I, A, MASS)
+
+
+def test_the_beams_frequencies_are_the_closed_forms_and_it_is_undamped_by_default(beam):
+    b = linearise(beam, None)
+    bending = [f for f in b.frequencies_hz if min(abs(f - closed_form_hz(k)) for k in (1, 2, 3, 4)) < 0.01 * f]
+    np.testing.assert_allclose(bending[:3], closed_form_hz(np.arange(1, 4)), rtol=1e-4)
+    assert len(b.frequencies_hz) == 20 and np.all(np.diff(b.frequencies_hz) >= 0)
+    assert b.rayleigh == (0.0, 0.0) and b.C.nnz == 0 and b.modal_ratio is None
+    assert b.n == b.K.shape[0] == b.M.shape[0] and b.x_range == (0.0, L)
+    assert b.deck_ends.shape == (24, 2) and np.allclose(b.deck_ends[:, 1] - b.deck_ends[:, 0], L / 24)
+    np.testing.assert_array_equal(b.coords, beam.coords)
+    np.testing.assert_array_equal(b.cable_modulus, beam.E)
+    assert b.cable_modulus.dtype == float
+    state_free, state = build_bridge(beam)
+    assert state is None and np.allclose(state_free.frequencies_hz, b.frequencies_hz)
+
+
+def test_rayleigh_damping_from_constants_or_from_two_ratios(beam):
+    b = linearise(beam, None, Damping(rayleigh=(0.3, 2e-4)))
+    assert b.rayleigh == (0.3, 2e-4)
+    np.testing.assert_allclose(b.C.toarray(), 0.3 * b.M.toarray() + 2e-4 * b.K.toarray(), rtol=1e-12, atol=1e-6)
+    r = linearise(beam, None, Damping(ratios=(0.02, 0.03)))
+    f1, f2 = r.frequencies_hz[:2]
+    alpha, beta = r.rayleigh
+    for f, zeta in ((f1, 0.02), (f2, 0.03)):  # zeta = alpha / (2 w) + beta w / 2 at both
+        w = 2 * np.pi * f
+        assert alpha / (2 * w) + beta * w / 2 == pytest.approx(zeta, rel=1e-10)
+    assert Damping().constants(np.array([1.0, 2.0])) == (0.0, 0.0)
+    assert Damping(rayleigh=(1.0, 2.0), ratios=(0.01, 0.01)).constants(np.array([1.0, 3.0])) != (1.0, 2.0)
+    with pytest.raises(ValueError) as err:
+        linearise(beam, None, Damping(ratios=(0.5, 0.001)))
+    assert str(err.value).startswith("damping gives negative Rayleigh constants (alpha=")
+    assert str(err.value).endswith("choose damping ratios that are consistent with the two lowest frequencies")
+
+
+def test_the_deck_interpolation_reproduces_a_cubic_deflection_and_drops_what_is_off_the_deck(beam):
+    b = linearise(beam, None)
+    c = np.array([1e-3, -2e-4, 3e-5, -1e-6])  # v(x) = c0 + c1 x + c2 x^2 + c3 x^3
+
+    def v(x):
+        return c[0] + c[1] * x + c[2] * x ** 2 + c[3] * x ** 3
+
+    d = np.zeros(b.n + 1)
+    for k, (i, j) in enumerate(beam.conn[beam.deck_elements]):
+        for node, col in ((i, 0), (j, 2)):
+            x = beam.coords[node, 0]
+            d[b.deck_index[k, col]] = v(x)
+            d[b.deck_index[k, col + 1]] = c[1] + 2 * c[2] * x + 3 * c[3] * x ** 2
+    d[b.n] = 0.0  # restrained DOFs (the supports' vertical ones): their values are not read
+    x = np.array([0.0, 0.3, 5.55, 10.0, 13.37, L, L + 0.5 * DECK_END_TOLERANCE, -1.0, L + 1.0])
+    pts = b.deck_interpolation(x)
+    on = pts.on
+    np.testing.assert_array_equal(on, [True] * 7 + [False, False])
+    vals = np.sum(pts.N * d[pts.index], axis=1)
+    # at the supports v is restrained (the index is n): the beam's own deflection there is not c0
+    free = (pts.index[:, [0, 2]] < b.n).all(axis=1)
+    np.testing.assert_allclose(vals[free & on], v(x[free & on]), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(np.sum(pts.dN * d[pts.index], axis=1)[free & on],
+                               (c[1] + 2 * c[2] * x + 3 * c[3] * x ** 2)[free & on], rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(np.sum(pts.d2N * d[pts.index], axis=1)[free & on],
+                               (2 * c[2] + 6 * c[3] * x)[free & on], rtol=1e-9, atol=1e-15)
+    assert (pts.index[~on] == b.n).all() and not pts.N[~on].any() and not pts.dN[~on].any()
+    assert not pts.d2N[~on].any()
+    np.testing.assert_array_equal(pts.element[[0, 3, 5]], [0, 11, 23])  # 10 m: the end of element 11
+    # the supports' vertical DOFs are restrained, their rotations free
+    assert b.deck_index[0, 0] == b.n and b.deck_index[0, 1] < b.n and b.deck_index[-1, 2] == b.n
+    assert b.deck_index[-1, 3] < b.n and (b.deck_index[1:-1] < b.n).all()
+
+
+def test_a_code_ratio_is_fitted_at_the_first_bending_mode_and_the_cutoff(beam, caplog):
+    with caplog.at_level(logging.WARNING, logger="trainbridge.models.bridge.linear"):
+        b = linearise(beam, None, Damping(ratio=0.02), n_modes=6)
+    f1 = closed_form_hz(1)
+    fc = eurocode_cutoff_hz(closed_form_hz(np.arange(1, 4)))
+    alpha, beta = b.rayleigh
+    for f in (f1, fc):
+        w = 2 * np.pi * f
+        assert alpha / (2 * w) + beta * w / 2 == pytest.approx(0.02, rel=1e-3)
+    assert len(b.frequencies_hz) == 6 and b.modal_ratio is None
+    text = caplog.records[-1].getMessage()
+    assert text.startswith("damping ratio 0.02 fitted by Rayleigh damping at ") and "the bending modes up to the cutoff get" in text
+    assert text.count("%") == sum(f <= fc * (1 + 1e-9) for f in closed_form_hz(np.arange(1, 8)))
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="trainbridge.models.bridge.linear"):
+        m = linearise(beam, None, Damping(ratio=0.02, modal=True), n_modes=6)
+    assert m.modal_ratio == 0.02 and not caplog.records  # a modal bridge damps each mode by the ratio itself
+    assert m.rayleigh == pytest.approx(b.rayleigh)
+
+
+def test_a_short_model_grows_its_eigensolution_until_three_bending_modes():
+    """Two spans of 6 elements, asked for 2 modes: the fit needs the third bending mode."""
+    s = continuous_beam([8.0, 8.0], 6, E, I, A, MASS, name="two")
+    b = linearise(s, None, Damping(ratio=0.02), n_modes=2)
+    assert len(b.frequencies_hz) == 2
+    full = linearise(s, None, n_modes=12)  # its lowest mode (24.7 Hz) is axial
+    alpha, beta = b.rayleigh
+    w = 2 * np.pi * full.frequencies_hz
+    fitted = np.flatnonzero(np.isclose(alpha / (2 * w) + beta * w / 2, 0.02, rtol=1e-9))
+    # the first bending mode and the third, the cutoff (max(30, 1.5 f0, f3) = f3 here)
+    assert fitted.tolist() == [1, 5] and full.frequencies_hz[5] > 1.5 * full.frequencies_hz[1]
