@@ -82,6 +82,11 @@ def test_a_mode_moves_the_deck_when_its_deck_share_reaches_the_threshold():
     np.testing.assert_array_equal(mask, [True, False, False, True, False, False])
     assert mask.dtype == bool
     np.testing.assert_array_equal(damping.vertical_mask(shapes, np.array([2])), [True, True, False, True, False, True])
+    # the share is of each mode's own largest displacement, whatever the scale of the shape
+    for scale in (0.01, 0.5, 30.0):
+        np.testing.assert_array_equal(damping.vertical_mask(scale * shapes, np.array([0, 1])), mask)
+    scaled = shapes * np.array([1.0, 1.0, 1.0, 40.0, 1.0, 0.25])  # the share exactly, in other units
+    np.testing.assert_array_equal(damping.vertical_mask(scaled, np.array([0, 1])), mask)
 
 
 @pytest.mark.parametrize("freqs, fc", [
@@ -104,7 +109,7 @@ def test_a_damping_ratio_from_0_to_1_is_kept(ratio):
     assert type(damping.check_ratio(np.float32(ratio))) is float
 
 
-@pytest.mark.parametrize("bad", [1.0, -0.01, float("nan"), float("inf"), True])
+@pytest.mark.parametrize("bad", [1.0, -0.01, float("nan"), float("inf"), True, False])
 def test_a_damping_ratio_outside_0_to_1_is_refused_by_name(bad):
     assert message(damping.check_ratio, bad) == f"ratio = {bad!r}: expected a damping ratio from 0 to 1 (0.01 is 1 %)"
 
