@@ -181,7 +181,7 @@ def test_lm71_on_a_triangle_puts_an_axle_on_its_peak_and_the_load_outside_the_zo
     assert e.value == pytest.approx(best, rel=1e-6)
     assert e.position_m == pytest.approx(a + 0.8, abs=1e-9)  # the second axle on the peak
     e2 = lm71.lm71_effect(x, -il, alpha=1.33)  # the other sense, scaled: the same placement
-    assert e2.value == pytest.approx(-1.33 * best, rel=1e-6) and e2.alpha == 1.33
+    assert e2.value == pytest.approx(-1.33 * best, rel=1e-6) and e2.alpha == 1.33 and e2.model == "LM71"
     assert e2.position_m == e.position_m
     assert e.as_dict() == {"model": "LM71", "value": e.value, "position_m": e.position_m, "alpha": 1.0}
 
@@ -207,6 +207,7 @@ def test_sw_loads_two_lengths_a_gap_apart_where_they_do_most():
     assert 0.0 <= e2.position_m <= 60.0 - 57.0 + 1e-9
     e0 = lm71.sw_effect(x, -il, lm71.SW0, alpha=1.33)
     assert e0.value == pytest.approx(-1.33 * 2 * 133e3 * 15.0, rel=1e-12) and e0.alpha == 1.33
+    assert e0.model == "SW/0" and 0.0 <= e0.position_m <= 60.0 - 35.3 + 1e-9  # the whole model on the line
     # a line of one loaded length's width: SW/0's best is one part on it, the other off
     x = np.linspace(0.0, 15.0, 1501)
     one = lm71.sw_effect(x, np.ones_like(x), lm71.SW0)
@@ -251,3 +252,95 @@ def test_the_governing_effect_is_the_largest_in_magnitude_with_its_sign():
     assert lm71.check_alpha(0.75) == 0.75 and lm71.check_alpha(1.46) == 1.46
     assert message(lm71.check_alpha, 1.47) == (
         "alpha = 1.47: expected a classification factor from 0.75 to 1.46 (EN 1991-2 6.3.2(3))")
+
+
+def test_the_positive_part_of_a_line_adds_its_zero_crossings():
+    """y = 2, -2, 1, 1 at x = 0, 2, 3, 7: it crosses zero at 1 and at 2 + 2/3."""
+    x, y = np.array([0.0, 2.0, 3.0, 7.0]), np.array([2.0, -2.0, 1.0, 1.0])
+    xp, yp = lm71._positive_part(x, y)
+    np.testing.assert_allclose(xp, [0.0, 1.0, 2.0, 2.0 + 2.0 / 3.0, 3.0, 7.0], rtol=1e-15)
+    np.testing.assert_array_equal(yp, [2.0, 0.0, 0.0, 0.0, 1.0, 1.0])
+    np.testing.assert_allclose(lm71._cumulative(xp, yp)[-1], 1.0 + 1.0 / 6.0 + 4.0, rtol=1e-15)
+
+
+def _brute_lm71(x, y, centres):
+    """LM71's effect at each centre, by an integration of its own on a 1 mm grid."""
+    fine = np.arange(x[0] - 10.0, x[-1] + 10.0, 1e-3)
+    pos = np.maximum(np.interp(fine, x, y, left=0.0, right=0.0), 0.0)
+    F = np.concatenate([[0.0], np.cumsum(0.5 * (pos[1:] + pos[:-1]) * 1e-3)])
+    axles = np.interp(centres[:, None] + np.array([-2.4, -0.8, 0.8, 2.4]), x, y, left=0.0, right=0.0).sum(axis=1)
+    inside = np.interp(centres + 3.2, fine, F) - np.interp(centres - 3.2, fine, F)
+    return 250e3 * axles + 80e3 * (F[-1] - inside)
+
+
+def _brute_sw(x, y, model, starts):
+    fine = np.arange(x[0] - 60.0, x[-1] + 60.0, 1e-3)
+    F = np.concatenate([[0.0], np.cumsum(0.5 * np.diff(fine) * (np.interp(fine, x, y, left=0.0, right=0.0)[1:]
+                                                                   + np.interp(fine, x, y, left=0.0, right=0.0)[:-1]))])
+
+    def load(lo):
+        return np.interp(lo + model.a, fine, F) - np.interp(lo, fine, F)
+
+    return model.q * (load(starts) + load(starts + model.a + model.c))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_worst_placements_are_those_of_a_scan_of_every_position(seed):
+    """Lines of random sign, given on a 1 cm grid as the module asks (ending away from zero, as a
+    cantilever's do): the governing effects are the largest of a scan of placements every 5 mm,
+    integrated independently."""
+    rng = np.random.default_rng(seed)
+    knots = np.sort(np.concatenate([[0.0, 30.0], rng.uniform(0.0, 30.0, 7)]))
+    x = np.linspace(0.0, 30.0, 3001)
+    y = np.interp(x, knots, rng.standard_normal(len(knots)))
+    centres = np.arange(-10.0, 40.0, 5e-3)
+    for sign in (1.0, -1.0):
+        brute = _brute_lm71(x, sign * y, centres).max()
+        got = lm71._lm71_sense(x, sign * y, lm71.LM71)[0]
+        assert got == pytest.approx(brute, rel=2e-4, abs=1e-3 * abs(brute))
+    for model in (lm71.SW0, lm71.SW2):
+        starts = np.arange(-70.0, 40.0, 5e-3)
+        brute = _brute_sw(x, y, model, starts).max()
+        got = lm71._sw_sense(x, y, model)[0]
+        assert got == pytest.approx(brute, rel=2e-4, abs=1e-3 * abs(brute))
+
+
+# -- HSLM trains as the FMUs run them ------------------------------------------------------------
+
+def test_an_hslm_train_runs_as_point_vehicles_at_its_axles():
+    from trainbridge.models.eurocode import hslm
+    from trainbridge.models.vehicles.trains import train_from_vehicles
+
+    for model in ("moving_force", "moving_mass"):
+        v = hslm.hslm_vehicle("hslm_a3", model)
+        if model == "moving_mass":  # P / g with g = 9.81 m/s^2 by default
+            np.testing.assert_allclose(v.m_w, 180e3 / 9.81, rtol=1e-15)
+        t = train_from_vehicles([v])
+        assert hslm.is_point_train(t)
+        points = hslm.point_train(t)
+        assert points.n_vehicles == v.n_axles
+        assert [p.name for p in points.vehicles[:2]] == ["HSLM-A3 axle 1", "HSLM-A3 axle 2"]
+        assert points.vehicles[-1].name == f"HSLM-A3 axle {v.n_axles}"
+        assert all(p.model == model and p.n_axles == 1 for p in points.vehicles)
+        np.testing.assert_allclose(points.axle_offsets, t.axle_offsets, rtol=0, atol=1e-12)
+        np.testing.assert_allclose([p.static_loads[0] for p in points.vehicles], 180e3, rtol=1e-12)
+        np.testing.assert_allclose([p.m_w[0] for p in points.vehicles], v.m_w, rtol=1e-15)
+    heavy = hslm.point_train(train_from_vehicles([hslm.hslm_vehicle("hslm_a3", "moving_mass", g=10.0)]), g=10.0)
+    np.testing.assert_allclose(heavy.vehicles[0].static_loads, 180e3, rtol=1e-12)
+
+
+def test_a_point_train_is_one_vehicle_of_several_point_axles():
+    from trainbridge.models.eurocode import hslm
+    from trainbridge.models.vehicles.external import axle_vehicle
+    from trainbridge.models.vehicles.simple import moving_force, sprung_mass
+    from trainbridge.models.vehicles.trains import train_from_vehicles
+
+    two = axle_vehicle("two", "moving_force", [0.0, 3.0], [1e5, 1e5])
+    assert hslm.is_point_train(train_from_vehicles([two]))
+    assert not hslm.is_point_train(train_from_vehicles([two, two]))  # two vehicles
+    assert not hslm.is_point_train(train_from_vehicles([moving_force(1e5)]))  # one axle
+    assert not hslm.is_point_train(train_from_vehicles([axle_vehicle("e", "fmu", [0.0, 3.0], [1e5, 1e5])]))
+    assert not hslm.is_point_train(train_from_vehicles([sprung_mass(1e3, 1e2, 1e6)]))
+    with pytest.raises(ValueError) as err:
+        hslm.point_train(train_from_vehicles([moving_force(1e5)]))
+    assert str(err.value) == "point_train: expected one vehicle of point axles (moving forces or moving masses)"
