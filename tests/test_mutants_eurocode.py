@@ -265,18 +265,18 @@ def test_the_positive_part_of_a_line_adds_its_zero_crossings():
 
 def _brute_lm71(x, y, centres):
     """LM71's effect at each centre, by an integration of its own on a 1 mm grid."""
-    fine = np.arange(x[0] - 10.0, x[-1] + 10.0, 1e-3)
-    pos = np.maximum(np.interp(fine, x, y, left=0.0, right=0.0), 0.0)
-    F = np.concatenate([[0.0], np.cumsum(0.5 * (pos[1:] + pos[:-1]) * 1e-3)])
+    fine = np.linspace(x[0], x[-1], round((x[-1] - x[0]) / 1e-3) + 1)  # F is constant off the line
+    pos = np.maximum(np.interp(fine, x, y), 0.0)
+    F = np.concatenate([[0.0], np.cumsum(0.5 * (pos[1:] + pos[:-1]) * np.diff(fine))])
     axles = np.interp(centres[:, None] + np.array([-2.4, -0.8, 0.8, 2.4]), x, y, left=0.0, right=0.0).sum(axis=1)
     inside = np.interp(centres + 3.2, fine, F) - np.interp(centres - 3.2, fine, F)
     return 250e3 * axles + 80e3 * (F[-1] - inside)
 
 
 def _brute_sw(x, y, model, starts):
-    fine = np.arange(x[0] - 60.0, x[-1] + 60.0, 1e-3)
-    F = np.concatenate([[0.0], np.cumsum(0.5 * np.diff(fine) * (np.interp(fine, x, y, left=0.0, right=0.0)[1:]
-                                                                   + np.interp(fine, x, y, left=0.0, right=0.0)[:-1]))])
+    fine = np.linspace(x[0], x[-1], round((x[-1] - x[0]) / 1e-3) + 1)
+    on = np.interp(fine, x, y)
+    F = np.concatenate([[0.0], np.cumsum(0.5 * np.diff(fine) * (on[1:] + on[:-1]))])
 
     def load(lo):
         return np.interp(lo + model.a, fine, F) - np.interp(lo, fine, F)
