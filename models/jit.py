@@ -193,6 +193,7 @@ class Bound:
         if overloads is None:
             return None
         try:
-            return getattr(overloads.get(tuple(self.fn.typeof_pyval(a) for a in args)), "entry_point", None)
+            compiled = overloads.get(tuple(self.fn.typeof_pyval(a) for a in args))
         except Exception:  # another numba layout: keep dispatching
             return None
+        return getattr(compiled, "entry_point", None)

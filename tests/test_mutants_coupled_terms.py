@@ -119,6 +119,10 @@ def test_the_block_holds_the_bridges_interpolation_under_each_wheel(bridge, dens
     np.testing.assert_array_equal(blk.r2, r2)
     np.testing.assert_allclose(blk.load, _irregularity_load(st, SPEED, r, r1, r2), rtol=1e-14)
     assert blk.lo.shape == blk.width.shape == (3,) and blk.dd.shape == (3, na, 4) and blk.S.shape == (3, 3, na, 4)
+    assert blk.lo.dtype == blk.width.dtype == blk.dd.dtype == np.int64  # indices, as the steps read them
+    if dense:  # the numpy step's form is the default
+        default = step_block(bridge, op, st, SPEED, x, Bumps())
+        assert default.W is not None and np.array_equal(default.W, blk.W)
 
 
 @pytest.mark.skipif(not jit.available(), reason="numba is not installed")
