@@ -199,3 +199,122 @@ def test_wilson_is_refused_for_unilateral_contact_and_bad_kernels_by_name(bridge
     with pytest.raises(ValueError) as err:
         BridgeStepper(op, Waves(), "fast")
     assert str(err.value).startswith("kernel 'fast': expected one of ")
+
+
+def wilson(b, state, p, theta=1.4):
+    """One step of Wilson's theta method for a load ``p`` at ``t + theta h`` (dense, textbook form):
+    the end state, and the state at ``t + theta h``."""
+    M, C, K = (X.toarray() for X in (b.M, b.C, b.K))
+    d, v, a = state
+    tau = theta * H
+    Keff = K + 6.0 / tau ** 2 * M + 3.0 / tau * C
+    rhs = p + M @ (6.0 / tau ** 2 * d + 6.0 / tau * v + 2.0 * a) + C @ (3.0 / tau * d + 2.0 * v + 0.5 * tau * a)
+    d_tau = np.linalg.solve(Keff, rhs)
+    a_tau = 6.0 / tau ** 2 * (d_tau - d) - 6.0 / tau * v - 2.0 * a
+    v_tau = 3.0 / tau * (d_tau - d) - 2.0 * v - 0.5 * tau * a
+    a1 = a + (a_tau - a) / theta
+    v1 = v + 0.5 * H * (a + a1)
+    d1 = d + H * v + H * H / 6.0 * (a1 + 2.0 * a)
+    return (d1, v1, a1), (d_tau, v_tau, a_tau)
+
+
+def test_a_wilson_step_is_the_textbook_step_and_runs_in_numpy(bridge, caplog):
+    import logging
+
+    op = make_operator(bridge, H, "wilson", Reduction())
+    with caplog.at_level(logging.DEBUG, logger="trainbridge.models.solvers.partitioned"):
+        stepper = BridgeStepper(op, Waves(), "compiled")  # compiled asked: Wilson is not compiled
+    assert not stepper.compiled
+    assert "partitioned bridge step: numpy (the compiled step needs numba, Newmark and a band factor)" in [
+        r.getMessage() for r in caplog.records]
+    state = start(bridge, 11)
+    hist = stepper.history(state)
+    new, kin = stepper.step(state, hist, X, 30.0, FORCES)
+    end, at_tau = wilson(bridge, state, wheel_load(bridge, X, FORCES))
+    for got, ref, what in zip(new, end, ("d", "v", "a")):
+        _close(got, ref, what)
+    for got, ref, what in zip(kin, rail(bridge, X, 30.0, at_tau), ("z", "zd", "zdd")):
+        _close(got, ref, what)  # the rail's motion at the evaluation point, t + theta h
+    for got, ref in zip(stepper.finish(state, hist, X, FORCES), end):
+        _close(got, ref, "finish")
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_a_modal_step_moves_the_rail_with_the_deck_of_its_modes(bridge, kernel):
+    """States are modal: the rail follows eqs. (17)-(19) on the deck ``Phi q`` of the state the
+    step returns, and the contact forces of the wheelsets' mass follow it as on the full model."""
+    op = make_operator(bridge, H, "newmark", Reduction("modal", cutoff_hz=60.0, static_correction=False))
+    assert op.modal
+    stepper = BridgeStepper(op, Waves(), kernel)
+    rng = np.random.default_rng(13)
+    state = tuple(s * rng.standard_normal(op.n) for s in (1e-4, 1e-3, 1e-2))
+    hist = stepper.history(state)
+    new, kin = stepper.step(state, hist, X, 30.0, FORCES)
+    physical = tuple(op.basis.shapes @ q for q in new)
+    for got, ref, what in zip(kin, rail(bridge, X, 30.0, physical), ("z", "zd", "zdd")):
+        _close(got, ref, what)
+    m_w = np.array([1800.0, 1800.0, 0.0, 2200.0, 2200.0, 900.0])
+    new_w, kin_w, F_c = stepper.step_with_wheels(state, hist, X, 30.0, FORCES, m_w)
+    _close(F_c, FORCES + m_w * kin_w[2], "F_c = F + m_w z''")
+    for got, ref, what in zip(kin_w, rail(bridge, X, 30.0, tuple(op.basis.shapes @ q for q in new_w)), "zvA"):
+        _close(got, ref, what)
+
+
+def test_the_unsettled_active_set_is_reported_with_the_wheels_positions(bridge, caplog, monkeypatch):
+    import logging
+
+    from trainbridge.models.contact.partitioned import MAX_ACTIVE_SET_PASSES
+    from trainbridge.models.solvers import partitioned
+
+    op = make_operator(bridge, H, "newmark", Reduction())
+    stepper = BridgeStepper(op, Waves(), "numpy")
+    state = start(bridge, 7, (1e-6, 1e-5, 1e-4))
+    hist = stepper.history(state)
+    m_w = np.full(len(X), 2000.0)
+    wheels = resting_wheels(*rail(bridge, X, 25.0, state))
+    settled = partitioned.settle
+    seen = []
+
+    def unsettled(maps, F, airborne, m, x):  # the same set, said not to have settled
+        seen.append(x)
+        out = settled(maps, F, airborne, m, x)
+        return out[0], out[1], out[2], True
+
+    monkeypatch.setattr(partitioned, "settle", unsettled)
+    with caplog.at_level(logging.WARNING, logger="trainbridge.models.solvers.partitioned"):
+        stepper.step_unilateral(state, hist, X, 25.0, FORCES, m_w, wheels)
+    np.testing.assert_array_equal(seen[0], X)
+    assert [r.getMessage() for r in caplog.records] == [
+        f"bridge step with the wheels at x = {np.array2string(X, precision=4)} m: the wheels in the air did not "
+        f"settle within {MAX_ACTIVE_SET_PASSES} solves; the last one is kept"]
+    assert "22.7" in caplog.records[0].getMessage()
+
+
+def test_forces_given_as_whole_numbers_and_wheel_counts_that_change(bridge):
+    op = make_operator(bridge, H, "newmark", Reduction())
+    stepper = BridgeStepper(op, Waves(), "numpy")
+    state = start(bridge, 5)
+    hist = stepper.history(state)
+    _, _, F0 = stepper.step_with_wheels(state, hist, X, 28.0, np.array([80000, 90000, 70000, 110000, 60000, 50000]),
+                                      np.zeros(6, dtype=int))
+    assert F0.dtype == float and F0.tolist() == [8e4, 9e4, 7e4, 1.1e5, 6e4, 5e4]
+    m_w = np.array([1800.0, 1800.0, 0.0, 2200.0, 2200.0, 900.0])
+    for idx in ([0, 1, 2, 3, 4, 5], [1, 3, 4], [0, 1, 2, 3, 4, 5]):  # another number of wheels, then back
+        _, kin, F_c = stepper.step_with_wheels(state, hist, X[idx], 28.0, FORCES[idx], m_w[idx])
+        _close(F_c, FORCES[idx] + m_w[idx] * kin[2], f"F_c of {len(idx)} wheels")
+
+
+def test_a_singular_wheelset_system_is_named_for_the_wheelset_masses(bridge, monkeypatch):
+    """``I + m_w H`` singular: the error names the wheelsets' masses (small_inverse's message
+    itself is tested with the contact rules)."""
+    from trainbridge.models.contact import partitioned as contact
+    from trainbridge.models.solvers import partitioned
+
+    op = make_operator(bridge, H, "newmark", Reduction())
+    stepper = BridgeStepper(op, Waves(), "numpy")
+    state = start(bridge, 5)
+    hist = stepper.history(state)
+    monkeypatch.setattr(partitioned, "small_inverse", lambda S, what: contact.small_inverse(0.0 * S, what))
+    with pytest.raises(np.linalg.LinAlgError) as err:
+        stepper.wheel_map(hist, X, 25.0, np.full(len(X), 1000.0))
+    assert str(err.value) == "singular contact system of the wheelset masses"
