@@ -131,10 +131,10 @@ def test_wheelsets_on_the_bridge_add_their_inertia_on_the_rail_to_the_contact_fo
     F2 = 0.5 * FORCES[::-1]
     z2, _, zdd2, Fc2 = np.split(A @ F2 + b, 4)
     _close(Fc2, F2 + m_w * zdd2, "the map's F_c")
-    new2, kin2 = stepper.step(state, hist, X, speeds, Fc2)
+    _, kin2 = stepper.step(state, hist, X, speeds, Fc2)
     _close(kin2[0], z2, "the map's z")
     # massless wheelsets: the contact force is the wheelset force
-    new0, kin0, F0 = stepper.step_with_wheels(state, hist, X, speeds, FORCES, np.zeros(len(X)))
+    new0, _, F0 = stepper.step_with_wheels(state, hist, X, speeds, FORCES, np.zeros(len(X)))
     assert F0.dtype == float and np.array_equal(F0, FORCES)
     _close(new0[0], newmark(bridge, state, wheel_load(bridge, X, FORCES))[0], "massless")
 
@@ -169,7 +169,7 @@ def test_a_wheel_pulled_up_leaves_the_rail_and_flies_on_its_own_newmark_step(bri
     F[1] = -3e5  # pulled up hard
     hist = stepper.history(state)
     wheels = resting_wheels(*rail(bridge, X, 25.0, state))
-    new, kin, F_c, after = stepper.step_unilateral(state, hist, X, 25.0, F, m_w, wheels)
+    new, _, F_c, after = stepper.step_unilateral(state, hist, X, 25.0, F, m_w, wheels)
     assert after[0].tolist() == [False, True, False, False, False, False]
     assert F_c[1] == 0.0 and np.all(F_c[[0, 2, 3, 4]] > 0)
     # the flying wheel: Newmark on m z'' = -F from its resting state
@@ -285,8 +285,8 @@ def test_the_unsettled_active_set_is_reported_with_the_wheels_positions(bridge, 
         stepper.step_unilateral(state, hist, X, 25.0, FORCES, m_w, wheels)
     np.testing.assert_array_equal(seen[0], X)
     assert [r.getMessage() for r in caplog.records] == [
-        f"bridge step with the wheels at x = {np.array2string(X, precision=4)} m: the wheels in the air did not "
-        f"settle within {MAX_ACTIVE_SET_PASSES} solves; the last one is kept"]
+        (f"bridge step with the wheels at x = {np.array2string(X, precision=4)} m: the wheels in the air did not "
+         f"settle within {MAX_ACTIVE_SET_PASSES} solves; the last one is kept")]
     assert "22.7" in caplog.records[0].getMessage()
 
 
