@@ -71,7 +71,7 @@ def test_the_package_locator_keys_the_cache_by_content_and_folder(monkeypatch, t
     from trainbridge.models.solvers import partitioned_kernels
 
     impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")
-    assert len(_ours(impl)) == 1 and impl._locator_classes[0] is _ours(impl)[0]  # at import
+    assert len(_ours(impl)) == 1  # at import (other copies of the package, an FMU's, add their own)
     saved = list(impl._locator_classes)
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     try:
@@ -79,8 +79,7 @@ def test_the_package_locator_keys_the_cache_by_content_and_folder(monkeypatch, t
         jit_module._register_cache_locator()
         jit_module._register_cache_locator()  # a second time: still one
         assert len(_ours(impl)) == 1 and impl._locator_classes[0] is _ours(impl)[0]
-        assert impl._locator_classes[1:] == [c for c in saved if c not in _ours(impl) and getattr(
-            c, "root", None) != jit_module.PACKAGE_ROOT]
+        assert impl._locator_classes[1:] == [c for c in saved if getattr(c, "root", None) != jit_module.PACKAGE_ROOT]
         locator = _ours(impl)[0]
         py = partitioned_kernels.history.py_func
         found = locator.from_function(py, py.__code__.co_filename)
