@@ -77,9 +77,7 @@ def code_rayleigh(bending_hz: np.ndarray, ratio: float) -> tuple[tuple[float, fl
     f = np.sort(np.asarray(bending_hz, dtype=float))
     if not len(f):
         raise ValueError("the bridge has no mode that moves the deck vertically: no damping to fit")
-    fc = eurocode_cutoff_hz(f)
-    if fc <= f[0] * (1 + 1e-9):  # one mode below the cutoff: mass-proportional damping fits it alone
-        return (2.0 * zeta * 2.0 * np.pi * f[0], 0.0), fc
+    fc = eurocode_cutoff_hz(f)  # at least 1.5 f0: always a second point to fit at
     return rayleigh_from_modes(f[0], fc, zeta, zeta), fc
 
 
