@@ -189,7 +189,24 @@ class DaskCluster:
         except Exception as exc:
             raise ScenarioError("--scheduler", address, f"a reachable Dask scheduler ({exc})") from None
 
-    capacity = None  # the scheduler queues every run itself
+    #: Tasks in flight per worker thread: one computing, one waiting on the worker, so that no
+    #: worker waits for a round trip to this process; a study's shared set-up (bridges, static
+    #: envelopes) is sent with the runs held here, not queued ahead on the scheduler.
+    PER_THREAD = 2
+
+    @property
+    def capacity(self) -> int:
+        """Tasks to keep in flight: :data:`PER_THREAD` per worker thread of the cluster (read
+        again at most once a second, as workers come and go), at least 2."""
+        now = time.monotonic()
+        if now - getattr(self, "_counted_at", -1e9) > 1.0:
+            try:
+                self._threads = sum(self.client.nthreads().values())
+            except Exception as exc:  # the scheduler went away: the waiting futures will say so
+                log.debug("study: no thread count from the scheduler (%s)", exc)
+                self._threads = getattr(self, "_threads", 1)
+            self._counted_at = now
+        return max(2, self.PER_THREAD * self._threads)
 
     def submit(self, fn, *args):
         return self.client.submit(fn, *args, pure=False)

@@ -11,21 +11,19 @@ its result.
 """
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import logging
 import os
 import sys
 import time
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from .errors import RunFailed, ScenarioError, classify, portable
-from .factory import shared_linear_bridge as _bridge_of
 from .executors import DaskCluster, LocalProcesses, StudyProgress
 from .io import atomic_write_text
 from .spec import Scenario
@@ -36,6 +34,7 @@ from .study_plan import (
     run_scenario_of,
 )
 from .study_rows import rows_of, write_csv
+from .study_setup import SetupPlan, install, prepare, static_of
 from .study_statistics import write_statistics
 
 log = logging.getLogger(__name__)
@@ -45,29 +44,7 @@ EXTREMES_ONLY = 2**62
 
 
 
-@functools.lru_cache(maxsize=64)
-def _static_of(run: Scenario, static_step: float):
-    """Linear bridge, responses, static envelope and train of a configuration (identical for every speed).
-
-    ``run`` is a run's scenario with the speed, the method and the solver of the study's base, so
-    every speed of a configuration finds them here; ``static_step`` is the load step, m.
-    """
-    from trainbridge.models.eurocode.impact import static_envelope
-
-    from .factory import make_train, monitored_responses
-
-    bridge = _bridge_of(run.bridge, run.gravity)
-    responses = monitored_responses(run, bridge)
-    train = make_train(run)
-    env = static_envelope(bridge, train, responses, ds=static_step)
-    return bridge, responses, env, train
-
-
-def _static(scenario: Scenario | Mapping[str, Any], spec: dict):
-    s = Scenario.of(scenario)
-    # the static envelope knows no rail profile: every seed of a configuration shares it
-    run = run_scenario_of(s, {**{k: v for k, v in spec.items() if k != "seed"}, "speed_kmh": 100.0})
-    return _static_of(replace(run, solver=s.solver), s.study.static_step)
+_static = static_of  # the name the tests of run_one's set-up know it by
 
 
 def run_one(scenario: Scenario | Mapping[str, Any], spec: dict, fmu_dir: str | None = None) -> dict:
@@ -79,7 +56,7 @@ def run_one(scenario: Scenario | Mapping[str, Any], spec: dict, fmu_dir: str | N
     from .run import solve
 
     scenario = Scenario.of(scenario)
-    bridge, responses, env, train = _static(scenario, spec)
+    bridge, responses, env, train = static_of(scenario, spec)  # built once in the study (.study_setup)
     t0 = time.perf_counter()
     rows = {}
     separation = False
@@ -125,15 +102,26 @@ def code_factors_of(scenario: Scenario, bridge, speed_kmh: float) -> dict:
 
 
 def run_task(task: Callable[[Scenario, dict, str | None], dict], scenario: Scenario, spec: dict,
-             fmu_dir: str | None) -> dict:
+             fmu_dir: str | None, shared: dict | None = None) -> dict:
     """Worker entry point: ``task(scenario, spec, fmu_dir)``, its failure made safe to send back.
 
-    An exception that the parent cannot unpickle breaks the whole process pool, and with it
-    every other run in flight; so a failure is sent back as itself only when it survives
-    pickling, and otherwise as a :class:`RunFailed` with its message.
+    ``shared`` is the set-up the study's main process sends with the run (:mod:`.study_setup`),
+    put in this worker's registry first. An exception that the parent cannot unpickle breaks the
+    whole process pool, and with it every other run in flight; so a failure is sent back as
+    itself only when it survives pickling, and otherwise as a :class:`RunFailed` with its message.
     """
     try:
+        if shared:
+            install(shared)
         return task(scenario, spec, fmu_dir)
+    except Exception as exc:
+        raise portable(exc) from None
+
+
+def setup_task(scenario: Scenario, spec: dict, kinds: tuple[str, ...]) -> dict:
+    """Worker entry point of a set-up task (:func:`.study_setup.prepare`), its failure made safe to send back."""
+    try:
+        return prepare(scenario, spec, kinds)
     except Exception as exc:
         raise portable(exc) from None
 
@@ -197,33 +185,57 @@ def _compute(ex, task, scenario: Scenario, todo: list[dict], store: Path, fmu_di
              failures: dict, progress: StudyProgress) -> None:
     """Run ``todo`` on ``ex``; each outcome goes to ``results`` or ``failures`` (by run id) and to disk.
 
-    At most ``ex.capacity`` runs are in flight, so a worker that dies takes only its own run
-    with it; that run is retried in a fresh worker, up to :data:`MAX_WORKER_DEATHS` deaths.
+    At most ``ex.capacity`` tasks are in flight, so a worker that dies takes only its own run
+    with it; that run is retried in a fresh worker, up to :data:`MAX_WORKER_DEATHS` deaths. The
+    set-up runs share (bridges, static envelopes) is built by set-up tasks, once in the study
+    (:class:`~.study_setup.SetupPlan`).
     """
     # longest runs (low speeds) first so that the tail of the study stays short
-    queue = deque(sorted(todo, key=lambda r: -1.0 / max(r["speed_kmh"], 1.0)))
+    queue = sorted(todo, key=lambda r: -1.0 / max(r["speed_kmh"], 1.0))
+    plan = SetupPlan(scenario)
     deaths: Counter[str] = Counter()
-    pending: dict[Any, dict] = {}
+    pending: dict[Any, tuple[dict, tuple[str, ...]]] = {}  # future -> (run, set-up kinds: () for the run itself)
     while queue or pending:
-        while queue and (ex.capacity is None or len(pending) < ex.capacity):
-            spec = queue.popleft()
-            pending[ex.submit(run_task, task, scenario, spec, fmu_dir)] = spec
+        _fill(ex, plan, queue, pending, (task, scenario, fmu_dir))
         for fut in ex.wait(pending.keys()):
-            spec = pending.pop(fut)
-            rid = spec["run_id"]
+            spec, kinds = pending.pop(fut)
             died = ex.release(fut)
+            if kinds:  # a set-up task: a failure is the runs' own to report, each as it would alone
+                plan.ended(spec, kinds, None if died or fut.exception() is not None else fut.result())
+                continue
+            rid = spec["run_id"]
             if died:
                 deaths[rid] += 1
                 if deaths[rid] < MAX_WORKER_DEATHS:
                     log.warning("run %s: %s; retrying it in a fresh process", rid, died)
-                    queue.appendleft(spec)
+                    queue.insert(0, spec)
                     continue
+            _fill(ex, plan, queue, pending, (task, scenario, fmu_dir))  # the next run first: no worker waits for the disk
+            if died:
                 failures[rid] = _failed(store, spec, f"{died} ({deaths[rid]} times, so it was not retried again)")
             elif fut.exception() is not None:
                 failures[rid] = _failed(store, spec, classify(fut.exception())[1])
             else:
                 results[rid] = _succeeded(store, spec, fut.result())
             progress.update(rid in results)
+
+
+def _fill(ex, plan: SetupPlan, queue: list[dict], pending: dict, job: tuple) -> None:
+    """Send runs of ``queue`` (in its order) to ``ex`` up to its capacity; a run whose shared set-up
+    is missing sends a set-up task for it first, and one whose set-up is being built waits."""
+    task, scenario, fmu_dir = job
+    i = 0
+    while i < len(queue) and (ex.capacity is None or len(pending) < ex.capacity):
+        what, value = plan.ticket(queue[i])
+        if what == "wait":
+            i += 1
+        elif what == "build":
+            plan.started(queue[i], value)
+            pending[ex.submit(setup_task, scenario, queue[i], value)] = (queue[i], value)
+            i += 1
+        else:
+            spec = queue.pop(i)
+            pending[ex.submit(run_task, task, scenario, spec, fmu_dir, value)] = (spec, ())
 
 
 def result_digest(res: dict) -> str:

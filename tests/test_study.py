@@ -163,18 +163,22 @@ def test_a_study_run_keeping_only_extremes_gives_the_impact_factors_of_every_ste
 
 
 def test_the_static_part_is_built_once_per_configuration_and_the_bridge_once_per_damping_case():
-    from trainbridge.orchestrator.study import _bridge_of, _static, _static_of
+    from trainbridge.orchestrator import study_setup
+    from trainbridge.orchestrator.study import _static
 
     scenario = resolve_study(SMALL)
     runs = [s for s in expand(scenario) if s["speed_kmh"] > 0]
-    _static_of.cache_clear(), _bridge_of.cache_clear()
+    for kind, registry in study_setup._REGISTRY.items():
+        registry.clear()
+        study_setup.BUILT[kind] = 0
     by_config = {}
     for spec in runs:
         by_config.setdefault((spec["damping_case"], spec["train"], spec["model"]), []).append(_static(scenario, spec))
-    assert _static_of.cache_info().misses == len(by_config)
-    assert _bridge_of.cache_info().misses == len({c[0] for c in by_config})
+    assert study_setup.BUILT[study_setup.STATIC] == len(by_config)
+    assert study_setup.BUILT[study_setup.BRIDGE] == len({c[0] for c in by_config})
     for parts in by_config.values():
-        assert all(p is parts[0] for p in parts)  # every speed of a configuration shares them
+        # every speed of a configuration shares them (the bridge, responses, envelope and train objects)
+        assert all(a is b for p in parts for a, b in zip(p, parts[0]))
 
 
 def test_a_longer_step_for_the_slow_runs_only_where_the_study_says():
