@@ -118,9 +118,12 @@ def run_task(task: Callable[[Scenario, dict, str | None], dict], scenario: Scena
         raise portable(exc) from None
 
 
-def setup_task(scenario: Scenario, spec: dict, kinds: tuple[str, ...]) -> dict:
-    """Worker entry point of a set-up task (:func:`.study_setup.prepare`), its failure made safe to send back."""
+def setup_task(scenario: Scenario, spec: dict, kinds: tuple[str, ...], shared: dict | None = None) -> dict:
+    """Worker entry point of a set-up task (:func:`.study_setup.prepare`; ``shared``: the set-up it
+    builds on, the bridge of an envelope), its failure made safe to send back."""
     try:
+        if shared:
+            install(shared)
         return prepare(scenario, spec, kinds)
     except Exception as exc:
         raise portable(exc) from None
@@ -226,16 +229,16 @@ def _fill(ex, plan: SetupPlan, queue: list[dict], pending: dict, job: tuple) -> 
     task, scenario, fmu_dir = job
     i = 0
     while i < len(queue) and (ex.capacity is None or len(pending) < ex.capacity):
-        what, value = plan.ticket(queue[i])
+        what, send, kinds = plan.ticket(queue[i])
         if what == "wait":
             i += 1
         elif what == "build":
-            plan.started(queue[i], value)
-            pending[ex.submit(setup_task, scenario, queue[i], value)] = (queue[i], value)
+            plan.started(queue[i], kinds)
+            pending[ex.submit(setup_task, scenario, queue[i], kinds, send)] = (queue[i], kinds)
             i += 1
         else:
             spec = queue.pop(i)
-            pending[ex.submit(run_task, task, scenario, spec, fmu_dir, value)] = (spec, ())
+            pending[ex.submit(run_task, task, scenario, spec, fmu_dir, send)] = (spec, ())
 
 
 def result_digest(res: dict) -> str:

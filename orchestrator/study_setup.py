@@ -132,9 +132,10 @@ class SetupPlan:
     building: dict[str, set] = field(default_factory=lambda: {BRIDGE: set(), STATIC: set()})
     unshared: dict[str, set] = field(default_factory=lambda: {BRIDGE: set(), STATIC: set()})
 
-    def ticket(self, spec: dict) -> tuple[str, Any]:
-        """What to do with run ``spec`` now: ``("run", what to send with it)``, ``("build", kinds)``
-        (send a set-up task first; the run waits) or ``("wait", None)`` (its set-up is being built)."""
+    def ticket(self, spec: dict) -> tuple[str, dict, tuple[str, ...]]:
+        """What to do with run ``spec`` now, ``(what, send, kinds)``: ``what`` is ``"run"`` (send
+        it with ``send``), ``"build"`` (first a set-up task of ``kinds``, sent with ``send``; the run
+        waits) or ``"wait"`` (a set-up task in flight is building its set-up)."""
         keys = setup_keys(self.scenario, spec)
         send, build = {}, []
         for kind in (BRIDGE, STATIC):
@@ -142,10 +143,10 @@ class SetupPlan:
             if key in self.held[kind]:
                 send[kind] = (key, self.held[kind][key])
             elif key in self.building[kind]:
-                return "wait", None
+                return "wait", {}, ()
             elif key not in self.unshared[kind]:
                 build.append(kind)
-        return ("build", tuple(build)) if build else ("run", send)
+        return ("build" if build else "run"), send, tuple(build)
 
     def started(self, spec: dict, kinds: tuple[str, ...]) -> None:
         """A set-up task of ``kinds`` for run ``spec``'s keys was sent off."""
