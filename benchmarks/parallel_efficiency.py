@@ -1,0 +1,163 @@
+"""Benchmark: the parallel efficiency of a study on two cores, local worker processes and Dask.
+
+Runs the full paper study (451 runs) and a 500-run seed study (FRA class 4, 125 seeds x 4
+speeds on the paper bridge), each with 1 and 2 local workers (``trainbridge study --workers``)
+and on a 2-worker Dask ``LocalCluster`` of this machine (``--scheduler``; single-threaded worker
+processes), every one a fresh ``trainbridge study`` process into a fresh folder, timed on the
+wall clock. Prints a table of the wall times and the efficiency ``T1 / (2 T2)`` of each
+executor, T1 being the one-local-worker time of the same study; checks that
+``impact_factors.csv`` (and ``statistics.csv``) are byte-identical across the three.
+
+Timings are figures only on a quiet machine: the script prints the load average at start and
+refuses (exit 3) when it is above the number of cores. ``--allow-load`` runs anyway, for
+development: every line then says the timings are NOT figures.
+
+Run: ``python benchmarks/parallel_efficiency.py [--studies paper,seeds] [--quick] [--seeds N] [--out DIR] [--allow-load]``
+(``--quick``: the paper study's quick grid, 154 runs, and a 100-run seed study). About 15 min
+on a quiet two-core machine (the paper study about 8, the seed study about 7); ``--quick`` about 5.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import logging
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+log = logging.getLogger("parallel_efficiency")
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "orchestrator" / "scenarios"
+#: Exit status when the machine is too busy for figures.
+BUSY = 3
+
+
+def seed_study(folder: Path, seeds: int, speeds: list[int]) -> Path:
+    """The shipped seed study with ``seeds`` seeds at ``speeds`` (km/h): ``seeds * len(speeds)`` runs."""
+    text = (SCENARIOS / "paper_seeds.toml").read_text()
+    assert "seeds = 200" in text and "speeds_kmh = [80, 115, 160]" in text, "paper_seeds.toml changed: update me"
+    text = text.replace("seeds = 200", f"seeds = {seeds}").replace("speeds_kmh = [80, 115, 160]", f"speeds_kmh = {speeds}")
+    text = text.replace('name = "paper_seeds"', f'name = "seeds_{seeds * len(speeds)}"')
+    path = folder / f"seeds_{seeds * len(speeds)}.toml"
+    path.write_text(text)
+    return path
+
+
+def studies(folder: Path, which: list[str], quick: bool, seeds: int | None) -> list[tuple[str, str, list[str]]]:
+    """(label, scenario, extra CLI arguments) of each study to time (``seeds``: per speed, when not the default)."""
+    out = []
+    if "paper" in which:
+        out.append(("paper (quick, 154 runs)" if quick else "paper (451 runs)", "paper", ["--quick"] if quick else []))
+    if "seeds" in which:
+        n = seeds or (25 if quick else 125)
+        out.append((f"seeds ({4 * n} runs)", str(seed_study(folder, n, [80, 115, 140, 160])), []))
+    return out
+
+
+def load_average() -> float:
+    return os.getloadavg()[0]
+
+
+def timed(scenario: str, extra: list[str], out: Path, executor: list[str]) -> float:
+    """Wall time of one ``trainbridge study`` process, s (its output is kept in ``out``.log)."""
+    cmd = [sys.executable, "-m", "trainbridge.orchestrator.cli", "study", scenario, "--out", str(out), *extra, *executor]
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    t0 = time.perf_counter()
+    with open(f"{out}.log", "w") as logfile:
+        r = subprocess.run(cmd, stdout=logfile, stderr=subprocess.STDOUT, env=env)
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} exited with {r.returncode}: see {out}.log")
+    return wall
+
+
+def digest(folder: Path) -> str:
+    """SHA-256 of the study's tables (impact_factors.csv, and statistics.csv where written)."""
+    h = hashlib.sha256()
+    for name in ("impact_factors.csv", "statistics.csv"):
+        if (folder / name).exists():
+            h.update((folder / name).read_bytes())
+    return h.hexdigest()
+
+
+def dask_cluster():
+    """A LocalCluster of two single-threaded worker processes (one BLAS thread each)."""
+    from dask.distributed import LocalCluster
+
+    return LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+
+
+def measure(label: str, scenario: str, extra: list[str], work: Path, note: str) -> list[str]:
+    """The three timings of one study and their table lines (a fresh Dask cluster for it: its
+    workers start cold, as the local ones do)."""
+    rows, t, digests = [], {}, {}
+    for name, workers in (("local", 1), ("local", 2), ("dask LocalCluster", 2)):
+        out = work / f"{label.split()[0]}_{name.split()[0]}_{workers}"
+        before = load_average()
+        if name == "local":
+            wall = timed(scenario, extra, out, ["--workers", str(workers)])
+        else:
+            cluster = dask_cluster()
+            try:
+                before = load_average()
+                wall = timed(scenario, extra, out, ["--scheduler", cluster.scheduler_address])
+            finally:
+                cluster.close()
+        t[(name, workers)] = wall
+        digests[(name, workers)] = digest(out)
+        eff = "" if workers == 1 else f"{100 * t[('local', 1)] / (2 * wall):5.1f} %"
+        rows.append(f"{label:24s} {name:18s} {workers:7d} {wall:9.1f} {eff:>10s}   load {before:4.2f}{note}")
+        print(rows[-1], flush=True)
+    same = len(set(digests.values())) == 1
+    rows.append(f"{label:24s} tables identical across the three: {'yes' if same else 'NO'}")
+    print(rows[-1], flush=True)
+    if not same:
+        raise SystemExit(f"{label}: the tables differ between executors: {digests}")
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--studies", default="paper,seeds", help="comma-separated: paper, seeds")
+    p.add_argument("--quick", action="store_true", help="smaller grids (154 and 100 runs)")
+    p.add_argument("--seeds", type=int, help="seeds per speed of the seed study (default 125; 25 with --quick)")
+    p.add_argument("--out", type=Path, help="folder for the studies (default: a temporary one)")
+    p.add_argument("--allow-load", action="store_true",
+                   help="run on a busy machine (development only: the timings are then not figures)")
+    a = p.parse_args(argv)
+    cores = os.cpu_count() or 1
+    load = load_average()
+    print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({cores} cores)", flush=True)
+    note = ""
+    if load > cores:
+        if not a.allow_load:
+            print(f"refused: a load of {load:.2f} above {cores} cores makes the timings meaningless; "
+                  "run on a quiet machine (or --allow-load for development, not for figures)", file=sys.stderr)
+            return BUSY
+        note = "   [NOT A FIGURE: busy machine]"
+        print(f"DEVELOPMENT RUN at load {load:.2f} > {cores} cores: the timings below are NOT figures", flush=True)
+    which = [s.strip() for s in a.studies.split(",") if s.strip()]
+    if not which or set(which) - {"paper", "seeds"}:
+        print(f"--studies: expected a comma-separated list of paper, seeds; got {a.studies!r}", file=sys.stderr)
+        return 2
+    if a.seeds is not None and a.seeds < 1:
+        print(f"--seeds: expected a positive integer; got {a.seeds}", file=sys.stderr)
+        return 2
+    work = a.out or Path(tempfile.mkdtemp(prefix="parallel_efficiency_"))
+    work.mkdir(parents=True, exist_ok=True)
+    os.environ.update(OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")  # the Dask workers'
+    t_start = time.perf_counter()
+    print(f"{'study':24s} {'executor':18s} {'workers':>7s} {'wall_s':>9s} {'efficiency':>10s}", flush=True)
+    for label, scenario, extra in studies(work, which, a.quick, a.seeds):
+        measure(label, scenario, extra, work, note)
+    print(f"efficiency = T1 / (2 T2), T1 the one-local-worker time of the same study; "
+          f"benchmark wall time {time.perf_counter() - t_start:.0f} s; folders in {work}", flush=True)
+    print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}{note}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
