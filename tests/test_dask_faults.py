@@ -4,16 +4,19 @@ the study records it as failed (with any run that worker held), and a resumed st
 those runs alone."""
 from __future__ import annotations
 
+import csv
 import json
 import os
 import signal
 import threading
 import time
+from collections import Counter
 from pathlib import Path
 
 import pytest
 
 from trainbridge.orchestrator.study import execute, expand, resolve_study, run_one
+from trainbridge.orchestrator.study_rows import rows_of, write_csv
 
 distributed = pytest.importorskip("dask.distributed")
 dask = pytest.importorskip("dask")
@@ -95,6 +98,13 @@ def test_a_killed_worker_costs_its_run_one_more_start_and_every_run_is_stored_on
     assert [r["run_id"] for r in results] == ids  # every run, once, in run order
     stored = sorted(p.name for p in (tmp_path / "out" / "runs").iterdir())
     assert stored == sorted(f"{i}.json" for i in ids)
+    # and impact_factors.csv holds every run once: each run id with one row per response, no more
+    rows = rows_of(results)
+    write_csv(rows, tmp_path / "out" / "impact_factors.csv")
+    with open(tmp_path / "out" / "impact_factors.csv", newline="") as f:
+        per_run = Counter(r["run_id"] for r in csv.DictReader(f))
+    assert set(per_run) == set(ids)
+    assert all(per_run[r["run_id"]] == len(r["results"]) for r in results)
     # the killed run started again in another process, and its result is the run's own
     pids = started(starts, victim["run_id"])
     assert victim["pid"] in pids and len(pids) >= 2
