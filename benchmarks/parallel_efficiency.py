@@ -5,7 +5,9 @@ speeds on the paper bridge), each with 1 and 2 local workers (``trainbridge stud
 and on a 2-worker Dask ``LocalCluster`` of this machine (``--scheduler``; single-threaded worker
 processes), every one a fresh ``trainbridge study`` process into a fresh folder, timed on the
 wall clock. Prints a table of the wall times and the efficiency ``T1 / (2 T2)`` of each
-executor, T1 being the one-local-worker time of the same study; checks that
+executor, T1 being the one-local-worker time of the same study, for the whole command and for
+its runs alone (the report's "Wall time": the tables and figures after the runs are serial,
+about 4 s of the paper study); checks that
 ``impact_factors.csv`` (and ``statistics.csv``) are byte-identical across the three.
 
 Timings are figures only on a quiet machine: the script prints the load average at start and
@@ -22,6 +24,7 @@ import argparse
 import hashlib
 import logging
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -74,6 +77,13 @@ def timed(scenario: str, extra: list[str], out: Path, executor: list[str]) -> fl
     return wall
 
 
+def runs_phase(folder: Path) -> float:
+    """The study's own time for its runs, s: the report's "Wall time" (the runs, without the start-up
+    of the command and without writing the tables, figures and report)."""
+    m = re.search(r"Wall time:</b> ([0-9.]+) s", (folder / "report.html").read_text(encoding="utf-8"))
+    return float(m.group(1)) if m else float("nan")
+
+
 def digest(folder: Path) -> str:
     """SHA-256 of the study's tables (impact_factors.csv, and statistics.csv where written)."""
     h = hashlib.sha256()
@@ -106,10 +116,13 @@ def measure(label: str, scenario: str, extra: list[str], work: Path, note: str) 
                 wall = timed(scenario, extra, out, ["--scheduler", cluster.scheduler_address])
             finally:
                 cluster.close()
-        t[(name, workers)] = wall
+        t[(name, workers)] = wall, runs_phase(out)
         digests[(name, workers)] = digest(out)
-        eff = "" if workers == 1 else f"{100 * t[('local', 1)] / (2 * wall):5.1f} %"
-        rows.append(f"{label:24s} {name:18s} {workers:7d} {wall:9.1f} {eff:>10s}   load {before:4.2f}{note}")
+        (t1, r1), r2 = t[("local", 1)], t[(name, workers)][1]
+        eff = "" if workers == 1 else f"{100 * t1 / (2 * wall):5.1f} %"
+        eff_runs = "" if workers == 1 else f"{100 * r1 / (2 * r2):5.1f} %"
+        rows.append(f"{label:24s} {name:18s} {workers:7d} {wall:9.1f} {eff:>10s} {r2:9.1f} {eff_runs:>10s}   "
+                    f"load {before:4.2f}{note}")
         print(rows[-1], flush=True)
     same = len(set(digests.values())) == 1
     rows.append(f"{label:24s} tables identical across the three: {'yes' if same else 'NO'}")
@@ -150,9 +163,12 @@ def main(argv: list[str] | None = None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     os.environ.update(OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")  # the Dask workers'
     t_start = time.perf_counter()
-    print(f"{'study':24s} {'executor':18s} {'workers':>7s} {'wall_s':>9s} {'efficiency':>10s}", flush=True)
+    print(f"{'study':24s} {'executor':18s} {'workers':>7s} {'wall_s':>9s} {'efficiency':>10s} {'runs_s':>9s} "
+          f"{'(runs)':>10s}", flush=True)
     for label, scenario, extra in studies(work, which, a.quick, a.seeds):
         measure(label, scenario, extra, work, note)
+    print("wall_s: the whole `trainbridge study` command; runs_s: its runs alone (the report's wall time, "
+          "without start-up, tables and figures, which are serial)", flush=True)
     print(f"efficiency = T1 / (2 T2), T1 the one-local-worker time of the same study; "
           f"benchmark wall time {time.perf_counter() - t_start:.0f} s; folders in {work}", flush=True)
     print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}{note}", flush=True)
