@@ -21,7 +21,7 @@ from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from .factory import shared_linear_bridge
+from .factory import linear_bridge
 from .spec import Scenario
 from .study_plan import run_scenario_of
 
@@ -34,16 +34,24 @@ KEPT = {BRIDGE: 8, STATIC: 64}
 
 
 def setup_keys(scenario: Scenario, spec: dict) -> dict[str, Any]:
-    """The keys of what run ``spec`` shares with other runs: ``{BRIDGE: (bridge, g), STATIC: scenario}``.
+    """The keys of what run ``spec`` shares with other runs, ``{BRIDGE: ..., STATIC: ...}``.
 
-    The static key is the run's scenario at a fixed speed with the study's own solver and no
-    seed: the static envelope knows no rail profile, no time step and no contact law, so every
-    speed, seed, method and contact law of a configuration shares it.
+    The bridge's is its ``[bridge]``, gravity and the contents of the bridge file; the static
+    envelope's is the run's scenario at a fixed speed with the study's own solver and no seed
+    (the envelope knows no rail profile, time step or contact law, so every speed, seed, method
+    and contact law of a configuration shares it), the load step and the contents of every
+    file the run reads (a user FMU's static loads). A long-lived worker (a Dask cluster's) may
+    compute several studies: a key that names everything it depends on is never stale.
     """
+    from .inputs import input_digests, input_files
+
     scenario = Scenario.of(scenario)
     run = run_scenario_of(scenario, {**{k: v for k, v in spec.items() if k != "seed"}, "speed_kmh": 100.0})
     static = replace(run, solver=scenario.solver)
-    return {BRIDGE: (static.bridge, static.gravity), STATIC: static}
+    digests = tuple(sorted(input_digests(static).items()))  # cached while a file is unchanged
+    bridge_file = input_files(static).get("bridge.file")
+    return {BRIDGE: (static.bridge, static.gravity, tuple(d for d in digests if d[0] == bridge_file)),
+            STATIC: (static, scenario.study.static_step, digests)}
 
 
 # ----------------------------------------------------------------------------- worker side
@@ -68,7 +76,7 @@ def bridge_of(key: tuple):
     """The linear bridge of a bridge key (built here when no other worker sent it)."""
     def build():
         BUILT[BRIDGE] += 1
-        return shared_linear_bridge(*key)
+        return linear_bridge(key[0], key[1])[0]  # not the per-process cache: the file's content is in the key
 
     return _kept(BRIDGE, key, build)
 
@@ -85,7 +93,7 @@ def static_of(scenario: Scenario, spec: dict):
         from .factory import make_train, monitored_responses
 
         BUILT[STATIC] += 1
-        run = keys[STATIC]
+        run = keys[STATIC][0]
         responses = monitored_responses(run, bridge)
         train = make_train(run)
         return responses, static_envelope(bridge, train, responses, ds=scenario.study.static_step), train

@@ -120,3 +120,22 @@ def test_the_plan_builds_each_key_once_holds_back_the_runs_that_need_it_and_give
     plan.ended(b1, ("static",), None)  # the set-up task failed: its runs build their own
     what, send, kinds = plan.ticket(b1)
     assert (what, set(send), kinds) == ("run", {"bridge"}, ())
+
+
+def test_the_keys_name_what_the_setup_depends_on_and_nothing_else(tmp_path):
+    """Every speed of a configuration shares its set-up; another load step, damping or train does
+    not (a long-lived Dask worker may compute several studies, so a key must never be stale)."""
+    from dataclasses import replace
+
+    sc = resolve_study(str(three_configurations(tmp_path)))
+    runs = expand(sc)
+    car = [r for r in runs if r["model"] == "car_10dof"]
+    keys = [su.setup_keys(sc, r) for r in car]
+    assert len({k[su.STATIC] for k in keys}) == 1 and len({k[su.BRIDGE] for k in keys}) == 1
+    assert len({r["speed_kmh"] for r in car}) == 3
+    force = su.setup_keys(sc, next(r for r in runs if r["model"] == "moving_force_4axle"))
+    assert force[su.STATIC] != keys[0][su.STATIC] and force[su.BRIDGE] == keys[0][su.BRIDGE]
+    coarser = replace(sc, study=replace(sc.study, static_step=0.2))
+    assert su.setup_keys(coarser, car[0])[su.STATIC] != keys[0][su.STATIC]
+    other_case = {**car[0], "damping_case": 1}
+    assert su.setup_keys(sc, other_case)[su.STATIC] != keys[0][su.STATIC]
