@@ -112,8 +112,9 @@ def child_main(argv: list[str]) -> None:
     """
     global BEACON
     task_fd, result_fd, beacon_fd, parent_pid = (int(a) for a in argv)
-    from .workers import die_with_parent
+    from .workers import die_with_parent, unpin_malloc
 
+    unpin_malloc()  # a child of a Dask worker inherits its pinned thresholds
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it kills this process
     die_with_parent(parent_pid)
     BEACON = Beacon(beacon_fd)

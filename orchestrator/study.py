@@ -35,6 +35,7 @@ from .study_plan import (
 from .study_rows import rows_of, write_csv
 from .study_setup import SetupPlan, install, prepare, static_of
 from .study_statistics import write_statistics
+from .workers import unpin_malloc
 
 log = logging.getLogger(__name__)
 
@@ -110,6 +111,7 @@ def run_task(task: Callable[[Scenario, dict, str | None], dict], scenario: Scena
     itself only when it survives pickling, and otherwise as a :class:`RunFailed` with its message.
     """
     try:
+        unpin_malloc()  # a Dask worker's allocator (.workers.unpin_malloc)
         if shared:
             install(shared)
         return task(scenario, spec, fmu_dir)
@@ -121,6 +123,7 @@ def setup_task(scenario: Scenario, spec: dict, kinds: tuple[str, ...], shared: d
     """Worker entry point of a set-up task (:func:`.study_setup.prepare`; ``shared``: the set-up it
     builds on, the bridge of an envelope), its failure made safe to send back."""
     try:
+        unpin_malloc()
         if shared:
             install(shared)
         return prepare(scenario, spec, kinds)

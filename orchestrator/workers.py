@@ -66,3 +66,39 @@ def die_with_parent(parent_pid: int) -> None:
     # the parent may have died before prctl took effect: then nobody will send the signal
     if os.getppid() != parent_pid:
         os._exit(1)
+
+
+#: ``mallopt`` parameters of glibc (malloc.h).
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+#: The largest mmap threshold glibc's own dynamic rule reaches on 64-bit systems, and its trim
+#: threshold (twice it): what a process that never pinned them converges to, bytes.
+MMAP_THRESHOLD = 32 * 1024 * 1024
+TRIM_THRESHOLD = 2 * MMAP_THRESHOLD
+#: Environment variables that pin glibc's thresholds (and switch its dynamic rule off).
+PINNED_MALLOC = ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_")
+_malloc_tuned = False
+
+
+def unpin_malloc() -> bool:
+    """Give glibc's allocator the thresholds it would reach by itself, where the environment pinned them.
+
+    A Dask nanny starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``. A pinned threshold
+    switches off glibc's dynamic mmap threshold, so every array of 128 kB or more is mapped
+    afresh and unmapped when freed: a run of the paper study then took about 25 000 page faults
+    (50 in a local worker) and its worker a third more processor time. Set once per process
+    (``mallopt``), only where one of :data:`PINNED_MALLOC` is set; the numbers computed do not
+    depend on it. Returns whether the thresholds were set.
+    """
+    global _malloc_tuned
+    if _malloc_tuned or not sys.platform.startswith("linux") or not any(v in os.environ for v in PINNED_MALLOC):
+        return False
+    _malloc_tuned = True
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        ok = libc.mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD) == 1 and libc.mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD) == 1
+    except (OSError, AttributeError) as exc:  # not glibc (musl has no mallopt): nothing to undo
+        log.debug("no mallopt (%s): the allocator's thresholds stay as the environment set them", exc)
+        return False
+    log.info("malloc thresholds set to %d / %d bytes (the environment pinned them: %s)", MMAP_THRESHOLD,
+             TRIM_THRESHOLD, ", ".join(f"{v}={os.environ[v]}" for v in PINNED_MALLOC if v in os.environ))
+    return ok

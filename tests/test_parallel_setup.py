@@ -5,7 +5,11 @@ tasks, and sent to the workers with the runs; the numbers are those of one proce
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from pathlib import Path
+
+import pytest
 
 from trainbridge.orchestrator import study as st
 from trainbridge.orchestrator import study_setup as su
@@ -139,3 +143,35 @@ def test_the_keys_name_what_the_setup_depends_on_and_nothing_else(tmp_path):
     assert su.setup_keys(coarser, car[0])[su.STATIC] != keys[0][su.STATIC]
     other_case = {**car[0], "damping_case": 1}
     assert su.setup_keys(sc, other_case)[su.STATIC] != keys[0][su.STATIC]
+
+
+FAULTS = """
+import resource, sys
+import numpy as np
+from trainbridge.orchestrator.workers import unpin_malloc
+
+def faults():
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(200):
+        a = np.ones(1 << 17)  # 1 MiB, allocated and freed as a solver's step arrays are
+        del a
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+
+pinned = faults()
+print(unpin_malloc(), pinned, faults())
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_a_pinned_malloc_threshold_as_dask_sets_it_is_undone_and_arrays_stop_faulting():
+    """Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536: every large array is then mapped
+    afresh (a page fault per 4 kB); after :func:`unpin_malloc` the freed memory is reused."""
+    env = {**os.environ, "MALLOC_TRIM_THRESHOLD_": "65536"}
+    out = subprocess.run([sys.executable, "-c", FAULTS], env=env, capture_output=True, text=True, timeout=120)
+    tuned, pinned, after = out.stdout.split()
+    assert tuned == "True", out.stderr
+    assert int(pinned) > 200 * 200  # about 256 faults per MiB array
+    assert int(after) < 1000
+    env.pop("MALLOC_TRIM_THRESHOLD_")
+    out = subprocess.run([sys.executable, "-c", FAULTS], env=env, capture_output=True, text=True, timeout=120)
+    assert out.stdout.split()[0] == "False"  # nothing pinned: glibc's own rule is left alone
