@@ -1,10 +1,10 @@
 """What the runs of a study share, computed once in the whole study instead of once per worker.
 
 Every run of a damping case steps the same linear bridge (its dead-load state, factorisation and
-modal basis: about a second to build for the paper's bridge), and every speed of a configuration
-(damping case, train, model) divides by the same static envelope R_s (about half a second). A
-worker keeps both for the runs it computes next, but with two workers each built all of them:
-that repeated set-up weighed as much as a tenth of a short study.
+modal basis: 0.2 s of processor time for the paper's bridge), and every speed of a configuration
+(damping case, train, model) divides by the same static envelope R_s (0.3 s). A worker keeps
+both for the runs it computes next, but with two workers each built all of them: 3 s more in
+the second worker of the quick paper study (3 bridges, 8 configurations).
 
 Now the first run that needs one builds it and sends it back, pickled, with its result
 (:func:`exported`); the study's main process keeps it and sends it with every later run of that
