@@ -97,7 +97,7 @@ def dask_cluster():
     """A LocalCluster of two single-threaded worker processes (one BLAS thread each)."""
     from dask.distributed import LocalCluster
 
-    return LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    return LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
 
 
 def measure(label: str, scenario: str, extra: list[str], work: Path, note: str) -> list[str]:

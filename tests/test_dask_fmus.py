@@ -43,7 +43,7 @@ def cluster(tmp_path, monkeypatch):
     """Two single-thread Dask worker processes sharing one FMU build cache (set before they start)."""
     monkeypatch.setenv("TRAINBRIDGE_FMU_CACHE", str(tmp_path / "fmu_cache"))
     with dask.config.set({"distributed.comm.timeouts.connect": "5s"}):
-        c = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+        c = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
     try:
         yield c
     finally:
