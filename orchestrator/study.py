@@ -24,6 +24,7 @@ from typing import Any
 
 from .errors import RunFailed, ScenarioError, classify, portable
 from .executors import DaskCluster, LocalProcesses, StudyProgress
+from .progress import run_work
 from .io import atomic_write_text
 from .spec import Scenario
 from .study_plan import (
@@ -75,10 +76,8 @@ def run_one(scenario: Scenario | Mapping[str, Any], spec: dict, fmu_dir: str | N
         rows = impact_factors(env, np.vstack(history.response_range), list(history.response_keys))
         separation = bool(history.separation.occurred)
         events = history.contact_events
-        if events is not None:
-            # the impulse, not the force: with rigid contact the force is the impulse over one step
-            forces = [f.landing_force_n for f in events.flights if f.landing_force_n is not None]
-            landing = max(forces) * events.dt / 1e3 if forces else 0.0
+        if events is not None:  # the impulse of the impact (m_w dv), as the run's summary gives it
+            landing = events.largest_landing_kns()
         acc = history.deck_acceleration  # the co-simulation's from its contact forces (orchestrator/cosim.py)
         deck_acc = float(acc.peak.max()) if acc is not None else float("nan")
     units = {r.key: r.unit for r in responses}
@@ -175,8 +174,9 @@ def execute(scenario: Scenario | Mapping[str, Any], runs: list[dict], out: Path,
     log.info("study: %d runs, %d already done, %d to compute", len(runs), len(done), len(todo))
     failures: dict[str, dict] = {}
     if todo:
-        progress = StudyProgress(len(runs), len(done))
         ex = DaskCluster(scheduler) if scheduler else LocalProcesses(workers or os.cpu_count() or 1)
+        # the time left once the first wave of runs (one per worker) has measured the rate
+        progress = StudyProgress(len(runs), len(done), warmup=ex.capacity, todo_work=sum(map(run_work, todo)))
         try:
             _compute(ex, task, scenario, todo, store, str(fmu_dir) if fmu_dir else None, done, failures, progress)
         finally:
@@ -222,7 +222,7 @@ def _compute(ex, task, scenario: Scenario, todo: list[dict], store: Path, fmu_di
                 failures[rid] = _failed(store, spec, classify(fut.exception())[1])
             else:
                 results[rid] = _succeeded(store, spec, fut.result())
-            progress.update(rid in results)
+            progress.update(rid in results, run_work(spec))
 
 
 def _fill(ex, plan: SetupPlan, queue: list[dict], pending: dict, job: tuple) -> None:
