@@ -47,7 +47,7 @@ def paper_bridge_model():
     return factory.make_bridge(scenario.load("paper"))
 
 
-#: Tests of over about 20 s each (most are end-to-end studies or FMU runs), by file and function: the
+#: Tests of over about 5 s each on a quiet machine (end-to-end studies, FMU runs, watchdog waits), by file and function: the
 #: everyday run leaves them out, ``--slow`` adds them, CI runs them (``.ci/run``). Named here rather
 #: than decorated so that the everyday set is reviewed in one place; tests/test_suite_shape.py checks
 #: that every name exists. A test may also carry ``@pytest.mark.slow`` itself.
@@ -57,12 +57,19 @@ SLOW_TESTS = (
     "test_coupled.py::test_damped_sprung_mass_with_wheel_over_a_sine_against_modal_solution",
     "test_dask_faults.py::test_a_killed_worker_costs_its_run_one_more_start_and_every_run_is_stored_once",
     "test_dask_faults.py::test_with_no_retry_the_killed_worker_fails_its_runs_and_a_resumed_study_computes_them",
+    "test_dask_fmus.py::test_a_hanging_fmu_on_a_dask_worker_is_stopped_and_its_run_recorded_failed",
+    "test_dask_fmus.py::test_a_vehicle_fmu_study_on_two_dask_workers_writes_the_tables_of_one_local_worker",
     "test_en1991_check.py::test_the_shipped_checks_deck_acceleration_is_converged_in_the_time_step",
     "test_en1991_check.py::test_the_study_writes_the_en_report",
     "test_en1991_fmus.py::test_hslm_at_resonance_iterative_is_coupled",
+    "test_en1991_fmus.py::test_hslm_on_the_explicit_master_is_coupled",
+    "test_examples.py::test_impact_study_runs_and_its_static_moment_is_the_influence_lines",
     "test_fmus.py::test_fmus_built_after_fmus_ran_in_the_process_have_binaries",
     "test_hslm.py::test_hslm_b_in_a_scenario_and_a_study",
     "test_master_fmu.py::test_saved_states_do_not_accumulate",
+    "test_own_vehicle_fmu.py::test_a_study_run_whose_fmu_hangs_is_stopped_and_recorded_failed",
+    "test_own_vehicle_fmu.py::test_a_vehicle_fmu_that_hangs_exits_or_crashes_fails_the_run",
+    "test_own_vehicle_fmu.py::test_an_fmu_equal_to_a_built_in_vehicle_gives_its_forces_and_impact_factors",
     "test_own_vehicle_fmu.py::test_the_example_runs_compares_and_studies_from_its_own_commands",
     "test_reliability.py::test_concurrent_runs_into_one_folder_never_mix",
     "test_study.py::test_dask_cluster_gives_the_same_numbers",
