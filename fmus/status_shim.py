@@ -160,6 +160,20 @@ static void *tb_symbol(const char *name)
 
 static void *tb_in(void *c) { return c ? ((tb_fast *)c)->inner : NULL; }
 
+/* PythonFMU 0.7's library keeps its interpreter state in a namespace-scope shared_ptr and drops it
+   in an ELF destructor. Its C++ runtime makes the library unloadable (GNU unique symbols), so a
+   process that exits with the FMU loaded runs the shared_ptr's static destructor first (an exit
+   handler) and then the ELF destructor, which assigns to the destroyed object: a write into freed
+   heap memory that now and then aborts the exit ("corrupted double-linked list"). Drop the state
+   through the library's own exported function before either runs; twice is harmless. */
+static void tb_release_python(void)
+{
+    void (*release)(void);
+    if (tb_inner == NULL) return;
+    *(void **)&release = dlsym(tb_inner, "finalizePythonInterpreter");
+    if (release != NULL) release();
+}
+
 __attribute__((constructor)) static void tb_load(void)
 {
     Dl_info info;
@@ -174,11 +188,13 @@ __attribute__((constructor)) static void tb_load(void)
     memcpy(path + dir, "%(inner)s", sizeof("%(inner)s"));
     tb_inner = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (tb_inner == NULL) fprintf(stderr, "trainbridge FMU: cannot load %%s: %%s\n", path, dlerror());
+    else atexit(tb_release_python); /* registered after the library's static destructors: runs before them */
 }
 
 /* The host unloads the FMU's library: unload PythonFMU's with it, as without the front. */
 __attribute__((destructor)) static void tb_unload(void)
 {
+    tb_release_python();
     if (tb_inner != NULL) dlclose(tb_inner);
     tb_inner = NULL;
 }
