@@ -139,16 +139,21 @@ class ContactEvents:
         landed = [f for f in self.flights if f.landing_force_n is not None]
         return bool(landed) and all(f.landing_impulse_ns is not None for f in landed)
 
-    def largest_landing_kns(self) -> float:
-        """The largest landing impulse of the passage, kN s: ``m_w dv`` (the impact alone) where the
-        solver reports it, else the landing step's force x dt (as :meth:`as_dict`'s
-        ``landing_impulse_kNs``); 0 when no wheel landed."""
-        landed = [f for f in self.flights if f.landing_force_n is not None]
-        if not landed:
-            return 0.0
+    def _force_dt_kns(self) -> list[float | None]:
+        """Each flight's landing-step force x dt, kN s (None for a flight still in the air)."""
+        return [None if f.landing_force_n is None else f.landing_force_n * self.dt / 1e3 for f in self.flights]
+
+    def landing_impulses_kns(self) -> list[float | None]:
+        """Each flight's landing impulse, kN s, in the flights' order: ``m_w dv`` (the impact alone)
+        where the solver reports it, else the landing step's force x dt; None for a flight still
+        in the air at the end."""
         if self.impulse_reported:
-            return max(f.landing_impulse_ns for f in landed) / 1e3
-        return max(f.landing_force_n for f in landed) * self.dt / 1e3
+            return [_kn(f.landing_impulse_ns) for f in self.flights]
+        return self._force_dt_kns()
+
+    def largest_landing_kns(self) -> float:
+        """The largest of :meth:`landing_impulses_kns`, kN s; 0 when no wheel landed."""
+        return max((i for i in self.landing_impulses_kns() if i is not None), default=0.0)
 
     def as_dict(self) -> dict[str, Any]:
         """The summary's ``contact`` entry.
@@ -157,14 +162,10 @@ class ContactEvents:
         reports it, else the landing step's force x dt (``landing_impulse_measure`` says which);
         ``landing_force_x_dt_kNs`` lists the force x dt of every flight, in the flights' order.
         """
-        flights, force_dt = [], []
         reported = self.impulse_reported
-        for f in self.flights:  # rigid contact: the landing force is an impulse within one step
-            d = f.as_dict()
-            fdt = None if f.landing_force_n is None else f.landing_force_n * self.dt / 1e3
-            d["landing_impulse_kNs"] = _kn(f.landing_impulse_ns) if reported else fdt
-            flights.append(d)
-            force_dt.append(fdt)
+        # rigid contact: the landing force is an impulse within one step
+        force_dt = self._force_dt_kns()
+        flights = [{**f.as_dict(), "landing_impulse_kNs": i} for f, i in zip(self.flights, self.landing_impulses_kns())]
         measure = ("m_w dv: the impact alone" if reported else
                    "the landing step's force x dt (this solver reports no m_w dv): the step's ordinary contact force included")
         return {"law": self.law, "lift_off": self.occurred, "dt_s": self.dt,
