@@ -14,7 +14,7 @@ Timings are figures only on a quiet machine: the script prints the load average 
 refuses (exit 3) when it is above the number of cores. ``--allow-load`` runs anyway, for
 development: every line then says the timings are NOT figures.
 
-Run: ``python benchmarks/parallel_efficiency.py [--studies paper,seeds] [--quick] [--seeds N] [--out DIR] [--allow-load]``
+Run: ``python benchmarks/parallel_efficiency.py [--studies paper,seeds] [--quick] [--seeds N] [--rounds N] [--out DIR] [--allow-load]``
 (``--quick``: the paper study's quick grid, 154 runs, and a 100-run seed study). About 15 min
 on a quiet two-core machine (the paper study about 8, the seed study about 7); ``--quick`` about 5.
 """
@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import json
 import logging
 import os
 import re
@@ -100,32 +101,69 @@ def dask_cluster():
     return LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
 
 
-def measure(label: str, scenario: str, extra: list[str], work: Path, note: str) -> list[str]:
-    """The three timings of one study and their table lines (a fresh Dask cluster for it: its
-    workers start cold, as the local ones do)."""
-    rows, t, digests = [], {}, {}
-    for name, workers in (("local", 1), ("local", 2), ("dask LocalCluster", 2)):
-        out = work / f"{label.split()[0]}_{name.split()[0]}_{workers}"
+def run_sums(folder: Path) -> tuple[float, float]:
+    """Sums over the study's runs of each run's own wall time and CPU time, s (``runs/*.json``:
+    measured inside the worker around the run's computation; CPU time where recorded, else NaN)."""
+    wall = cpu = 0.0
+    for f in (folder / "runs").glob("*.json"):
+        if f.name.endswith(".failed.json"):
+            continue
+        r = json.loads(f.read_text())
+        wall += float(r["wall_time_s"])
+        cpu += float(r.get("cpu_time_s", float("nan")))
+    return wall, cpu
+
+
+EXECUTORS = (("local", 1), ("local", 2), ("dask LocalCluster", 2))
+
+
+def timed_executor(name: str, workers: int, scenario: str, extra: list[str], out: Path) -> tuple[float, float]:
+    """(wall time, load average before) of one study on one executor (a fresh Dask cluster for
+    it: its workers start cold, as the local ones do)."""
+    before = load_average()
+    if name == "local":
+        return timed(scenario, extra, out, ["--workers", str(workers)]), before
+    cluster = dask_cluster()
+    try:
         before = load_average()
-        if name == "local":
-            wall = timed(scenario, extra, out, ["--workers", str(workers)])
-        else:
-            cluster = dask_cluster()
-            try:
-                before = load_average()
-                wall = timed(scenario, extra, out, ["--scheduler", cluster.scheduler_address])
-            finally:
-                cluster.close()
-        t[(name, workers)] = wall, runs_phase(out)
-        digests[(name, workers)] = digest(out)
-        (t1, r1), r2 = t[("local", 1)], t[(name, workers)][1]
-        eff = "" if workers == 1 else f"{100 * t1 / (2 * wall):5.1f} %"
-        eff_runs = "" if workers == 1 else f"{100 * r1 / (2 * r2):5.1f} %"
-        rows.append(f"{label:24s} {name:18s} {workers:7d} {wall:9.1f} {eff:>10s} {r2:9.1f} {eff_runs:>10s}   "
-                    f"load {before:4.2f}{note}")
-        print(rows[-1], flush=True)
+        return timed(scenario, extra, out, ["--scheduler", cluster.scheduler_address]), before
+    finally:
+        cluster.close()
+
+
+def measure(label: str, scenario: str, extra: list[str], work: Path, note: str, rounds: int = 1) -> list[str]:
+    """The timings of one study on the three executors, ``rounds`` times in turn (1, 2, Dask, 1,
+    2, Dask, ...: a drift of the machine's speed during the benchmark falls on all three), and
+    their table lines.
+
+    Besides the efficiency ``T1 / (2 T2)`` each line gives the runs' own speed: ``r``, the CPU time
+    of the same runs under one local worker over their CPU time here (1 when every run computed
+    as fast as under one worker), and ``E / r``, the efficiency at equal run speed, which no
+    change of the machine's speed between the studies moves.
+    """
+    rows, digests = [], {}
+    for k in range(rounds):
+        t = {}
+        for name, workers in EXECUTORS:
+            tag = f"{label.split()[0]}_{name.split()[0]}_{workers}" + (f"_r{k + 1}" if rounds > 1 else "")
+            out = work / tag
+            wall, before = timed_executor(name, workers, scenario, extra, out)
+            t[(name, workers)] = wall, runs_phase(out), run_sums(out)[1]
+            digests[(name, workers, k)] = digest(out)
+            (t1, r1, c1), (_, r2, c2) = t[("local", 1)], t[(name, workers)]
+            if workers == 1:
+                eff = eff_runs = speed = equal = ""
+            else:
+                eff, eff_runs = f"{100 * t1 / (2 * wall):5.1f} %", f"{100 * r1 / (2 * r2):5.1f} %"
+                speed = f"{c1 / c2:5.3f}"
+                equal = f"{100 * r1 / (2 * r2) / (c1 / c2):5.1f} %"
+            rows.append(f"{label:24s} {name:18s} {workers:7d} {wall:9.1f} {eff:>10s} {r2:9.1f} {eff_runs:>10s} "
+                        f"{c2:9.1f} {speed:>6s} {equal:>8s}   load {before:4.2f}" + (f" round {k + 1}" if rounds > 1 else "")
+                        + note)
+            print(rows[-1], flush=True)
     same = len(set(digests.values())) == 1
-    rows.append(f"{label:24s} tables identical across the three: {'yes' if same else 'NO'}")
+    rows.append(f"{label:24s} tables identical across the executors{' and rounds' if rounds > 1 else ''}: "
+                f"{'yes' if same else 'NO'}")
     print(rows[-1], flush=True)
     if not same:
         raise SystemExit(f"{label}: the tables differ between executors: {digests}")
@@ -137,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--studies", default="paper,seeds", help="comma-separated: paper, seeds")
     p.add_argument("--quick", action="store_true", help="smaller grids (154 and 100 runs)")
     p.add_argument("--seeds", type=int, help="seeds per speed of the seed study (default 125; 25 with --quick)")
+    p.add_argument("--rounds", type=int, default=1,
+                   help="times each study runs on the three executors, in turn (default 1)")
     p.add_argument("--out", type=Path, help="folder for the studies (default: a temporary one)")
     p.add_argument("--allow-load", action="store_true",
                    help="run on a busy machine (development only: the timings are then not figures)")
@@ -156,6 +196,9 @@ def main(argv: list[str] | None = None) -> int:
     if not which or set(which) - {"paper", "seeds"}:
         print(f"--studies: expected a comma-separated list of paper, seeds; got {a.studies!r}", file=sys.stderr)
         return 2
+    if a.rounds < 1:
+        print(f"--rounds: expected a positive integer; got {a.rounds}", file=sys.stderr)
+        return 2
     if a.seeds is not None and a.seeds < 1:
         print(f"--seeds: expected a positive integer; got {a.seeds}", file=sys.stderr)
         return 2
@@ -164,11 +207,13 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.update(OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")  # the Dask workers'
     t_start = time.perf_counter()
     print(f"{'study':24s} {'executor':18s} {'workers':>7s} {'wall_s':>9s} {'efficiency':>10s} {'runs_s':>9s} "
-          f"{'(runs)':>10s}", flush=True)
+          f"{'(runs)':>10s} {'run_cpu_s':>9s} {'r':>6s} {'E / r':>8s}", flush=True)
     for label, scenario, extra in studies(work, which, a.quick, a.seeds):
-        measure(label, scenario, extra, work, note)
+        measure(label, scenario, extra, work, note, a.rounds)
     print("wall_s: the whole `trainbridge study` command; runs_s: its runs alone (the report's wall time, "
-          "without start-up, tables and figures, which are serial)", flush=True)
+          "without start-up, tables and figures, which are serial); run_cpu_s: the CPU time of the runs, "
+          "summed (each measured in its worker); r: the one-worker study's run_cpu_s over this one's (the "
+          "runs' own speed against one worker's); E / r: the runs' efficiency at equal run speed", flush=True)
     print(f"efficiency = T1 / (2 T2), T1 the one-local-worker time of the same study; "
           f"benchmark wall time {time.perf_counter() - t_start:.0f} s; folders in {work}", flush=True)
     print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}{note}", flush=True)

@@ -58,7 +58,7 @@ def run_one(scenario: Scenario | Mapping[str, Any], spec: dict, fmu_dir: str | N
 
     scenario = Scenario.of(scenario)
     bridge, responses, env, train = static_of(scenario, spec)  # built once in the study (.study_setup)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     rows = {}
     separation = False
     landing = float("nan")  # kN s, the largest landing impulse of a run with unilateral contact
@@ -83,7 +83,8 @@ def run_one(scenario: Scenario | Mapping[str, Any], spec: dict, fmu_dir: str | N
     units = {r.key: r.unit for r in responses}
     return {**spec, "results": rows, "units": units, "separation": separation, "landing_kNs": landing,
             "deck_acc_m_s2": deck_acc,
-            "code": code_factors_of(scenario, bridge, spec["speed_kmh"]), "wall_time_s": time.perf_counter() - t0}
+            "code": code_factors_of(scenario, bridge, spec["speed_kmh"]), "wall_time_s": time.perf_counter() - t0,
+            "cpu_time_s": time.process_time() - c0}  # CPU time of this process: the run's speed, whatever the load
 
 
 def code_factors_of(scenario: Scenario, bridge, speed_kmh: float) -> dict:

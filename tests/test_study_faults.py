@@ -198,6 +198,7 @@ def test_corrupt_stored_run_is_computed_again(tmp_path, caplog, damage):
     assert any(rid in r.getMessage() and "computing it again" in r.getMessage() for r in caplog.records)
     redone, before = json.loads(path.read_text()), json.loads(good)
     assert redone.pop("wall_time_s") > 0 and before.pop("wall_time_s") > 0
+    assert redone.pop("cpu_time_s") > 0 and before.pop("cpu_time_s") > 0
     assert len(redone.pop("digest")) == len(before.pop("digest")) == 64  # of each one's content, its time included
     assert redone == before
     assert (out / "impact_factors.csv").read_bytes() == first
