@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from trainbridge.fmus.build import build_system
-from trainbridge.fmus.interface import response_output_name
+from trainbridge.fmus.response_outputs import response_output_name
 from trainbridge.fmus.ssp import fmpy_parameter_set
 from trainbridge.orchestrator import scenario
 from trainbridge.orchestrator.fmu_system import scenario_system

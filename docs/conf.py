@@ -71,9 +71,6 @@ def _without_api(app, docname, source):
 #: module, and the start of the message. Any other warning fails the build (-W). Each entry goes
 #: when its docstring is fixed.
 KNOWN_DOCSTRING_DEFECTS = (
-    # a table cell ``interface_ / version`` split over two rows of the module docstring
-    ("trainbridge.fmus.interface", "Inline literal start-string without end-string"),
-    ("trainbridge.fmus.interface", 'Unknown target name: "interface"'),
     # autosummary's one-line summary cut at the ". " inside ``sqrt(v . v)``
     ("trainbridge.orchestrator.coupling.convergence", "Inline literal start-string without end-string"),
     # |...| read as substitutions: |vertical acceleration|, |I_primary - I_other|

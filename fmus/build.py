@@ -46,6 +46,7 @@ from trainbridge.models.vehicles.trains import Train
 from . import interface as I
 from . import resources as R
 from .instances import VehicleInstance, vehicle_instances
+from .response_outputs import response_output
 from .ssp import Component, Connector, Parameter, System, connect_slots, write_ssp
 from .vendor import SLAVES, build_fmu, code_hash
 
@@ -131,7 +132,7 @@ def build_vehicle_fmus(out: Path, models: Iterable[str] | None = None, *, force:
 def _response_config(responses: Sequence[Response]) -> list[dict[str, Any]]:
     out = []
     for r in responses:
-        ro = I.response_output(r.quantity, r.name)
+        ro = response_output(r.quantity, r.name)
         out.append({"quantity": r.quantity, "name": r.name, "element": int(r.element), "xi": float(r.xi),
                     "output": ro.name, "unit": ro.unit, "description": ro.description})
     names = [c["output"] for c in out]

@@ -2,144 +2,45 @@
 
 Every FMU is an FMI 2.0 co-simulation FMU built with PythonFMU. Variable names follow the
 *structured* naming convention, 1-based: ``x[1]``, ``F[3]``. One **vehicle FMU** exists per
-vehicle model type (``car_10dof``, ``sprung_4axle``, ``sprung_2axle``, ``moving_mass_4axle``,
-``moving_force_4axle``, ``sprung_mass``, ``moving_mass``, ``moving_force``); each instance is one
-vehicle, chosen by its parameters. A vehicle FMU may also be built as a **consist** of ``n``
-identical cars (build option ``n_cars``, file ``<ClassName>_x<n>.fmu``, e.g.
-``TrainbridgeCar10dof_x7.fmu``): the same parameters describe every car, the cars are coupled
-one behind the other (each car's front end at the previous car's rear end, i.e. spaced by the car
-length ``l_3``) and the FMU simply has ``n`` times the axles, in train order. One **bridge FMU**
-exists per bridge definition: the
-linearised bridge (about its dead-load state), the monitored responses, the rail irregularity and
-the number ``K`` of contact slots are embedded at build time.
+vehicle model type (:data:`VEHICLE_KINDS`; each instance one vehicle, chosen by its parameters,
+or a consist of ``n`` identical cars, ``<ClassName>_x<n>.fmu``, with ``n`` times the axles in
+train order); one **bridge FMU** per bridge definition (the linearised bridge about its
+dead-load state, the monitored responses, the rail irregularity and ``K`` contact slots,
+embedded at build time).
 
-Vehicle FMU (``N = n na`` axles: ``n`` cars, 1 unless built as a consist, of ``na`` axles each;
-``i = 1..N`` in train order, axle 1 leads; axle ``(c - 1) na + j`` is axle ``j`` of car ``c``)
+- A vehicle (axles ``i = 1..N`` in train order, axle 1 leads) outputs ``x[i], v[i]`` and
+  ``F[i]``, the car's force on wheelset ``i`` without the wheelset's inertia (compression
+  positive, static part included), and takes the rail motion ``z[i], zd[i]`` under its wheels;
+  parameters ``x0, speed, dt``, :data:`VERSION_PARAMETER` (start :data:`INTERFACE_VERSION`) and
+  its model's own (:data:`CAR_DATA`, :data:`POINT_PARAMETERS`); optional ``m_w[i]``.
+- The bridge (slots ``k = 1..K``) takes ``x[k], v[k], F[k]`` and outputs ``z[k], zd[k], zdd[k]``
+  (eqs. 17-19), the contact forces ``Fc[k] = F[k] + m_w[k] zdd[k]`` (eq. 9) and the monitored
+  responses (:func:`response_output_name`); parameters ``dt``, ``m_w[k]``,
+  :data:`REDUCTION_PARAMETERS` and :data:`CONTACT_PARAMETER` (unilateral contact: outputs
+  ``airborne[k]``). An unused slot sits off the deck at :data:`OFF_DECK_X` and carries no load.
+- Both may carry step Jacobians (:data:`BRIDGE_JACOBIAN`, :data:`VEHICLE_JACOBIAN`; a build option).
+- Step semantics: inputs set before ``doStep(t, h)`` and outputs read after it are at ``t + h``;
+  both sides integrate with Newmark's average-acceleration rule, so an iterating master that
+  restores the states saved at ``t`` converges to the coupled solution. Every FMU can get, set and
+  serialise its state; a failed step returns ``fmi2Discard`` with a logged message.
 
-==============  =========  =======  ============================================================
-variable        causality  unit     meaning
-==============  =========  =======  ============================================================
-``x[i]``        output     m        position of axle ``i`` along the deck at the FMU's time
-``v[i]``        output     m/s      horizontal speed of axle ``i``
-``F[i]``        output     N        force of the car on wheelset ``i`` (static part included,
-                                    compression positive): the contact force without the
-                                    wheelset's own inertia, which the bridge carries
-``z[i]``        input      m        rail elevation under wheel ``i`` (deck displacement + r(x)),
-                                    upward positive: the wheelset's displacement
-``zd[i]``       input      m/s      total time derivative of ``z[i]``
-``x0``          parameter  m        position of the leading axle (of the first car) at t = 0
-``speed``       parameter  m/s      constant train speed (+x)
-``dt``          parameter  s        expected communication step (the Newmark operators are
-                                    prepared for it; another step size is accepted but costs a
-                                    new factorisation the first time it is used)
-``interface_    parameter  -        Integer, start :data:`INTERFACE_VERSION`: the version this FMU
-version``                           implements; the master reads it from the model description
-                                    and refuses any other (and any input ``zdd[i]`` of version 1)
-``m_w[i]``      parameter  kg       optional (a user's FMU): wheelset mass of axle ``i``, which
-                                    the bridge carries; absent means massless wheelsets
-==============  =========  =======  ============================================================
-
-A user's vehicle FMU needs only these variables; the master reads its axle count, axle
-positions, static loads and wheelset masses from it at t = 0 (``orchestrator.vehicle_fmus``).
-
-Model parameters: car types (``car_10dof`` and the simplified 4- and 2-axle models) take
-``preset`` (Integer: 0 custom, 1 locomotive, 2 carriage; Tables 2 and 3 of Au, Wang & Cheung
-2001), ``damping_case`` (Integer 1..3: Table 3, half, zero), the car data ``m_v, I_v, m_f, I_f,
-m_w, k_1, c_1, k_2, c_2, l_1, l_2, l_3`` (used when ``preset = 0``), ``use_rayleigh`` (Boolean)
-with ``rayleigh_alpha, rayleigh_beta`` (custom cars), and ``g``. ``sprung_mass`` takes ``mass,
-wheel_mass, stiffness, damping, g``; ``moving_mass`` takes ``mass, g``; ``moving_force`` takes
-``force``.
-
-Bridge FMU (``K`` slots, ``k = 1..K``)
-
-==================  =========  ========  ========================================================
-variable            causality  unit      meaning
-==================  =========  ========  ========================================================
-``x[k]``            input      m         position of the wheel using slot ``k``
-``v[k]``            input      m/s       its horizontal speed
-``F[k]``            input      N         force of the car on the wheelset in slot ``k``
-``z[k]``            output     m         deck displacement under the wheel plus r(x) (eq. 17)
-``zd[k]``           output     m/s       total time derivative (eq. 18)
-``zdd[k]``          output     m/s2      second total time derivative (eq. 19)
-``Fc[k]``           output     N         wheel-rail contact force ``F[k] + m_w[k] zdd[k]``
-                                         (eq. 9; compression positive)
-``m_w[k]``          parameter  kg        mass of the wheelset in slot ``k`` (0: massless)
-``<q>_<section>``   output     m, N.m,   monitored responses, e.g. ``deflection_M`` (upward
-                               N         positive), ``moment_G`` (sagging positive),
-                                         ``tension_cable22`` (tension positive); measured from
-                                         the dead-load state
-``dt``              parameter  s         expected communication step (see above)
-``contact``         parameter  -         Integer: 0 bilateral (default), 1 unilateral (below)
-``airborne[k]``     output     -         Real: 1 while the wheelset in slot ``k`` is in the air
-                                         (unilateral contact), else 0
-==================  =========  ========  ========================================================
-
-A slot whose ``x`` is off the deck carries no load and returns ``z = zd = zdd = 0``; the start
-value of every ``x[k]`` is :data:`OFF_DECK_X`, so unused slots can simply be left alone.
-
-The bridge is the full FE model, or its lowest natural modes, by the fixed parameters
-:data:`REDUCTION_PARAMETERS` (``reduction``, ``modes``, ``cutoff_hz``, ``static_correction``;
-``trainbridge.models.bridge.modal_bridge``); the outputs keep their meaning either way.
-
-Unilateral contact (``contact = 1``): in each ``doStep`` the bridge decides, for the ``F`` it is
-given, which wheels are in the air (from the last step's set, each wheel switching at most once: a
-wheel whose ``Fc`` would be tensile leaves the rail; one that would end the step below the rail,
-coming down onto it, lands: a plastic impact, it takes the rail's motion and ``Fc`` carries the
-impulse ``m_w (zd - v) / h``, ``v`` its free-flight velocity). A flying wheel has ``Fc = 0`` and
-outputs its own motion, Newmark on its own state under ``m_w zdd = -F`` (``dz/dF = -1/(m_w ca)``);
-the vehicle FMUs are unchanged. A wheelset with ``m_w[k] = 0`` cannot fly (that step is
-discarded). The wheels' states are part of the FMU state.
-
-Step semantics
---------------
-Inputs set before ``doStep(t, h)`` are the values at the **end** of the step, ``t + h``; outputs
-read after it are at ``t + h``. Both FMUs integrate with Newmark's average-acceleration rule
-(the same scheme and step as :func:`trainbridge.models.solvers.coupled.solve_coupled`):
-
-* the vehicle FMU takes the wheel motion ``z, zd`` at ``t + h`` and returns ``F`` (and
-  ``x``, ``v``) at ``t + h``;
-* the bridge FMU takes ``x, v, F`` at ``t + h`` and returns ``z, zd, zdd``, the contact forces
-  ``Fc`` and the responses at ``t + h``.
-
-Interface version 2 (:data:`INTERFACE_VERSION`): the wheelsets' masses ride with the bridge as
-moving masses; the vehicles give only their suspension forces, driven by displacement and
-velocity. No acceleration feeds a force through the interface, so a master that does not
-iterate is stable for heavy wheelsets (the lag runs through springs and dampers only).
-
-A master predicts the wheel positions at ``t + h`` from the vehicle outputs at ``t``
-(``x + v h``, exact at constant speed), then iterates bridge and vehicles within the step (restoring
-the FMU states saved at ``t``) until the contact forces agree: the fixed point is the monolithic
-(coupled) solution. Stepping once per step without iteration (a plain fixed-step master, e.g.
-libcosim or FMPy's SSP runner) works too but lags the coupling by one step.
-
-Every FMU declares ``canGetAndSetFMUstate`` and ``canSerializeFMUstate``; the whole numerical
-state (numpy arrays, time, the bridge's cached history terms) is saved by copy. A failed step
-returns ``fmi2Discard`` with a logged message (category ``logStatusDiscard``); nothing is
-changed, so a master can restore and retry.
-
-Value references are the positions in the lists returned by :func:`vehicle_variables` and
-:func:`bridge_variables` (vehicle: ``x, v, F, z, zd`` blocks of ``N`` each, then the
-parameters; bridge: ``x, v, F, z, zd, zdd, Fc`` blocks of ``K`` each, then ``dt``, the ``m_w``
-block, the step Jacobians, the responses, the representation, ``contact``, the ``airborne``
-block). An FMU built without the step Jacobians (a build option) lacks only them; the later
-references move up. :func:`value_references` gives them by name for a given FMU.
-
-The README ("Using the FMUs in other tools") shows a vehicle FMU driven from FMPy.
+Value references are the positions in the lists of :func:`vehicle_variables` and
+:func:`bridge_variables`; :func:`value_references` gives them by name. The whole contract, with
+units, signs and the reasons for version 2, is docs/fmu_interface.md.
 
 This module uses only the standard library: it is copied into every FMU.
 """
 from __future__ import annotations
 
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
-__all__ = ["Variable", "VehicleKind", "ResponseOutput", "VEHICLE_KINDS", "BRIDGE_CLASS", "BRIDGE_MODULE",
-           "UNITS", "OFF_DECK_X", "BRIDGE_JACOBIAN", "VEHICLE_JACOBIAN", "jacobian_names", "PRESETS", "vehicle_variables", "vehicle_fmu_stem", "bridge_variables",
-           "value_references", "block", "response_output_name", "response_output", "CAR_DATA",
-           "POINT_PARAMETERS", "fmu_parameters", "spec_fields", "INTERFACE_VERSION", "WHEEL_SIGNALS",
-           "RAIL_SIGNALS", "CONTACT_SIGNAL", "VERSION_PARAMETER", "VERSION_1_INPUTS", "WHEEL_MASS",
-           "VERSION_VARIABLE", "SIGNAL_UNITS", "signal_variables", "value_type", "signal_names", "bridge_parameter_values", "REDUCTION_PARAMETERS",
+__all__ = ["Variable", "VehicleKind", "ResponseOutput", "VEHICLE_KINDS", "BRIDGE_CLASS", "BRIDGE_MODULE", "UNITS",
+           "OFF_DECK_X", "BRIDGE_JACOBIAN", "VEHICLE_JACOBIAN", "jacobian_names", "PRESETS", "vehicle_variables",
+           "vehicle_fmu_stem", "bridge_variables", "value_references", "block", "CAR_DATA", "POINT_PARAMETERS",
+           "fmu_parameters", "spec_fields", "INTERFACE_VERSION", "WHEEL_SIGNALS", "RAIL_SIGNALS", "CONTACT_SIGNAL",
+           "VERSION_PARAMETER", "VERSION_1_INPUTS", "WHEEL_MASS", "VERSION_VARIABLE", "SIGNAL_UNITS",
+           "signal_variables", "value_type", "signal_names", "bridge_parameter_values", "REDUCTION_PARAMETERS",
            "reduction_fields", "CONTACT_PARAMETER", "CONTACT_CODES", "AIRBORNE_SIGNAL"]
 
 #: Start value of the bridge slots' ``x[k]``: far off the deck, so an unused slot carries no load.
@@ -157,20 +58,10 @@ POINT_PARAMETERS = {"sprung_mass": ("mass", "wheel_mass", "stiffness", "damping"
 
 #: Units used in the model descriptions: name -> SI base-unit exponents (FMI 2.0 BaseUnit).
 UNITS: dict[str, dict[str, int]] = {
-    "m": {"m": 1},
-    "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-    "s": {"s": 1},
-    "1/s": {"s": -1},
-    "Hz": {"s": -1},
-    "kg": {"kg": 1},
-    "kg.m2": {"kg": 1, "m": 2},
-    "N": {"kg": 1, "m": 1, "s": -2},
-    "N.m": {"kg": 1, "m": 2, "s": -2},
-    "N/m": {"kg": 1, "s": -2},
-    "N.s/m": {"kg": 1, "s": -1},
-    "m/N": {"kg": -1, "s": 2},
-    "m/(N.s)": {"kg": -1, "s": 1},
+    "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2}, "s": {"s": 1}, "1/s": {"s": -1},
+    "Hz": {"s": -1}, "kg": {"kg": 1}, "kg.m2": {"kg": 1, "m": 2}, "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2}, "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1},
+    "m/N": {"kg": -1, "s": 2}, "m/(N.s)": {"kg": -1, "s": 1},
 }
 
 #: Model identifier (class name) and module name of the bridge slave.
@@ -281,7 +172,6 @@ _MOVING_MASS = (
 )
 _MOVING_FORCE = (_p("force", 56407.5, "N", "constant downward force (compression positive)"),)
 
-
 #: The bridge FMU's representation of the bridge (``models.bridge.modal_bridge.Reduction``).
 REDUCTION_PARAMETERS = (
     _p("reduction", 0, None, "0 the full FE model, 1 its lowest natural modes (modal)", "Integer"),
@@ -292,13 +182,11 @@ REDUCTION_PARAMETERS = (
        "wheel loads", "Boolean"),
 )
 
-
 #: The bridge FMU's contact law (``models.contact.laws.CONTACT_LAWS``) by its code.
 CONTACT_CODES = {"bilateral": 0, "unilateral": 1}
 CONTACT_PARAMETER = _p("contact", 0, None, "0 bilateral (every wheel follows the rail), 1 unilateral (a wheel may "
                        "leave the rail and fly)", "Integer")
-#: The bridge's output of each slot's flight flag (1 in the air, 0 on the rail).
-AIRBORNE_SIGNAL = "airborne"
+AIRBORNE_SIGNAL = "airborne"  #: the bridge's output of each slot's flight flag (1 in the air, else 0)
 
 
 def _kind(model: str, n_axles: int, class_name: str, params: tuple[Variable, ...]) -> VehicleKind:
@@ -381,7 +269,7 @@ def _jacobian(pairs, count: int, group: int | None, what: str, unit: dict[tuple[
 
 
 def signal_names(signals: Sequence[str], count: int) -> list[str]:
-    """Structured names of ``count`` axles or slots, block after block: ``x[1] .. x[n], v[1] ..``."""
+    """Structured names of ``count`` axles or slots, block after block: ``x[1]`` to ``x[n]``, then ``v[1]``, and so on."""
     return [f"{s}[{i}]" for s in signals for i in range(1, count + 1)]
 
 
@@ -390,18 +278,15 @@ def _signals(base: str, count: int, causality: str, start: float, unit: str, wha
 
 
 def signal_variables(bases: Sequence[str], count: int, causality: str) -> list[Variable]:
-    """The Real signals ``base[1] .. base[count]`` of each of ``bases``, block after block (their
+    """The Real signals ``base[1]`` to ``base[count]`` of each of ``bases``, block after block (their
     units from :data:`SIGNAL_UNITS`): the coupling part of any vehicle FMU with ``count`` axles."""
     return [v for b in bases for v in _signals(b, count, causality, 0.0, SIGNAL_UNITS[b], f"{b}[{{i}}]")]
 
 
 def value_type(value: object) -> str:
     """The FMI type of a parameter value: Boolean, Integer, String or Real."""
-    if isinstance(value, bool):
-        return "Boolean"
-    if isinstance(value, int):
-        return "Integer"
-    return "String" if isinstance(value, str) else "Real"
+    kinds = ((bool, "Boolean"), (int, "Integer"), (str, "String"))  # bool first: a bool is an int
+    return next((name for kind, name in kinds if isinstance(value, kind)), "Real")
 
 
 def _check_n_cars(n_cars) -> int:
@@ -410,15 +295,19 @@ def _check_n_cars(n_cars) -> int:
     return n_cars
 
 
+def _vehicle_kind(model: str) -> VehicleKind:
+    if model not in VEHICLE_KINDS:
+        raise ValueError(f"vehicle model {model!r}: expected one of {sorted(VEHICLE_KINDS)}")
+    return VEHICLE_KINDS[model]
+
+
 def vehicle_fmu_stem(model: str, n_cars: int = 1) -> str:
     """File stem of the vehicle FMU of ``model`` carrying ``n_cars`` cars.
 
     ``"TrainbridgeCar10dof"`` for one car, ``"TrainbridgeCar10dof_x7"`` for a consist of seven.
     """
-    if model not in VEHICLE_KINDS:
-        raise ValueError(f"vehicle model {model!r}: expected one of {sorted(VEHICLE_KINDS)}")
     n = _check_n_cars(n_cars)
-    name = VEHICLE_KINDS[model].class_name
+    name = _vehicle_kind(model).class_name
     return name if n == 1 else f"{name}_x{n}"
 
 
@@ -438,9 +327,7 @@ def vehicle_variables(model: str, defaults: Mapping[str, object] | None = None, 
         Whether the FMU has the step Jacobian outputs :data:`VEHICLE_JACOBIAN` (without them the
         later value references move up).
     """
-    if model not in VEHICLE_KINDS:
-        raise ValueError(f"vehicle model {model!r}: expected one of {sorted(VEHICLE_KINDS)}")
-    kind = VEHICLE_KINDS[model]
+    kind = _vehicle_kind(model)
     na = kind.n_axles * _check_n_cars(n_cars)
     return (
         _signals("x", na, "output", 0.0, "m", "position of axle {i}")
@@ -544,36 +431,10 @@ def value_references(variables: Sequence[Variable]) -> dict[str, int]:
 
 
 def block(variables: Sequence[Variable], base: str) -> list[int]:
-    """Value references of ``base[1]``, ``base[2]``, ... in index order (e.g. ``block(vars, "F")``)."""
+    """Value references of ``base[1]``, ``base[2]``, ... in index order: ``block(vars, "F")``."""
     vrs = value_references(variables)
-    out = []
-    i = 1
-    while f"{base}[{i}]" in vrs:
-        out.append(vrs[f"{base}[{i}]"])
-        i += 1
-    return out
-
-
-_RESPONSE_WORDS = {"deflection": "Deflection", "moment": "Bending moment", "shear": "Shear force",
-                   "axial": "Axial force", "tension": "Tension"}
-_RESPONSE_SIGNS = {"deflection": "upward positive", "moment": "sagging positive", "shear": "dM/dx",
-                   "axial": "tension positive", "tension": "tension positive"}
-_RESPONSE_UNITS = {"deflection": "m", "moment": "N.m", "shear": "N", "axial": "N", "tension": "N"}
-
-
-def response_output_name(quantity: str, name: str) -> str:
-    """FMI output name of a monitored response, e.g. ``("moment", "G") -> "moment_G"``."""
-    safe = re.sub(r"[^A-Za-z0-9_]", "_", str(name))
-    return f"{quantity}_{safe}"
-
-
-def response_output(quantity: str, name: str) -> ResponseOutput:
-    """The :class:`ResponseOutput` of a response ``quantity`` at section (or cable) ``name``."""
-    if quantity not in _RESPONSE_UNITS:
-        raise ValueError(f"response quantity {quantity!r}: expected one of {sorted(_RESPONSE_UNITS)}")
-    where = f"cable {name[5:]}" if quantity == "tension" and str(name).startswith("cable") else f"section {name}"
-    text = f"{_RESPONSE_WORDS[quantity]} at {where} ({_RESPONSE_SIGNS[quantity]}, from the dead-load state)"
-    return ResponseOutput(response_output_name(quantity, name), _RESPONSE_UNITS[quantity], text)
+    n = next(i for i in range(1, len(vrs) + 2) if f"{base}[{i}]" not in vrs)  # the first index missing
+    return [vrs[f"{base}[{i}]"] for i in range(1, n)]
 
 
 # ------------------------------------------------------------- vehicle description <-> parameters

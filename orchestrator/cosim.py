@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 from trainbridge.fmus.build import bridge_start, build_fmus
-from trainbridge.fmus.interface import RAIL_SIGNALS, response_output_name
+from trainbridge.fmus.interface import RAIL_SIGNALS
+from trainbridge.fmus.response_outputs import response_output_name
 from trainbridge.models.solvers.results import (
     CouplingStats,
     Extremes,

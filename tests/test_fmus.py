@@ -25,6 +25,7 @@ from fmu_sources import build_script_fmu, third_party_sprung_mass  # tests/fmu_s
 from trainbridge.fmus import build as B
 from trainbridge.fmus import instances as IN
 from trainbridge.fmus import interface as I
+from trainbridge.fmus.response_outputs import response_output
 from trainbridge.fmus import resources as RS
 from trainbridge.fmus import ssp as S
 from trainbridge.fmus import vendor
@@ -262,8 +263,8 @@ def test_vehicle_fmu_stems():
 
 
 def test_bridge_value_reference_layout():
-    outs = [I.response_output("moment", "G"), I.response_output("tension", "cable22"),
-            I.response_output("deflection", "mid span")]
+    outs = [response_output("moment", "G"), response_output("tension", "cable22"),
+            response_output("deflection", "mid span")]
     variables = I.bridge_variables(3, outs)
     assert [v.name for v in variables[-11:-8]] == ["moment_G", "tension_cable22", "deflection_mid_span"]
     assert [v.unit for v in variables[-11:-8]] == ["N.m", "N", "m"]

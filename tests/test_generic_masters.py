@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from trainbridge.fmus.build import build_system
-from trainbridge.fmus.interface import response_output_name
+from trainbridge.fmus.response_outputs import response_output_name
 from trainbridge.orchestrator import scenario as sc
 from trainbridge.orchestrator.fmu_system import scenario_system
 from trainbridge.orchestrator.run import simulate

@@ -3,7 +3,7 @@
 Every function that ``models`` compiles (decorated ``@_jit`` or ``@jit``) takes at most ten
 parameters and never reads a parameter's entries by position (``coef[3]``): its tuples are named
 (numba compiles their attribute access). Functions are at most 80 lines of code (docstrings
-apart), files at most 500 lines.
+apart), files at most 500 lines, in every package (models, fmus, orchestrator).
 """
 from __future__ import annotations
 
@@ -14,6 +14,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCES = sorted((ROOT / "models").rglob("*.py"))
+#: Every package of the program: the length limits hold for all of it.
+PACKAGES = sorted(p for pkg in ("models", "fmus", "orchestrator") for p in (ROOT / pkg).rglob("*.py"))
 
 
 def _functions(path: Path):
@@ -53,9 +55,10 @@ def test_compiled_functions_take_named_arguments(path, fn):
 
 
 def test_functions_are_short_and_files_are_not_long():
-    long_functions = [f"{p.relative_to(ROOT)}:{f.name} ({_code_lines(f)} lines)" for p in SOURCES for f in _functions(p)
+    long_functions = [f"{p.relative_to(ROOT)}:{f.name} ({_code_lines(f)} lines)" for p in PACKAGES for f in _functions(p)
                       if _code_lines(f) > 80]
-    long_files = [f"{p.relative_to(ROOT)} ({n} lines)" for p in SOURCES if (n := len(p.read_text().splitlines())) > 500]
+    long_files = [f"{p.relative_to(ROOT)} ({n} lines)" for p in PACKAGES if (n := len(p.read_text().splitlines())) > 500]
+    assert len(PACKAGES) > 140
     assert long_functions == [] and long_files == []
 
 

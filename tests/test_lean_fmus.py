@@ -17,6 +17,7 @@ import pytest
 
 from trainbridge.fmus import build as B
 from trainbridge.fmus import interface as I
+from trainbridge.fmus.response_outputs import response_output
 from trainbridge.fmus import ssp as S
 from trainbridge.orchestrator import scenario as sc
 from trainbridge.orchestrator.cosim import run_cosimulation
@@ -41,7 +42,7 @@ def test_vehicle_variables_without_jacobians_are_the_others_less_the_jacobians(n
 
 
 def test_bridge_variables_without_jacobians_are_the_others_less_the_jacobians():
-    responses = [I.response_output("deflection", "mid")]
+    responses = [response_output("deflection", "mid")]
     full = _names(I.bridge_variables(3, responses))
     lean = _names(I.bridge_variables(3, responses, jacobians=False))
     assert lean == [n for n in full if not JACOBIAN.match(n)] and len(full) - len(lean) == 2 * 3 * 3

@@ -15,6 +15,7 @@ from scipy.integrate import solve_ivp
 
 from trainbridge.fmus import build as B
 from trainbridge.fmus import interface as I
+from trainbridge.fmus.response_outputs import response_output
 from trainbridge.models.bridge.linear import linearise
 from trainbridge.models.bridge.operator import BridgeOperator
 from trainbridge.models.contact.partitioned import resting_wheels
@@ -154,7 +155,7 @@ def test_newton_asks_a_piecewise_map_for_its_jacobian_at_every_update():
 
 
 def test_the_new_variables_come_after_every_variable_of_interface_version_2():
-    outs = [I.response_output("moment", "mid")]
+    outs = [response_output("moment", "mid")]
     variables = I.bridge_variables(4, outs)
     new = [v.name for v in variables[-5:]]
     assert new == ["contact"] + [f"airborne[{k}]" for k in range(1, 5)]
