@@ -15,6 +15,7 @@ refuses (exit 3) when it is above the number of cores. ``--allow-load`` runs any
 development: every line then says the timings are NOT figures.
 
 Run: ``python benchmarks/parallel_efficiency.py [--studies paper,seeds] [--quick] [--seeds N] [--rounds N] [--out DIR] [--allow-load]``
+or ``python benchmarks/parallel_efficiency.py --analyse DIR`` (the table of an earlier run's folders)
 (``--quick``: the paper study's quick grid, 154 runs, and a 100-run seed study). About 15 min
 on a quiet two-core machine (the paper study about 8, the seed study about 7); ``--quick`` about 5.
 """
@@ -101,18 +102,82 @@ def dask_cluster():
     return LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
 
 
-def run_sums(folder: Path) -> tuple[float, float]:
-    """Sums over the study's runs of each run's own wall time and CPU time, s (``runs/*.json``:
-    measured inside the worker around the run's computation; CPU time where recorded, else NaN)."""
+def run_seconds(folder: Path) -> float:
+    """The runs' own computing time, s: the sum over ``runs/*.json`` of each run's CPU time (measured
+    in its worker around the run's computation), or of its wall time in a study that did not record
+    CPU time (the same on a quiet machine, where nothing else takes the run's core)."""
     wall = cpu = 0.0
     for f in (folder / "runs").glob("*.json"):
         if f.name.endswith(".failed.json"):
             continue
         r = json.loads(f.read_text())
         wall += float(r["wall_time_s"])
-        cpu += float(r.get("cpu_time_s", float("nan")))
-    return wall, cpu
+        cpu = cpu + float(r["cpu_time_s"]) if "cpu_time_s" in r and cpu == cpu else float("nan")
+    return cpu if cpu == cpu else wall
 
+
+def line(label: str, name: str, workers: int, wall: float, runs: float, comp: float,
+         ref: tuple[float, float, float] | None) -> str:
+    """A table line; ``ref`` the one-local-worker study's (wall, runs, computing) times."""
+    eff = eff_runs = speed = equal = ""
+    if workers > 1 and ref is not None:
+        t1, r1, c1 = ref
+        eff, eff_runs = f"{100 * t1 / (2 * wall):5.1f} %", f"{100 * r1 / (2 * runs):5.1f} %"
+        speed = f"{c1 / comp:5.3f}"
+        equal = f"{100 * r1 / (2 * runs) / (c1 / comp):5.1f} %"
+    return (f"{label:24s} {name:18s} {workers:7d} {wall:9.1f} {eff:>10s} {runs:9.1f} {eff_runs:>10s} "
+            f"{comp:9.1f} {speed:>6s} {equal:>8s}")
+
+
+def drift(folder: Path) -> float:
+    """How much the machine's speed moved during a study: runs of the same computation (one speed,
+    train, model, damping and step: a seed study's seeds) in the order they finished, cut into
+    fifths; the largest ratio of a fifth's mean run time to another's (1 for a steady machine;
+    NaN where no computation was run at least ten times)."""
+    runs = sorted((f for f in (folder / "runs").glob("*.json") if not f.name.endswith(".failed.json")),
+                  key=lambda f: f.stat().st_mtime)
+    alike: dict[tuple, list[float]] = {}
+    for f in runs:
+        r = json.loads(f.read_text())
+        key = tuple(str(r.get(k)) for k in ("speed_kmh", "train", "model", "damping_case", "method", "dt_s"))
+        alike.setdefault(key, []).append(float(r.get("cpu_time_s", r["wall_time_s"])))
+    worst = float("nan")
+    for times in alike.values():
+        n = len(times)
+        if n >= 10 and min(times) > 0.05:  # the runs at rest take no time
+            fifths = [times[k * n // 5:(k + 1) * n // 5] for k in range(5)]
+            means = [sum(t) / len(t) for t in fifths]
+            worst = max(worst, max(means) / min(means)) if worst == worst else max(means) / min(means)
+    return worst
+
+
+def analyse(work: Path) -> int:
+    """The table of the studies a previous run left in ``work`` (folders ``<study>_<executor>_<workers>``
+    with an optional ``_r<round>``), from their reports and run files; the commands' own wall times
+    are not kept, so the wall column is the runs' phase there too."""
+    found = 0
+    print(HEADER, flush=True)
+    for one in sorted(work.glob("*_local_1*")):
+        if not one.is_dir():
+            continue
+        study, tail = one.name.split("_local_1")
+        ref = (runs_phase(one), runs_phase(one), run_seconds(one))
+        for name, workers in EXECUTORS:
+            folder = work / f"{study}_{name.split()[0]}_{workers}{tail}"
+            if folder.is_dir():
+                r = runs_phase(folder)
+                print(line(study + tail, name, workers, r, r, run_seconds(folder), ref)
+                      + f"   drift {drift(folder):4.2f}", flush=True)
+                found += 1
+    if not found:
+        print(f"--analyse: no study folders (<study>_local_1...) in {work}", file=sys.stderr)
+        return 2
+    return 0
+
+
+#: The table's header.
+HEADER = (f"{'study':24s} {'executor':18s} {'workers':>7s} {'wall_s':>9s} {'efficiency':>10s} {'runs_s':>9s} "
+          f"{'(runs)':>10s} {'run_cpu_s':>9s} {'r':>6s} {'E / r':>8s}")
 
 EXECUTORS = (("local", 1), ("local", 2), ("dask LocalCluster", 2))
 
@@ -148,18 +213,10 @@ def measure(label: str, scenario: str, extra: list[str], work: Path, note: str, 
             tag = f"{label.split()[0]}_{name.split()[0]}_{workers}" + (f"_r{k + 1}" if rounds > 1 else "")
             out = work / tag
             wall, before = timed_executor(name, workers, scenario, extra, out)
-            t[(name, workers)] = wall, runs_phase(out), run_sums(out)[1]
+            t[(name, workers)] = wall, runs_phase(out), run_seconds(out)
             digests[(name, workers, k)] = digest(out)
-            (t1, r1, c1), (_, r2, c2) = t[("local", 1)], t[(name, workers)]
-            if workers == 1:
-                eff = eff_runs = speed = equal = ""
-            else:
-                eff, eff_runs = f"{100 * t1 / (2 * wall):5.1f} %", f"{100 * r1 / (2 * r2):5.1f} %"
-                speed = f"{c1 / c2:5.3f}"
-                equal = f"{100 * r1 / (2 * r2) / (c1 / c2):5.1f} %"
-            rows.append(f"{label:24s} {name:18s} {workers:7d} {wall:9.1f} {eff:>10s} {r2:9.1f} {eff_runs:>10s} "
-                        f"{c2:9.1f} {speed:>6s} {equal:>8s}   load {before:4.2f}" + (f" round {k + 1}" if rounds > 1 else "")
-                        + note)
+            rows.append(line(label, name, workers, *t[(name, workers)], t[("local", 1)])
+                        + f"   drift {drift(out):4.2f}   load {before:4.2f}" + (f" round {k + 1}" if rounds > 1 else "") + note)
             print(rows[-1], flush=True)
     same = len(set(digests.values())) == 1
     rows.append(f"{label:24s} tables identical across the executors{' and rounds' if rounds > 1 else ''}: "
@@ -178,9 +235,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rounds", type=int, default=1,
                    help="times each study runs on the three executors, in turn (default 1)")
     p.add_argument("--out", type=Path, help="folder for the studies (default: a temporary one)")
+    p.add_argument("--analyse", type=Path, metavar="DIR",
+                   help="print the table of the studies an earlier run left in DIR (its --out), without running any")
     p.add_argument("--allow-load", action="store_true",
                    help="run on a busy machine (development only: the timings are then not figures)")
     a = p.parse_args(argv)
+    if a.analyse is not None:
+        return analyse(a.analyse)
     cores = os.cpu_count() or 1
     load = load_average()
     print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({cores} cores)", flush=True)
@@ -206,14 +267,14 @@ def main(argv: list[str] | None = None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     os.environ.update(OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")  # the Dask workers'
     t_start = time.perf_counter()
-    print(f"{'study':24s} {'executor':18s} {'workers':>7s} {'wall_s':>9s} {'efficiency':>10s} {'runs_s':>9s} "
-          f"{'(runs)':>10s} {'run_cpu_s':>9s} {'r':>6s} {'E / r':>8s}", flush=True)
+    print(HEADER, flush=True)
     for label, scenario, extra in studies(work, which, a.quick, a.seeds):
         measure(label, scenario, extra, work, note, a.rounds)
     print("wall_s: the whole `trainbridge study` command; runs_s: its runs alone (the report's wall time, "
-          "without start-up, tables and figures, which are serial); run_cpu_s: the CPU time of the runs, "
-          "summed (each measured in its worker); r: the one-worker study's run_cpu_s over this one's (the "
-          "runs' own speed against one worker's); E / r: the runs' efficiency at equal run speed", flush=True)
+          "without start-up, tables and figures, which are serial); run_cpu_s: the runs' computing time, "
+          "summed (each run's CPU time, measured in its worker); r: the one-worker study's run_cpu_s over this one's (the "
+          "runs' own speed against one worker's); E / r: the runs' efficiency at equal run speed; drift: the largest ratio between "
+          "the mean run times of two fifths of a study's runs of one speed, in the order they ran (1: a steady machine)", flush=True)
     print(f"efficiency = T1 / (2 T2), T1 the one-local-worker time of the same study; "
           f"benchmark wall time {time.perf_counter() - t_start:.0f} s; folders in {work}", flush=True)
     print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}{note}", flush=True)
