@@ -130,3 +130,37 @@ def test_summary_and_figure_report_the_deck_acceleration_with_its_limits(tmp_pat
     assert list(peak.get_xdata()) == along["x_m"] and list(peak.get_ydata()) == along["max_m_s2"]
     assert max(peak.get_ydata()) == acc["max_m_s2"]
     assert [(ln.get_ydata()[0], ln.get_linestyle()) for ln in limits] == [(3.5, "--"), (5.0, ":")]
+
+
+def test_the_load_meter_of_a_passages_forces_is_the_closed_form(resonance):
+    """The co-simulation's meter (:class:`LoadMeter`, compiled rows) fed the passage's axle
+    positions and forces gives the closed form's peak as the coupled meter does, blocks of any
+    size alike, and steps its modes as a numpy Newmark step of the same loads does."""
+    from trainbridge.models.integrators import make_integrator
+    from trainbridge.models.solvers.deck_acceleration import LoadMeter, deck_acceleration_of_loads
+
+    b, v, train, args = resonance
+    dt = 2.5e-4
+    h = solve_coupled(*args, CoupledOptions(dt=dt))
+    x, F = np.asarray(h.axle_x), np.asarray(h.contact)
+    whole = deck_acceleration_of_loads(b, dt, x, F)
+    np.testing.assert_allclose(whole.peak, h.deck_acceleration.peak, rtol=0, atol=1e-6 * whole.peak.max())
+    meter = LoadMeter(b, dt)
+    for lo in range(0, len(x), 97):  # blocks of rows, the first holding row 0 (at rest)
+        meter.add(x[lo : lo + 97], F[lo : lo + 97])
+    np.testing.assert_array_equal(meter.result().peak, whole.peak)
+    # its modes against a numpy Newmark step of the loads Phi^T N_b^T F, row by row
+    ref = LoadMeter(b, dt)
+    scheme = make_integrator("newmark")
+    q = qd = qdd = np.zeros(len(ref.w2))
+    peak = np.zeros(len(ref.x))
+    for k in range(1, 400):
+        pts = b.deck_interpolation(x[k])
+        f = sum(pts.N[a, j] * F[k, a] * ref.shapes[pts.index[a, j]] for a in range(x.shape[1]) for j in range(4))
+        hv, ha = scheme.history(q, qd, qdd, dt)
+        q = -(ha + ref.c * hv + f) / ref.keff
+        qd, qdd = ref.cv * q + hv, ref.ca * q + ha
+        peak = np.maximum(peak, np.abs(ref.B @ qdd))  # B: (deck nodes, modes)
+    ref.add(x[:400], F[:400])
+    np.testing.assert_allclose(ref.state[2], qdd, rtol=1e-10, atol=1e-12 * np.abs(qdd).max())
+    np.testing.assert_allclose(ref.peak, peak, rtol=1e-10)

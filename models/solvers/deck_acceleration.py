@@ -11,11 +11,14 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
+from .. import jit as _jit
 from ..bridge.linear import LinearBridge
 from ..bridge.modal_bridge import ModalBasis, Reduction
+from ..jit import u as _u
 
 log = logging.getLogger(__name__)
 
@@ -152,9 +155,9 @@ class LoadMeter:
         self.ca, self.cv = self.scheme.coefficients(self.h)
         self.w2, self.c = self.code.omega ** 2, self.code.damping
         self.keff = self.w2 + self.ca + self.cv * self.c
-        self.state = tuple(np.zeros(len(self.w2)) for _ in range(3))  # at rest
-        self.B = np.zeros((len(self.w2), len(dof)))
-        self.B[:, free] = self.code.shapes[dof[free]].T
+        self.state = tuple(np.zeros(len(self.w2)) for _ in range(3))  # at rest; the meter steps them in place
+        self.B = np.zeros((len(dof), len(self.w2)))  # the modes at each deck node's vertical DOF
+        self.B[free] = self.code.shapes[dof[free]]
         self.peak = np.zeros(len(dof))
         self.rows = 0
 
@@ -168,19 +171,77 @@ class LoadMeter:
         if not len(x):
             return
         pts = self.bridge.deck_interpolation(x.ravel())
-        loads = np.einsum("pk,pkm->pm", pts.N * F.reshape(-1)[:, None], self.shapes[pts.index])
-        loads = loads.reshape(x.shape[0], x.shape[1], -1).sum(axis=1)  # (m, modes): Phi^T N_b^T F
         q, qd, qdd = self.state
-        for f in loads:
-            hv, ha = self.scheme.history(q, qd, qdd, self.h)
-            q = -(ha + self.c * hv + f) / self.keff
-            qd, qdd = self.cv * q + hv, self.ca * q + ha
-            np.maximum(self.peak, np.abs(qdd @ self.B), out=self.peak)
-        self.state = (q, qd, qdd)
+        modes = LoadModes(self.shapes, self.B, self.keff, self.c, q, qd, qdd)
+        _meter_rows(np.ascontiguousarray(pts.N), np.ascontiguousarray(F), np.ascontiguousarray(pts.index),
+                    modes, self.ca, self.cv, self.h, self.peak)
 
     def result(self) -> DeckAcceleration:
         return DeckAcceleration(x=self.x.copy(), peak=self.peak.copy(), cutoff_hz=float(self.code.cutoff_hz),
                                 modes=len(self.w2))
+
+
+class LoadModes(NamedTuple):
+    """The modes a :class:`LoadMeter` follows, for :func:`_meter_rows`.
+
+    Attributes
+    ----------
+    shapes : ndarray (n + 1, Nm)
+        Their shapes by reduced DOF (a zero last row: restrained).
+    deck : ndarray (n_nodes, Nm)
+        Their values at each deck node's vertical DOF.
+    keff, damping : ndarray (Nm,)
+        ``w^2 + ca + cv c`` and ``c = 2 zeta w`` (1/s^2, 1/s).
+    q, qd, qdd : ndarray (Nm,)
+        Their state, stepped in place.
+    """
+
+    shapes: np.ndarray
+    deck: np.ndarray
+    keff: np.ndarray
+    damping: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+
+
+@_jit.jit
+def _meter_rows(N, F, index, modes, ca, cv, h, peak):
+    """The modes of a :class:`LoadMeter` stepped over rows of wheel loads, their peaks kept.
+
+    ``N``, ``index`` (m na, 4): the deck interpolation of every row's axles (eq. 15; ``index`` the
+    reduced DOF, ``n`` where restrained, the zero row of ``modes.shapes``); ``F`` (m, na) the
+    contact forces, N; ``modes`` (:class:`LoadModes`, its state stepped in place); ``ca, cv``
+    Newmark's coefficients and ``h`` the step, s; ``peak`` (n_nodes,) the largest |acceleration|
+    so far, m/s^2, raised in place. Each mode takes the average-acceleration step of its own
+    equation under ``-Phi^T N_b^T F`` (the history of :class:`~..integrators.Newmark`, beta 1/4,
+    gamma 1/2).
+    """
+    Phi, deck, keff, damping = modes.shapes, modes.deck, modes.keff, modes.damping
+    q, qd, qdd = modes.q, modes.qd, modes.qdd
+    m, na = F.shape
+    nm = q.shape[0]
+    f = np.zeros(nm)
+    for r in range(m):
+        f[:] = 0.0
+        for a in range(na):
+            p = r * na + a
+            for k in range(4):
+                w = N[p, k] * F[r, a]
+                row = Phi[index[p, k]]
+                for i in range(nm):
+                    f[_u(i)] += w * row[_u(i)]
+        for i in range(nm):
+            ha = -ca * (q[i] + h * qd[i]) - qdd[i]
+            hv = qd[i] + 0.5 * h * qdd[i] + 0.5 * h * ha
+            qi = -(ha + damping[i] * hv + f[i]) / keff[i]
+            q[i], qd[i], qdd[i] = qi, cv * qi + hv, ca * qi + ha
+        for d in range(deck.shape[0]):
+            at = deck[d]
+            acc = 0.0
+            for i in range(nm):
+                acc += qdd[_u(i)] * at[_u(i)]
+            peak[d] = max(peak[d], abs(acc))
 
 
 def deck_acceleration_of_loads(bridge: LinearBridge, h: float, x: np.ndarray, F: np.ndarray) -> DeckAcceleration:
