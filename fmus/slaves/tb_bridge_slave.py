@@ -90,14 +90,61 @@ class TrainbridgeBridge(TrainbridgeSlave):
         self.finite("slot inputs x, v, F", x, v, F)
         pts = self.bridge.deck_interpolation(x)
         kin = models.contact.rail.wheel_kinematics(pts, *(op.physical(a) for a in u), v, self.irregularity.evaluate(x))
-        frozen(*u, x, F)  # at rest: the contact force is the wheelset force (no inertia yet)
-        self.state.update(u=u, hist=None, hist_h=dt, resp_x=x, resp_F=F, lazy=True, pending=False, wheels=None)
-        self._map = None  # (history, h, positions and speeds, A, b): the step's affine map, see step
+        # the whole state in one float array (models.solvers.served_bridge.BridgeLayout): time, flags,
+        # the state, its history and the last step's positions and contact forces
+        served = self._sb = models.solvers.served_bridge
+        self._layout = served.BridgeLayout(op.n, K)
+        self._map_layout = served.MapLayout(op.n, K)
+        self._cache = np.zeros(self._map_layout.size)  # the step's affine map: derived data, not rolled back
+        self._maps = self._map_layout.views(self._cache)
+        self._served = None
+        self._served_dt = dt
+        self.work = np.zeros(self._layout.size)
+        self.bind_work()
+        wk, at = self.work, self._at
+        at.d[:], at.v[:], at.a[:] = u
+        at.x[:], at.F[:] = x, F  # at rest: the contact force is the wheelset force (no inertia yet)
+        wk[served.T], wk[served.HIST_H], wk[served.LAZY] = self.state["t"], dt, 1.0
+        self.state.update(wheels=None)
+        self._map = None  # unilateral contact: (history, h, positions and speeds, wheels, maps)
         if self._unilateral:  # every wheel at rest on the rail
             wheels = models.contact.partitioned.resting_wheels(*kin)
             frozen(*wheels)
             self.state["wheels"] = wheels
         self._outputs(kin, F)
+
+    def bind_work(self) -> None:
+        """Views of the state array :attr:`work` and the served functions' context over it."""
+        layout = getattr(self, "_layout", None)
+        self._bound = layout is not None and self.work.shape == (layout.size,)
+        if not self._bound:
+            self._at = None
+            self._serve(None)
+            return
+        self._at = layout.views(self.work)
+        self._serve(self._served_dt)
+
+    def _serve(self, h) -> None:
+        """The compiled functions over the state (``models.solvers.served_bridge``) for step ``h``
+        (s), called from Python and, for bilateral contact, registered with the front library;
+        none without numba (or for None)."""
+        self._served = None
+        if h is not None and self.models().solvers.served_bridge.available():
+            _, stepper = self.operator(h)
+            if stepper.compiled:
+                self._served = self.models().solvers.served_bridge.ServedBridge(
+                    stepper, self._recorder, self.work, self._cache, self.buf, self._jac, self._fast_ctl, self._K,
+                    self.lazy_from)
+        if self._served is not None and not self._unilateral:
+            self.serve_steps(self._served.address("step"), self._served.context)
+        else:
+            self.serve_steps(None, None)
+
+    def lazy_stale(self) -> bool:
+        return bool(self.work[self._sb.LAZY]) if self._is_bound() else super().lazy_stale()
+
+    def _is_bound(self) -> bool:
+        return getattr(self, "_bound", False)
 
     def operator(self, h: float):
         """``(operator, BridgeStepper)`` for step ``h`` (factorised once per step size); the operator
@@ -118,70 +165,97 @@ class TrainbridgeBridge(TrainbridgeSlave):
 
     # --- stepping ----------------------------------------------------------------------------
     def current(self):
-        """The bridge state at the current time (completing the last step's full-length part).
+        """The bridge state ``(d, v, a)`` at the current time (views of :attr:`work`), completing
+        the last step's full-length part.
 
         A step computes only the wheels' kinematics and contact forces (:meth:`step`); the state
-        dict then holds the state at the step's start, its history and ``pending = True``, and
-        the end state (``BridgeStepper.finish`` of ``resp_x``, ``resp_F``) is made here when first
-        needed: by the next step's history, the responses or a saved state.
+        array then holds the state at the step's start, its history and the pending flag, and the
+        end state (``BridgeStepper.finish`` of the step's positions and contact forces) is made here
+        when first needed: by the next step's history, the responses or a saved state.
         """
-        st = self.state
-        if st["pending"]:
-            _, stepper = self.operator(st["hist_h"])
-            u = stepper.finish(st["u"], st["hist"], st["resp_x"], st["resp_F"])
-            frozen(*u)
-            st["u"], st["hist"], st["pending"] = u, None, False
-        return st["u"]
+        sb, wk, at = self._sb, self.work, self._at
+        if wk[sb.PENDING]:
+            h = float(wk[sb.HIST_H])
+            if self._served is None or h != self._served.h or self._served.call("finish") != 0:
+                _, stepper = self.operator(h)
+                new = stepper.finish((at.d, at.v, at.a), (at.hv, at.ha, at.d_star), at.x, at.F)
+                at.d[:], at.v[:], at.a[:] = new
+                wk[sb.PENDING], wk[sb.HIST_VALID] = 0.0, 0.0
+        return at.d, at.v, at.a
 
     def history(self, h: float):
-        """History terms of the current state for step ``h`` (cached in the state)."""
-        self.current()
-        st = self.state
-        if st["hist"] is None or st["hist_h"] != h:
-            _, stepper = self.operator(h)
-            hist = stepper.history(st["u"])
-            frozen(*hist)
-            st["hist"], st["hist_h"] = hist, h
-        return st["hist"]
+        """History terms ``(hv, ha, d_star)`` of the current state for step ``h`` (kept in the state array)."""
+        u = self.current()
+        sb, wk, at = self._sb, self.work, self._at
+        if not wk[sb.HIST_VALID] or wk[sb.HIST_H] != h:
+            if self._served is None or h != self._served.h or self._served.call("complete") != 0:
+                _, stepper = self.operator(h)
+                at.hv[:], at.ha[:], at.d_star[:] = stepper.history(u)
+                wk[sb.HIST_VALID], wk[sb.HIST_H] = 1.0, h
+        return at.hv, at.ha, at.d_star
 
     def before_save(self) -> None:
-        if self.state["mode"] == "running" and self.state["error"] is None:
-            self.history(self.state["hist_h"])
+        if self.state["mode"] == "running" and self.state["error"] is None and self._is_bound():
+            self.history(float(self.work[self._sb.HIST_H]))
 
     def step(self, t: float, h: float) -> None:
         """The wheels' kinematics and contact forces at ``t + h``; the end state is left pending.
 
         The wheelsets ride with the bridge: ``F_c = F + m_w z''`` (interface version 2). Within a
         step the outputs are an affine map of ``F`` (``BridgeStepper.wheel_map``), made once per
-        history, step size and slot positions and speeds: an iterating master's later iterations
-        (restore, set F, step) cost one product of ``4 K x K``.
+        history, step size and slot positions and speeds and kept beside the state (rolling back
+        keeps it): an iterating master's later iterations (restore, set F, step) cost one product
+        of ``4 K x K``, taken by the compiled step (``served_bridge``, from C where the front
+        library serves it) or here in numpy.
         """
         K = self._K
         w = self._in
+        if not self._is_bound():
+            raise ValueError("the FMU state does not fit this instance (set a state saved after initialisation)")
         if not all_finite(w):
             raise ValueError(f"non-finite slot inputs x, v, F: {w[:K].tolist()}, {w[K:2 * K].tolist()}, "
                              f"{w[2 * K:].tolist()}")
         hist = self.history(h)
-        key = w[: 2 * K].tobytes()
-        out = self._out
         if self._unilateral:
-            A = self._unilateral_step(hist, h, key, t)
-        else:
-            cached = self._map
-            if cached is None or cached[0] is not hist or cached[1] != h or cached[2] != key:
-                _, stepper = self.operator(h)
-                A, b = stepper.wheel_map(hist, w[:K], w[K : 2 * K], self._m_w)
-                cached = self._map = (hist, h, key, A, b)  # holds hist: its id is not reused
-            np.matmul(cached[3], w[2 * K :], out=out)
-            out += cached[4]
-            A = cached[3]
+            A = self._unilateral_step(hist, h, w[: 2 * K].tobytes(), t)
+            self._finish_step(A, t, h)
+            return
+        maps = self._maps
+        if not self._map_cached(h):
+            _, stepper = self.operator(h)
+            A, b = stepper.wheel_map(hist, w[:K], w[K : 2 * K], self._m_w)
+            c, sb = self._cache, self._sb
+            c[sb.MAP_VALID] = 0.0
+            maps.x[:], maps.v[:], maps.A[:], maps.b[:] = w[:K], w[K : 2 * K], A, b
+            maps.hist[:] = self.work[sb.HEADER + 3 * self._layout.n : sb.HEADER + 6 * self._layout.n]
+            c[sb.MAP_VALID], c[sb.MAP_H] = 1.0, h
+        if self._served is not None and h == self._served.h:
+            if self._served.call("step", t, h) != 0:
+                raise RuntimeError("the compiled bridge step declined a step with its map cached")
+            return
+        out = self._out
+        np.matmul(maps.A, w[2 * K :], out=out)
+        out += maps.b
+        self._finish_step(maps.A, t, h)
+
+    def _map_cached(self, h: float) -> bool:
+        """Whether the cached map is that of the current history, step ``h`` and slot positions and
+        speeds (bit for bit, as the compiled step checks it)."""
+        c, sb, maps, K, n = self._cache, self._sb, self._maps, self._K, self._layout.n
+        if not (c[sb.MAP_VALID] and c[sb.MAP_H] == h):
+            return False
+        hist = self.work[sb.HEADER + 3 * n : sb.HEADER + 6 * n]
+        return (np.array_equal(self._in[: 2 * K].view(np.int64), self._cache[sb.MAP_HEADER : sb.MAP_HEADER + 2 * K]
+                               .view(np.int64)) and np.array_equal(hist.view(np.int64), maps.hist.view(np.int64)))
+
+    def _finish_step(self, A: np.ndarray, t: float, h: float) -> None:
+        """The numpy path's end of a step (as the compiled step's): Jacobian outputs, the positions
+        and contact forces kept for the end state, the flags."""
+        K, sb, wk, at = self._K, self._sb, self.work, self._at
         if self._jac is not None:
             self._jac[:] = A[: 2 * K]
-        x, F_c = w[:K].copy(), out[3 * K :].copy()  # kept (read-only) for the end state and responses
-        frozen(x, F_c)
-        st = self.state
-        st["hist"], st["hist_h"], st["t"], st["pending"] = hist, h, t + h, True
-        st["resp_x"], st["resp_F"], st["lazy"] = x, F_c, True
+        at.x[:], at.F[:] = self._in[:K], self._out[3 * K :]
+        wk[sb.T], wk[sb.PENDING], wk[sb.LAZY] = t + h, 1.0, 1.0
 
     def _unilateral_step(self, hist, h: float, key: bytes, t: float) -> np.ndarray:
         """The outputs of the step from ``t`` (s) with unilateral contact (``models.contact.partitioned.settle``);
@@ -193,12 +267,13 @@ class TrainbridgeBridge(TrainbridgeSlave):
         """
         K, w, st = self._K, self._in, self.state
         wheels = st["wheels"]
+        hist_key = b"".join(a.tobytes() for a in hist)
         cached = self._map
-        if (cached is None or cached[0] is not hist or cached[1] != h or cached[2] != key
+        if (cached is None or cached[0] != hist_key or cached[1] != h or cached[2] != key
                 or cached[3] is not wheels):
             _, stepper = self.operator(h)
             maps = stepper.contact_maps(hist, w[:K], w[K : 2 * K], self._m_w, wheels)
-            cached = self._map = (hist, h, key, wheels, maps)  # holds hist and wheels: their ids are not reused
+            cached = self._map = (hist_key, h, key, wheels, maps)  # holds wheels: its id is not reused
         contact = self.models().contact
         airborne, A, y, unsettled = contact.partitioned.settle(cached[4], w[2 * K :], wheels[0], self._m_w, w[:K])
         if unsettled:
@@ -226,12 +301,17 @@ class TrainbridgeBridge(TrainbridgeSlave):
         a step reads them once, not per iteration). Only wheels on the deck elements of corrected
         section forces enter the correction (``models.bridge.responses.PointLoadCorrection``).
         """
-        st = self.state
+        if not self._is_bound():
+            super().refresh()
+            return
+        served = self._served
+        if served is not None and served.call("responses") == 0:
+            return
         n = len(self._responses)
         try:
-            values = self._recorder.one(self.current()[0], st["resp_x"], st["resp_F"])
+            values = self._recorder.one(self.current()[0], self._at.x, self._at.F)
         except Exception as exc:  # getReal must not raise (fatal in the wrapper)
             self.log(f"{self.instance_name}: response recovery failed: {exc}", Fmi2Status.error, "logStatusError")
             values = np.full(n, np.nan)
         self.buf[self.lazy_from : self.lazy_from + n] = values
-        st["lazy"] = False
+        self.work[self._sb.LAZY] = 0.0

@@ -102,7 +102,7 @@ class VariableStore(Fmi2Slave):
         """Tell the front library whether the lazy outputs are stale (after anything that may change it)."""
         ctl = self._fast_ctl
         if ctl is not None:
-            ctl[1], ctl[2] = bool(self.state["lazy"]), min(int(self.lazy_from), 2**31 - 1)
+            ctl[1], ctl[2] = self.lazy_stale(), min(int(self.lazy_from), 2**31 - 1)
             ctl[0] = 1
 
     def block_slice(self, block: str) -> slice:
@@ -146,7 +146,7 @@ class VariableStore(Fmi2Slave):
                 return [math.nan] * len(key)
             hit = (index, bool(key) and max(key) >= self.lazy_from)
             remember(self._get_index, key, hit, 64)
-        if hit[1] and self.state["lazy"]:
+        if hit[1] and self.lazy_stale():
             self.refresh()
             self.sync_fast()
         return self.buf[hit[0]].tolist()
@@ -220,6 +220,11 @@ class VariableStore(Fmi2Slave):
         hook = self.reject_hook
         if hook is not None:
             hook()
+
+    def lazy_stale(self) -> bool:
+        """Whether the outputs from :attr:`lazy_from` on are stale (``state["lazy"]``; a subclass
+        may keep the flag elsewhere in its rollback state)."""
+        return bool(self.state["lazy"])
 
     def refresh(self) -> None:
         """Compute the lazily evaluated outputs (from :attr:`lazy_from` on)."""

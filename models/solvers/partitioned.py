@@ -106,6 +106,11 @@ class BridgeStepper:
         """Whether the history, the wheel map and the end state run compiled."""
         return self._compiled is not None
 
+    @property
+    def compiled_arguments(self):
+        """``(StepCoefficients, BridgeArrays, DeckArrays)`` of the compiled step, or None (numpy)."""
+        return None if self._compiled is None else self._compiled[1:]
+
     def history(self, state) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(hv, ha, d_star)`` of ``state``: the operator's history (compiled where it can be)."""
         if self._compiled is None:

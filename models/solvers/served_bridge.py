@@ -1,0 +1,407 @@
+"""The partitioned bridge step over flat buffers, callable from C (the bridge FMU's front library).
+
+The bridge of a partitioned step (:class:`~trainbridge.models.solvers.partitioned.BridgeStepper`)
+keeps its state in one float64 array laid out by :class:`BridgeLayout` (time, flags, the state
+``d, v, a``, its history ``ha, hv, d*`` and the positions and contact forces of the last step)
+and the step's affine map ``[z; zd; zdd; F_c] = A F + b`` in a second array (:class:`MapLayout`,
+derived data keyed by the positions, speeds, step and the history itself). Four compiled
+functions work on them through a context of addresses (:class:`ServedBridge`):
+
+* ``step(ctx, t, h)``: the outputs of a step whose map is cached (one product), else declined;
+* ``finish(ctx)``: the end state of a pending step (``d = d* - Keff^-1 N_b^T F_c``);
+* ``complete(ctx)``: ``finish`` and the history of the state (a band solve), before a state save;
+* ``responses(ctx)``: the monitored responses of the current state into the value buffer.
+
+Each returns 0 when done and non-zero, having changed nothing, for what it does not handle
+(another step size, non-finite inputs, a map not cached): the caller then takes the numpy path
+(:mod:`~trainbridge.models.solvers.partitioned`). A Python caller calls the same machine code
+(:meth:`ServedBridge.call`), so that a step taken from C and one taken from Python agree to the
+last bit. Nothing here knows about FMI.
+"""
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from .. import jit as _jit
+from ..contact.compiled import CSR, StepCoefficients
+from .kernel_args import Correction, DeckArrays, MapWork, csr_arrays, deck_arrays
+
+#: Header of the state array: time (s), pending end state, history valid, the history's step (s),
+#: lazy responses stale.
+T, PENDING, HIST_VALID, HIST_H, LAZY = range(5)
+HEADER = 8
+#: Header of the map array: valid, step (s).
+MAP_VALID, MAP_H = range(2)
+MAP_HEADER = 2
+
+
+class BridgeViews(NamedTuple):
+    """Views of a state array (:class:`BridgeLayout`): ``d, v, a`` (n; m, m/s, m/s^2, or modal),
+    ``ha, hv, d_star`` (n; the history), ``hah`` (2n: ``[ha, hv]``), ``x`` (K; m) and ``F`` (K; N)."""
+
+    d: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    ha: np.ndarray
+    hv: np.ndarray
+    d_star: np.ndarray
+    hah: np.ndarray
+    x: np.ndarray
+    F: np.ndarray
+
+
+@dataclass(frozen=True)
+class BridgeLayout:
+    """The state array of a bridge of ``n`` DOFs (or modes) under ``K`` slots."""
+
+    n: int
+    K: int
+
+    @property
+    def size(self) -> int:
+        return HEADER + 6 * self.n + 2 * self.K
+
+    def views(self, work: np.ndarray) -> BridgeViews:
+        n, K = self.n, self.K
+        b = HEADER
+        part = [work[b + i * n : b + (i + 1) * n] for i in range(6)]
+        e = b + 6 * n
+        return BridgeViews(*part, work[b + 3 * n : b + 5 * n], work[e : e + K], work[e + K : e + 2 * K])
+
+
+class MapViews(NamedTuple):
+    """Views of a map array: its key ``x, v`` (K), ``hist`` (3n: ``ha, hv, d*``), and ``A`` (4K, K), ``b`` (4K)."""
+
+    x: np.ndarray
+    v: np.ndarray
+    hist: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+
+
+@dataclass(frozen=True)
+class MapLayout:
+    """The map array of a bridge of ``n`` DOFs (or modes) under ``K`` slots."""
+
+    n: int
+    K: int
+
+    @property
+    def size(self) -> int:
+        return MAP_HEADER + 2 * self.K + 3 * self.n + 4 * self.K * self.K + 4 * self.K
+
+    def views(self, cache: np.ndarray) -> MapViews:
+        n, K = self.n, self.K
+        b = MAP_HEADER
+        e = b + 2 * K + 3 * n
+        return MapViews(cache[b : b + K], cache[b + K : b + 2 * K], cache[b + 2 * K : e],
+                        cache[e : e + 4 * K * K].reshape(4 * K, K), cache[e + 4 * K * K : e + 4 * K * K + 4 * K])
+
+
+# --- the context: addresses and shapes of the arrays, one slot of SLOT int64 each --------------
+SLOT = 5
+(A_WORK, A_CACHE, A_BUF, A_JAC, A_CTL, A_PARAMS, A_MC_P, A_MC_I, A_MC_D, A_BAND, A_PERM, A_ZT, A_DECK_P,
+ A_DECK_I, A_DECK_D, A_ENDS, A_INDEX, A_DMAP, A_DD, A_S, A_WINDOW, A_U, A_RHS, A_TMP, A_CORR, A_R_P, A_R_I,
+ A_R_D, A_C_ROWS, A_C_SPAN, A_C_COL, A_C_SIGN, A_RESID) = range(33)
+N_ARRAYS = 33
+#: Integers after the array slots: n, K, first response value reference, responses, deck DOFs n.
+I_N, I_K, I_LAZY_FROM, I_NRESP, I_DECK_N = (N_ARRAYS * SLOT + i for i in range(5))
+CTX_SIZE = N_ARRAYS * SLOT + 5
+#: The float parameters: the served step (s), the deck end tolerance (m), then StepCoefficients.
+P_H, P_TOL, P_COEF = 0, 1, 2
+
+
+def _slot(ctx: np.ndarray, i: int, a: np.ndarray | None) -> None:
+    if a is None:
+        return
+    if not a.flags.c_contiguous or a.dtype not in (np.float64, np.int64, np.int32):
+        raise ValueError(f"array {i} of the bridge context: expected C-contiguous float64 / int64 / int32")
+    ctx[i * SLOT] = a.ctypes.data
+    ctx[i * SLOT + 1 : i * SLOT + 1 + a.ndim] = a.shape
+
+
+if _jit.available():
+    from numba import carray as _carray
+    from numba import cfunc as _cfunc
+    from numba import types as _types
+    from numba.extending import intrinsic as _intrinsic
+
+    from .coupled_kernels import _band_solve, _csr_matvec, _deck_correction, _history, deck_block
+    from .partitioned_kernels import responses as _responses
+
+    @_intrinsic
+    def _pointer(_typingctx, address):
+        """An int64 address as ``void *``."""
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(_types.voidptr))
+        return _types.voidptr(_types.int64), codegen
+
+    _jitted = _jit.jit_inlined
+
+    @_jitted
+    def _f1(c, i):
+        return _carray(_pointer(c[i * SLOT]), (c[i * SLOT + 1],), np.float64)
+
+    @_jitted
+    def _f2(c, i):
+        return _carray(_pointer(c[i * SLOT]), (c[i * SLOT + 1], c[i * SLOT + 2]), np.float64)
+
+    @_jitted
+    def _i1(c, i):
+        return _carray(_pointer(c[i * SLOT]), (c[i * SLOT + 1],), np.int64)
+
+    @_jitted
+    def _i2(c, i):
+        return _carray(_pointer(c[i * SLOT]), (c[i * SLOT + 1], c[i * SLOT + 2]), np.int64)
+
+    @_jitted
+    def _csr(c, i):
+        return CSR(_i1(c, i), _i1(c, i + 1), _f1(c, i + 2))
+
+    @_jitted
+    def _coef(p):
+        return StepCoefficients(p[P_COEF], p[P_COEF + 1], p[P_COEF + 2], p[P_COEF + 3], p[P_COEF + 4],
+                                p[P_COEF + 5], p[P_COEF + 6], p[P_COEF + 7], p[P_COEF + 8], p[P_COEF + 9])
+
+    @_jitted
+    def _finish(c, work, p):
+        """The end state of the pending step, in place (``d = d* - Keff^-1 N_b^T F_c``, then the
+        integrator's ``d' = cv d + hv``, ``d'' = ca d + ha``), as ``partitioned_kernels.finish``."""
+        n, K = c[I_N], c[I_K]
+        b = HEADER
+        e = b + 6 * n
+        x, F = work[e : e + K], work[e + K : e + 2 * K]
+        dd = _carray(_pointer(c[A_DD * SLOT]), (1, K, 4), np.int64)
+        S = _carray(_pointer(c[A_S * SLOT]), (1, 3, K, 4), np.float64)
+        window = _i2(c, A_WINDOW)
+        deck_block(x.reshape(1, K), _f2(c, A_ENDS), _i2(c, A_INDEX), _i1(c, A_DMAP), c[I_DECK_N], p[P_TOL], dd, S,
+                   window)
+        corr = _f1(c, A_CORR)
+        _deck_correction(dd[0], S[0, 0], F, window[0, 0], window[0, 1], _f2(c, A_ZT), _f1(c, A_U), corr)
+        ca, cv = p[P_COEF], p[P_COEF + 1]
+        for i in range(n):
+            di = work[b + 5 * n + i] - corr[i]
+            work[b + i] = di
+            work[b + n + i] = cv * di + work[b + 4 * n + i]
+            work[b + 2 * n + i] = ca * di + work[b + 3 * n + i]
+        work[PENDING] = 0.0
+        work[HIST_VALID] = 0.0
+
+    @_jitted
+    def _history_into(c, work, p):
+        """``ha, hv`` of the state and ``d* = -Keff^-1 (M ha + C hv)``, in place, as
+        ``partitioned_kernels.history``."""
+        n = c[I_N]
+        b = HEADER
+        d, v, a = work[b : b + n], work[b + n : b + 2 * n], work[b + 2 * n : b + 3 * n]
+        hah = work[b + 3 * n : b + 5 * n]
+        _history(_coef(p), d, v, a, hah[:n], hah[n:])
+        rhs = _f1(c, A_RHS)
+        _csr_matvec(_csr(c, A_MC_P), hah, rhs, -1.0, False)
+        _band_solve(_f2(c, A_BAND), _i1(c, A_PERM), rhs, work[b + 5 * n : b + 6 * n], _f1(c, A_TMP))
+        work[HIST_VALID] = 1.0
+        work[HIST_H] = p[P_H]
+
+    def _finish_body(ctx):
+        """0 after the end state of a pending step of the served size (or nothing pending), else 1."""
+        c = _carray(ctx, (CTX_SIZE,), np.int64)
+        work, p = _f1(c, A_WORK), _f1(c, A_PARAMS)
+        if work[PENDING] != 0.0:
+            if work[HIST_H] != p[P_H]:
+                return 1
+            _finish(c, work, p)
+        return 0
+
+    def _complete_body(ctx):
+        """0 after :func:`_finish_body` and the history for the served step, else 1 (nothing changed)."""
+        c = _carray(ctx, (CTX_SIZE,), np.int64)
+        work, p = _f1(c, A_WORK), _f1(c, A_PARAMS)
+        if work[PENDING] != 0.0:
+            if work[HIST_H] != p[P_H]:
+                return 1
+            _finish(c, work, p)
+        if work[HIST_VALID] == 0.0 or work[HIST_H] != p[P_H]:
+            _history_into(c, work, p)
+        return 0
+
+    @_jitted
+    def _same_bits(a, b):
+        """Whether two float arrays hold the same bits (as ``np.array_equal`` of int64 views)."""
+        ia, ib = a.view(np.int64), b.view(np.int64)
+        for i in range(ia.shape[0]):
+            if ia[i] != ib[i]:
+                return False
+        return True
+
+    def _step_body(ctx, t, h):
+        """0 after the outputs of a step of the served size whose map is cached, else 1 (nothing changed)."""
+        c = _carray(ctx, (CTX_SIZE,), np.int64)
+        work, cache, p, buf = _f1(c, A_WORK), _f1(c, A_CACHE), _f1(c, A_PARAMS), _f1(c, A_BUF)
+        n, K = c[I_N], c[I_K]
+        if h != p[P_H] or work[PENDING] != 0.0 or work[HIST_VALID] == 0.0 or work[HIST_H] != h:
+            return 1
+        if cache[MAP_VALID] == 0.0 or cache[MAP_H] != h:
+            return 1
+        s = 0.0
+        for i in range(3 * K):
+            s += buf[i] * buf[i]
+        if not np.isfinite(s):
+            return 1
+        m = MAP_HEADER
+        # the key: positions and speeds, and the history itself (a restored state may bring another)
+        if not (_same_bits(buf[: 2 * K], cache[m : m + 2 * K])
+                and _same_bits(work[HEADER + 3 * n : HEADER + 6 * n], cache[m + 2 * K : m + 2 * K + 3 * n])):
+            return 1
+        e = m + 2 * K + 3 * n
+        A = cache[e : e + 4 * K * K].reshape(4 * K, K)
+        bb = cache[e + 4 * K * K : e + 4 * K * K + 4 * K]
+        F = buf[2 * K : 3 * K]
+        out = buf[3 * K : 7 * K]
+        for r in range(4 * K):
+            acc = 0.0
+            for j in range(K):
+                acc += A[r, j] * F[j]
+            out[r] = acc + bb[r]
+        if c[A_JAC * SLOT] != 0:
+            jac = _f2(c, A_JAC)
+            for r in range(2 * K):
+                for j in range(K):
+                    jac[r, j] = A[r, j]
+        w = HEADER + 6 * n
+        for j in range(K):
+            work[w + j] = buf[j]
+            work[w + K + j] = out[3 * K + j]
+        work[T] = t + h
+        work[PENDING] = 1.0
+        work[LAZY] = 1.0
+        if c[A_CTL * SLOT] != 0:  # the front library's "lazy outputs stale"
+            _carray(_pointer(c[A_CTL * SLOT]), (4,), np.int32)[1] = 1
+        return 0
+
+    def _responses_body(ctx):
+        """0 after the responses of the current state (the pending step finished), else 1."""
+        c = _carray(ctx, (CTX_SIZE,), np.int64)
+        work, p, buf = _f1(c, A_WORK), _f1(c, A_PARAMS), _f1(c, A_BUF)
+        n, K = c[I_N], c[I_K]
+        if work[PENDING] != 0.0:
+            if work[HIST_H] != p[P_H]:
+                return 1
+            _finish(c, work, p)
+        e = HEADER + 6 * n
+        lo, nr = c[I_LAZY_FROM], c[I_NRESP]
+        corr = Correction(_i1(c, A_C_ROWS), _f2(c, A_C_SPAN), _i1(c, A_C_COL), _f1(c, A_C_SIGN))
+        deck = DeckArrays(_f2(c, A_ENDS), _i2(c, A_INDEX), _i1(c, A_DMAP), c[I_DECK_N], p[P_TOL])
+        dd = _carray(_pointer(c[A_DD * SLOT]), (1, K, 4), np.int64)
+        S = _carray(_pointer(c[A_S * SLOT]), (1, 3, K, 4), np.float64)
+        z2, z1 = _f2(c, A_ZT), _f1(c, A_U)  # fields the responses do not use
+        w = MapWork(dd, S, _i2(c, A_WINDOW), z2, z2, S[0], z2, S[0], S[0], z2, z1, z1)
+        _responses(_csr(c, A_R_P), corr, _f2(c, A_RESID), deck, work[HEADER : HEADER + n], work[e : e + K],
+                   work[e + K : e + 2 * K], w, buf[lo : lo + nr])
+        work[LAZY] = 0.0
+        if c[A_CTL * SLOT] != 0:
+            _carray(_pointer(c[A_CTL * SLOT]), (4,), np.int32)[1] = 0
+        return 0
+
+
+_CFUNCS: dict = {}  # name -> cfunc, compiled (or loaded from the cache) at the first use
+
+
+def _cfunc_of(name: str):
+    fn = _CFUNCS.get(name)
+    if fn is None and _jit.available():
+        if name == "step":
+            fn = _cfunc(_types.int32(_types.voidptr, _types.float64, _types.float64), cache=True, nogil=True,
+                       fastmath=_jit.FASTMATH)(_step_body)
+        else:
+            body = {"finish": _finish_body, "complete": _complete_body, "responses": _responses_body}[name]
+            fn = _cfunc(_types.int32(_types.voidptr), cache=True, nogil=True, fastmath=_jit.FASTMATH)(body)
+        _CFUNCS[name] = fn
+    return fn
+
+
+def available() -> bool:
+    """Whether the served functions can be compiled here (numba)."""
+    return _jit.available()
+
+
+#: The served functions: ``int step(void *ctx, double t, double h)`` and ``int f(void *ctx)`` for the others.
+FUNCTIONS = ("step", "finish", "complete", "responses")
+_STEP = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
+_CALL = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_void_p)
+
+
+class ServedBridge:
+    """The context of the served functions for one bridge instance, and their addresses.
+
+    Parameters
+    ----------
+    stepper : BridgeStepper
+        Of the served step size, compiled (``stepper.compiled``).
+    recorder : ResponseRecorder
+        The monitored responses (its ``R``, point-load correction and residual).
+    work, cache : ndarray
+        The state array (:class:`BridgeLayout`) and the map array (:class:`MapLayout`).
+    buf : ndarray
+        The value buffer: inputs ``x, v, F`` at ``[0, 3K)``, outputs ``z, zd, zdd, F_c`` at
+        ``[3K, 7K)``, the responses at ``[lazy_from, lazy_from + n_resp)``.
+    jac : ndarray (2K, K) or None
+        The step Jacobian outputs (rows ``z, zd`` of ``A``), or None.
+    ctl : ndarray of int32 (4,) or None
+        The front library's control integers (the second: lazy outputs stale), or None.
+    K, lazy_from : int
+
+    The arrays must stay in place while the context is used (this object keeps them alive).
+    """
+
+    def __init__(self, stepper, recorder, work, cache, buf, jac, ctl, K: int, lazy_from: int):
+        args = stepper.compiled_arguments
+        if args is None or not available():
+            raise ValueError("served bridge functions need numba and a compiled bridge step")
+        coef, bridge, deck = args
+        n = stepper.op.n
+        if work.shape != (BridgeLayout(n, K).size,) or cache.shape != (MapLayout(n, K).size,):
+            raise ValueError("state or map array of another layout")
+        n_resp = recorder.R.shape[0]
+        residual = recorder.residual if recorder.residual is not None else np.zeros((0, n_resp))
+        R, corr = csr_arrays(recorder.R), Correction.of(recorder.correction)
+        n_dd = stepper.op.n_dd
+        own = dict(params=np.array([coef.h, deck.tol, *coef], dtype=float), dd=np.zeros((1, K, 4), dtype=np.int64),
+                   S=np.zeros((1, 3, K, 4)), window=np.zeros((1, 2), dtype=np.int64), u=np.zeros(n_dd + 1),
+                   rhs=np.zeros(n), tmp=np.zeros(n), corr=np.zeros(n),
+                   residual=np.ascontiguousarray(residual, dtype=float))
+        arrays = {A_WORK: work, A_CACHE: cache, A_BUF: buf, A_JAC: jac, A_CTL: ctl, A_PARAMS: own["params"],
+                  A_MC_P: bridge.mc.indptr, A_MC_I: bridge.mc.indices, A_MC_D: bridge.mc.data, A_BAND: bridge.band,
+                  A_PERM: bridge.perm, A_ZT: bridge.ZT, A_DECK_P: bridge.deck.indptr, A_DECK_I: bridge.deck.indices,
+                  A_DECK_D: bridge.deck.data, A_ENDS: deck.ends, A_INDEX: deck.index, A_DMAP: deck.dmap,
+                  A_DD: own["dd"], A_S: own["S"], A_WINDOW: own["window"], A_U: own["u"], A_RHS: own["rhs"],
+                  A_TMP: own["tmp"], A_CORR: own["corr"], A_R_P: R.indptr, A_R_I: R.indices, A_R_D: R.data,
+                  A_C_ROWS: corr.rows, A_C_SPAN: corr.span, A_C_COL: corr.column, A_C_SIGN: corr.sign,
+                  A_RESID: own["residual"]}
+        ctx = np.zeros(CTX_SIZE, dtype=np.int64)
+        for i, a in arrays.items():
+            _slot(ctx, i, a)
+        ctx[I_N], ctx[I_K], ctx[I_LAZY_FROM], ctx[I_NRESP], ctx[I_DECK_N] = n, K, lazy_from, n_resp, deck.n
+        if lazy_from + n_resp > buf.shape[0] or 7 * K > buf.shape[0]:
+            raise ValueError("value buffer too short for the outputs and responses")
+        self.h = float(coef.h)
+        self.ctx = ctx
+        self._keep = (arrays, R, corr, own)
+        self._calls = {name: (_STEP if name == "step" else _CALL)(self.address(name)) for name in FUNCTIONS}
+
+    @property
+    def context(self) -> int:
+        """Address of the context (``void *ctx`` of the functions)."""
+        return int(self.ctx.ctypes.data)
+
+    @staticmethod
+    def address(name: str) -> int:
+        """Address of the served function ``name`` (one of :data:`FUNCTIONS`)."""
+        return int(_cfunc_of(name).address)
+
+    def call(self, name: str, *args) -> int:
+        """Call a served function from Python (the same machine code a C caller runs)."""
+        return self._calls[name](self.context, *args)

@@ -1,0 +1,195 @@
+"""The bridge FMU's step over flat buffers (models/solvers/served_bridge.py): the compiled functions
+a C caller runs against the partitioned step's kernels and its numpy reference, what they decline,
+and the bridge FMU stepped from C and from Python in the master."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from trainbridge.models import jit
+from trainbridge.models.bridge.linear import linearise
+from trainbridge.models.bridge.modal_bridge import Reduction, make_operator
+from trainbridge.models.bridge.responses import section_responses
+from trainbridge.models.presets.beams import simple_beam
+from trainbridge.models.solvers import served_bridge as sb
+from trainbridge.models.solvers.partitioned import BridgeStepper
+from trainbridge.models.solvers.recorder import ResponseRecorder
+from trainbridge.models.track.registry import make_irregularity
+
+needs_numba = pytest.mark.skipif(not jit.available(), reason="numba missing: no served bridge functions")
+H, K = 0.005, 4
+
+
+def beam_case(modal: bool):
+    """A 25 m beam (full FE model or its modes with static correction), its steppers and responses."""
+    s = simple_beam(25.0, 20, 2.87e9, 2.9, 1.0e3, 2303.0)
+    bridge = linearise(s, None)
+    irr = make_irregularity({"kind": "sine", "amplitude": 0.002, "wavelength": 7.0}, 0, 25.0)
+    red = Reduction("modal", modes=6, static_correction=True) if modal else Reduction("none")
+    op = make_operator(bridge, H, "newmark", red)
+    rec = ResponseRecorder(bridge, section_responses(s.section("mid"), ("deflection", "moment", "shear")), op)
+    return op, BridgeStepper(op, irr), BridgeStepper(op, irr, kernel="numpy"), rec
+
+
+class Served:
+    """A state array, map array and value buffer (x, v, F, z, zd, zdd, F_c, responses) with their context."""
+
+    def __init__(self, modal: bool, jacobian: bool = True):
+        self.op, self.fast, self.ref, self.rec = beam_case(modal)
+        n = self.op.n
+        self.layout, self.maps = sb.BridgeLayout(n, K), sb.MapLayout(n, K)
+        self.work, self.cache = np.zeros(self.layout.size), np.zeros(self.maps.size)
+        self.buf = np.zeros(7 * K + 3)
+        self.jac = np.zeros((2 * K, K)) if jacobian else None
+        self.ctl = np.zeros(4, dtype=np.int32)
+        self.served = sb.ServedBridge(self.fast, self.rec, self.work, self.cache, self.buf, self.jac, self.ctl, K, 7 * K)
+        self.at, self.m = self.layout.views(self.work), self.maps.views(self.cache)
+        self.work[sb.HIST_H] = H
+
+    def put_map(self, m_w):
+        """The map of the current history and slot inputs, made as the bridge FMU's Python step makes it."""
+        A, b = self.fast.wheel_map((self.at.hv, self.at.ha, self.at.d_star), self.buf[:K], self.buf[K : 2 * K], m_w)
+        self.m.x[:], self.m.v[:], self.m.A[:], self.m.b[:] = self.buf[:K], self.buf[K : 2 * K], A, b
+        self.m.hist[:] = self.work[sb.HEADER + 3 * self.op.n : sb.HEADER + 6 * self.op.n]
+        self.cache[sb.MAP_VALID], self.cache[sb.MAP_H] = 1.0, H
+
+
+def inputs(rng, k):
+    t1 = (k + 1) * H
+    x = np.array([27.5 * t1 + 2.0, 27.5 * t1 - 3.0, 12.5, -3.0])  # a fixed slot, one off the deck
+    v = np.array([27.5, 27.5, 0.0, 27.5])
+    return np.concatenate([x, v, rng.uniform(2e4, 8e4, K)])
+
+
+@needs_numba
+@pytest.mark.parametrize("modal", [False, True], ids=["full", "modal"])
+def test_served_functions_are_the_kernels_and_step_as_the_numpy_reference(modal):
+    """Several steps with random forces: the end state, history and responses the served functions
+    make are bit for bit the compiled kernels' (BridgeStepper, ResponseRecorder), and the outputs
+    and states agree with the numpy reference (step_with_wheels) to rounding."""
+    s, rng = Served(modal), np.random.default_rng(3)
+    m_w = np.array([1500.0, 800.0, 2000.0, 900.0])
+    u_ref = s.op.initial_state()
+    s.at.d[:], s.at.v[:], s.at.a[:] = u_ref
+    for k in range(6):
+        state = tuple(a.copy() for a in (s.at.d, s.at.v, s.at.a))
+        assert s.served.call("complete") == 0
+        assert all(np.array_equal(g, r) for g, r in zip((s.at.hv, s.at.ha, s.at.d_star), s.fast.history(state)))
+        s.buf[: 3 * K] = inputs(rng, k)
+        assert s.served.call("step", k * H, H) == 1  # no map for these positions yet
+        s.put_map(m_w)
+        assert s.served.call("step", k * H, H) == 0
+        x, v, F = np.split(s.buf[: 3 * K], 3)
+        A, b = s.m.A, s.m.b
+        np.testing.assert_allclose(s.buf[3 * K : 7 * K], A @ F + b, rtol=1e-13, atol=1e-13 * np.abs(A @ F + b).max())
+        np.testing.assert_array_equal(s.jac, A[: 2 * K])
+        assert s.work[sb.PENDING] == 1.0 and s.work[sb.LAZY] == 1.0 and s.ctl[1] == 1 and s.work[sb.T] == k * H + H
+        np.testing.assert_array_equal(s.at.x, x)
+        np.testing.assert_array_equal(s.at.F, s.buf[6 * K : 7 * K])
+        hist = tuple(a.copy() for a in (s.at.hv, s.at.ha, s.at.d_star))
+        want = s.fast.finish(state, hist, x, s.at.F.copy())
+        u_ref, kin, Fc = s.ref.step_with_wheels(u_ref, s.ref.history(u_ref), x, v, F, m_w)
+        scale = np.abs(Fc).max()
+        np.testing.assert_allclose(s.buf[6 * K : 7 * K], Fc, rtol=1e-9, atol=1e-9 * scale)
+        for got, r in zip(np.split(s.buf[3 * K : 6 * K], 3), kin):
+            np.testing.assert_allclose(got, r, rtol=1e-8, atol=1e-8 * np.abs(r).max())
+        assert s.served.call("responses") == 0
+        assert all(np.array_equal(g, w) for g, w in zip((s.at.d, s.at.v, s.at.a), want))
+        assert s.work[sb.PENDING] == 0.0 and s.work[sb.HIST_VALID] == 0.0 and s.work[sb.LAZY] == 0.0 and s.ctl[1] == 0
+        np.testing.assert_array_equal(s.buf[7 * K :], s.rec.one(s.at.d, s.at.x, s.at.F))
+        np.testing.assert_allclose(s.buf[7 * K :], s.rec(u_ref[0][None], x[None], Fc[None])[0], rtol=1e-8,
+                                   atol=1e-8 * np.abs(s.buf[7 * K :]).max())
+        for q in range(3):  # the states by both paths: equal to rounding
+            np.testing.assert_allclose((s.at.d, s.at.v, s.at.a)[q], u_ref[q], rtol=1e-8,
+                                       atol=1e-8 * np.abs(u_ref[q]).max())
+
+
+@needs_numba
+def test_served_step_declines_what_it_does_not_take_and_changes_nothing():
+    s, rng = Served(False, jacobian=False), np.random.default_rng(5)
+    s.at.d[:] = rng.normal(size=s.op.n) * 1e-3
+    assert s.served.call("complete") == 0
+    s.buf[: 3 * K] = inputs(rng, 0)
+    s.put_map(np.full(K, 1000.0))
+
+    def declined(*args):
+        before = (s.work.copy(), s.cache.copy(), s.buf.copy(), s.ctl.copy())
+        code = s.served.call("step", *args)
+        return code == 1 and all(np.array_equal(a, b) for a, b in zip(before, (s.work, s.cache, s.buf, s.ctl)))
+
+    assert declined(0.0, 2 * H)  # another step size
+    s.buf[2 * K + 1] = np.inf
+    assert declined(0.0, H)  # non-finite input: the slave's Python step discards it
+    s.buf[2 * K + 1] = 5e4
+    s.buf[0] += 1e-12
+    assert declined(0.0, H)  # moved: another map
+    s.buf[0] -= 1e-12
+    s.buf[0] = s.m.x[0]
+    s.at.d_star[3] = np.nextafter(s.at.d_star[3], 1.0)
+    assert declined(0.0, H)  # another history (a state restored from elsewhere)
+    s.at.d_star[3] = s.m.hist[2 * s.op.n + 3]
+    s.work[sb.PENDING] = 1.0
+    assert declined(0.0, H)  # the last step's end state is not made yet
+    s.work[sb.PENDING] = 0.0
+    assert s.served.call("step", 0.0, H) == 0
+    s.work[sb.HIST_H] = 2 * H  # a pending step of another size: its operator is not this context's
+    for name in ("finish", "complete", "responses"):
+        before = s.work.copy()
+        assert s.served.call(name) == 1 and np.array_equal(before, s.work)
+
+
+def test_layouts_and_the_context_checks():
+    lay = sb.BridgeLayout(5, 2)
+    work = np.arange(lay.size, dtype=float)
+    at = lay.views(work)
+    assert lay.size == sb.HEADER + 30 + 4 and at.d[0] == sb.HEADER and at.d_star[-1] == sb.HEADER + 29
+    assert np.shares_memory(at.hah, at.ha) and at.hah[5] == at.hv[0] and at.F[-1] == lay.size - 1
+    m = sb.MapLayout(5, 2).views(np.arange(sb.MapLayout(5, 2).size, dtype=float))
+    assert m.A.shape == (8, 2) and m.b[-1] == sb.MapLayout(5, 2).size - 1 and m.hist.shape == (15,)
+    if jit.available():
+        s = Served(False)
+        with pytest.raises(ValueError, match="another layout"):
+            sb.ServedBridge(s.fast, s.rec, np.zeros(3), s.cache, s.buf, None, None, K, 7 * K)
+        with pytest.raises(ValueError, match="numba and a compiled bridge step"):
+            sb.ServedBridge(s.ref, s.rec, s.work, s.cache, s.buf, None, None, K, 7 * K)
+
+
+def _bridge_classes():
+    return [m.TrainbridgeBridge for n, m in list(sys.modules.items()) if hasattr(m, "TrainbridgeBridge")]
+
+
+@needs_numba
+@pytest.mark.integration
+@pytest.mark.parametrize("reduction", ["none", "modal"])
+def test_master_with_served_bridge_steps_is_unchanged(fmu_cache, monkeypatch, reduction):
+    """The paper locomotive on a beam through the master (Newton): the bridge steps the front library
+    takes in C and those taken in Python are interchangeable, bit for bit."""
+    from trainbridge.fmus import status_shim
+    from trainbridge.orchestrator import scenario as sc
+    from trainbridge.orchestrator.cosim import run_cosimulation
+    from trainbridge.orchestrator.run import simulate
+
+    if status_shim._compiler() is None:
+        pytest.skip("no C compiler: the FMUs have no front library to serve steps")
+    s = sc.load(Path(__file__).parent / "data" / "master" / "locomotive_beam.toml").with_solver(acceleration="newton")
+    s = sc.set_reduction(s, reduction)
+    run_cosimulation(s, "explicit", fmu_dir=fmu_cache)  # loads the bridge FMU's class in this process
+    python_steps = []
+    for cls in _bridge_classes():
+        step = cls.step
+        monkeypatch.setattr(cls, "step", lambda self, t, h, step=step: python_steps.append(h) or step(self, t, h))
+    served = run_cosimulation(s, "iterative", fmu_dir=fmu_cache)
+    n = len(served.t) - 1
+    assert served.coupling.as_dict()["iterations_mean"] > 1.5
+    assert len(python_steps) <= n + 2  # the first iteration of a step makes the map, in Python
+    for cls in _bridge_classes():
+        monkeypatch.setattr(cls, "serve_steps", lambda self, f, c: False)  # every step in Python
+    python_steps.clear()
+    plain = run_cosimulation(s, "iterative", fmu_dir=fmu_cache)
+    assert len(python_steps) >= 1.5 * n
+    assert np.array_equal(served.contact, plain.contact) and np.array_equal(served.responses, plain.responses)
+    ref = simulate(s, "coupled")
+    assert np.abs(served.contact - ref.contact).max() <= 1e-6 * np.abs(ref.contact).max()
