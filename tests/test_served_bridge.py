@@ -3,6 +3,8 @@ a C caller runs against the partitioned step's kernels and its numpy reference, 
 and the bridge FMU stepped from C and from Python in the master."""
 from __future__ import annotations
 
+import collections
+import ctypes
 import sys
 from pathlib import Path
 
@@ -157,16 +159,19 @@ def test_layouts_and_the_context_checks():
             sb.ServedBridge(s.ref, s.rec, s.work, s.cache, s.buf, None, None, K, 7 * K)
 
 
-def _bridge_classes():
-    return [m.TrainbridgeBridge for n, m in list(sys.modules.items()) if hasattr(m, "TrainbridgeBridge")]
+def _slave_classes():
+    """The bridge and vehicle slave classes loaded in this process (one per FMU copy)."""
+    return [getattr(m, name) for n, m in list(sys.modules.items())
+            for name in ("TrainbridgeBridge", "TrainbridgeVehicle") if isinstance(getattr(m, name, None), type)]
 
 
 @needs_numba
 @pytest.mark.integration
 @pytest.mark.parametrize("reduction", ["none", "modal"])
 def test_master_with_served_bridge_steps_is_unchanged(fmu_cache, monkeypatch, reduction):
-    """The paper locomotive on a beam through the master (Newton): the bridge steps the front library
-    takes in C and those taken in Python are interchangeable, bit for bit."""
+    """The paper locomotive on a beam through the master (Newton): with the front library serving
+    the bridge's steps, every FMU state and the responses, Python sees only the first iteration of
+    each step (which makes the step's map); the run is bit for bit the one with everything in Python."""
     from trainbridge.fmus import status_shim
     from trainbridge.orchestrator import scenario as sc
     from trainbridge.orchestrator.cosim import run_cosimulation
@@ -176,20 +181,79 @@ def test_master_with_served_bridge_steps_is_unchanged(fmu_cache, monkeypatch, re
         pytest.skip("no C compiler: the FMUs have no front library to serve steps")
     s = sc.load(Path(__file__).parent / "data" / "master" / "locomotive_beam.toml").with_solver(acceleration="newton")
     s = sc.set_reduction(s, reduction)
-    run_cosimulation(s, "explicit", fmu_dir=fmu_cache)  # loads the bridge FMU's class in this process
-    python_steps = []
-    for cls in _bridge_classes():
-        step = cls.step
-        monkeypatch.setattr(cls, "step", lambda self, t, h, step=step: python_steps.append(h) or step(self, t, h))
+    run_cosimulation(s, "explicit", fmu_dir=fmu_cache)  # loads the FMUs' classes in this process
+    calls = collections.Counter()
+    for cls in _slave_classes():
+        for name in ("step", "_get_fmu_state", "_set_fmu_state", "refresh"):
+            fn = getattr(cls, name)
+            monkeypatch.setattr(cls, name, lambda self, *a, fn=fn, key=(cls.__name__, name): calls.update([key])
+                                or fn(self, *a))
     served = run_cosimulation(s, "iterative", fmu_dir=fmu_cache)
     n = len(served.t) - 1
     assert served.coupling.as_dict()["iterations_mean"] > 1.5
-    assert len(python_steps) <= n + 2  # the first iteration of a step makes the map, in Python
-    for cls in _bridge_classes():
-        monkeypatch.setattr(cls, "serve_steps", lambda self, f, c: False)  # every step in Python
-    python_steps.clear()
+    bridge_steps = calls.pop(("TrainbridgeBridge", "step"))
+    assert n <= bridge_steps <= n + 2  # the first iteration of a step makes the map, in Python
+    assert sum(calls.values()) == 0, calls  # states saved and restored, responses made, without Python
+    for cls in _slave_classes():  # now every call in Python
+        monkeypatch.setattr(cls, "serve_steps", lambda self, *a: False)
+        monkeypatch.setattr(cls, "serve_states", lambda self, *a: False)
     plain = run_cosimulation(s, "iterative", fmu_dir=fmu_cache)
-    assert len(python_steps) >= 1.5 * n
+    assert calls[("TrainbridgeBridge", "step")] >= 1.5 * n and calls[("TrainbridgeBridge", "refresh")] >= n
+    assert calls[("TrainbridgeBridge", "_get_fmu_state")] >= n and calls[("TrainbridgeVehicle", "_set_fmu_state")] >= n
     assert np.array_equal(served.contact, plain.contact) and np.array_equal(served.responses, plain.responses)
     ref = simulate(s, "coupled")
     assert np.abs(served.contact - ref.contact).max() <= 1e-6 * np.abs(ref.contact).max()
+
+
+@pytest.mark.integration
+def test_states_copied_by_the_front_library_roll_back_and_stay_in_their_instance(fmu_cache):
+    """fmi2Get/Set/Free/(De)SerializeFMUstate of the front library's copies: a bridge rolls back bit
+    for bit (also after serialising), and a vehicle FMU refuses the bridge's state (fmi2Error)."""
+    import test_fmus as FM  # tests/test_fmus.py: the FMPy instance helper and the beam scenario
+    from fmpy.fmi1 import FMICallException
+
+    from trainbridge.fmus import build as B
+    from trainbridge.fmus import status_shim
+    from trainbridge.orchestrator.fmu_system import scenario_system
+
+    if status_shim._compiler() is None or not jit.available():
+        pytest.skip("no front library or no numba: every state is PythonFMU's")
+    system = scenario_system(FM.beam_scenario())
+    bridge_fmu = B.build_fmus(system, fmu_cache).bridge
+    vehicle_fmu = B.build_vehicle_fmus(fmu_cache)["sprung_mass"]
+    b, v = FM.Instance(bridge_fmu, "bridge", {"m_w[1]": 1200.0}), FM.Instance(vehicle_fmu, "vehicle")
+    try:
+        outs = b.names("z", [1]) + b.names("Fc", [1]) + ["deflection_mid", "moment_mid"]
+
+        def run(k0, n):
+            rows = []
+            for k in range(k0, k0 + n):
+                b.set(["x[1]", "v[1]", "F[1]"], [2.0 + 27.5 * (k + 1) * FM.H, 27.5, 5e4 * (1 + 0.1 * np.sin(k))])
+                b.step(k * FM.H)
+                rows.append(b.get(outs))
+            return np.array(rows)
+
+        run(0, 3)
+        saved = b.fmu.getFMUstate()
+        blob = bytes(b.fmu.serializeFMUstate(saved))
+        assert blob[:8] == b"TBCOPY01"  # the copy, not the Python codec's state (TBSTATE)
+        first = run(3, 4)
+        address = saved.value
+        b.fmu.fmi2GetFMUstate(b.fmu.component, ctypes.byref(saved))  # updated in place
+        assert saved.value == address
+        b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(blob))
+        assert run(3, 4).tobytes() == first.tobytes()
+        later = run(7, 2)
+        b.fmu.setFMUstate(saved)
+        assert run(7, 2).tobytes() == later.tobytes()
+        b.fmu.freeFMUstate(saved)
+        foreign = v.fmu.deSerializeFMUstate(blob)
+        with pytest.raises(FMICallException):  # another instance's layout: fmi2Error, nothing changed
+            v.fmu.setFMUstate(foreign)
+        v.fmu.freeFMUstate(foreign)
+        v.set(["z[1]", "zd[1]"], [-1e-3, 0.0])
+        v.step(0.0)
+        assert np.isfinite(v.get(["F[1]"])).all()
+    finally:
+        b.close()
+        v.close()

@@ -8,6 +8,14 @@ The parameters ``reduction, modes, cutoff_hz, static_correction`` choose the ful
 lowest modes (``models.bridge.modal_bridge.make_operator``); the state is then modal. ``contact = 1``
 (unilateral) lets wheels leave the rail (``models.contact.partitioned``): the wheels' state (``airborne`` and
 their own ``z, zd, zdd``) is then part of the state dict, and ``airborne[k]`` says which fly.
+
+The state (time, flags, the bridge state, its history, the last step's positions and contact
+forces) is one float array, :attr:`work` (``models.solvers.served_bridge.BridgeLayout``), and the
+step's affine map a second one kept beside it. Where numba is, the compiled functions of
+``served_bridge`` work on them, called from Python and, with the FMU's front library, from C:
+a bilateral step whose map is cached (every iteration of a step but the first), the FMU state
+saves (copies of the value buffer and :attr:`work`, the end state and history completed first)
+and restores, and the responses on their first read, without entering Python.
 """
 from __future__ import annotations
 
@@ -135,10 +143,17 @@ class TrainbridgeBridge(TrainbridgeSlave):
                 self._served = self.models().solvers.served_bridge.ServedBridge(
                     stepper, self._recorder, self.work, self._cache, self.buf, self._jac, self._fast_ctl, self._K,
                     self.lazy_from)
-        if self._served is not None and not self._unilateral:
-            self.serve_steps(self._served.address("step"), self._served.context)
-        else:
+        served = self._served
+        if served is None:
             self.serve_steps(None, None)
+            self.serve_states()
+            return
+        # the responses always; the steps and the states (the whole state is buf and work) for
+        # bilateral contact (the wheels of unilateral contact are Python objects of the state dict)
+        bilateral = not self._unilateral
+        self.serve_steps(served.address("step") if bilateral else None, served.context)
+        self.serve_states([self.buf, self.work] if bilateral else (), served.address("complete"),
+                          served.address("responses"), served.context)
 
     def lazy_stale(self) -> bool:
         return bool(self.work[self._sb.LAZY]) if self._is_bound() else super().lazy_stale()

@@ -10,7 +10,9 @@ only adapt it to FMI:
   read-only arrays that are replaced, never modified); ``fmi2GetFMUstate`` copies the two arrays
   and the dict (a flat copy: the read-only arrays are shared), ``fmi2SetFMUstate`` copies them
   back, and the codec of ``tb_resources`` serialises them to bytes (raw arrays with a JSON
-  header, no pickle);
+  header, no pickle); a slave whose running state is all in flat arrays registers them with the
+  front library (:meth:`TrainbridgeSlave.serve_states`), which then saves and restores states as
+  copies of them without entering Python;
 * an exception inside ``doStep`` is logged (category ``logStatusDiscard``) and the step returns
   ``fmi2Discard`` with nothing changed; a failed initialisation is logged (``logStatusError``)
   and every later step is discarded;
@@ -112,12 +114,18 @@ def front_library_hook(resources: Path, model_identifier: str, front: Mapping[st
     return ctypes.CFUNCTYPE(None)(address) if address else None
 
 
+#: State regions the front library can hold (``TB_REGIONS`` of ``trainbridge.fmus.status_shim``).
+REGIONS = 4
+
+
 class _FastBuffers(ctypes.Structure):
     """The front library's ``tb_fast`` structure of one instance (``trainbridge.fmus.status_shim``)."""
 
     _fields_ = [("inner", ctypes.c_void_p), ("n", ctypes.c_size_t), ("values", ctypes.POINTER(ctypes.c_double)),
-                ("flags", ctypes.POINTER(ctypes.c_uint8)), ("ctl", ctypes.c_int * 4), ("step", ctypes.c_void_p),
-                ("step_ctx", ctypes.c_void_p)]
+                ("flags", ctypes.POINTER(ctypes.c_uint8)), ("ctl", ctypes.c_int * 8), ("step", ctypes.c_void_p),
+                ("step_ctx", ctypes.c_void_p), ("prepare", ctypes.c_void_p), ("refresh", ctypes.c_void_p),
+                ("aux_ctx", ctypes.c_void_p), ("n_regions", ctypes.c_size_t),
+                ("region", ctypes.c_void_p * REGIONS), ("region_bytes", ctypes.c_size_t * REGIONS)]
 
 
 def front_buffers(resources: Path, model_identifier: str, front: Mapping[str, Any] | None, n: int):
@@ -126,9 +134,11 @@ def front_buffers(resources: Path, model_identifier: str, front: Mapping[str, An
     Only inside ``fmi2Instantiate`` of a front library (the call that creates this slave) does
     the front library hand them out; they live until ``fmi2FreeInstance``. ``values`` is the
     slave's variable buffer, ``flags`` a byte per value reference (the bits
-    ``front["fast_flags"]``: readable as Real, writable now) and ``ctl`` the three integers
-    enabled, lazy outputs stale and first lazy value reference (the fourth: ``fmi2DoStep`` served by
-    the compiled function registered in ``structure``, see :meth:`TrainbridgeSlave.serve_steps`).
+    ``front["fast_flags"]``: readable as Real, writable now) and ``ctl`` the eight control integers:
+    enabled, lazy outputs stale, first lazy value reference, ``fmi2DoStep`` served by the compiled
+    function registered in ``structure`` (:meth:`TrainbridgeSlave.serve_steps`), FMU states saved
+    as copies of the registered regions and lazy outputs computed by the registered function
+    (:meth:`TrainbridgeSlave.serve_states`), two spare.
     """
     address = front_symbol(resources, model_identifier, front, "fast")
     if not address or n <= 0:
@@ -141,7 +151,7 @@ def front_buffers(resources: Path, model_identifier: str, front: Mapping[str, An
     values = np.ctypeslib.as_array(s.values, shape=(n,))
     flags = np.ctypeslib.as_array(s.flags, shape=(n,))
     ctl = np.ctypeslib.as_array(ctypes.cast(ctypes.addressof(s) + _FastBuffers.ctl.offset,
-                                            ctypes.POINTER(ctypes.c_int)), shape=(4,))
+                                            ctypes.POINTER(ctypes.c_int)), shape=(8,))
     return values, flags, ctl, s
 
 
@@ -313,6 +323,44 @@ class TrainbridgeSlave(VariableStore):
         fast.step, fast.step_ctx = (function, context) if function else (None, None)
         ctl[3] = 1 if function else 0
         return True
+
+    def serve_states(self, regions: Sequence[np.ndarray] = (), prepare: int | None = None,
+                     refresh: int | None = None, context: int | None = None) -> bool:
+        """Let the front library save and restore the FMU state as copies of ``regions`` (arrays
+        that hold the slave's whole rollback state while it runs: no Python object in
+        :attr:`state` changes then), after the compiled ``prepare`` (``int (void *context)``, 0
+        when it completed the state, else the save goes to :meth:`_get_fmu_state`), and compute
+        the stale lazy outputs by the compiled ``refresh`` (the same signature; 0 when it did,
+        clearing the stale flag, else :meth:`refresh` does). No regions: every state goes to
+        Python. False without a front library.
+
+        The arrays must stay in place while registered (register again when one is replaced).
+        A state saved as a copy is restored only into an instance whose regions have the same
+        sizes (``fmi2Error`` otherwise); states saved by Python stay Python's.
+        """
+        fast, ctl = getattr(self, "_fast_struct", None), self._fast_ctl
+        if fast is None or ctl is None:
+            return False
+        regions = list(regions)
+        if len(regions) > REGIONS or any(not a.flags.c_contiguous for a in regions):
+            raise ValueError(f"at most {REGIONS} C-contiguous state regions, got {len(regions)}")
+        ctl[4] = ctl[5] = 0
+        fast.prepare, fast.refresh, fast.aux_ctx = prepare or None, refresh or None, context or None
+        for i, a in enumerate(regions):
+            fast.region[i], fast.region_bytes[i] = a.ctypes.data, a.nbytes
+        fast.n_regions = len(regions)
+        self._keep_regions = regions
+        self._serve_flags = (bool(regions), bool(refresh))
+        self.sync_fast()
+        return True
+
+    def sync_fast(self) -> None:
+        super().sync_fast()
+        ctl = self._fast_ctl
+        if ctl is not None:
+            states, refresh = getattr(self, "_serve_flags", (False, False))
+            running = self.state["mode"] == "running" and self.state["error"] is None
+            ctl[4], ctl[5] = states and running, refresh and running
 
     @staticmethod
     def finite(name: str, *arrays: np.ndarray) -> None:

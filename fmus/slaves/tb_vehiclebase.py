@@ -132,6 +132,9 @@ class TrainbridgeVehicle(TrainbridgeSlave):
         """Views of :attr:`work` and :attr:`buf` used by :meth:`step`."""
         n, nu, na = self._n, self._nu, self._na
         self._bound = n > 0 and self.work.shape == (_rows(n), 3 * nu + 2 * na + 1)
+        # the whole rollback state is buf and work (the state dict holds no array): saved by the
+        # front library as copies of the two
+        self.serve_states([self.buf, self.work] if self._bound else ())
         if not self._bound:
             if self._served_h is not None:  # its context points to the arrays replaced
                 self.serve(self._served_h)

@@ -217,14 +217,15 @@ if _jit.available():
         return 0
 
     def _complete_body(ctx):
-        """0 after :func:`_finish_body` and the history for the served step, else 1 (nothing changed)."""
+        """0 after :func:`_finish_body` and the history, for a state of the served step; else 1
+        (nothing changed: a history kept for another step size is the caller's)."""
         c = _carray(ctx, (CTX_SIZE,), np.int64)
         work, p = _f1(c, A_WORK), _f1(c, A_PARAMS)
+        if work[HIST_H] != p[P_H]:
+            return 1
         if work[PENDING] != 0.0:
-            if work[HIST_H] != p[P_H]:
-                return 1
             _finish(c, work, p)
-        if work[HIST_VALID] == 0.0 or work[HIST_H] != p[P_H]:
+        if work[HIST_VALID] == 0.0:
             _history_into(c, work, p)
         return 0
 
