@@ -19,17 +19,24 @@ from trainbridge.models.presets.beams import simple_beam
 from trainbridge.models.solvers import served_bridge as sb
 from trainbridge.models.solvers.partitioned import BridgeStepper
 from trainbridge.models.solvers.recorder import ResponseRecorder
+from trainbridge.models.solvers import served_irregularity as si
+from trainbridge.models.track.irregularity import SineIrregularity
 from trainbridge.models.track.registry import make_irregularity
 
 needs_numba = pytest.mark.skipif(not jit.available(), reason="numba missing: no served bridge functions")
 H, K = 0.005, 4
 
 
-def beam_case(modal: bool):
+class OwnSine(SineIrregularity):
+    """A user's irregularity class (the served step does not evaluate it: its maps come from Python)."""
+
+
+def beam_case(modal: bool, own_irregularity: bool = False):
     """A 25 m beam (full FE model or its modes with static correction), its steppers and responses."""
     s = simple_beam(25.0, 20, 2.87e9, 2.9, 1.0e3, 2303.0)
     bridge = linearise(s, None)
-    irr = make_irregularity({"kind": "sine", "amplitude": 0.002, "wavelength": 7.0}, 0, 25.0)
+    irr = (OwnSine(0.002, 7.0, 0.0, 25.0) if own_irregularity else
+           make_irregularity({"kind": "sine", "amplitude": 0.002, "wavelength": 7.0}, 0, 25.0))
     red = Reduction("modal", modes=6, static_correction=True) if modal else Reduction("none")
     op = make_operator(bridge, H, "newmark", red)
     rec = ResponseRecorder(bridge, section_responses(s.section("mid"), ("deflection", "moment", "shear")), op)
@@ -39,21 +46,28 @@ def beam_case(modal: bool):
 class Served:
     """A state array, map array and value buffer (x, v, F, z, zd, zdd, F_c, responses) with their context."""
 
-    def __init__(self, modal: bool, jacobian: bool = True):
-        self.op, self.fast, self.ref, self.rec = beam_case(modal)
+    def __init__(self, modal: bool, jacobian: bool = True, own_irregularity: bool = False):
+        self.op, self.fast, self.ref, self.rec = beam_case(modal, own_irregularity)
         n = self.op.n
         self.layout, self.maps = sb.BridgeLayout(n, K), sb.MapLayout(n, K)
         self.work, self.cache = np.zeros(self.layout.size), np.zeros(self.maps.size)
         self.buf = np.zeros(7 * K + 3)
         self.jac = np.zeros((2 * K, K)) if jacobian else None
         self.ctl = np.zeros(4, dtype=np.int32)
-        self.served = sb.ServedBridge(self.fast, self.rec, self.work, self.cache, self.buf, self.jac, self.ctl, K, 7 * K)
+        self.m_w = np.array([1500.0, 800.0, 2000.0, 900.0])
+        self.served = sb.ServedBridge(self.fast, self.rec, self.work, self.cache, self.buf, self.jac, self.ctl, K, 7 * K,
+                                      self.m_w)
         self.at, self.m = self.layout.views(self.work), self.maps.views(self.cache)
         self.work[sb.HIST_H] = H
 
-    def put_map(self, m_w):
-        """The map of the current history and slot inputs, made as the bridge FMU's Python step makes it."""
-        A, b = self.fast.wheel_map((self.at.hv, self.at.ha, self.at.d_star), self.buf[:K], self.buf[K : 2 * K], m_w)
+    def python_map(self):
+        """``(A, b)`` of the current history and slot inputs as the bridge FMU's Python step makes them."""
+        return self.fast.wheel_map((self.at.hv, self.at.ha, self.at.d_star), self.buf[:K], self.buf[K : 2 * K],
+                                   self.m_w)
+
+    def put_map(self):
+        """:meth:`python_map` into the map array."""
+        A, b = self.python_map()
         self.m.x[:], self.m.v[:], self.m.A[:], self.m.b[:] = self.buf[:K], self.buf[K : 2 * K], A, b
         self.m.hist[:] = self.work[sb.HEADER + 3 * self.op.n : sb.HEADER + 6 * self.op.n]
         self.cache[sb.MAP_VALID], self.cache[sb.MAP_H] = 1.0, H
@@ -73,7 +87,7 @@ def test_served_functions_are_the_kernels_and_step_as_the_numpy_reference(modal)
     make are bit for bit the compiled kernels' (BridgeStepper, ResponseRecorder), and the outputs
     and states agree with the numpy reference (step_with_wheels) to rounding."""
     s, rng = Served(modal), np.random.default_rng(3)
-    m_w = np.array([1500.0, 800.0, 2000.0, 900.0])
+    m_w = s.m_w
     u_ref = s.op.initial_state()
     s.at.d[:], s.at.v[:], s.at.a[:] = u_ref
     for k in range(6):
@@ -81,11 +95,11 @@ def test_served_functions_are_the_kernels_and_step_as_the_numpy_reference(modal)
         assert s.served.call("complete") == 0
         assert all(np.array_equal(g, r) for g, r in zip((s.at.hv, s.at.ha, s.at.d_star), s.fast.history(state)))
         s.buf[: 3 * K] = inputs(rng, k)
-        assert s.served.call("step", k * H, H) == 1  # no map for these positions yet
-        s.put_map(m_w)
-        assert s.served.call("step", k * H, H) == 0
+        assert s.served.call("step", k * H, H) == 0  # it makes the map of these positions
         x, v, F = np.split(s.buf[: 3 * K], 3)
         A, b = s.m.A, s.m.b
+        for got, want in zip((A, b), s.python_map()):  # the irregularity compiled: equal to rounding
+            np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-14 * np.abs(want).max())
         np.testing.assert_allclose(s.buf[3 * K : 7 * K], A @ F + b, rtol=1e-13, atol=1e-13 * np.abs(A @ F + b).max())
         np.testing.assert_array_equal(s.jac, A[: 2 * K])
         assert s.work[sb.PENDING] == 1.0 and s.work[sb.LAZY] == 1.0 and s.ctl[1] == 1 and s.work[sb.T] == k * H + H
@@ -111,11 +125,12 @@ def test_served_functions_are_the_kernels_and_step_as_the_numpy_reference(modal)
 
 @needs_numba
 def test_served_step_declines_what_it_does_not_take_and_changes_nothing():
-    s, rng = Served(False, jacobian=False), np.random.default_rng(5)
+    s, rng = Served(False, jacobian=False, own_irregularity=True), np.random.default_rng(5)
+    assert not s.served.makes_maps
     s.at.d[:] = rng.normal(size=s.op.n) * 1e-3
     assert s.served.call("complete") == 0
     s.buf[: 3 * K] = inputs(rng, 0)
-    s.put_map(np.full(K, 1000.0))
+    s.put_map()
 
     def declined(*args):
         before = (s.work.copy(), s.cache.copy(), s.buf.copy(), s.ctl.copy())
@@ -127,7 +142,7 @@ def test_served_step_declines_what_it_does_not_take_and_changes_nothing():
     assert declined(0.0, H)  # non-finite input: the slave's Python step discards it
     s.buf[2 * K + 1] = 5e4
     s.buf[0] += 1e-12
-    assert declined(0.0, H)  # moved: another map
+    assert declined(0.0, H)  # moved: another map, which it cannot make (the irregularity's class is not known)
     s.buf[0] -= 1e-12
     s.buf[0] = s.m.x[0]
     s.at.d_star[3] = np.nextafter(s.at.d_star[3], 1.0)
@@ -143,6 +158,28 @@ def test_served_step_declines_what_it_does_not_take_and_changes_nothing():
         assert s.served.call(name) == 1 and np.array_equal(before, s.work)
 
 
+@pytest.mark.parametrize("spec", [{"kind": "none"}, {"kind": "sine", "amplitude": 0.005, "wavelength": 11.5, "phase": 0.3},
+                                  {"kind": "psd", "spectrum": "fra6", "seed": 4}, "file-cubic", "file-linear"])
+def test_compiled_irregularity_is_the_profile(spec, tmp_path):
+    """``served_irregularity.evaluate`` against the profile's own ``evaluate``: on the bridge, at its
+    ends (within the tolerance) and off it."""
+    if isinstance(spec, str):
+        xs = np.linspace(-1.0, 26.0, 40)
+        path = tmp_path / "profile.csv"
+        path.write_text("x,r\n" + "".join(f"{x},{1e-3 * np.sin(0.7 * x) + 2e-4 * x}\n" for x in xs.tolist()))
+        spec = {"kind": "file", "path": str(path), "interpolation": spec.split("-")[1]}
+    irr = make_irregularity(spec, 0.0, 25.0)
+    arrays = si.irregularity_arrays(irr)
+    assert arrays.kind != si.UNSUPPORTED
+    x = np.concatenate([np.linspace(-2.0, 27.0, 301), [0.0, 25.0, -5e-8, 25.0 + 5e-8, -2e-7, 25.0 + 2e-7]])
+    want = irr.evaluate(x)
+    got = np.array([si.evaluate_inlined(arrays.kind, arrays.params, arrays.breaks, arrays.table, xi) for xi in x]).T
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g, w, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(w).max()))
+        assert np.array_equal(g == 0.0, w == 0.0)  # the same active range
+    assert si.irregularity_arrays(OwnSine(0.002, 7.0, 0.0, 25.0)).kind == si.UNSUPPORTED
+
+
 def test_layouts_and_the_context_checks():
     lay = sb.BridgeLayout(5, 2)
     work = np.arange(lay.size, dtype=float)
@@ -154,9 +191,9 @@ def test_layouts_and_the_context_checks():
     if jit.available():
         s = Served(False)
         with pytest.raises(ValueError, match="another layout"):
-            sb.ServedBridge(s.fast, s.rec, np.zeros(3), s.cache, s.buf, None, None, K, 7 * K)
+            sb.ServedBridge(s.fast, s.rec, np.zeros(3), s.cache, s.buf, None, None, K, 7 * K, s.m_w)
         with pytest.raises(ValueError, match="numba and a compiled bridge step"):
-            sb.ServedBridge(s.ref, s.rec, s.work, s.cache, s.buf, None, None, K, 7 * K)
+            sb.ServedBridge(s.ref, s.rec, s.work, s.cache, s.buf, None, None, K, 7 * K, s.m_w)
 
 
 def _slave_classes():
@@ -170,8 +207,8 @@ def _slave_classes():
 @pytest.mark.parametrize("reduction", ["none", "modal"])
 def test_master_with_served_bridge_steps_is_unchanged(fmu_cache, monkeypatch, reduction):
     """The paper locomotive on a beam through the master (Newton): with the front library serving
-    the bridge's steps, every FMU state and the responses, Python sees only the first iteration of
-    each step (which makes the step's map); the run is bit for bit the one with everything in Python."""
+    the bridge's steps (their maps made in C), every FMU state and the responses, no call enters
+    Python; the run is bit for bit the one with everything in Python."""
     from trainbridge.fmus import status_shim
     from trainbridge.orchestrator import scenario as sc
     from trainbridge.orchestrator.cosim import run_cosimulation
@@ -191,9 +228,7 @@ def test_master_with_served_bridge_steps_is_unchanged(fmu_cache, monkeypatch, re
     served = run_cosimulation(s, "iterative", fmu_dir=fmu_cache)
     n = len(served.t) - 1
     assert served.coupling.as_dict()["iterations_mean"] > 1.5
-    bridge_steps = calls.pop(("TrainbridgeBridge", "step"))
-    assert n <= bridge_steps <= n + 2  # the first iteration of a step makes the map, in Python
-    assert sum(calls.values()) == 0, calls  # states saved and restored, responses made, without Python
+    assert sum(calls.values()) == 0, calls  # steps (maps made), states, responses: no Python
     for cls in _slave_classes():  # now every call in Python
         monkeypatch.setattr(cls, "serve_steps", lambda self, *a: False)
         monkeypatch.setattr(cls, "serve_states", lambda self, *a: False)

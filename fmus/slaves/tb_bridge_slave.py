@@ -142,7 +142,7 @@ class TrainbridgeBridge(TrainbridgeSlave):
             if stepper.compiled:
                 self._served = self.models().solvers.served_bridge.ServedBridge(
                     stepper, self._recorder, self.work, self._cache, self.buf, self._jac, self._fast_ctl, self._K,
-                    self.lazy_from)
+                    self.lazy_from, self._m_w)
         served = self._served
         if served is None:
             self.serve_steps(None, None)
@@ -235,23 +235,32 @@ class TrainbridgeBridge(TrainbridgeSlave):
             A = self._unilateral_step(hist, h, w[: 2 * K].tobytes(), t)
             self._finish_step(A, t, h)
             return
-        maps = self._maps
-        if not self._map_cached(h):
-            _, stepper = self.operator(h)
-            A, b = stepper.wheel_map(hist, w[:K], w[K : 2 * K], self._m_w)
-            c, sb = self._cache, self._sb
-            c[sb.MAP_VALID] = 0.0
-            maps.x[:], maps.v[:], maps.A[:], maps.b[:] = w[:K], w[K : 2 * K], A, b
-            maps.hist[:] = self.work[sb.HEADER + 3 * self._layout.n : sb.HEADER + 6 * self._layout.n]
-            c[sb.MAP_VALID], c[sb.MAP_H] = 1.0, h
-        if self._served is not None and h == self._served.h:
-            if self._served.call("step", t, h) != 0:
+        served = self._served
+        if served is not None and h == served.h:
+            if served.call("step", t, h) == 0:
+                return
+            self._python_map(hist, h)  # declined: a new map it does not make (an irregularity not compiled)
+            if served.call("step", t, h) != 0:
                 raise RuntimeError("the compiled bridge step declined a step with its map cached")
             return
+        maps = self._maps
+        if not self._map_cached(h):
+            self._python_map(hist, h)
         out = self._out
         np.matmul(maps.A, w[2 * K :], out=out)
         out += maps.b
         self._finish_step(maps.A, t, h)
+
+    def _python_map(self, hist, h: float) -> None:
+        """The step's affine map (``BridgeStepper.wheel_map``) into the map array, keyed as the
+        compiled step checks it."""
+        K, w, c, sb, maps = self._K, self._in, self._cache, self._sb, self._maps
+        _, stepper = self.operator(h)
+        A, b = stepper.wheel_map(hist, w[:K], w[K : 2 * K], self._m_w)
+        c[sb.MAP_VALID] = 0.0
+        maps.x[:], maps.v[:], maps.A[:], maps.b[:] = w[:K], w[K : 2 * K], A, b
+        maps.hist[:] = self.work[sb.HEADER + 3 * self._layout.n : sb.HEADER + 6 * self._layout.n]
+        c[sb.MAP_VALID], c[sb.MAP_H] = 1.0, h
 
     def _map_cached(self, h: float) -> bool:
         """Whether the cached map is that of the current history, step ``h`` and slot positions and

@@ -28,7 +28,8 @@ import numpy as np
 
 from .. import jit as _jit
 from ..contact.compiled import CSR, StepCoefficients
-from .kernel_args import Correction, DeckArrays, MapWork, csr_arrays, deck_arrays
+from .kernel_args import Axles, BridgeArrays, Correction, DeckArrays, History, MapWork, csr_arrays
+from .served_irregularity import UNSUPPORTED, evaluate_inlined, irregularity_arrays
 
 #: Header of the state array: time (s), pending end state, history valid, the history's step (s),
 #: lazy responses stale.
@@ -106,11 +107,13 @@ class MapLayout:
 SLOT = 5
 (A_WORK, A_CACHE, A_BUF, A_JAC, A_CTL, A_PARAMS, A_MC_P, A_MC_I, A_MC_D, A_BAND, A_PERM, A_ZT, A_DECK_P,
  A_DECK_I, A_DECK_D, A_ENDS, A_INDEX, A_DMAP, A_DD, A_S, A_WINDOW, A_U, A_RHS, A_TMP, A_CORR, A_R_P, A_R_I,
- A_R_D, A_C_ROWS, A_C_SPAN, A_C_COL, A_C_SIGN, A_RESID) = range(33)
-N_ARRAYS = 33
-#: Integers after the array slots: n, K, first response value reference, responses, deck DOFs n.
-I_N, I_K, I_LAZY_FROM, I_NRESP, I_DECK_N = (N_ARRAYS * SLOT + i for i in range(5))
-CTX_SIZE = N_ARRAYS * SLOT + 5
+ A_R_D, A_C_ROWS, A_C_SPAN, A_C_COL, A_C_SIGN, A_RESID, A_ZDD, A_MW, A_RR, A_Y, A_YT, A_Q, A_DV, A_P3, A_H, A_M,
+ A_MRHS, A_IRR_P, A_IRR_B, A_IRR_T) = range(47)
+N_ARRAYS = 47
+#: Integers after the array slots: n, K, first response value reference, responses, deck DOFs n,
+#: the irregularity's kind (``served_irregularity``; UNSUPPORTED: the map is made in Python).
+I_N, I_K, I_LAZY_FROM, I_NRESP, I_DECK_N, I_IRR = (N_ARRAYS * SLOT + i for i in range(6))
+CTX_SIZE = N_ARRAYS * SLOT + 6
 #: The float parameters: the served step (s), the deck end tolerance (m), then StepCoefficients.
 P_H, P_TOL, P_COEF = 0, 1, 2
 
@@ -131,7 +134,9 @@ if _jit.available():
     from numba.extending import intrinsic as _intrinsic
 
     from .coupled_kernels import _band_solve, _csr_matvec, _deck_correction, _history, deck_block
+    from .partitioned_kernels import SINGULAR
     from .partitioned_kernels import responses as _responses
+    from .partitioned_kernels import wheel_map as _wheel_map
 
     @_intrinsic
     def _pointer(_typingctx, address):
@@ -157,6 +162,22 @@ if _jit.available():
     @_jitted
     def _i2(c, i):
         return _carray(_pointer(c[i * SLOT]), (c[i * SLOT + 1], c[i * SLOT + 2]), np.int64)
+
+    @_jitted
+    def _f3(c, i):
+        return _carray(_pointer(c[i * SLOT]), (c[i * SLOT + 1], c[i * SLOT + 2], c[i * SLOT + 3]), np.float64)
+
+    @_jitted
+    def _map_work(c):
+        K = c[I_K]
+        dd = _carray(_pointer(c[A_DD * SLOT]), (1, K, 4), np.int64)
+        S = _carray(_pointer(c[A_S * SLOT]), (1, 3, K, 4), np.float64)
+        return MapWork(dd, S, _i2(c, A_WINDOW), _f2(c, A_Y), _f2(c, A_YT), _f3(c, A_Q), _f2(c, A_DV), _f3(c, A_P3),
+                       _f3(c, A_H), _f2(c, A_M), _f1(c, A_MRHS), _f1(c, A_U))
+
+    @_jitted
+    def _deck(c, p):
+        return DeckArrays(_f2(c, A_ENDS), _i2(c, A_INDEX), _i1(c, A_DMAP), c[I_DECK_N], p[P_TOL])
 
     @_jitted
     def _csr(c, i):
@@ -238,6 +259,35 @@ if _jit.available():
                 return False
         return True
 
+    @_jitted
+    def _make_map(c, work, cache, p, buf, h):
+        """The step's affine map (``partitioned_kernels.wheel_map``) of the current history and slot
+        positions and speeds into the map array, with the irregularity compiled; False if singular."""
+        n, K = c[I_N], c[I_K]
+        x, V = buf[:K], buf[K : 2 * K]
+        rr = _f2(c, A_RR)
+        ip, ib, it = _f1(c, A_IRR_P), _f1(c, A_IRR_B), _f3(c, A_IRR_T)
+        for j in range(K):
+            rr[0, j], rr[1, j], rr[2, j] = evaluate_inlined(c[I_IRR], ip, ib, it, x[j])
+        b = HEADER
+        hist = History(work[b + 4 * n : b + 5 * n], work[b + 3 * n : b + 4 * n], work[b + 5 * n : b + 6 * n])
+        bridge = BridgeArrays(_csr(c, A_MC_P), _f2(c, A_BAND), _i1(c, A_PERM), _f2(c, A_ZDD), _f2(c, A_ZT),
+                              _csr(c, A_DECK_P))
+        m = MAP_HEADER
+        e = m + 2 * K + 3 * n
+        cache[MAP_VALID] = 0.0
+        A = cache[e : e + 4 * K * K].reshape(4 * K, K)
+        if _wheel_map(_coef(p), bridge, _deck(c, p), hist, Axles(x, V, _f1(c, A_MW), rr[0], rr[1], rr[2]),
+                      _map_work(c), A, cache[e + 4 * K * K : e + 4 * K * K + 4 * K]) == SINGULAR:
+            return False
+        for i in range(2 * K):
+            cache[m + i] = buf[i]
+        for i in range(3 * n):
+            cache[m + 2 * K + i] = work[b + 3 * n + i]
+        cache[MAP_H] = h
+        cache[MAP_VALID] = 1.0
+        return True
+
     def _step_body(ctx, t, h):
         """0 after the outputs of a step of the served size whose map is cached, else 1 (nothing changed)."""
         c = _carray(ctx, (CTX_SIZE,), np.int64)
@@ -245,18 +295,17 @@ if _jit.available():
         n, K = c[I_N], c[I_K]
         if h != p[P_H] or work[PENDING] != 0.0 or work[HIST_VALID] == 0.0 or work[HIST_H] != h:
             return 1
-        if cache[MAP_VALID] == 0.0 or cache[MAP_H] != h:
-            return 1
         s = 0.0
         for i in range(3 * K):
             s += buf[i] * buf[i]
         if not np.isfinite(s):
             return 1
         m = MAP_HEADER
-        # the key: positions and speeds, and the history itself (a restored state may bring another)
-        if not (_same_bits(buf[: 2 * K], cache[m : m + 2 * K])
+        # the key: step, positions and speeds, and the history itself (a restored state may bring another)
+        if not (cache[MAP_VALID] != 0.0 and cache[MAP_H] == h and _same_bits(buf[: 2 * K], cache[m : m + 2 * K])
                 and _same_bits(work[HEADER + 3 * n : HEADER + 6 * n], cache[m + 2 * K : m + 2 * K + 3 * n])):
-            return 1
+            if c[I_IRR] == UNSUPPORTED or not _make_map(c, work, cache, p, buf, h):
+                return 1
         e = m + 2 * K + 3 * n
         A = cache[e : e + 4 * K * K].reshape(4 * K, K)
         bb = cache[e + 4 * K * K : e + 4 * K * K + 4 * K]
@@ -295,13 +344,8 @@ if _jit.available():
         e = HEADER + 6 * n
         lo, nr = c[I_LAZY_FROM], c[I_NRESP]
         corr = Correction(_i1(c, A_C_ROWS), _f2(c, A_C_SPAN), _i1(c, A_C_COL), _f1(c, A_C_SIGN))
-        deck = DeckArrays(_f2(c, A_ENDS), _i2(c, A_INDEX), _i1(c, A_DMAP), c[I_DECK_N], p[P_TOL])
-        dd = _carray(_pointer(c[A_DD * SLOT]), (1, K, 4), np.int64)
-        S = _carray(_pointer(c[A_S * SLOT]), (1, 3, K, 4), np.float64)
-        z2, z1 = _f2(c, A_ZT), _f1(c, A_U)  # fields the responses do not use
-        w = MapWork(dd, S, _i2(c, A_WINDOW), z2, z2, S[0], z2, S[0], S[0], z2, z1, z1)
-        _responses(_csr(c, A_R_P), corr, _f2(c, A_RESID), deck, work[HEADER : HEADER + n], work[e : e + K],
-                   work[e + K : e + 2 * K], w, buf[lo : lo + nr])
+        _responses(_csr(c, A_R_P), corr, _f2(c, A_RESID), _deck(c, p), work[HEADER : HEADER + n], work[e : e + K],
+                   work[e + K : e + 2 * K], _map_work(c), buf[lo : lo + nr])
         work[LAZY] = 0.0
         if c[A_CTL * SLOT] != 0:
             _carray(_pointer(c[A_CTL * SLOT]), (4,), np.int32)[1] = 0
@@ -335,6 +379,22 @@ _STEP = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_void_p, ctypes.c_double, ctype
 _CALL = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_void_p)
 
 
+def _own_arrays(op, coef, deck, recorder, irr, K: int, m_w) -> dict:
+    """The context's own arrays by slot: parameters, work space, responses, irregularity, ``m_w``."""
+    n, n_dd = op.n, op.n_dd
+    n_resp = recorder.R.shape[0]
+    residual = recorder.residual if recorder.residual is not None else np.zeros((0, n_resp))
+    w = MapWork.of(K, n_dd)
+    m_w = np.ascontiguousarray(m_w, dtype=float)
+    if m_w.shape != (K,):
+        raise ValueError(f"m_w of shape {m_w.shape}: expected ({K},)")
+    return {A_PARAMS: np.array([coef.h, deck.tol, *coef], dtype=float), A_DD: w.dd, A_S: w.S, A_WINDOW: w.window,
+            A_U: w.u, A_Y: w.Y, A_YT: w.Yt, A_Q: w.Q, A_DV: w.dv, A_P3: w.P3, A_H: w.H, A_M: w.M, A_MRHS: w.rhs,
+            A_RHS: np.zeros(n), A_TMP: np.zeros(n), A_CORR: np.zeros(n), A_MW: m_w.copy(), A_RR: np.zeros((3, K)),
+            A_RESID: np.ascontiguousarray(residual, dtype=float), A_IRR_P: irr.params, A_IRR_B: irr.breaks,
+            A_IRR_T: irr.table, "R": csr_arrays(recorder.R), "corr": Correction.of(recorder.correction)}
+
+
 class ServedBridge:
     """The context of the served functions for one bridge instance, and their addresses.
 
@@ -354,11 +414,13 @@ class ServedBridge:
     ctl : ndarray of int32 (4,) or None
         The front library's control integers (the second: lazy outputs stale), or None.
     K, lazy_from : int
+    m_w : ndarray (K,)
+        Wheelset masses, kg.
 
     The arrays must stay in place while the context is used (this object keeps them alive).
     """
 
-    def __init__(self, stepper, recorder, work, cache, buf, jac, ctl, K: int, lazy_from: int):
+    def __init__(self, stepper, recorder, work, cache, buf, jac, ctl, K: int, lazy_from: int, m_w):
         args = stepper.compiled_arguments
         if args is None or not available():
             raise ValueError("served bridge functions need numba and a compiled bridge step")
@@ -367,30 +429,27 @@ class ServedBridge:
         if work.shape != (BridgeLayout(n, K).size,) or cache.shape != (MapLayout(n, K).size,):
             raise ValueError("state or map array of another layout")
         n_resp = recorder.R.shape[0]
-        residual = recorder.residual if recorder.residual is not None else np.zeros((0, n_resp))
-        R, corr = csr_arrays(recorder.R), Correction.of(recorder.correction)
-        n_dd = stepper.op.n_dd
-        own = dict(params=np.array([coef.h, deck.tol, *coef], dtype=float), dd=np.zeros((1, K, 4), dtype=np.int64),
-                   S=np.zeros((1, 3, K, 4)), window=np.zeros((1, 2), dtype=np.int64), u=np.zeros(n_dd + 1),
-                   rhs=np.zeros(n), tmp=np.zeros(n), corr=np.zeros(n),
-                   residual=np.ascontiguousarray(residual, dtype=float))
-        arrays = {A_WORK: work, A_CACHE: cache, A_BUF: buf, A_JAC: jac, A_CTL: ctl, A_PARAMS: own["params"],
+        if lazy_from + n_resp > buf.shape[0] or 7 * K > buf.shape[0]:
+            raise ValueError("value buffer too short for the outputs and responses")
+        irr = irregularity_arrays(stepper.irr)
+        own = _own_arrays(stepper.op, coef, deck, recorder, irr, K, m_w)
+        R, corr = own.pop("R"), own.pop("corr")
+        arrays = {A_WORK: work, A_CACHE: cache, A_BUF: buf, A_JAC: jac, A_CTL: ctl,
                   A_MC_P: bridge.mc.indptr, A_MC_I: bridge.mc.indices, A_MC_D: bridge.mc.data, A_BAND: bridge.band,
-                  A_PERM: bridge.perm, A_ZT: bridge.ZT, A_DECK_P: bridge.deck.indptr, A_DECK_I: bridge.deck.indices,
-                  A_DECK_D: bridge.deck.data, A_ENDS: deck.ends, A_INDEX: deck.index, A_DMAP: deck.dmap,
-                  A_DD: own["dd"], A_S: own["S"], A_WINDOW: own["window"], A_U: own["u"], A_RHS: own["rhs"],
-                  A_TMP: own["tmp"], A_CORR: own["corr"], A_R_P: R.indptr, A_R_I: R.indices, A_R_D: R.data,
-                  A_C_ROWS: corr.rows, A_C_SPAN: corr.span, A_C_COL: corr.column, A_C_SIGN: corr.sign,
-                  A_RESID: own["residual"]}
+                  A_PERM: bridge.perm, A_ZT: bridge.ZT, A_ZDD: bridge.Zdd, A_DECK_P: bridge.deck.indptr,
+                  A_DECK_I: bridge.deck.indices, A_DECK_D: bridge.deck.data, A_ENDS: deck.ends, A_INDEX: deck.index,
+                  A_DMAP: deck.dmap, A_R_P: R.indptr, A_R_I: R.indices, A_R_D: R.data, A_C_ROWS: corr.rows,
+                  A_C_SPAN: corr.span, A_C_COL: corr.column, A_C_SIGN: corr.sign, **own}
         ctx = np.zeros(CTX_SIZE, dtype=np.int64)
         for i, a in arrays.items():
             _slot(ctx, i, a)
         ctx[I_N], ctx[I_K], ctx[I_LAZY_FROM], ctx[I_NRESP], ctx[I_DECK_N] = n, K, lazy_from, n_resp, deck.n
-        if lazy_from + n_resp > buf.shape[0] or 7 * K > buf.shape[0]:
-            raise ValueError("value buffer too short for the outputs and responses")
+        ctx[I_IRR] = irr.kind
         self.h = float(coef.h)
+        #: Whether the step makes its map itself (the irregularity compiled), else it declines a new map.
+        self.makes_maps = irr.kind != UNSUPPORTED
         self.ctx = ctx
-        self._keep = (arrays, R, corr, own)
+        self._keep = (arrays, R, corr)
         self._calls = {name: (_STEP if name == "step" else _CALL)(self.address(name)) for name in FUNCTIONS}
 
     @property
