@@ -236,6 +236,13 @@ def test_master_with_served_bridge_steps_is_unchanged(fmu_cache, monkeypatch, re
     assert calls[("TrainbridgeBridge", "step")] >= 1.5 * n and calls[("TrainbridgeBridge", "refresh")] >= n
     assert calls[("TrainbridgeBridge", "_get_fmu_state")] >= n and calls[("TrainbridgeVehicle", "_set_fmu_state")] >= n
     assert np.array_equal(served.contact, plain.contact) and np.array_equal(served.responses, plain.responses)
+    for cls in _slave_classes():  # no served functions: the stepper's kernels, numpy's product and irregularity
+        if cls.__name__ == "TrainbridgeBridge":
+            serve = cls._serve
+            monkeypatch.setattr(cls, "_serve", lambda self, h, serve=serve: serve(self, None))
+    reference = run_cosimulation(s, "iterative", fmu_dir=fmu_cache)
+    for got, want in ((plain.contact, reference.contact), (plain.responses, reference.responses)):
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
     ref = simulate(s, "coupled")
     assert np.abs(served.contact - ref.contact).max() <= 1e-6 * np.abs(ref.contact).max()
 

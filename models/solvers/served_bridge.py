@@ -7,14 +7,17 @@ and the step's affine map ``[z; zd; zdd; F_c] = A F + b`` in a second array (:cl
 derived data keyed by the positions, speeds, step and the history itself). Four compiled
 functions work on them through a context of addresses (:class:`ServedBridge`):
 
-* ``step(ctx, t, h)``: the outputs of a step whose map is cached (one product), else declined;
+* ``step(ctx, t, h)``: the outputs of a step (one product of the map, made first where it is not
+  cached: the compiled ``partitioned_kernels.wheel_map`` with the irregularity of
+  :mod:`~trainbridge.models.solvers.served_irregularity`);
 * ``finish(ctx)``: the end state of a pending step (``d = d* - Keff^-1 N_b^T F_c``);
 * ``complete(ctx)``: ``finish`` and the history of the state (a band solve), before a state save;
 * ``responses(ctx)``: the monitored responses of the current state into the value buffer.
 
 Each returns 0 when done and non-zero, having changed nothing, for what it does not handle
-(another step size, non-finite inputs, a map not cached): the caller then takes the numpy path
-(:mod:`~trainbridge.models.solvers.partitioned`). A Python caller calls the same machine code
+(another step size, non-finite inputs, a pending state of another step size, a new map of an
+irregularity class not compiled, a singular contact system): the caller then takes the Python
+path (:class:`~trainbridge.models.solvers.partitioned.BridgeStepper`). A Python caller calls the same machine code
 (:meth:`ServedBridge.call`), so that a step taken from C and one taken from Python agree to the
 last bit. Nothing here knows about FMI.
 """
