@@ -125,7 +125,12 @@ def wheel_map(coef, bridge, deck, hist, axles, w, A, b):
 @_jit
 def _inverse(H2, m_w, M, out):
     """``out = (I + diag(m_w) H2)^-1`` by Gauss-Jordan elimination with partial pivoting (``M``
-    work, overwritten); False if singular."""
+    work, overwritten); False if singular.
+
+    At step ``k`` only the columns of ``M`` right of ``k`` are updated: those left of it (and
+    column ``k`` once it is the pivot's) are never read again, by the pivots, the multipliers
+    or ``out``, so ``out`` is what the full update gives, at half the work on ``M``.
+    """
     na = m_w.shape[0]
     for i in range(na):
         for k in range(na):
@@ -142,18 +147,21 @@ def _inverse(H2, m_w, M, out):
         if big == 0.0:
             return False
         if p != k:
-            for j in range(na):
+            for j in range(k, na):
                 M[k, _u(j)], M[p, _u(j)] = M[p, _u(j)], M[k, _u(j)]
+            for j in range(na):
                 out[k, _u(j)], out[p, _u(j)] = out[p, _u(j)], out[k, _u(j)]
         inv = 1.0 / M[k, k]
-        for j in range(na):
+        for j in range(k + 1, na):
             M[k, _u(j)] *= inv
+        for j in range(na):
             out[k, _u(j)] *= inv
         for i in range(na):
             f = M[i, k]
             if i != k and f != 0.0:
-                for j in range(na):
+                for j in range(k + 1, na):
                     M[i, _u(j)] -= f * M[k, _u(j)]
+                for j in range(na):
                     out[i, _u(j)] -= f * out[k, _u(j)]
     return True
 
