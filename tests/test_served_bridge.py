@@ -299,3 +299,20 @@ def test_states_copied_by_the_front_library_roll_back_and_stay_in_their_instance
     finally:
         b.close()
         v.close()
+
+
+@needs_numba
+def test_the_wheelsets_inverse_with_a_row_apart():
+    """``partitioned_kernels._inverse_into`` (the pivot row copied apart) against numpy's inverse,
+    and ``_inverse`` (its own row) bit for bit; a singular system is reported."""
+    from trainbridge.models.solvers import partitioned_kernels as kernels
+
+    rng = np.random.default_rng(7)
+    for na in (1, 2, 5, 32):
+        H = rng.normal(size=(na, na)) * 1e-6
+        m_w = rng.uniform(0.0, 3000.0, na)
+        a, b = np.empty((na, na)), np.empty((na, na))
+        assert kernels._inverse_into(H, m_w, np.empty((na, na)), a, np.empty(na))
+        assert kernels._inverse(H, m_w, np.empty((na, na)), b) and np.array_equal(a, b)
+        np.testing.assert_allclose(a, np.linalg.inv(np.eye(na) + m_w[:, None] * H), rtol=1e-10, atol=1e-13)
+    assert not kernels._inverse_into(-np.eye(2), np.ones(2), np.empty((2, 2)), np.empty((2, 2)), np.empty(2))

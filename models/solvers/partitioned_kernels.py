@@ -100,7 +100,7 @@ def wheel_map(coef, bridge, deck, hist, axles, w, A, b):
             H[0, ai, _u(bj)] = q0
             H[1, ai, _u(bj)] = rail_velocity(cv, q0, q1, 0.0, V, 0.0)
             H[2, ai, _u(bj)] = rail_acceleration(ca, cv, q0, q1, q2, 0.0, 0.0, V, 0.0)
-    if not _inverse(H[2], axles.m_w, w.M, A[3 * na :]):
+    if not _inverse_into(H[2], axles.m_w, w.M, A[3 * na :], w.Yt[0]):  # Yt: free once Q is made
         return SINGULAR
     S_inv = A[3 * na :]
     for ai in range(na):  # c = S^-1 (m_w e)
@@ -124,12 +124,20 @@ def wheel_map(coef, bridge, deck, hist, axles, w, A, b):
 
 @_jit
 def _inverse(H2, m_w, M, out):
+    """``out = (I + diag(m_w) H2)^-1`` (:func:`_inverse_into` with a row of its own); False if singular."""
+    return _inverse_into(H2, m_w, M, out, np.empty(m_w.shape[0]))
+
+
+@_jit
+def _inverse_into(H2, m_w, M, out, row):
     """``out = (I + diag(m_w) H2)^-1`` by Gauss-Jordan elimination with partial pivoting (``M``
-    work, overwritten); False if singular.
+    work, overwritten; ``row`` (na,) work, an array apart from ``out``); False if singular.
 
     At step ``k`` only the columns of ``M`` right of ``k`` are updated: those left of it (and
     column ``k`` once it is the pivot's) are never read again, by the pivots, the multipliers
-    or ``out``, so ``out`` is what the full update gives, at half the work on ``M``.
+    or ``out``, so ``out`` is what the full update gives, at half the work on ``M``. The pivot
+    row of ``out`` is read from its copy in ``row``, which lets the compiler vectorise the
+    update of the other rows (it cannot tell rows of one array apart).
     """
     na = m_w.shape[0]
     for i in range(na):
@@ -156,13 +164,14 @@ def _inverse(H2, m_w, M, out):
             M[k, _u(j)] *= inv
         for j in range(na):
             out[k, _u(j)] *= inv
+            row[_u(j)] = out[k, _u(j)]
         for i in range(na):
             f = M[i, k]
             if i != k and f != 0.0:
                 for j in range(k + 1, na):
                     M[i, _u(j)] -= f * M[k, _u(j)]
                 for j in range(na):
-                    out[i, _u(j)] -= f * out[k, _u(j)]
+                    out[i, _u(j)] -= f * row[_u(j)]
     return True
 
 
