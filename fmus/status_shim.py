@@ -26,6 +26,16 @@ slave) and four control integers (enabled, lazy outputs stale, first lazy value 
 structure: ``fmi2DoStep`` then calls it without entering Python, and forwards the call to
 PythonFMU's library whenever the function declines it (it returns non-zero, having changed
 nothing), so that errors, logging and discarded steps stay the slave's.
+
+FMU states: a slave whose whole rollback state lives in a few flat arrays while it runs (its value
+buffer and work array; nothing in Python objects changes) registers them as regions, with an
+optional compiled ``prepare`` function that completes the state first (:data:`FAST_FUNCTION`'s
+structure, ``ctl[4]``). ``fmi2GetFMUstate`` is then a ``malloc`` and a copy of the regions,
+``fmi2SetFMUstate`` a copy back (into an instance whose regions have the same sizes, else
+``fmi2Error``), ``fmi2FreeFMUstate`` a ``free``, and such a state serialises as 8 magic bytes, the
+lazy flag and the copy. Any other save goes to PythonFMU's library, whose state is wrapped so that
+the two kinds are told apart; its serialisation stays Python's. A registered ``refresh`` function
+computes stale lazy outputs on the first ``fmi2GetReal`` that reads them (``ctl[5]``).
 A call that is not plainly valid (an unknown reference, a variable that cannot be written now,
 a stale lazy output, a disabled instance) goes to PythonFMU's library as before, so every error
 is still reported by the slave.
@@ -44,6 +54,8 @@ import tempfile
 import zipfile
 from pathlib import Path
 
+from .front_states import SERIAL_MAGIC, STATES
+
 log = logging.getLogger(__name__)
 
 #: File name of PythonFMU's export library inside the FMU, next to the front library.
@@ -51,7 +63,7 @@ INNER_NAME = "pythonfmu-export.so"
 #: Function of the front library that marks the current call as rejected (fmi2Error).
 FLAG_FUNCTION = "tb_fmi2_reject_call"
 #: Function of the front library that gives the slave its value buffers (``tb_fast *`` or NULL).
-FAST_FUNCTION = "tb_fmi2_fast_buffers_v2"  # v2: the structure holds a step function
+FAST_FUNCTION = "tb_fmi2_fast_buffers_v3"  # v3: state regions, prepare and refresh functions, ctl[8]
 #: Flag bits of a value reference in the front library's table.
 FAST_READ, FAST_WRITE = 1, 2
 #: Platform folders (FMI 2.0 names) the front library is compiled for.
@@ -118,16 +130,41 @@ _HEAD = r"""/* Front library of a trainbridge FMU: forwards FMI 2.0 calls to Pyt
 #define TB_READ %(read)d
 #define TB_WRITE %(write)d
 
+#define TB_REGIONS 4
+#define TB_STATE_C 0x7462737461746531ULL  /* a state saved here: copies of the registered regions */
+#define TB_STATE_PY 0x7462737461746570ULL /* a state saved by PythonFMU's library (inner) */
+static const char tb_serial_magic[8] = {%(magic)s}; /* front_states.SERIAL_MAGIC */
+
 /* One instance: PythonFMU's component and the value buffers the slave asked for. */
 typedef struct {
     void *inner;
     size_t n;
     double *values;
     unsigned char *flags;
-    int ctl[4]; /* enabled, lazy outputs stale, first lazy value reference, doStep served here */
+    /* enabled, lazy outputs stale, first lazy value reference, doStep served here, states saved
+       here, lazy outputs computed here, spare, spare */
+    int ctl[8];
     int (*step)(void *, double, double); /* the slave's compiled step: 0 done, else go to Python */
     void *step_ctx;
+    int (*prepare)(void *); /* completes the state before a save: 0 done, else the save goes to Python */
+    int (*refresh)(void *); /* computes the lazy outputs (clears ctl[1]): 0 done, else go to Python */
+    void *aux_ctx;
+    size_t n_regions;
+    void *region[TB_REGIONS]; /* the slave's whole rollback state while ctl[4] is set */
+    size_t region_bytes[TB_REGIONS];
 } tb_fast;
+
+/* Every state handed to the host: a copy of the regions, or PythonFMU's state. */
+typedef struct {
+    unsigned long long magic;
+    void *inner;
+    size_t bytes;
+    long long lazy;
+    long long n_regions; /* the layout: a copy is restored only into regions of the same sizes */
+    long long region_bytes[TB_REGIONS];
+    double data[];
+} tb_state;
+#define TB_SERIAL_HEAD (8 + 8 * (2 + TB_REGIONS)) /* magic, lazy, n_regions, region_bytes */
 
 static void *tb_inner;
 static __thread int tb_rejected;
@@ -241,15 +278,19 @@ __attribute__((visibility("default"))) int fmi2DoStep(void *c, double t, double 
     return f(tb_in(c), t, h, no_prior);
 }
 
-/* Valid real access served here: every reference known and allowed (1), else 0 (go to Python). */
+/* Valid real access served here: every reference known and allowed (1), else 0 (go to Python).
+   Stale lazy outputs are computed first by the slave's compiled function, where it has one. */
 static int tb_fast_get(tb_fast *w, const unsigned *vr, size_t n, double *v)
 {
     size_t i;
+    int lazy = 0;
     if (w == NULL || !w->ctl[0] || w->values == NULL) return 0;
     for (i = 0; i < n; i++) {
         unsigned r = vr[i];
-        if (r >= w->n || !(w->flags[r] & TB_READ) || (w->ctl[1] && r >= (unsigned)w->ctl[2])) return 0;
+        if (r >= w->n || !(w->flags[r] & TB_READ)) return 0;
+        if (w->ctl[1] && r >= (unsigned)w->ctl[2]) lazy = 1;
     }
+    if (lazy && !(w->ctl[5] && w->refresh != NULL && w->refresh(w->aux_ctx) == 0 && !w->ctl[1])) return 0;
     for (i = 0; i < n; i++) v[i] = w->values[vr[i]];
     return 1;
 }
@@ -297,11 +338,17 @@ def _checked(name: str, values: str) -> str:
             f"    return status;\n}}\n")
 
 
+#: Functions :data:`_HEAD` defines itself (the others are generated forwarders).
+_SERVED = ("fmi2Instantiate", "fmi2FreeInstance", "fmi2DoStep", "fmi2GetFMUstate", "fmi2SetFMUstate",
+           "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate")
+
+
 def source() -> str:
     """The C source of the front library."""
     parts = [_HEAD % {"flag": FLAG_FUNCTION, "inner": INNER_NAME, "fast": FAST_FUNCTION, "read": FAST_READ,
-                      "write": FAST_WRITE}]
-    parts += [_forwarder(*f) for f in _FORWARD if f[1] not in ("fmi2Instantiate", "fmi2FreeInstance", "fmi2DoStep")]
+                      "write": FAST_WRITE,
+                      "magic": ", ".join(f"'{chr(b)}'" for b in SERIAL_MAGIC)}, STATES]
+    parts += [_forwarder(*f) for f in _FORWARD if f[1] not in _SERVED]
     parts += [_checked(*f) for f in _CHECKED]
     return "\n".join(parts)
 
