@@ -46,9 +46,22 @@ from .errors import FMUError, RunFailed
 from .fmpy_slave import FmpyLoader
 from .fmu_checks import Requirements, bridge_requirements, vehicle_requirements
 from .master_exchange import MAX_WHEEL_FORCE_N, Exchange  # noqa: F401 (re-exported)
+from .master_compiled import compiled_steps
 from .master_rows import BLOCK_ROWS, AllRows, RowBlock, RowSink
 
 log = logging.getLogger(__name__)
+
+
+#: Steps between two progress reports of :meth:`Master.run`.
+PROGRESS_STEPS = 500
+
+
+def _stop(k: int, n_steps: int, reporting: bool) -> int:
+    """Where a run of compiled steps from step ``k`` (0-based) ends: the end of the passage, or
+    just after the next step whose progress is reported."""
+    if not reporting:
+        return n_steps
+    return min(n_steps, -(-k // PROGRESS_STEPS) * PROGRESS_STEPS + 1)
 
 
 @runtime_checkable
@@ -148,6 +161,11 @@ class MasterOptions:
         Couple with :class:`~trainbridge.orchestrator.coupling.lean.LeanCoupling` (one compiled
         call per iteration) where it supports the configuration; False: always with the general
         :class:`~trainbridge.orchestrator.coupling.CouplingEngine` (the reference).
+    compiled : bool
+        With the lean coupling and loaded FMI 2.0 FMUs, run whole blocks of steps in one compiled
+        call (:mod:`~trainbridge.orchestrator.master_compiled`: the FMI calls by address, no
+        Python per step) where the run allows it; False: the lean coupling's Python loop (the
+        reference of the compiled steps, bit for bit).
     """
 
     dt: float
@@ -155,6 +173,7 @@ class MasterOptions:
     predictor_order: int = 1
     deck: tuple[float, float] | None = None
     lean: bool = True
+    compiled: bool = True
 
 
 @dataclass(frozen=True)
@@ -225,16 +244,18 @@ class Master:
             return self.fallback
         return self.coupling
 
-    def _coupler(self, ex: Exchange, cfg: CouplingConfig, F0: np.ndarray, h: float) -> Callable:
+    def _coupler(self, ex: Exchange, cfg: CouplingConfig, F0: np.ndarray,
+                 h: float) -> tuple[Callable, LeanCoupling | None]:
         """``couple(k, t) -> (forces, iterations, converged)`` of step ``k + 1`` from ``t``: the lean
-        loop where it supports ``cfg``, else the general engine with the extrapolation of the forces."""
+        loop where it supports ``cfg`` (returned too), else the general engine with the
+        extrapolation of the forces (and None)."""
         order = self.options.predictor_order
         newton = cfg.acceleration_name == "newton"
         if self.options.lean and supports(cfg, ex.has_jacobian):
             lean = LeanCoupling(cfg, ex.K, order, ex.bridge_jacobian if newton else None,
                                 ex.vehicle_jacobian if newton else None, piecewise=ex.unilateral)
             lean.start(F0)
-            return lambda k, t: lean.step(ex.bridge_half, ex.vehicle_half, k + 1, t + h)
+            return (lambda k, t: lean.step(ex.bridge_half, ex.vehicle_half, k + 1, t + h)), lean
         engine = CouplingEngine(cfg)
         if newton:
             engine.acceleration.jacobian_source = ex.interface_jacobian
@@ -248,7 +269,7 @@ class Master:
             history.append(np.array(res.x, dtype=float))  # the slaves hold the last iteration
             del history[:-3]
             return history[-1], res.iterations, res.converged
-        return couple
+        return couple, None
 
     def _start(self, work: Path, slaves: list[Slave], factory: Callable[[Instance, Path], Slave]) -> Exchange:
         """Make and check every slave, then initialise them (appended to ``slaves`` so they are
@@ -288,6 +309,24 @@ class Master:
                 loader.close()
             shutil.rmtree(work, ignore_errors=True)
 
+    def _step(self, ex: Exchange, couple: Callable, saving, k: int, h: float, reached: np.ndarray,
+              block: RowBlock) -> tuple[int, bool]:
+        """Step ``k + 1`` from ``t = k h`` in Python: save, couple, record; its iterations and convergence."""
+        t = k * h
+        ex.begin_step(k + 1, t, h)  # messages name the step being computed (1-based)
+        for s in saving:
+            s.save(k, t)
+        _, iterations, converged = couple(k, t)
+        ex.read_positions(k + 1, t + h)
+        deck, K = self.options.deck, ex.K
+        if deck is not None:
+            reached |= (ex.xv[:K] >= deck[0]) & (ex.xv[:K] <= deck[1])
+        resp, Fc = ex.read_record(k + 1, t + h)
+        if not math.isfinite(float(np.dot(ex.rec_buf, ex.rec_buf))):
+            raise RunFailed(f"co-simulation diverged at step {k + 1} (t = {t + h:.4f} s): non-finite outputs")
+        block.put(resp, Fc, ex.xv[:K], ex.airborne)
+        return iterations, converged
+
     def _never_on_deck(self, ex: Exchange, reached: np.ndarray, step: int, t: float) -> None:
         """Fail the run for the first slot whose axle never reached the deck, naming its vehicle FMU."""
         slot, (lo, hi) = int(np.flatnonzero(~reached)[0]), self.options.deck
@@ -311,34 +350,29 @@ class Master:
         # at rest the contact forces are the wheelset forces (no inertia yet)
         block.put(ex.read_responses(0, 0.0), F0, ex.xv[:K], ex.airborne)
         cfg = self._config(ex)
-        couple = self._coupler(ex, cfg, F0, h)
+        couple, lean = self._coupler(ex, cfg, F0, h)
         saving = slaves if self.coupling.iterates else ()  # an explicit pass never rolls back: no states
-        done = 0  # steps completed
         deck = self.options.deck
         reached = np.zeros(K, dtype=bool)  # the slots whose axle was on the deck at some step
         beacon = isolation.BEACON  # a watched run (orchestrator/isolation.py): report each step done
         if beacon is not None:
             beacon.step(0, 0.0)  # set up: the step limit applies from here
+        fast = (compiled_steps(ex, slaves, lean, deck, reached, iterations, converged, block)
+                if self.options.compiled else None)
+        k = 0  # steps completed
         try:
-            for k in range(n_steps):
-                t = k * h
-                ex.begin_step(k + 1, t, h)  # messages name the step being computed (1-based)
-                for s in saving:
-                    s.save(k, t)
-                _, iterations[k + 1], converged[k + 1] = couple(k, t)
-                ex.read_positions(k + 1, t + h)
-                if deck is not None:
-                    reached |= (ex.xv[:K] >= deck[0]) & (ex.xv[:K] <= deck[1])
-                resp, Fc = ex.read_record(k + 1, t + h)
-                if not math.isfinite(float(np.dot(ex.rec_buf, ex.rec_buf))):
-                    raise RunFailed(f"co-simulation diverged at step {k + 1} (t = {t + h:.4f} s): non-finite outputs")
-                block.put(resp, Fc, ex.xv[:K], ex.airborne)
-                if progress is not None and k % 500 == 0:
-                    progress(k, n_steps)
-                if beacon is not None:
-                    beacon.step(k + 1, t + h)
-                done = k + 1
+            while k < n_steps:
+                if fast is not None:
+                    k = fast.advance(k, _stop(k, n_steps, progress is not None), h)
+                else:
+                    iterations[k + 1], converged[k + 1] = self._step(ex, couple, saving, k, h, reached, block)
+                    k += 1
+                    if beacon is not None:
+                        beacon.step(k, (k - 1) * h + h)  # as t + h of the step
+                if progress is not None and (k - 1) % PROGRESS_STEPS == 0:
+                    progress(k - 1, n_steps)
         except RunFailed as exc:  # keep what was computed, for the run's output folder
+            done = fast.done if fast is not None else k
             block.flush()
             exc.partial = MasterResult(*sink.histories(), iterations[: done + 1], converged[: done + 1],
                                        time.perf_counter() - t_wall, cfg.acceleration_name,
@@ -348,7 +382,7 @@ class Master:
         if deck is not None and not reached.all():
             self._never_on_deck(ex, reached, n_steps, n_steps * h)
         wall = time.perf_counter() - t_wall
-        log.info("co-simulation: %d steps in %.2f s, %.2f iterations per step", n_steps, wall,
-                 iterations[1:].mean())
+        log.info("co-simulation: %d steps in %.2f s, %.2f iterations per step%s", n_steps, wall,
+                 iterations[1:].mean(), " (compiled steps)" if fast is not None else "")
         return MasterResult(*sink.histories(), iterations, converged, wall, cfg.acceleration_name,
                             events.result() if events is not None else None, time.process_time() - t_cpu)

@@ -137,6 +137,12 @@ class Exchange:
         """
         for j, s in enumerate(self.vehicles):
             s.get_real(self.v_F[j], self.F_views[j], step, t)
+        self.check_forces(step, t)
+        return self.F_buf
+
+    def check_forces(self, step: int, t: float) -> None:
+        """Raise :class:`FMUError` for the first wheelset force read that is not finite or beyond
+        :data:`MAX_WHEEL_FORCE_N`, naming the vehicle, the variable and the step."""
         if not float(np.max(np.abs(self.F_buf))) <= MAX_WHEEL_FORCE_N:  # one check for all vehicles (NaN fails it)
             for j, F in enumerate(self.F_views):
                 bad = np.flatnonzero(~(np.abs(F) <= MAX_WHEEL_FORCE_N))
@@ -145,7 +151,6 @@ class Exchange:
                     raise FMUError(self.vehicles[j].name, f"fmi2GetReal F[{i + 1}]", "non-finite or absurd output",
                                    step, t, f"F[{i + 1}] = {F[i]!r} N, expected a finite wheelset force of at most "
                                             f"{MAX_WHEEL_FORCE_N:.0e} N")
-        return self.F_buf
 
     def read_record(self, step: int, t: float) -> tuple[np.ndarray, np.ndarray]:
         """The contact forces of every slot (N) and the responses, from the bridge (one getReal)."""
