@@ -115,3 +115,18 @@ if intrinsic is not None:
             return builder.call(_pointer(builder, args[0], fnty),
                                 [builder.inttoptr(args[1], _VOIDP), builder.bitcast(cell, _VOIDP.as_pointer())])
         return sig, codegen
+
+    @intrinsic
+    def clock_call(typingctx, fn, clock_id, ts):
+        """``fn(clock_id, ts)``: POSIX ``clock_gettime`` into an int64 array ``[s, ns]`` (timers of
+        the benchmark's phases)."""
+        if not (_integer(fn) and _integer(clock_id) and isinstance(ts, types.Array) and ts.dtype == types.int64):
+            return None
+        sig = types.int32(fn, types.int64, ts)
+
+        def codegen(context, builder, signature, args):
+            fnty = ir.FunctionType(_I32, [_I32, _VOIDP])
+            c = _data(context, builder, signature.args[2], args[2])
+            return builder.call(_pointer(builder, args[0], fnty),
+                                [builder.trunc(args[1], _I32), builder.bitcast(c.data, _VOIDP)])
+        return sig, codegen

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ctypes
 import logging
+import time
 from typing import Any
 
 import numpy as np
@@ -37,7 +38,38 @@ from .master_rows import RowBlock
 
 log = logging.getLogger(__name__)
 
-__all__ = ["CompiledSteps", "compiled_steps"]
+__all__ = ["CallProfile", "CompiledSteps", "compiled_steps"]
+
+
+class CallProfile:
+    """Processor time spent in the FMI calls of the compiled steps (a profile; timing costs time).
+
+    Set :data:`PROFILE` to one before a run: the compiled steps of later runs time each FMI call
+    with POSIX ``clock_gettime(CLOCK_PROCESS_CPUTIME_ID)`` and add up ``spent`` (2, 6), ns, the
+    bridge's (row 0) and the vehicles' per call of :data:`~.fmi_calls.SLOTS`; ``counts`` (2, 6)
+    the timed calls (each costs two clock readings, see :meth:`clock_ns`).
+    """
+
+    def __init__(self) -> None:
+        libc = ctypes.CDLL(None)
+        clock_id = getattr(time, "CLOCK_PROCESS_CPUTIME_ID", 2)
+        self.ctl = np.array([fc.address(libc.clock_gettime), clock_id], dtype=np.int64)
+        self.ts = np.zeros(2, dtype=np.int64)
+        self.spent = np.zeros((2, len(fc.SLOTS)))
+        self.counts = np.zeros((2, len(fc.SLOTS)), dtype=np.int64)
+
+    def timer(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return self.ctl, self.ts, self.spent, self.counts
+
+    def clock_ns(self, n: int = 100_000) -> float:
+        """The processor time of one clock reading, ns (the mean of ``n``)."""
+        return float(mk.clock_cost(self.timer(), n))
+
+
+#: The profile the compiled steps add to (None: the calls are not timed).
+PROFILE: CallProfile | None = None
+_NO_TIMER = (np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.int64), np.zeros((2, len(fc.SLOTS))),
+             np.zeros((2, len(fc.SLOTS)), dtype=np.int64))
 
 
 def unsupported(ex: Exchange, slaves: list[Any], lean: LeanCoupling | None) -> str | None:
@@ -67,6 +99,7 @@ def compiled_steps(ex: Exchange, slaves: list[Any], lean: LeanCoupling | None, d
     if why is not None:
         log.debug("the master steps in Python: %s", why)
         return None
+    log.debug("the master steps compiled: %d FMU instances", len(slaves))
     return CompiledSteps(ex, slaves, lean, deck, reached, iterations, converged, block)
 
 
@@ -107,7 +140,7 @@ class CompiledSteps:
         for j in range(len(ex.vehicles)):
             groups += [ex.v_in[j], ex.v_F[j], ex.v_xv[j], ex.v_J[j] if ex.v_J is not None else []]
         refs, seg = _refs(groups)
-        self.fmi = (fns, comps, self.states, refs, seg)
+        self.fmi = (fns, comps, self.states, refs, seg, PROFILE.timer() if PROFILE is not None else _NO_TIMER)
         w_index = np.concatenate(ex.w_index).astype(np.int64)
         na = np.diff(ex.offs)
         work = np.zeros(int(max(2 * na.max() * na.max(), 2 * na.max())))

@@ -12,9 +12,13 @@ stopping code into the Python path's error.
 
 The arguments are grouped in tuples of arrays:
 
-``fmi``: ``(fns, comps, states, refs, seg)``: per slave (row 0 the bridge, then the vehicles)
-the addresses of :data:`~.fmi_calls.SLOTS`, the component pointer and the saved state's handle
-(0: none); all value references and the ``[start, end)`` of each group (:data:`B_XV` ...).
+``fmi``: ``(fns, comps, states, refs, seg, timer)``: per slave (row 0 the bridge, then the
+vehicles) the addresses of :data:`~.fmi_calls.SLOTS`, the component pointer and the saved
+state's handle (0: none); all value references and the ``[start, end)`` of each group
+(:data:`B_XV` ...); ``timer = (ctl, ts, spent, counts)`` times the FMI calls for a profile
+when ``ctl = [address of clock_gettime, clock id]`` has an address (else 0: no timing):
+``spent`` (2, 6) adds up the ns in each call of :data:`~.fmi_calls.SLOTS`, the bridge's (row 0)
+and the vehicles', ``counts`` (2, 6) the calls.
 
 ``exb``: ``(offs, w_index, xv, xv_end, y, F, rec, work)``: the vehicles' first slots, where each
 vehicle's rail motion sits in ``y``, and the master's buffers (:class:`~.master_exchange.Exchange`).
@@ -68,42 +72,90 @@ def _failed(status, info, slave, call, phase):
 
 
 @_compiled
+def _clock(fmi):
+    """The profile's clock, ns (0 when the calls are not timed)."""
+    ctl, ts = fmi[5][0], fmi[5][1]
+    if ctl[0] == 0:
+        return 0
+    fc.clock_call(ctl[0], ctl[1], ts)
+    return ts[0] * 1_000_000_000 + ts[1]
+
+
+@_compiled
+def _spent(fmi, s, call, t0):
+    """Add the time since ``t0`` (of :func:`_clock`) to slave ``s``'s ``call``."""
+    ctl, _, spent, counts = fmi[5]
+    if ctl[0] != 0:
+        spent[min(s, 1), call] += _clock(fmi) - t0
+        counts[min(s, 1), call] += 1
+
+
+@_compiled
+def clock_cost(timer, n):
+    """The mean time of one reading of ``timer``'s clock over ``n`` readings, ns."""
+    fmi = (0, 0, 0, 0, 0, timer)
+    t0 = _clock(fmi)
+    for _ in range(n - 1):
+        _clock(fmi)
+    return (_clock(fmi) - t0) / n
+
+
+@_compiled
 def _set(fmi, s, group, values, info, phase):
-    fns, comps, _, refs, seg = fmi
+    fns, comps, _, refs, seg, _ = fmi
+    t0 = _clock(fmi)
     st = fc.real_call(fns[s, fc.SET_REAL], comps[s], refs[seg[group, 0] : seg[group, 1]], values)
+    _spent(fmi, s, fc.SET_REAL, t0)
     return _failed(st, info, s, fc.SET_REAL, phase)
 
 
 @_compiled
 def _get(fmi, s, group, values, info, phase):
-    fns, comps, _, refs, seg = fmi
+    fns, comps, _, refs, seg, _ = fmi
+    t0 = _clock(fmi)
     st = fc.real_call(fns[s, fc.GET_REAL], comps[s], refs[seg[group, 0] : seg[group, 1]], values)
+    _spent(fmi, s, fc.GET_REAL, t0)
     return _failed(st, info, s, fc.GET_REAL, phase)
+
+
+@_compiled
+def _state(fmi, s, call):
+    """``call`` (:data:`~.fmi_calls.SET_STATE`, ``GET_STATE`` or ``FREE_STATE``) of slave ``s``'s state."""
+    fns, comps, states = fmi[0], fmi[1], fmi[2]
+    t0 = _clock(fmi)
+    if call == fc.SET_STATE:
+        st = fc.state_call(fns[s, call], comps[s], states[s])
+    else:
+        st = fc.state_ref_call(fns[s, call], comps[s], states, s)
+    _spent(fmi, s, call, t0)
+    return st
 
 
 @_compiled
 def _restore_step(fmi, s, group, values, t, h, restore, info):
     """Restore slave ``s`` (if ``restore``), set ``values`` to ``group``, step it from ``t`` by ``h``."""
-    fns, comps, states, _, _ = fmi
-    if restore and _failed(fc.state_call(fns[s, fc.SET_STATE], comps[s], states[s]), info, s, fc.SET_STATE,
-                           COUPLING):
+    fns, comps = fmi[0], fmi[1]
+    if restore and _failed(_state(fmi, s, fc.SET_STATE), info, s, fc.SET_STATE, COUPLING):
         return False
     if _set(fmi, s, group, values, info, COUPLING):
         return False
-    return not _failed(fc.step_call(fns[s, fc.DO_STEP], comps[s], t, h), info, s, fc.DO_STEP, COUPLING)
+    t0 = _clock(fmi)
+    st = fc.step_call(fns[s, fc.DO_STEP], comps[s], t, h)
+    _spent(fmi, s, fc.DO_STEP, t0)
+    return not _failed(st, info, s, fc.DO_STEP, COUPLING)
 
 
 @_compiled
 def _save(fmi, info):
     """Every slave's state saved, the one saved before freed first (as :meth:`FmpySlave.save`)."""
-    fns, comps, states, _, _ = fmi
+    states = fmi[2]
     for s in range(states.shape[0]):
         if states[s] != 0:
-            st = fc.state_ref_call(fns[s, fc.FREE_STATE], comps[s], states, s)
+            st = _state(fmi, s, fc.FREE_STATE)
             states[s] = 0
             if _failed(st, info, s, fc.FREE_STATE, SAVING):
                 return False
-        if _failed(fc.state_ref_call(fns[s, fc.GET_STATE], comps[s], states, s), info, s, fc.GET_STATE, SAVING):
+        if _failed(_state(fmi, s, fc.GET_STATE), info, s, fc.GET_STATE, SAVING):
             return False
     return True
 
