@@ -57,6 +57,7 @@ PHASES = [(master.Exchange, "bridge_half", "bridge: restore, set F, doStep, get 
           (master.Exchange, "read_positions", "vehicles: get x, v"),
           (master.Exchange, "begin_step", "bridge: set x, v"),
           (fmpy_slave.FmpySlave, "save", "save states (the bridge's history solve included)"),
+          (cosim.MeteredRows, "add", "rows kept: history, deck-acceleration meter (Python)"),
           (lean.LeanCoupling, "step", "coupling, whole step")]
 
 #: The Python master's runs (``--python-master``) of each co-simulation method.
@@ -129,12 +130,13 @@ def compiled_phases(sc, d: str, method: str) -> None:
     """
     profile = master_compiled.PROFILE = master_compiled.CallProfile()
     spent: dict[str, float] = collections.defaultdict(float)
-    kernel = master_kernels.steps
+    kernel, add = master_kernels.steps, cosim.MeteredRows.add
     master_kernels.steps = timed(kernel, spent, "steps")
+    cosim.MeteredRows.add = timed(add, spent, "rows")
     try:
         run = run_cosimulation(sc, method, fmu_dir=d)
     finally:
-        master_kernels.steps, master_compiled.PROFILE = kernel, None
+        master_kernels.steps, master_compiled.PROFILE, cosim.MeteredRows.add = kernel, None, add
     n, clock = len(run.t) - 1, profile.clock_ns()
     calls = profile.spent - clock * profile.counts  # ns, each call's interval holds about one reading
     n_calls = int(profile.counts.sum())
@@ -149,7 +151,9 @@ def compiled_phases(sc, d: str, method: str) -> None:
     print(f"  {'FMI calls in all':52s} {1e-3 * calls.sum() / n:7.1f}")
     master = 1e9 * spent["steps"] - calls.sum() - 2 * clock * n_calls
     print(f"  {'compiled master (algebra, glue, recording)':52s} {1e-3 * master / n:7.1f}")
-    print(f"  {'Python outside the compiled steps':52s} {1e6 * (run.cpu_time_s - spent['steps']) / n:7.1f}")
+    print(f"  {'rows kept: history, deck-acceleration meter (Python)':52s} {1e6 * spent['rows'] / n:7.1f}")
+    rest = run.cpu_time_s - spent["steps"] - spent["rows"]
+    print(f"  {'master loop, rest (Python, per block of steps)':52s} {1e6 * rest / n:7.1f}")
 
 
 def timed_run(sc, d: str, method: str) -> tuple[float, object]:

@@ -16,6 +16,14 @@ communication step ``k`` (time ``t = k h``, integer counter):
 4. record the responses, the contact forces and the iteration count (with unilateral contact,
    the bridge's ``airborne`` flags too: the flights of :class:`~trainbridge.models.contact.laws.ContactEvents`).
 
+Where the lean loop runs and every slave is a loaded FMI 2.0 FMU with its C functions at hand,
+steps 1-4 run compiled (:mod:`~trainbridge.orchestrator.master_compiled`): a block of whole
+steps per call, the FMI functions called by address, the rows recorded in place, no Python per
+step; the same calls in the same order as the Python loop, so the same results to the bit. A
+step that fails there is reported as the Python loop reports it. ``MasterOptions(compiled=False)``
+keeps the Python loop (the reference); a watched run (:mod:`.isolation`) and test subsystems
+always use it.
+
 Slaves are anything that implements :class:`Slave`: the fmpy adapter
 (:class:`~trainbridge.orchestrator.fmpy_slave.FmpySlave`) and the in-process test subsystems.
 Variable names are those of :mod:`trainbridge.fmus.interface`. What each FMU must offer follows

@@ -156,6 +156,7 @@ def _save(fmi, info):
             if _failed(st, info, s, fc.FREE_STATE, SAVING):
                 return False
         if _failed(_state(fmi, s, fc.GET_STATE), info, s, fc.GET_STATE, SAVING):
+            states[s] = 0  # nothing saved, whatever the call left there
             return False
     return True
 

@@ -220,13 +220,16 @@ def test_supports_only_what_it_computes():
 def test_master_lean_loop_is_the_engines(method, fmu_cache, monkeypatch):
     """The FMI master on real FMUs (paper locomotive on a beam, Newton on the FMUs' Jacobians):
     the lean loop gives the general engine's forces and iterations."""
+    import functools
     from pathlib import Path
 
-    from trainbridge.orchestrator import master
+    from trainbridge.orchestrator import cosim, master
     from trainbridge.orchestrator import scenario as sc
     from trainbridge.orchestrator.cosim import run_cosimulation
 
     s = sc.load(Path(__file__).parent / "data" / "master" / "locomotive_beam.toml").with_solver(acceleration="newton")
+    # the lean loop in Python (the compiled steps are held to it in tests/test_compiled_master.py)
+    monkeypatch.setattr(cosim, "MasterOptions", functools.partial(master.MasterOptions, compiled=False))
     calls = []
     step = LeanCoupling.step
     monkeypatch.setattr(LeanCoupling, "step", lambda self, *a: calls.append(1) or step(self, *a))
