@@ -154,6 +154,35 @@ def test_a_whole_passage_with_the_deck_check_is_the_same(monkeypatch, caplog, fm
     assert len(compiled.t) > 2 * BLOCK_ROWS  # blocks of rows handed on while the compiled steps run
 
 
+@pytest.mark.integration
+def test_compiled_steps_make_no_python_fmi_call_per_step(monkeypatch, caplog, fmu_cache):
+    """The slaves' Python methods run at set-up only: as many calls for 100 steps as for 600; the
+    compiled steps are entered once per block of rows."""
+    from trainbridge.orchestrator import master_kernels
+    from trainbridge.orchestrator.fmpy_slave import FmpySlave
+
+    scenario = sc.load(cosim_case()).with_solver(dt=H)
+    counts = []
+    for n in (100, 600):
+        calls = {"python": 0, "compiled": 0}
+        for name in ("set_real", "get_real", "do_step", "save", "restore"):
+            monkeypatch.setattr(FmpySlave, name, _counted(getattr(FmpySlave, name), calls, "python"))
+        monkeypatch.setattr(master_kernels, "steps", _counted(master_kernels.steps, calls, "compiled"))
+        monkeypatch.setattr(cosim, "MasterOptions", _options(True, n))
+        run_cosimulation(scenario, "iterative", fmu_dir=fmu_cache)
+        monkeypatch.undo()
+        counts.append(calls)
+    assert counts[0]["python"] == counts[1]["python"] > 0  # the rows at t = 0, the forces at rest
+    assert counts[0]["compiled"] == 1 and counts[1]["compiled"] == -(-600 // BLOCK_ROWS)
+
+
+def _counted(fn, calls: dict, key: str):
+    def wrapper(*args, **kwargs):
+        calls[key] += 1
+        return fn(*args, **kwargs)
+    return wrapper
+
+
 # ---------------------------------------------------------------------------- unilateral contact
 @pytest.mark.integration
 def test_unilateral_contact_steps_compiled_with_the_same_flights(monkeypatch, caplog, tmp_path, fmu_cache):
