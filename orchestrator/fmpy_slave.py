@@ -207,7 +207,7 @@ class FmpySlave:
     def __init__(self, name: str, fmu: CheckedFMU, parameters: dict[str, Any]):
         self.name = name
         self._beacon_name = name.encode("utf-8")[: isolation.NAME_BYTES - 1]  # for the watchdog's messages
-        self._failed_start: str | None = None  # "fatal" or "error" if start() failed: what close() may still call
+        self._failed: str | None = None  # "fatal" or "error" once a call failed so: what close() may still call
         self.checked = fmu
         self.md = fmu.md
         self.fmu: Any = None  # the fmpy FMU2Slave, once the library is loaded
@@ -237,6 +237,30 @@ class FmpySlave:
         self._set_state = raw_function(self.fmu, "fmi2SetFMUstate")
         self._free_state = raw_function(self.fmu, "fmi2FreeFMUstate")
 
+    def c_functions(self) -> dict[str, Callable | None]:
+        """The loaded C functions the master's hot path calls, by FMI name (None where fmpy does
+        not expose one): ``fmi2SetReal``, ``fmi2GetReal``, ``fmi2DoStep``, ``fmi2GetFMUstate``,
+        ``fmi2SetFMUstate``, ``fmi2FreeFMUstate``."""
+        return {"fmi2SetReal": self._set, "fmi2GetReal": self._get, "fmi2DoStep": self._step,
+                "fmi2GetFMUstate": self._get_state, "fmi2SetFMUstate": self._set_state,
+                "fmi2FreeFMUstate": self._free_state}
+
+    @property
+    def component(self) -> int | None:
+        """The ``fmi2Component`` pointer once instantiated (an integer), else None."""
+        return None if self._component is None else int(self._component)
+
+    @property
+    def state_handle(self) -> int:
+        """The ``fmi2FMUstate`` saved last (its pointer; 0: none)."""
+        return 0 if self._state is None else int(self._state.value or 0)
+
+    def adopt_state(self, handle: int) -> None:
+        """Take ``handle`` (0: none) as the saved state, saved by a caller of the C functions, with
+        the instance changed since: the next :meth:`restore` sets it and :meth:`close` frees it."""
+        self._state = ctypes.c_void_p(handle) if handle else None
+        self._dirty = True
+
     @property
     def can_roll_back(self) -> bool:
         """Whether the FMU declares ``canGetAndSetFMUstate`` (an iterating master needs it)."""
@@ -263,7 +287,16 @@ class FmpySlave:
 
     def _check(self, call: str, status, step=None, t=None):
         if isinstance(status, int) and status > 1:
+            self.failed(status)
             raise FMUError(self.name, call, status, step, t)
+
+    def failed(self, status: int) -> None:
+        """A call returned ``status`` (> fmi2Warning): after fmi2Error the instance may only be
+        freed, after fmi2Fatal not even that (FMI 2.0, 4.2.4); :meth:`close` keeps to it."""
+        if status >= 4:
+            self._failed = "fatal"
+        elif status == 3 and self._failed is None:
+            self._failed = "error"
 
     def _set_parameter(self, name: str, value: Any) -> None:
         if name not in self.vars:
@@ -297,7 +330,7 @@ class FmpySlave:
         except Exception as exc:
             # FMI 2.0: after fmi2Fatal no call may follow (a PythonFMU instance crashes on terminate);
             # after fmi2Error the instance may only be freed
-            self._failed_start = "fatal" if "fatal" in str(exc) else "error"
+            self._failed = "fatal" if "fatal" in str(exc) else "error"
             raise FMUError(self.name, "initialisation", "error", detail=str(exc)) from None
 
     # --- hot path: raw FMI calls with preallocated buffers
@@ -319,7 +352,7 @@ class FmpySlave:
         ptr, _keep = self._buffer(values)
         status = self._set(self._component, vr, len(vr), ptr)
         if status > 1:
-            raise FMUError(self.name, "fmi2SetReal", status, step, t)
+            self._check("fmi2SetReal", status, step, t)
 
     def get_real(self, vr: ctypes.Array, out: np.ndarray, step=None, t=None) -> np.ndarray:
         if self._get is None or not (out.dtype == np.float64 and out.flags.c_contiguous):
@@ -327,7 +360,7 @@ class FmpySlave:
             return out
         status = self._get(self._component, vr, len(vr), self._ptr(out))
         if status > 1:
-            raise FMUError(self.name, "fmi2GetReal", status, step, t)
+            self._check("fmi2GetReal", status, step, t)
         return out
 
     def do_step(self, t: float, h: float, step: int) -> None:
@@ -339,8 +372,7 @@ class FmpySlave:
                       else self.fmu.doStep(t, h, noSetFMUStatePriorToCurrentPoint=False))
         except Exception as exc:
             raise FMUError(self.name, "fmi2DoStep", "error", step, t, str(exc)) from None
-        if status > 1:
-            raise FMUError(self.name, "fmi2DoStep", status, step, t)
+        self._check("fmi2DoStep", status, step, t)
 
     def save(self, step=None, t=None) -> None:
         """Save the FMU's state, freeing the one saved before.
@@ -383,11 +415,11 @@ class FmpySlave:
     def close(self) -> None:
         if getattr(self.fmu, "component", None) is None:  # never loaded or instantiated: nothing to free
             return
-        if self._failed_start == "fatal":  # no call may follow: the instance is left as it is
+        if self._failed == "fatal":  # no call may follow: the instance is left as it is
             _ABANDONED.append(self.fmu)  # what it may still call back stays alive
             self.fmu.component = self._component = None
             return
-        if self._failed_start == "error":
+        if self._failed == "error":
             try:
                 self.fmu.freeInstance()
             except Exception:

@@ -82,10 +82,10 @@ def unsupported(ex: Exchange, slaves: list[Any], lean: LeanCoupling | None) -> s
         return "a watched run reports every FMU call from Python"
     needed = fc.SLOTS if lean.iterates else fc.SLOTS[: fc.GET_STATE]
     for s in slaves:
-        if type(s) is not FmpySlave or s._component is None:
+        if not isinstance(s, FmpySlave) or s.component is None:
             return f"slave '{getattr(s, 'name', s)}' is not a loaded FMI 2.0 FMU"
-        functions = dict(zip(fc.SLOTS, (s._set, s._get, s._step, s._get_state, s._set_state, s._free_state)))
-        missing = [n for n in needed if functions[n] is None]
+        functions = s.c_functions()
+        missing = [n for n in needed if functions.get(n) is None]
         if missing:
             return f"FMU instance '{s.name}' offers no raw {missing[0]}"
     return None
@@ -132,9 +132,8 @@ class CompiledSteps:
     def __init__(self, ex: Exchange, slaves: list[FmpySlave], lean: LeanCoupling, deck, reached: np.ndarray,
                  iterations: np.ndarray, converged: np.ndarray, block: RowBlock):
         self.ex, self.slaves, self.lean, self.block = ex, slaves, lean, block
-        fns = np.array([fc.addresses(dict(zip(fc.SLOTS, (s._set, s._get, s._step, s._get_state, s._set_state,
-                                                         s._free_state)))) for s in slaves], dtype=np.int64)
-        comps = np.array([int(s._component) for s in slaves], dtype=np.int64)
+        fns = np.array([fc.addresses(s.c_functions()) for s in slaves], dtype=np.int64)
+        comps = np.array([s.component for s in slaves], dtype=np.int64)
         self.states = np.zeros(len(slaves), dtype=np.int64)
         groups = [ex.b_xv, ex.b_F, ex.b_out, ex.b_rec, ex.b_J if ex.b_J is not None else []]
         for j in range(len(ex.vehicles)):
@@ -145,8 +144,8 @@ class CompiledSteps:
         na = np.diff(ex.offs)
         work = np.zeros(int(max(2 * na.max() * na.max(), 2 * na.max())))
         self.exb = (ex.offs.astype(np.int64), w_index, ex.xv, ex.xv_end, ex.y_buf, ex.F_buf, ex.rec_buf, work)
-        self.counters = np.array([lean.n_hist, int(lean._have_Jv), lean.order, int(lean.iterates)], dtype=np.int64)
-        self.ln = (lean.x, lean.Ft, lean.r, lean.Jv, lean.Jb, lean._Jb_flat, lean.M, lean.piv, lean.d, lean.hist,
+        self.counters = np.array([lean.n_hist, int(lean.have_vehicle_jacobian), lean.order, int(lean.iterates)], dtype=np.int64)
+        self.ln = (lean.x, lean.Ft, lean.r, lean.Jv, lean.Jb, lean.Jb_flat, lean.M, lean.piv, lean.d, lean.hist,
                    lean.state, lean.opts, lean.out, self.counters)
         air = block.air if block.air is not None else np.zeros((len(block.r), 0))
         on = np.array([deck[0], deck[1], 1.0] if deck is not None else [0.0, 0.0, 0.0])
@@ -167,19 +166,19 @@ class CompiledSteps:
         """
         lean, block, info = self.lean, self.block, self.info
         self._share_states()
-        self.counters[0], self.counters[1] = lean.n_hist, int(lean._have_Jv)
+        self.counters[0], self.counters[1] = lean.n_hist, int(lean.have_vehicle_jacobian)
         try:
             mk.steps(k, k_stop, block.n, h, self.fail_at_limit, MAX_WHEEL_FORCE_N, self.fmi, self.exb, self.ln,
                      self.rec_out, info)
         finally:
             self._take_states()
-            lean.n_hist, lean._have_Jv = int(self.counters[0]), bool(self.counters[1])
+            lean.n_hist, lean.have_vehicle_jacobian = int(self.counters[0]), bool(self.counters[1])
             block.n += int(info[mk.I_ROWS])
         done = self.done = k + int(info[mk.I_DONE])
         self.steps_run += int(info[mk.I_DONE])
         if info[mk.I_WARN]:  # the step after the last one done, or the last one, was accepted at the limit
             at = done if info[mk.I_CODE] == mk.DONE else done + 1
-            lean._not_converged(at, (at - 1) * h + h, int(info[mk.I_IT]), float(lean.out[0]))  # Python's t + h
+            lean.not_converged(at, (at - 1) * h + h, int(info[mk.I_IT]), float(lean.out[0]))  # Python's t + h
         if info[mk.I_CODE] != mk.DONE:
             self._raise(done, h)
         if block.n == len(block.r):
@@ -188,14 +187,12 @@ class CompiledSteps:
 
     def _share_states(self) -> None:
         for i, s in enumerate(self.slaves):
-            self.states[i] = 0 if s._state is None else int(s._state.value or 0)
+            self.states[i] = s.state_handle
 
     def _take_states(self) -> None:
         """The slaves' own view: the states the compiled steps saved, and changed since."""
         for i, s in enumerate(self.slaves):
-            handle = int(self.states[i])
-            s._state = ctypes.c_void_p(handle) if handle else None
-            s._dirty = True
+            s.adopt_state(int(self.states[i]))
 
     def _raise(self, k: int, h: float) -> None:
         """The failure of step ``k + 1`` (0-based ``k``, from ``t = k h``) as the Python path raises it."""
@@ -204,6 +201,7 @@ class CompiledSteps:
         ex.k, ex.t, ex.h = step, t, h
         if code == mk.FMI_STATUS:
             s = self.slaves[int(info[mk.I_SLAVE])]
+            s.failed(int(info[mk.I_STATUS]))  # what close() may still call
             phase = int(info[mk.I_PHASE])
             at_step, at_t = {mk.SAVING: (k, t), mk.COUPLING: (step, t)}.get(phase, (step, t + h))
             raise FMUError(s.name, fc.SLOTS[int(info[mk.I_CALL])], int(info[mk.I_STATUS]), at_step, at_t)
@@ -220,5 +218,5 @@ class CompiledSteps:
             raise CouplingDivergedError(step, t + h, residual, iterations=it,
                                         reason="met a singular I - J in Newton's step")
         if code == mk.AT_LIMIT:
-            lean._not_converged(step, t + h, it, residual)
+            lean.not_converged(step, t + h, it, residual)
         raise RunFailed(f"co-simulation stopped at step {step} (t = {t:.4f} s) with code {code}")  # pragma: no cover

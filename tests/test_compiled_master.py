@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trainbridge.orchestrator import cosim, isolation, master_compiled
+from trainbridge.orchestrator import cosim, fmpy_slave, isolation, master_compiled
 from trainbridge.orchestrator import fmi_calls as fc
 from trainbridge.orchestrator import scenario as sc
 from trainbridge.orchestrator.cosim import run_cosimulation
@@ -243,11 +243,15 @@ def test_an_fmu_fault_in_the_compiled_steps_fails_as_in_python(monkeypatch, capl
     for compiled in (False, True):
         monkeypatch.setattr(cosim, "MasterOptions", _options(compiled, None))
         caplog.clear()
+        abandoned = len(fmpy_slave._ABANDONED)
         with caplog.at_level(logging.DEBUG, logger="trainbridge.orchestrator.master_compiled"):
             with pytest.raises(RunFailed) as info:
                 run_cosimulation(scenario, method, fmu_dir=tmp_path / "fmus")
         assert compiled == any("the master steps compiled" in r.getMessage() for r in caplog.records)
         exc = info.value
+        # after fmi2Fatal (PythonFMU's answer to an exception in do_step) no call follows, not even freeing
+        fatal = "fmi2Fatal" in str(exc)
+        assert len(fmpy_slave._ABANDONED) - abandoned == int(fatal)
         seen.append((type(exc), str(exc), len(exc.partial.t), exc.partial.contact.tobytes()))
     assert seen[1] == seen[0]
     assert "step 7" in seen[1][1] and "vehicle01" in seen[1][1] and seen[1][2] == 7  # rows 0 .. 6

@@ -66,6 +66,13 @@ class LeanCoupling:
     piecewise : bool
         Whether the map may change between iterations (unilateral contact): ``J`` is then asked
         again before every update.
+
+    Notes
+    -----
+    The FMI master's compiled steps (``orchestrator/master_kernels.py``) run this iteration
+    themselves over the same arrays (``x``, ``Ft``, ``r``, ``Jv``, ``Jb``, ``Jb_flat``, ``M``,
+    ``piv``, ``d``, ``hist``, ``state``, ``opts``, ``out``) and hand back ``n_hist`` and
+    ``have_vehicle_jacobian``, so either may step a run from where the other left it.
     """
 
     def __init__(self, config: CouplingConfig, K: int, predictor_order: int,
@@ -80,9 +87,9 @@ class LeanCoupling:
         self.iterates = config.iterates
         self._jacobian, self._vehicle_jacobian = jacobian, vehicle_jacobian
         self.Jv = np.zeros((K, 2 * K))
-        self._have_Jv = False  # read at the first update
+        self.have_vehicle_jacobian = False  # read at the first update
         self.Jb = np.zeros((2 * K, K))
-        self._Jb_flat = self.Jb.reshape(-1)  # one view: the slave's pointer cache keeps it
+        self.Jb_flat = self.Jb.reshape(-1)  # one view: the slave's pointer cache keeps it
         self.M, self.piv, self.d = np.zeros((K, K)), np.zeros(K, dtype=np.int64), np.zeros(K)
         self.x, self.r, self.Ft = np.zeros(K), np.zeros(K), np.zeros(K)
         self.hist = np.zeros((3, K))
@@ -137,23 +144,23 @@ class LeanCoupling:
                                         reason="met a singular I - J in Newton's step")
         converged = code == lk.CONVERGED
         if not converged:
-            self._not_converged(step_index, time, it, float(out[0]))
+            self.not_converged(step_index, time, it, float(out[0]))
         self._accept()
         return Ft, it, converged
 
     def _read_jacobians(self) -> None:
-        if not self._have_Jv:
+        if not self.have_vehicle_jacobian:
             Jv = np.asarray(self._vehicle_jacobian(), dtype=float)
             if Jv.shape != self.Jv.shape:
                 raise ValueError(f"the vehicles' Jacobian has shape {Jv.shape}; expected {self.Jv.shape}")
             np.copyto(self.Jv, Jv)
-            self._have_Jv = True
-        self._jacobian(self._Jb_flat)
+            self.have_vehicle_jacobian = True
+        self._jacobian(self.Jb_flat)
 
     def _accept(self) -> None:
         self.n_hist = self._predict(0, self.hist, self.n_hist, self.order, self.Ft, self.x, self.state)
 
-    def _not_converged(self, step_index: int, time: float, iterations: int, residual: float) -> None:
+    def not_converged(self, step_index: int, time: float, iterations: int, residual: float) -> None:
         """At the iteration limit: raise under ``"fail"``, else log a warning (as the engine does)."""
         if self.config.on_nonconvergence == "fail":
             raise CouplingDivergedError(step_index, time, residual, iterations=iterations)
