@@ -52,7 +52,7 @@ if intrinsic is not None:
         return isinstance(ty, types.Integer)
 
     @intrinsic
-    def real_call(typingctx, fn, component, refs, values):
+    def real_call(_typingctx, fn, component, refs, values):
         """``fn(component, refs, len(refs), values)``: ``fmi2SetReal`` or ``fmi2GetReal``.
 
         ``refs`` is a contiguous array of uint32 value references, ``values`` a contiguous
@@ -74,7 +74,7 @@ if intrinsic is not None:
         return sig, codegen
 
     @intrinsic
-    def step_call(typingctx, fn, component, t, h):
+    def step_call(_typingctx, fn, component, t, h):
         """``fn(component, t, h, fmi2False)``: ``fmi2DoStep`` (s, s)."""
         if not (_integer(fn) and _integer(component) and isinstance(t, types.Float) and isinstance(h, types.Float)):
             return None
@@ -87,7 +87,7 @@ if intrinsic is not None:
         return sig, codegen
 
     @intrinsic
-    def state_call(typingctx, fn, component, state):
+    def state_call(_typingctx, fn, component, state):
         """``fn(component, state)``: ``fmi2SetFMUstate`` (``state`` the handle, an integer)."""
         if not (_integer(fn) and _integer(component) and _integer(state)):
             return None
@@ -100,7 +100,7 @@ if intrinsic is not None:
         return sig, codegen
 
     @intrinsic
-    def state_ref_call(typingctx, fn, component, cells, i):
+    def state_ref_call(_typingctx, fn, component, cells, i):
         """``fn(component, &cells[i])``: ``fmi2GetFMUstate`` or ``fmi2FreeFMUstate``, the handle
         kept in element ``i`` of an int64 array (0 for none)."""
         if not (_integer(fn) and _integer(component) and isinstance(cells, types.Array)
@@ -117,7 +117,7 @@ if intrinsic is not None:
         return sig, codegen
 
     @intrinsic
-    def clock_call(typingctx, fn, clock_id, ts):
+    def clock_call(_typingctx, fn, clock_id, ts):
         """``fn(clock_id, ts)``: POSIX ``clock_gettime`` into an int64 array ``[s, ns]`` (timers of
         the benchmark's phases)."""
         if not (_integer(fn) and _integer(clock_id) and isinstance(ts, types.Array) and ts.dtype == types.int64):

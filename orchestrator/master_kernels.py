@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 
+from trainbridge.fmus.interface import RAIL_SIGNALS
 from trainbridge.models import jit as _jit
 
 from . import fmi_calls as fc
@@ -53,7 +54,7 @@ N_INFO = 9
 #: Phases of a step, for the step and time a message names: saving, coupling, recording.
 SAVING, COUPLING, RECORDING = 0, 1, 2
 #: Rail signals per slot (z, zd).
-N_RAIL = 2
+N_RAIL = len(RAIL_SIGNALS)
 
 
 def _compiled(fn):
