@@ -230,6 +230,54 @@ def faulty_fmu(tmp_path_factory):
     return build_script_fmu(source, d / "faulty_force_compiled.py", d / "fmu"), TF.SCEN
 
 
+def _phase_faults(source: str) -> str:
+    """The faulty force with two more faults: fault 3, its state save fails from the save that
+    starts step ``fail_step``; fault 4, reading its position fails once it reaches step ``fail_step``."""
+    source = source.replace("class FaultyForce", "class FaultyForcePhases")
+    source = source.replace(
+        "    def _get_fmu_state(self):\n",
+        "    def _get_fmu_state(self):\n"
+        "        if self.fault == 3 and round(self.t / self.dt) + 1 >= self.fail_step:\n"
+        "            raise RuntimeError('injected failure of the state save')\n")
+    return source.replace(
+        "    def x_out(self):\n",
+        "    def x_out(self):\n"
+        "        if self.fault == 4 and round(self.t / self.dt) >= self.fail_step:\n"
+        "            raise RuntimeError('injected failure of the position')\n")
+
+
+@pytest.fixture(scope="module")
+def phase_faults_fmu(tmp_path_factory):
+    import test_faults as TF
+    from fmu_sources import build_script_fmu
+
+    d = tmp_path_factory.mktemp("faulty_phases")
+    source = _phase_faults(TF.FAULTY)
+    assert source.count("injected failure") == 3
+    return build_script_fmu(source, d / "faulty_force_phases.py", d / "fmu"), TF.SCEN
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("fault, call", [(3, "fmi2GetFMUstate"), (4, "fmi2GetReal")])
+def test_a_failed_save_or_read_names_the_python_masters_step_and_time(monkeypatch, tmp_path, phase_faults_fmu,
+                                                                      fault, call):
+    """The save before step 7 names step 6 (the Python master's count there), the position read
+    after it step 7 at the step's end time; both masters alike."""
+    fmu, text = phase_faults_fmu
+    path = tmp_path / "faulty.toml"
+    path.write_text(text.format(fmu=fmu, fault=fault, fail_step=7))
+    scenario = sc.load(path).with_solver(acceleration="none")
+    seen = []
+    for compiled in (False, True):
+        monkeypatch.setattr(cosim, "MasterOptions", _options(compiled, None))
+        with pytest.raises(RunFailed) as info:
+            run_cosimulation(scenario, "iterative", fmu_dir=tmp_path / "fmus")
+        seen.append((str(info.value), len(info.value.partial.t)))
+    assert seen[1] == seen[0]
+    where = "step 6 (t = 0.0300 s)" if fault == 3 else "step 7 (t = 0.0350 s)"
+    assert f"FMU instance 'vehicle01': {call} failed at {where}" in seen[1][0], seen[1][0]
+
+
 @pytest.mark.integration
 @pytest.mark.parametrize("method", ["iterative", "explicit"])
 @pytest.mark.parametrize("fault", [1, 2], ids=["doStep fails", "non-finite force"])
