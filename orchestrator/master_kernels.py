@@ -39,6 +39,7 @@ from trainbridge.fmus.interface import RAIL_SIGNALS
 from trainbridge.models import jit as _jit
 
 from . import fmi_calls as fc
+from . import kernel_cache  # noqa: F401 (cached by the content of every kernel source)
 from .coupling import lean_kernels as lk
 
 #: Groups of value references in ``seg``: the bridge's, then four per vehicle from :data:`V0`.

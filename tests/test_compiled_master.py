@@ -306,6 +306,33 @@ def test_an_fmu_fault_in_the_compiled_steps_fails_as_in_python(monkeypatch, capl
     assert ("fmi2DoStep" if fault == 1 else "non-finite") in seen[1][1]
 
 
+# ---------------------------------------------------------------------------- the compiled code's cache
+def test_the_kernels_cache_is_keyed_by_every_kernel_source(monkeypatch, tmp_path):
+    """An edit of lean_kernels.py alone must not leave the compiled steps (which compile its
+    algebra into themselves) loading the old code: their cache folder changes with it."""
+    from trainbridge.orchestrator import kernel_cache, master_kernels
+    from trainbridge.orchestrator.coupling import lean_kernels
+
+    locators = [f._cache._impl._locator for f in (master_kernels.steps, lean_kernels.iteration)]
+    assert all(type(loc).__name__ == "KernelSourcesLocator" for loc in locators)
+    assert all(f"orchestrator-{kernel_cache.digest()}" in loc.get_cache_path() for loc in locators)
+    for name in kernel_cache.SOURCES:
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_bytes((kernel_cache.ROOT / name).read_bytes())
+    monkeypatch.setattr(kernel_cache, "ROOT", tmp_path)
+    kernel_cache.digest.cache_clear()
+    try:
+        same = kernel_cache.digest()
+        with open(tmp_path / "coupling" / "lean_kernels.py", "a") as f:
+            f.write("\n# an edit\n")
+        kernel_cache.digest.cache_clear()
+        edited = kernel_cache.digest()
+    finally:
+        monkeypatch.undo()
+        kernel_cache.digest.cache_clear()
+    assert same == kernel_cache.digest() != edited
+
+
 # ---------------------------------------------------------------------------- what falls back
 def test_without_a_lean_coupling_or_under_a_watchdog_the_master_steps_in_python(monkeypatch):
     assert master_compiled.unsupported(None, [], None) in ("the coupling runs in the general engine",

@@ -20,6 +20,9 @@ import math
 import numpy as np
 
 from trainbridge.models import jit as _jit
+from trainbridge.models.jit import u
+
+from .. import kernel_cache  # noqa: F401 (cached by the content of every kernel source)
 
 #: Return codes of :func:`iteration`.
 CONVERGED, UPDATED, NEEDS_JACOBIAN, AT_LIMIT, NON_FINITE, SINGULAR = 1, 0, 2, 3, -1, -2
@@ -111,12 +114,14 @@ def _factorise(M, piv):
             for c in range(K):
                 M[k, c], M[p, c] = M[p, c], M[k, c]
         inv = 1.0 / M[k, k]
+        uk = u(k)
         for i in range(k + 1, K):
-            f = M[i, k] * inv
-            M[i, k] = f
+            ui = u(i)
+            f = M[ui, uk] * inv
+            M[ui, uk] = f
             if f != 0.0:
-                for c in range(k + 1, K):
-                    M[i, c] -= f * M[k, c]
+                for c in range(uk + u(1), u(K)):  # unsigned: no negative-index branch, the loop vectorises
+                    M[ui, c] -= f * M[uk, c]
     return True
 
 
