@@ -58,10 +58,11 @@ PY
 
 if [ ! -x "$work/venv/bin/python" ]; then
     "$python" -m venv "$work/venv"
-    # the runtime dependencies from pyproject.toml, plus the test tools; not the package itself
+    # the runtime dependencies from pyproject.toml, plus the test tools (pytest-xdist for the
+    # `-n 0` of [tool.mutmut]'s pytest arguments); not the package itself
     # (one requirement a line: a requirement may carry an environment marker with spaces)
     "$work/venv/bin/python" -c 'import tomllib; print("\n".join(tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]))' > "$work/requirements.txt"
-    "$work/venv/bin/pip" install -q -r "$work/requirements.txt" "pytest>=8" "hypothesis>=6.100" "mutmut>=3.3,<4"
+    "$work/venv/bin/pip" install -q -r "$work/requirements.txt" "pytest>=8" "pytest-xdist>=3.5" "hypothesis>=6.100" "mutmut>=3.3,<4"
 fi
 
 export PYTHONHASHSEED=0
