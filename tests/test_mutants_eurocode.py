@@ -147,6 +147,21 @@ def test_modal_damping_and_the_summary_table_give_each_mode_its_ratio():
                for m in table["modes"])
 
 
+def test_single_precision_frequencies_are_used_at_their_value_in_double_precision():
+    """Frequencies handed in float32 (a model file's, say) count at their exact value: the cutoff,
+    the Rayleigh fit and the modal ratios are those of the same values in float64, not products
+    rounded to single precision (which differ from them by about 1e-8)."""
+    f32 = np.array([25.1, 41.3, 70.7], dtype=np.float32)
+    f64 = f32.astype(np.float64)
+    assert np.float32(1.5) * f32[0] != 1.5 * f64[0]  # single precision would round 1.5 f0 ...
+    assert damping.eurocode_cutoff_hz(f32[:1]) == 1.5 * f64[0]  # ... the cutoff of one mode
+    assert damping.code_rayleigh(f32, 0.02) == damping.code_rayleigh(f64, 0.02)
+    c = np.array([0.3, 0.5, 1.1])
+    w32 = np.float32(2.0 * np.pi) * f32
+    assert np.any(c / (2.0 * w32) != c / (4.0 * np.pi * f64))  # the ratio of a single-precision w differs
+    np.testing.assert_array_equal(damping.modal_ratios(f32, c), c / (2.0 * (2.0 * np.pi * f64)))
+
+
 # -- LM71 and SW on influence lines worked by hand -----------------------------------------------
 
 def _triangle(L: float = 40.0, peak_at: float = 10.0, dx: float = 0.01):

@@ -36,7 +36,8 @@ def vertical_mask(shapes: np.ndarray, deck_dofs: np.ndarray) -> np.ndarray:
         The deck's vertical reduced DOFs (free ones only).
     """
     top = np.abs(shapes).max(axis=0)
-    return np.abs(shapes[deck_dofs]).max(axis=0) >= VERTICAL_SHARE * np.where(top > 0, top, 1.0)
+    deck = np.abs(shapes[deck_dofs]).max(axis=0)
+    return (top > 0) & (deck >= VERTICAL_SHARE * top)  # a zero column moves nothing
 
 
 def eurocode_cutoff_hz(freqs_hz: np.ndarray) -> float:
@@ -84,12 +85,12 @@ def code_rayleigh(bending_hz: np.ndarray, ratio: float) -> tuple[tuple[float, fl
 def modal_ratios(freq_hz: np.ndarray, damping: np.ndarray) -> np.ndarray:
     """Damping ratio of modes whose ``2 zeta w`` is ``damping`` (1/s), at ``freq_hz`` (Hz)."""
     w = 2.0 * np.pi * np.asarray(freq_hz, dtype=float)
-    return np.asarray(damping, dtype=float) / (2.0 * w)
+    return np.asarray(damping) / (2.0 * w)  # float64 for any real dtype of damping: w is float64
 
 
 def rayleigh_ratios(rayleigh: tuple[float, float], freq_hz: np.ndarray) -> np.ndarray:
     """Damping ratio of Rayleigh damping ``(alpha, beta)`` at each frequency (Hz)."""
-    return np.asarray(rayleigh_ratio(rayleigh[0], rayleigh[1], freq_hz), dtype=float)
+    return np.asarray(rayleigh_ratio(rayleigh[0], rayleigh[1], freq_hz))  # float64: rayleigh_ratio converts f
 
 
 def damping_table(freq_hz: np.ndarray, bending: np.ndarray, damping: np.ndarray, kind: str) -> dict:
