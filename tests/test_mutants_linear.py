@@ -5,6 +5,7 @@ exactly, and the code check's one ratio fitted at f1 and at the cutoff of EN 199
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 
 import numpy as np
@@ -124,3 +125,45 @@ def test_a_short_model_grows_its_eigensolution_until_three_bending_modes():
     fitted = np.flatnonzero(np.isclose(alpha / (2 * w) + beta * w / 2, 0.02, rtol=1e-9))
     # the first bending mode and the third, the cutoff (max(30, 1.5 f0, f3) = f3 here)
     assert fitted.tolist() == [1, 5] and full.frequencies_hz[5] > 1.5 * full.frequencies_hz[1]
+
+
+# -- the deck's checks and what linearise reports ------------------------------------------------
+
+def _refusal(structure) -> str:
+    with pytest.raises(ValueError) as err:
+        linearise(structure, None)
+    return str(err.value)
+
+
+def test_a_straight_horizontal_deck_at_any_height_is_accepted_and_a_kinked_one_refused(beam):
+    """The deck may lie at any height (here 12 m up) and a node may sit within 1e-9 m of the line;
+    a node 1 um off it makes the deck kinked, refused in full."""
+    up = dataclasses.replace(beam, coords=beam.coords + [0.0, 12.0])
+    np.testing.assert_allclose(linearise(up, None).frequencies_hz, linearise(beam, None).frequencies_hz, rtol=1e-9)
+    for node, dy in ((7, 1e-6), (0, -1e-6), (24, 1e-6)):  # inside, at the first node, at the last
+        kinked = beam.coords.copy()
+        kinked[node, 1] += dy
+        assert _refusal(dataclasses.replace(beam, coords=kinked)) == (
+            "the deck must be a straight horizontal line of beam elements")
+    almost = beam.coords.copy()
+    almost[7, 1] += 5e-10  # rounding, not a kink
+    linearise(dataclasses.replace(beam, coords=almost), None)
+
+
+def test_deck_elements_out_of_order_or_pointing_left_are_refused_in_full(beam):
+    expected = "deck elements must be ordered along +x, each from left to right"
+    deck = beam.deck_elements
+    assert _refusal(dataclasses.replace(beam, deck_elements=deck[::-1].copy())) == expected  # right to left
+    assert _refusal(dataclasses.replace(beam, deck_elements=np.r_[deck[:3], deck[2:]])) == expected  # one twice
+    conn = beam.conn.copy()
+    conn[deck[-1]] = conn[deck[-1]][::-1]  # the last element from right to left (the order of left ends holds)
+    assert _refusal(dataclasses.replace(beam, conn=conn)) == expected
+
+
+def test_linearise_logs_the_size_the_first_frequency_and_the_rayleigh_constants(beam, caplog):
+    with caplog.at_level(logging.INFO, logger="trainbridge.models.bridge.linear"):
+        b = linearise(beam, None, Damping(rayleigh=(0.3, 2e-4)))
+    (record,) = [r for r in caplog.records if r.name == "trainbridge.models.bridge.linear"]
+    assert record.levelno == logging.INFO
+    assert record.getMessage() == (f"linear bridge simple_beam: {b.n} DOFs, f1 = {closed_form_hz(1):.4f} Hz, "
+                                   "Rayleigh alpha 0.3 beta 0.0002")
