@@ -167,3 +167,17 @@ def test_linearise_logs_the_size_the_first_frequency_and_the_rayleigh_constants(
     assert record.levelno == logging.INFO
     assert record.getMessage() == (f"linear bridge simple_beam: {b.n} DOFs, f1 = {closed_form_hz(1):.4f} Hz, "
                                    "Rayleigh alpha 0.3 beta 0.0002")
+
+
+@pytest.mark.parametrize("ratios", [(0.5, 0.001), (0.001, 0.5)])  # beta < 0; alpha < 0
+def test_ratios_that_need_a_negative_rayleigh_constant_are_refused_with_both_constants(beam, ratios):
+    """The constants of ``zeta = alpha / (2 w) + beta w / 2`` at the two lowest modes, solved here
+    from the undamped model's frequencies: one of them is negative, and the message names both."""
+    w = 2 * np.pi * linearise(beam, None).frequencies_hz[:2]
+    alpha, beta = np.linalg.solve(np.column_stack([1 / (2 * w), w / 2]), ratios)
+    assert min(alpha, beta) < 0 < max(alpha, beta)
+    with pytest.raises(ValueError) as err:
+        linearise(beam, None, Damping(ratios=ratios))
+    assert str(err.value) == (f"damping gives negative Rayleigh constants (alpha={alpha:.4g}, beta={beta:.4g}); "
+                              "choose damping ratios that are consistent with the two lowest frequencies")
+    assert linearise(beam, None, Damping(rayleigh=(0.0, 0.0))).rayleigh == (0.0, 0.0)  # zero is not negative
