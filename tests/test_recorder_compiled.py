@@ -75,3 +75,20 @@ def test_one_state_of_any_dtype_or_write_flag_gives_the_same_responses(beam, red
     np.testing.assert_allclose(rec.one(*frozen), want, **tol)
     np.testing.assert_allclose(rec.one(d[::-1][::-1], x, F), want, **tol)  # a view is as good as a copy
     np.testing.assert_allclose(rec.one(d, x[:1], F[:1]) + rec.one(0 * d, x[1:], F[1:]), want, **tol)  # another wheel count
+
+
+@pytest.mark.parametrize("reduction", [Reduction(), Reduction("modal", modes=3)])
+def test_wheels_on_the_first_and_last_deck_elements_give_the_block_paths_responses(beam, reduction):
+    """Wheels within a few cm of both ends, where the deck window reaches the first and the last
+    deck DOF (and the padded one past it): the one-state path, called repeatedly with one, two
+    and four wheels, agrees with the block path every time."""
+    b, responses = beam
+    op = make_operator(b, 1e-3, "newmark", reduction)
+    rec = ResponseRecorder(b, responses, op)
+    d = _state(op.n)
+    for x in ([0.02, L - 0.03], [L - 1e-3], [0.0, 0.5, L - 0.5, L], [L - 2.4, L - 1e-9]):
+        x = np.array(x)
+        F = 1e5 * (1.0 + np.arange(len(x)))
+        want = rec(d[None], x[None], F[None])[0]
+        for _ in range(3):
+            np.testing.assert_allclose(rec.one(d, x, F), want, rtol=1e-12, atol=1e-15 * np.abs(want).max())
