@@ -53,6 +53,9 @@ if os.environ["MUTATION_TESTS"]:
                   f"pytest_add_cli_args_test_selection = [{tests}]", text)
 paths = ", ".join(f'"{m.replace(".", "/")}.py"' for m in sys.argv[1:])
 text = re.sub(r"only_mutate = \[[^\]]*\]", f"only_mutate = [{paths}]", text)
+# the example files that tests read (bridge files, scenarios) beside the mutated copy
+if "also_copy" not in text:
+    text = text.replace("[tool.mutmut]\n", '[tool.mutmut]\nalso_copy = ["examples/"]\n', 1)
 p.write_text(text)
 PY
 
