@@ -74,7 +74,8 @@ def test_one_state_of_any_dtype_or_write_flag_gives_the_same_responses(beam, red
         a.setflags(write=False)
     np.testing.assert_allclose(rec.one(*frozen), want, **tol)
     np.testing.assert_allclose(rec.one(d[::-1][::-1], x, F), want, **tol)  # a view is as good as a copy
-    np.testing.assert_allclose(rec.one(d, x[:1], F[:1]) + rec.one(0 * d, x[1:], F[1:]), want, **tol)  # another wheel count
+    one_by_one = rec.one(d, x[:1], F[:1]) + rec.one(0 * d, x[1:], F[1:])  # another wheel count
+    np.testing.assert_allclose(one_by_one, want, **tol)
 
 
 @pytest.mark.parametrize("reduction", [Reduction(), Reduction("modal", modes=3)])

@@ -79,7 +79,8 @@ def test_a_modal_static_state_plus_the_static_correction_gives_the_closed_form(b
     for k in range(len(X)):
         np.testing.assert_allclose(rec.one(q[k], X[k], F[k]), want[k], rtol=1e-8)
     # a single wheel (one-dimensional positions of one step) as well
-    np.testing.assert_allclose(rec(q[:1], X[:1, :1], F[:1, :1]) + rec(q[:1] * 0, X[:1, 1:], F[:1, 1:]), want[:1], rtol=1e-8)
+    one_by_one = rec(q[:1], X[:1, :1], F[:1, :1]) + rec(q[:1] * 0, X[:1, 1:], F[:1, 1:])
+    np.testing.assert_allclose(one_by_one, want[:1], rtol=1e-8)
 
 
 def test_without_the_static_correction_the_recorder_keeps_the_retained_modes_only(beam):
