@@ -181,3 +181,124 @@ def test_ratios_that_need_a_negative_rayleigh_constant_are_refused_with_both_con
     assert str(err.value) == (f"damping gives negative Rayleigh constants (alpha={alpha:.4g}, beta={beta:.4g}); "
                               "choose damping ratios that are consistent with the two lowest frequencies")
     assert linearise(beam, None, Damping(rayleigh=(0.0, 0.0))).rayleigh == (0.0, 0.0)  # zero is not negative
+
+
+def test_the_deck_line_is_the_first_deck_nodes_height_give_or_take_1e_9_m(beam):
+    """Nodes 0.8 nm above and below the first deck node (1.6 nm apart) and one exactly 1 nm off it
+    are on the line; 1 nm is the tolerance, measured from the first node of the first deck element."""
+    y = np.zeros(len(beam.coords))
+    y[1], y[7], y[12] = 0.8e-9, -0.8e-9, 1e-9
+    linearise(dataclasses.replace(beam, coords=np.column_stack([beam.coords[:, 0], y])), None)
+    y[12] = 1.2e-9
+    assert _refusal(dataclasses.replace(beam, coords=np.column_stack([beam.coords[:, 0], y]))) == (
+        "the deck must be a straight horizontal line of beam elements")
+
+
+def test_points_within_the_tolerance_past_a_deck_end_are_on_it_at_that_end(beam):
+    """``DECK_END_TOLERANCE`` past either end, inclusive, a point is on the deck and interpolated
+    at the end itself (the shape functions of the end, not of a point off the element); twice
+    as far it is off."""
+    b = linearise(beam, None)
+    x0, x1 = b.x_range
+    tol = DECK_END_TOLERANCE
+    pts = b.deck_interpolation(np.array([x0 - tol, x1 + tol, x0 - 0.5 * tol, x1 + 0.5 * tol, x0 - 2 * tol, x1 + 2 * tol]))
+    np.testing.assert_array_equal(pts.on, [True, True, True, True, False, False])
+    at_ends = b.deck_interpolation(np.array([x0, x1, x0, x1]))
+    for name in ("N", "dN", "d2N", "index", "element"):
+        np.testing.assert_array_equal(getattr(pts, name)[:4], getattr(at_ends, name), err_msg=name)
+    np.testing.assert_array_equal(at_ends.N[0], [1.0, 0.0, 0.0, 0.0])  # v_i alone at the left end ...
+    np.testing.assert_array_equal(at_ends.N[1], [0.0, 0.0, 1.0, 0.0])  # ... v_j alone at the right end
+
+
+def test_build_bridge_hands_the_mode_count_and_the_dead_load_state_to_the_linear_model(beam):
+    """A beam: no dead-load state unless asked; a deck on two inclined stays: the deformed geometry
+    and the stays' Ernst modulus (below E: an inclined stay sags under its own weight) of its
+    dead-load state, the beams' own E."""
+    from test_mutants_statics import two_stay_deck
+
+    b, state = build_bridge(beam, n_modes=6)
+    assert state is None and len(b.frequencies_hz) == 6
+    s = two_stay_deck(False)
+    b, state = build_bridge(s, n_modes=5)
+    assert state is not None and len(b.frequencies_hz) == 5
+    np.testing.assert_array_equal(b.coords, state.coords)
+    assert np.abs(state.coords - s.coords).max() > 1e-6  # the deck has moved under its weight
+    np.testing.assert_array_equal(b.cable_modulus, state.cable_modulus)
+    assert np.all((0 < b.cable_modulus[6:]) & (b.cable_modulus[6:] < s.E[6:]))
+    np.testing.assert_array_equal(b.cable_modulus[:6], s.E[:6])
+
+
+def _counting(monkeypatch):
+    """Record the mode count of every eigensolution :func:`linearise` asks for."""
+    from trainbridge.models.bridge import linear
+
+    counts, solve = [], linear.natural_modes
+
+    def spy(K, M, count=10):
+        counts.append(count)
+        return solve(K, M, count)
+
+    monkeypatch.setattr(linear, "natural_modes", spy)
+    return counts
+
+
+@pytest.mark.parametrize("n_modes, counts", [
+    (4, [4]),  # 5.55, 22.2 Hz, axial 39.5 Hz, 50.0 Hz: three bending modes in four
+    (3, [3, 6]),  # two bending modes in three: doubled once
+    (30, [30]),  # more than asked for the fit: every frequency asked for is returned
+])
+def test_the_code_fit_doubles_its_eigensolution_until_it_holds_three_bending_modes(beam, monkeypatch, n_modes, counts):
+    asked = _counting(monkeypatch)
+    b = linearise(beam, None, Damping(ratio=0.02), n_modes=n_modes)
+    assert asked == counts
+    assert len(b.frequencies_hz) == n_modes
+    alpha, beta = b.rayleigh
+    for f in (closed_form_hz(1), closed_form_hz(3)):  # f1 and the cutoff (f3 = 50 Hz > 30 Hz, 1.5 f1)
+        w = 2 * np.pi * f
+        assert alpha / (2 * w) + beta * w / 2 == pytest.approx(0.02, rel=1e-3)
+
+
+def test_a_model_with_two_bending_modes_fits_at_them_after_asking_for_every_mode(monkeypatch):
+    """Two elements: of the six DOFs' modes only the two symmetric bending ones move the deck's one
+    free vertical DOF; the fit asks for every mode once (no more exist) and uses those two, the
+    cutoff being the higher (f3 is the highest there is, above 30 Hz and 1.5 f1)."""
+    s = simple_beam(L, 2, E, I, A, MASS)
+    asked = _counting(monkeypatch)
+    b = linearise(s, None, Damping(ratio=0.02), n_modes=2)
+    n = b.n
+    assert n == 6 and asked == [2, 4, 6]
+    full = linearise(s, None, n_modes=n)
+    moves = [f for f, shape in zip(*_dense_modes(full)) if abs(shape[b.deck_index[0, 2]]) > 1e-6]
+    assert len(moves) == 2 and moves[1] > max(30.0, 1.5 * moves[0])
+    alpha, beta = b.rayleigh
+    for f in moves:
+        w = 2 * np.pi * f
+        assert alpha / (2 * w) + beta * w / 2 == pytest.approx(0.02, rel=1e-9)
+
+
+def _dense_modes(b):
+    """Every frequency (Hz) and mass-normalised mode shape of ``b``, by SciPy's dense eigh."""
+    import scipy.linalg as sla
+
+    w2, phi = sla.eigh(b.K.toarray(), b.M.toarray())
+    return np.sqrt(w2) / (2 * np.pi), phi.T
+
+
+def test_the_full_models_code_damping_warning_names_each_bending_modes_ratio(beam, caplog):
+    """The warning in full: the ratio, f1 and the cutoff, and each bending mode up to the cutoff
+    with ``alpha / (2 w) + beta w / 2``, the modes found here by SciPy's dense solver and picked
+    out by the beam's closed-form frequencies."""
+    with caplog.at_level(logging.WARNING, logger="trainbridge.models.bridge.linear"):
+        b = linearise(beam, None, Damping(ratio=0.02), n_modes=6)
+    freq, _ = _dense_modes(b)
+    bending = [f for f in freq if min(abs(f - closed_form_hz(k)) for k in range(1, 9)) < 1e-3 * f]
+    fc = max(30.0, 1.5 * bending[0], bending[2])
+    alpha, beta = b.rayleigh
+    kept = [f for f in bending if f <= fc * (1 + 1e-9)]
+    ratios = [alpha / (4 * np.pi * f) + beta * np.pi * f for f in kept]
+    assert len(kept) == 3
+    (record,) = caplog.records
+    assert record.levelno == logging.WARNING
+    assert record.getMessage() == (
+        f"damping ratio 0.02 fitted by Rayleigh damping at {bending[0]:.3f} Hz and the cutoff {fc:.3f} Hz: "
+        "the bending modes up to the cutoff get " + ", ".join(f"{100 * z:.3g} % ({f:.2f} Hz)" for f, z in zip(kept, ratios)))

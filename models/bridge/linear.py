@@ -135,7 +135,7 @@ class LinearBridge:
         # a wheel within rounding distance of a deck end counts as on the deck, so that positions
         # computed along different paths (x0 + v t, or x + v h) agree on which side they are
         on = (x >= x0 - DECK_END_TOLERANCE) & (x <= x1 + DECK_END_TOLERANCE)
-        k = np.clip(np.searchsorted(self.deck_ends[:, 1], x), 0, len(self.deck_ends) - 1)
+        k = np.minimum(np.searchsorted(self.deck_ends[:, 1], x), len(self.deck_ends) - 1)
         xa, xb = self.deck_ends[k, 0], self.deck_ends[k, 1]
         L = xb - xa
         xi = np.clip((x - xa) / L, 0.0, 1.0)
@@ -190,7 +190,7 @@ def _deck_index(structure: Structure, T: sp.spmatrix, n: int) -> np.ndarray:
     """Reduced DOF index of ``[v_i, phi_i, v_j, phi_j]`` of each deck element (``n`` if restrained)."""
     deck = structure.deck_elements
     Tcsr = T.tocsr()
-    index = np.full((len(deck), 4), n, dtype=int)
+    index = np.full((len(deck), 4), n)  # int, as n is
     for k, e in enumerate(deck):
         i, j = structure.conn[e]
         for c, dof in enumerate((3 * i + 1, 3 * i + 2, 3 * j + 1, 3 * j + 2)):
