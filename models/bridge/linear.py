@@ -159,7 +159,8 @@ def linearise(
     coords = None if state is None else state.coords
     K = reduce(T, tangent_stiffness(structure, state))
     M = reduce(T, assemble_mass(structure, coords))
-    index = _deck_index(structure, T, K.shape[0])
+    n = T.shape[1]  # reduced DOFs: K and M are T^T (.) T
+    index = _deck_index(structure, T, n)
     if damping.ratio is not None:
         freq, (alpha, beta) = _code_damping(K, M, index, damping, n_modes)
     else:
@@ -177,7 +178,6 @@ def linearise(
         raise ValueError("the deck must be a straight horizontal line of beam elements")
     if np.any(np.diff(ends[:, 0]) <= 0) or np.any(ends[:, 1] <= ends[:, 0]):
         raise ValueError("deck elements must be ordered along +x, each from left to right")
-    n = K.shape[0]
     log.info("linear bridge %s: %d DOFs, f1 = %.4f Hz, Rayleigh alpha %.4g beta %.4g",
              structure.name, n, freq[0], alpha, beta)
     coords_used = structure.coords if state is None else state.coords
@@ -204,15 +204,16 @@ def _code_damping(K, M, index: np.ndarray, damping: Damping, n_modes: int):
     """Frequencies (Hz) and Rayleigh constants of a code check's one ratio (:func:`.damping.code_rayleigh`),
     fitted at bending modes only; a warning names the ratio each bending mode up to the cutoff gets
     when the full model carries the damping."""
+    n = K.shape[0]
     dofs = np.unique(index[:, [0, 2]].ravel())
-    dofs = dofs[dofs < K.shape[0]]
+    dofs = dofs[dofs < n]
     count = n_modes
     while True:  # enough modes for three bending ones (the cutoff rule) or all there are
         freq, shapes = natural_modes(K, M, count)
         bending = freq[vertical_mask(shapes, dofs)]
-        if len(bending) >= 3 or count >= K.shape[0]:
+        if len(bending) >= 3 or count >= n:
             break
-        count = min(K.shape[0], 2 * count)
+        count = min(n, 2 * count)
     constants, cutoff = code_rayleigh(bending, damping.ratio)
     if not damping.modal:
         kept = bending[bending <= cutoff * (1 + 1e-9)]
