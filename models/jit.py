@@ -51,15 +51,19 @@ def package_digest() -> str:
     return h.hexdigest()[:20]
 
 
-def _register_cache_locator() -> None:
-    """Cache this package's compiled functions by its content, wherever its files are.
+def register_cache_locator(root: Path, prefix: str, digest, sources: frozenset | None = None,
+                           name: str = "PackageContentLocator") -> None:
+    """Cache the compiled functions of the files under ``root`` by content, wherever they are.
 
-    numba's own cache sits beside the source file, so a copy of the package in a fresh folder
-    (an FMU unpacked by a host, a study worker's copy) compiled everything again, seconds per
-    function. This locator puts the cache under :func:`cache_root` / :func:`package_digest` /
-    the file's folder in the package, so every copy with the same sources and the same package
-    name (numba's index refers to the modules by name) finds it. Where the folder cannot be
-    written, numba's own locators take over.
+    numba's own cache sits beside the source file and is checked against that one file, so a
+    copy of the package in a fresh folder (an FMU unpacked by a host, a study worker's copy)
+    compiled everything again, seconds per function, and a function that compiles code of
+    other files into itself could load it as it was. The locator registered here puts the cache
+    under :func:`cache_root` / ``<prefix>-<digest()>`` / the file's folder under ``root``, so
+    every copy with the same sources and module names (numba's index refers to the modules by
+    name) finds it and an edit of any file keyed by ``digest`` compiles again. Only the files
+    in ``sources`` (resolved paths) if given. Registered once per ``root``, first in numba's
+    list; where the folder cannot be written, numba's own locators take over.
     """
     try:
         from numba.core import caching
@@ -71,28 +75,32 @@ def _register_cache_locator() -> None:
         log.debug("numba has no cache locator hook here: compiled functions cached beside the sources")
         return
 
-    class PackageContentLocator(mixin, base):
-        root = PACKAGE_ROOT
+    def __init__(self, py_func, py_file):
+        self._py_file = py_file
+        self._lineno = py_func.__code__.co_firstlineno
+        folder = Path(py_file).resolve().parent.relative_to(root)
+        self._cache_path = str(cache_root() / f"{prefix}-{digest()}" / folder)
 
-        def __init__(self, py_func, py_file):
-            self._py_file = py_file
-            self._lineno = py_func.__code__.co_firstlineno
-            folder = Path(py_file).resolve().parent.relative_to(PACKAGE_ROOT)
-            self._cache_path = str(cache_root() / f"{PACKAGE_NAME}-{package_digest()}" / folder)
+    def from_function(cls, py_func, py_file):
+        try:
+            path = Path(py_file).resolve()
+            path.relative_to(root)
+        except (ValueError, OSError):
+            return None
+        if sources is not None and path not in sources:
+            return None
+        return super(locator, cls).from_function(py_func, py_file)
 
-        def get_cache_path(self):
-            return self._cache_path
+    locator = type(name, (mixin, base), {"root": root, "__init__": __init__,
+                                         "get_cache_path": lambda self: self._cache_path,
+                                         "from_function": classmethod(from_function)})
+    if not any(getattr(c, "root", None) == root for c in impl._locator_classes):  # one per copy
+        impl._locator_classes.insert(0, locator)
 
-        @classmethod
-        def from_function(cls, py_func, py_file):
-            try:
-                Path(py_file).resolve().relative_to(PACKAGE_ROOT)
-            except (ValueError, OSError):
-                return None
-            return super().from_function(py_func, py_file)
 
-    if not any(getattr(c, "root", None) == PACKAGE_ROOT for c in impl._locator_classes):  # one per copy
-        impl._locator_classes.insert(0, PackageContentLocator)
+def _register_cache_locator() -> None:
+    """The locator of this package's compiled functions (:func:`register_cache_locator`)."""
+    register_cache_locator(PACKAGE_ROOT, PACKAGE_NAME, package_digest)
 
 
 if NUMBA:
@@ -148,6 +156,19 @@ def rule(fn):
         # jit_options of its own
         overload(fn, inline="always")(typing)
     return fn
+
+
+if NUMBA:
+    from numba import types as _types
+    from numba.extending import intrinsic as _intrinsic
+
+    @_intrinsic
+    def pointer(_typingctx, address):
+        """An int64 address as ``void *`` (numba has no such cast), for ``numba.carray`` over
+        memory a C caller hands over by address (the FMUs' front library)."""
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(_types.voidptr))
+        return _types.voidptr(_types.int64), codegen
 
 
 class Bound:

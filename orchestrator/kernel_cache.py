@@ -12,12 +12,10 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import logging
 from pathlib import Path
 
 from trainbridge.models import jit as _jit
 
-log = logging.getLogger(__name__)
 
 #: This package's folder, and the files of its compiled functions (relative to it).
 ROOT = Path(__file__).resolve().parent
@@ -33,43 +31,6 @@ def digest() -> str:
     return h.hexdigest()[:20]
 
 
-def _register() -> None:
-    """Put a locator for the functions of :data:`SOURCES` first in numba's list (once per copy)."""
-    try:
-        from numba.core import caching
-    except ImportError:  # pragma: no cover - numba missing
-        return
-    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
-    base, mixin = getattr(caching, "_CacheLocator", None), getattr(caching, "_SourceFileBackedLocatorMixin", None)
-    if impl is None or base is None or mixin is None:  # pragma: no cover - another numba layout
-        log.debug("numba has no cache locator hook here: the master's kernels cached beside their sources")
-        return
-    sources = {(ROOT / name).resolve() for name in SOURCES}
-
-    class KernelSourcesLocator(mixin, base):
-        root = ROOT
-
-        def __init__(self, py_func, py_file):
-            self._py_file = py_file
-            self._lineno = py_func.__code__.co_firstlineno
-            folder = Path(py_file).resolve().parent.relative_to(ROOT)
-            self._cache_path = str(_jit.cache_root() / f"orchestrator-{digest()}" / folder)
-
-        def get_cache_path(self):
-            return self._cache_path
-
-        @classmethod
-        def from_function(cls, py_func, py_file):
-            try:
-                if Path(py_file).resolve() not in sources:
-                    return None
-            except OSError:
-                return None
-            return super().from_function(py_func, py_file)
-
-    if not any(getattr(c, "root", None) == ROOT for c in impl._locator_classes):
-        impl._locator_classes.insert(0, KernelSourcesLocator)
-
-
 if _jit.available():
-    _register()
+    _jit.register_cache_locator(ROOT, "orchestrator", digest, frozenset((ROOT / name).resolve() for name in SOURCES),
+                                name="KernelSourcesLocator")

@@ -134,19 +134,13 @@ if _jit.available():
     from numba import carray as _carray
     from numba import cfunc as _cfunc
     from numba import types as _types
-    from numba.extending import intrinsic as _intrinsic
 
     from .coupled_kernels import _band_solve, _csr_matvec, _deck_correction, _history, deck_block
     from .partitioned_kernels import SINGULAR
     from .partitioned_kernels import responses as _responses
     from .partitioned_kernels import wheel_map as _wheel_map
 
-    @_intrinsic
-    def _pointer(_typingctx, address):
-        """An int64 address as ``void *``."""
-        def codegen(context, builder, signature, args):
-            return builder.inttoptr(args[0], context.get_value_type(_types.voidptr))
-        return _types.voidptr(_types.int64), codegen
+    _pointer = _jit.pointer
 
     _jitted = _jit.jit_inlined
 

@@ -235,14 +235,8 @@ if _jit.available():
     from numba import carray as _carray
     from numba import cfunc as _cfunc
     from numba import types as _types
-    from numba.extending import intrinsic as _intrinsic
 
-    @_intrinsic
-    def _pointer(_typingctx, address):
-        """An int64 address as ``void *`` (numba has no such cast)."""
-        def codegen(context, builder, signature, args):
-            return builder.inttoptr(args[0], context.get_value_type(_types.voidptr))
-        return _types.voidptr(_types.int64), codegen
+    _pointer = _jit.pointer
 
 
 def _served(ctx, t, h):
