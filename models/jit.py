@@ -138,6 +138,17 @@ def jit_inlined(fn):
     return njit(cache=True, nogil=True, fastmath=FASTMATH, inline="always")(fn)
 
 
+def compiled_body(fn):
+    """``fn`` as it is: a function compiled where it is used (the body of a ``cfunc``, a function
+    passed to :func:`jit_inlined`), not by a decorator of its own.
+
+    Marked so, it is decorated, and mutation testing (mutmut) leaves it alone: mutmut's trampoline
+    cannot be compiled, so a mutant of such a body fails to compile rather than computing
+    wrong numbers. Its mutations are applied by hand (docs/verification.md).
+    """
+    return fn
+
+
 def rule(fn):
     """``fn`` as it is for Python callers, and compiled into the compiled steps that call it.
 

@@ -224,6 +224,7 @@ if _jit.available():
         work[HIST_VALID] = 1.0
         work[HIST_H] = p[P_H]
 
+    @_jit.compiled_body
     def _finish_body(ctx):
         """0 after the end state of a pending step of the served size (or nothing pending), else 1."""
         c = _carray(ctx, (CTX_SIZE,), np.int64)
@@ -234,6 +235,7 @@ if _jit.available():
             _finish(c, work, p)
         return 0
 
+    @_jit.compiled_body
     def _complete_body(ctx):
         """0 after :func:`_finish_body` and the history, for a state of the served step; else 1
         (nothing changed: a history kept for another step size is the caller's)."""
@@ -285,6 +287,7 @@ if _jit.available():
         cache[MAP_VALID] = 1.0
         return True
 
+    @_jit.compiled_body
     def _step_body(ctx, t, h):
         """0 after the outputs of a step of the served size whose map is cached, else 1 (nothing changed)."""
         c = _carray(ctx, (CTX_SIZE,), np.int64)
@@ -329,6 +332,7 @@ if _jit.available():
             _carray(_pointer(c[A_CTL * SLOT]), (4,), np.int32)[1] = 1
         return 0
 
+    @_jit.compiled_body
     def _responses_body(ctx):
         """0 after the responses of the current state (the pending step finished), else 1."""
         c = _carray(ctx, (CTX_SIZE,), np.int64)

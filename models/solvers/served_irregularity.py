@@ -64,6 +64,7 @@ def irregularity_arrays(irr) -> IrregularityArrays:
                               np.ascontiguousarray(poly._table, dtype=float))
 
 
+@_jit.compiled_body
 def evaluate(kind, params, breaks, table, x):
     """``(r, r', r'')`` (m, -, 1/m) at ``x`` (m) of the irregularity described by the arrays."""
     if kind == NONE or not (x >= params[P_LO] - END_TOLERANCE and x <= params[P_HI] + END_TOLERANCE):

@@ -239,6 +239,7 @@ if _jit.available():
     _pointer = _jit.pointer
 
 
+@_jit.compiled_body
 def _served(ctx, t, h):
     """Body of :func:`served_step`: 0 after :func:`affine_step` of ``t + h``, 1 (nothing changed)
     for another step size or non-finite inputs."""
