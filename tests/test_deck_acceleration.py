@@ -164,3 +164,35 @@ def test_the_load_meter_of_a_passages_forces_is_the_closed_form(resonance):
     ref.add(x[:400], F[:400])
     np.testing.assert_allclose(ref.state[2], qdd, rtol=1e-10, atol=1e-12 * np.abs(qdd).max())
     np.testing.assert_allclose(ref.peak, peak, rtol=1e-10)
+
+
+def test_the_load_meter_takes_row_zero_as_the_bridge_at_rest(resonance):
+    """Row 0 is the start (the bridge at rest): its loads are not stepped, whatever they are, in
+    the first block only; the result names the deck nodes, the cutoff and the modes followed."""
+    from trainbridge.models.solvers.deck_acceleration import LoadMeter, deck_nodes
+
+    b, v, train, args = resonance
+    dt = 1e-3
+    x = np.linspace(2.0, 18.0, 60)[:, None] * np.ones((1, 2))  # two axles on the span from the start
+    F = np.full_like(x, 1.0e5)
+
+    def peaks(first_F, split):
+        meter = LoadMeter(b, dt)
+        F0 = F.copy()
+        F0[0] = first_F
+        meter.add(x[:split], F0[:split])
+        meter.add(x[split:], F0[split:])
+        return meter.result()
+
+    loaded, unloaded = peaks(5.0e5, 10), peaks(0.0, 10)
+    np.testing.assert_array_equal(loaded.peak, unloaded.peak)  # row 0 never stepped
+    assert loaded.peak.max() > 0.0
+    one_row_first = peaks(0.0, 1)  # a first block of row 0 alone: the next block's first row is stepped
+    np.testing.assert_allclose(one_row_first.peak, unloaded.peak, rtol=1e-12)
+    stepped = LoadMeter(b, dt)
+    stepped.add(x[:1], F[:1])
+    stepped.add(x[:1], np.full((1, 2), 5.0e5))  # a later block's first row is a step
+    assert stepped.peak.max() > 0.0
+    r = loaded
+    np.testing.assert_array_equal(r.x, deck_nodes(b)[0])
+    assert r.cutoff_hz > 0 and r.modes == 3
