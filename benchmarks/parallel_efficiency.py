@@ -14,7 +14,7 @@ Timings are figures only on a quiet machine: the script prints the load average 
 refuses (exit 3) when it is above the number of cores. ``--allow-load`` runs anyway, for
 development: every line then says the timings are NOT figures.
 
-Run: ``python benchmarks/parallel_efficiency.py [--studies paper,seeds] [--quick] [--seeds N] [--rounds N] [--out DIR] [--allow-load]``
+Run: ``python benchmarks/parallel_efficiency.py [--studies paper,seeds] [--quick] [--seeds N] [--rounds N] [--no-warmup] [--out DIR] [--allow-load]``
 or ``python benchmarks/parallel_efficiency.py --analyse DIR`` (the table of an earlier run's folders)
 (``--quick``: the paper study's quick grid, 154 runs, and a 100-run seed study). About 15 min
 on a quiet two-core machine (the paper study about 8, the seed study about 7); ``--quick`` about 5.
@@ -196,7 +196,8 @@ def timed_executor(name: str, workers: int, scenario: str, extra: list[str], out
         cluster.close()
 
 
-def measure(label: str, scenario: str, extra: list[str], work: Path, note: str, rounds: int = 1) -> list[str]:
+def measure(label: str, scenario: str, extra: list[str], work: Path, note: str, rounds: int = 1,
+            warmup: bool = True) -> list[str]:
     """The timings of one study on the three executors, ``rounds`` times in turn (1, 2, Dask, 1,
     2, Dask, ...: a drift of the machine's speed during the benchmark falls on all three), and
     their table lines.
@@ -204,9 +205,14 @@ def measure(label: str, scenario: str, extra: list[str], work: Path, note: str, 
     Besides the efficiency ``T1 / (2 T2)`` each line gives the runs' own speed: ``r``, the CPU time
     of the same runs under one local worker over their CPU time here (1 when every run computed
     as fast as under one worker), and ``E / r``, the efficiency at equal run speed, which no
-    change of the machine's speed between the studies moves.
+    change of the machine's speed between the studies moves. ``warmup``: the study runs once,
+    untimed, before the timed ones, so that no timed study compiles the kernels (after an edit of
+    the package the first run of each kernel compiles for seconds, which fell on the one-worker
+    study, the first timed).
     """
     rows, digests = [], {}
+    if warmup:  # untimed: the compiled code the study uses is compiled (after an edit) or loaded
+        timed(scenario, extra, work / f"{label.split()[0]}_warmup", ["--workers", "2"])
     for k in range(rounds):
         t = {}
         for name, workers in EXECUTORS:
@@ -235,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rounds", type=int, default=1,
                    help="times each study runs on the three executors, in turn (default 1)")
     p.add_argument("--out", type=Path, help="folder for the studies (default: a temporary one)")
+    p.add_argument("--no-warmup", action="store_true",
+                   help="time the first study too when the compiled code is not yet cached")
     p.add_argument("--analyse", type=Path, metavar="DIR",
                    help="print the table of the studies an earlier run left in DIR (its --out), without running any")
     p.add_argument("--allow-load", action="store_true",
@@ -269,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
     t_start = time.perf_counter()
     print(HEADER, flush=True)
     for label, scenario, extra in studies(work, which, a.quick, a.seeds):
-        measure(label, scenario, extra, work, note, a.rounds)
+        measure(label, scenario, extra, work, note, a.rounds, warmup=not a.no_warmup)
     print("wall_s: the whole `trainbridge study` command; runs_s: its runs alone (the report's wall time, "
           "without start-up, tables and figures, which are serial); run_cpu_s: the runs' computing time, "
           "summed (each run's CPU time, measured in its worker); r: the one-worker study's run_cpu_s over this one's (the "
