@@ -156,7 +156,7 @@ class CompiledSteps:
         self.done = 0  # steps of the run completed
 
     def advance(self, k: int, k_stop: int, h: float) -> int:
-        """Steps ``k .. k_stop - 1`` at most, until the row block is full; the next step's index.
+        """Steps from ``k`` to ``k_stop - 1`` at most, until the row block is full; the next step's index.
 
         Raises
         ------

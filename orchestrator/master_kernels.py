@@ -286,7 +286,7 @@ def _record(fmi, exb, rec_out, row, info):
 
 @_compiled
 def steps(k0, k1, row0, h, fail_at_limit, max_force, fmi, exb, ln, rec_out, info):
-    """Steps ``k0 .. k1 - 1`` (0-based; step ``k`` goes from ``k h`` to ``(k + 1) h``) into rows
+    """Steps ``k0`` to ``k1 - 1`` (0-based; step ``k`` goes from ``k h`` to ``(k + 1) h``) into rows
     ``row0 ...``; stops early at a failure, after a step accepted at the iteration limit, or when
     the rows are full.
 
