@@ -103,21 +103,14 @@ def clock_cost(timer, n):
 
 
 @_compiled
-def _set(fmi, s, group, values, info, phase):
+def _real(fmi, s, call, group, values, info, phase):
+    """``call`` (:data:`~.fmi_calls.SET_REAL` or ``GET_REAL``) of slave ``s``'s value references of
+    ``group`` with ``values``; whether it failed (then ``info`` says where)."""
     fns, comps, _, refs, seg, _ = fmi
     t0 = _clock(fmi)
-    st = fc.real_call(fns[s, fc.SET_REAL], comps[s], refs[seg[group, 0] : seg[group, 1]], values)
-    _spent(fmi, s, fc.SET_REAL, t0)
-    return _failed(st, info, s, fc.SET_REAL, phase)
-
-
-@_compiled
-def _get(fmi, s, group, values, info, phase):
-    fns, comps, _, refs, seg, _ = fmi
-    t0 = _clock(fmi)
-    st = fc.real_call(fns[s, fc.GET_REAL], comps[s], refs[seg[group, 0] : seg[group, 1]], values)
-    _spent(fmi, s, fc.GET_REAL, t0)
-    return _failed(st, info, s, fc.GET_REAL, phase)
+    st = fc.real_call(fns[s, call], comps[s], refs[seg[group, 0] : seg[group, 1]], values)
+    _spent(fmi, s, call, t0)
+    return _failed(st, info, s, call, phase)
 
 
 @_compiled
@@ -139,7 +132,7 @@ def _restore_step(fmi, s, group, values, t, h, restore, info):
     fns, comps = fmi[0], fmi[1]
     if restore and _failed(_state(fmi, s, fc.SET_STATE), info, s, fc.SET_STATE, COUPLING):
         return False
-    if _set(fmi, s, group, values, info, COUPLING):
+    if _real(fmi, s, fc.SET_REAL, group, values, info, COUPLING):
         return False
     t0 = _clock(fmi)
     st = fc.step_call(fns[s, fc.DO_STEP], comps[s], t, h)
@@ -175,7 +168,7 @@ def _sum_squares(a):
 def _halves(fmi, exb, x, t, h, restore, max_force, info):
     """The bridge (forces ``x`` -> rail motion ``y``) and every vehicle (``y`` -> forces ``F``)."""
     offs, w_index, _, _, y, F, _, work = exb
-    if not _restore_step(fmi, 0, B_F, x, t, h, restore, info) or _get(fmi, 0, B_OUT, y, info, COUPLING):
+    if not _restore_step(fmi, 0, B_F, x, t, h, restore, info) or _real(fmi, 0, fc.GET_REAL, B_OUT, y, info, COUPLING):
         return False
     if not math.isfinite(_sum_squares(y)):
         info[I_CODE] = BRIDGE_NON_FINITE
@@ -188,7 +181,7 @@ def _halves(fmi, exb, x, t, h, restore, max_force, info):
         if not _restore_step(fmi, j + 1, V0 + 4 * j + V_IN, work[:n], t, h, restore, info):
             return False
     for j in range(nv):
-        if _get(fmi, j + 1, V0 + 4 * j + V_F, F[offs[j] : offs[j + 1]], info, COUPLING):
+        if _real(fmi, j + 1, fc.GET_REAL, V0 + 4 * j + V_F, F[offs[j] : offs[j + 1]], info, COUPLING):
             return False
     for i in range(F.shape[0]):
         if not abs(F[i]) <= max_force:  # NaN fails it
@@ -207,14 +200,14 @@ def _read_jacobians(fmi, exb, ln, info):
         for j in range(offs.shape[0] - 1):
             a, na = offs[j], offs[j + 1] - offs[j]
             block = work[: N_RAIL * na * na]
-            if _get(fmi, j + 1, V0 + 4 * j + V_J, block, info, COUPLING):
+            if _real(fmi, j + 1, fc.GET_REAL, V0 + 4 * j + V_J, block, info, COUPLING):
                 return False
             for q in range(N_RAIL):
                 for r in range(na):
                     for c in range(na):
                         Jv[a + r, q * K + a + c] = block[(q * na + r) * na + c]
         counters[1] = 1
-    return not _get(fmi, 0, B_J, Jb_flat, info, COUPLING)
+    return not _real(fmi, 0, fc.GET_REAL, B_J, Jb_flat, info, COUPLING)
 
 
 @_compiled
@@ -260,7 +253,7 @@ def _record(fmi, exb, rec_out, row, info):
     K = offs[-1]
     for j in range(offs.shape[0] - 1):
         a, na = offs[j], offs[j + 1] - offs[j]
-        if _get(fmi, j + 1, V0 + 4 * j + V_XV, work[: 2 * na], info, RECORDING):
+        if _real(fmi, j + 1, fc.GET_REAL, V0 + 4 * j + V_XV, work[: 2 * na], info, RECORDING):
             return False
         for i in range(na):
             xv[a + i] = work[i]
@@ -268,7 +261,7 @@ def _record(fmi, exb, rec_out, row, info):
     if deck[2] != 0.0:
         for i in range(K):
             reached[i] = reached[i] or (xv[i] >= deck[0] and xv[i] <= deck[1])
-    if _get(fmi, 0, B_REC, rec, info, RECORDING):
+    if _real(fmi, 0, fc.GET_REAL, B_REC, rec, info, RECORDING):
         return False
     if not math.isfinite(_sum_squares(rec)):
         info[I_CODE] = RECORD_NON_FINITE
@@ -319,7 +312,7 @@ def steps(k0, k1, row0, h, fail_at_limit, max_force, fmi, exb, ln, rec_out, info
             xv_end[i] = xv[K + i] * h
             xv_end[i] += xv[i]
             xv_end[K + i] = xv[K + i]
-        if _set(fmi, 0, B_XV, xv_end, info, COUPLING):
+        if _real(fmi, 0, fc.SET_REAL, B_XV, xv_end, info, COUPLING):
             return
         if iterates and not _save(fmi, info):
             return
