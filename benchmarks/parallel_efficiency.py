@@ -102,18 +102,20 @@ def dask_cluster():
     return LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
 
 
-def run_seconds(folder: Path) -> float:
-    """The runs' own computing time, s: the sum over ``runs/*.json`` of each run's CPU time (measured
-    in its worker around the run's computation), or of its wall time in a study that did not record
-    CPU time (the same on a quiet machine, where nothing else takes the run's core)."""
-    wall = cpu = 0.0
-    for f in (folder / "runs").glob("*.json"):
-        if f.name.endswith(".failed.json"):
-            continue
-        r = json.loads(f.read_text())
-        wall += float(r["wall_time_s"])
-        cpu = cpu + float(r["cpu_time_s"]) if "cpu_time_s" in r and cpu == cpu else float("nan")
-    return cpu if cpu == cpu else wall
+def stored_runs(folder: Path) -> list[dict]:
+    """The study's finished runs (``runs/*.json``, failures apart) in the order they finished."""
+    files = sorted((f for f in (folder / "runs").glob("*.json") if not f.name.endswith(".failed.json")),
+                   key=lambda f: f.stat().st_mtime)
+    return [json.loads(f.read_text()) for f in files]
+
+
+def run_seconds(runs: list[dict]) -> float:
+    """The runs' own computing time, s: the sum of each run's CPU time (measured in its worker around
+    the run's computation), or of its wall time in a study that did not record CPU time (the same
+    on a quiet machine, where nothing else takes the run's core)."""
+    if all("cpu_time_s" in r for r in runs):
+        return sum(float(r["cpu_time_s"]) for r in runs)
+    return sum(float(r["wall_time_s"]) for r in runs)
 
 
 def line(label: str, name: str, workers: int, wall: float, runs: float, comp: float,
@@ -129,26 +131,22 @@ def line(label: str, name: str, workers: int, wall: float, runs: float, comp: fl
             f"{comp:9.1f} {speed:>6s} {equal:>8s}")
 
 
-def drift(folder: Path) -> float:
+def drift(runs: list[dict]) -> float:
     """How much the machine's speed moved during a study: runs of the same computation (one speed,
     train, model, damping and step: a seed study's seeds) in the order they finished, cut into
     fifths; the largest ratio of a fifth's mean run time to another's (1 for a steady machine;
     NaN where no computation was run at least ten times)."""
-    runs = sorted((f for f in (folder / "runs").glob("*.json") if not f.name.endswith(".failed.json")),
-                  key=lambda f: f.stat().st_mtime)
     alike: dict[tuple, list[float]] = {}
-    for f in runs:
-        r = json.loads(f.read_text())
+    for r in runs:
         key = tuple(str(r.get(k)) for k in ("speed_kmh", "train", "model", "damping_case", "method", "dt_s"))
         alike.setdefault(key, []).append(float(r.get("cpu_time_s", r["wall_time_s"])))
-    worst = float("nan")
+    ratios = []
     for times in alike.values():
         n = len(times)
         if n >= 10 and min(times) > 0.05:  # the runs at rest take no time
-            fifths = [times[k * n // 5:(k + 1) * n // 5] for k in range(5)]
-            means = [sum(t) / len(t) for t in fifths]
-            worst = max(worst, max(means) / min(means)) if worst == worst else max(means) / min(means)
-    return worst
+            means = [sum(times[k * n // 5:(k + 1) * n // 5]) / len(times[k * n // 5:(k + 1) * n // 5]) for k in range(5)]
+            ratios.append(max(means) / min(means))
+    return max(ratios, default=float("nan"))
 
 
 def analyse(work: Path) -> int:
@@ -161,13 +159,14 @@ def analyse(work: Path) -> int:
         if not one.is_dir():
             continue
         study, tail = one.name.split("_local_1")
-        ref = (runs_phase(one), runs_phase(one), run_seconds(one))
-        for name, workers in EXECUTORS:
+        ref = None
+        for name, workers in EXECUTORS:  # the one-local-worker study first: the reference
             folder = work / f"{study}_{name.split()[0]}_{workers}{tail}"
             if folder.is_dir():
-                r = runs_phase(folder)
-                print(line(study + tail, name, workers, r, r, run_seconds(folder), ref)
-                      + f"   drift {drift(folder):4.2f}", flush=True)
+                phase, runs = runs_phase(folder), stored_runs(folder)
+                times = (phase, phase, run_seconds(runs))
+                ref = ref or times
+                print(line(study + tail, name, workers, *times, ref) + f"   drift {drift(runs):4.2f}", flush=True)
                 found += 1
     if not found:
         print(f"--analyse: no study folders (<study>_local_1...) in {work}", file=sys.stderr)
@@ -219,10 +218,11 @@ def measure(label: str, scenario: str, extra: list[str], work: Path, note: str, 
             tag = f"{label.split()[0]}_{name.split()[0]}_{workers}" + (f"_r{k + 1}" if rounds > 1 else "")
             out = work / tag
             wall, before = timed_executor(name, workers, scenario, extra, out)
-            t[(name, workers)] = wall, runs_phase(out), run_seconds(out)
+            runs = stored_runs(out)
+            t[(name, workers)] = wall, runs_phase(out), run_seconds(runs)
             digests[(name, workers, k)] = digest(out)
             rows.append(line(label, name, workers, *t[(name, workers)], t[("local", 1)])
-                        + f"   drift {drift(out):4.2f}   load {before:4.2f}" + (f" round {k + 1}" if rounds > 1 else "") + note)
+                        + f"   drift {drift(runs):4.2f}   load {before:4.2f}" + (f" round {k + 1}" if rounds > 1 else "") + note)
             print(rows[-1], flush=True)
     same = len(set(digests.values())) == 1
     rows.append(f"{label:24s} tables identical across the executors{' and rounds' if rounds > 1 else ''}: "
