@@ -80,7 +80,7 @@ def fallback_config(solver: SolverSpec | Mapping[str, Any], method: str, static_
 
 def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iterative", progress=None,
                      fmu_dir: Path | None = None, record_every: int = 1,
-                     models: RunModels | None = None, bridge=None, jacobians: bool = True) -> PassageResult:
+                     models: RunModels | None = None, bridge=None, jacobians: bool | None = None) -> PassageResult:
     """Run a scenario through the FMUs with the FMI master.
 
     Parameters
@@ -98,9 +98,11 @@ def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iter
         The run's structure, train and passage, when the caller built them.
     bridge : LinearBridge, optional
         The scenario's linear bridge, when the caller built it (of ``models.structure``).
-    jacobians : bool, default True
+    jacobians : bool, optional
         Build the FMUs with their step Jacobian outputs; without them Newton's acceleration
-        falls back to :func:`fallback_config` (IQN-IMVJ).
+        falls back to :func:`fallback_config` (IQN-IMVJ). Default: with them for the iterative
+        master, which reads them, without them for the explicit one, which does not (the bridge
+        FMU then makes no Jacobian, a third of its step).
 
     Raises
     ------
@@ -125,6 +127,8 @@ def run_cosimulation(scenario: Scenario | Mapping[str, Any], method: str = "iter
                     "the run fails if one of them would", massless.tolist())
     # role-free FMUs: the master binds every parameter and the bridge's start, so one build
     # serves every speed of a sweep
+    if jacobians is None:
+        jacobians = method != "explicit"
     fmus = build_fmus(inputs, Path(fmu_dir or DEFAULT_FMU_CACHE), n_slots=slots, roles=False, jacobians=jacobians)
     names = {v.name for v in fmus.instances}
     pinned = user.parameters.as_dict()

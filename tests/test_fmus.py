@@ -759,11 +759,13 @@ def test_bridge_fmu_matches_bridge_stepper(built, open_fmu, m_w):
         u, kin, Fc = stepper.step_with_wheels(u, op.history(u), x, v, F, m_w)
         for q, ref, far in zip(("z", "zd", "zdd"), ref_kin, kin):
             got = f.get(f.names(q, slots))
-            np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-15)
+            # the FMU solves with the factors of the contact system, the map multiplies its inverse:
+            # equal to rounding, which zdd's cancellation (above) magnifies a thousandfold
+            np.testing.assert_allclose(got, ref, rtol=1e-12 if q != "zdd" else 1e-9, atol=1e-12 * np.abs(ref).max())
             np.testing.assert_allclose(got, far, rtol=1e-9, atol=1e-9 * np.abs(far).max())  # 40 steps on
             assert f.get([f"{q}[4]"])[0] == 0.0
         got = f.get(f.names("Fc", slots))
-        np.testing.assert_allclose(got, ref_Fc, rtol=1e-12)
+        np.testing.assert_allclose(got, ref_Fc, rtol=1e-12, atol=1e-12 * np.abs(ref_Fc).max())
         np.testing.assert_allclose(got, Fc, rtol=1e-9)
         np.testing.assert_allclose(got, F + m_w * ref_kin[2], rtol=1e-10)  # eq. (9): the wheelsets' inertia
         assert got[3] == F[3] and (np.any(m_w) or got.tobytes() == F.tobytes())

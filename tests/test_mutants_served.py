@@ -52,7 +52,15 @@ def test_the_views_of_the_state_and_map_arrays_are_their_documented_parts():
     m = maps.views(cache)
     assert m.x.shape == (k,) and m.x[0] == sb.MAP_HEADER and m.v[0] == sb.MAP_HEADER + k
     assert m.hist.shape == (3 * n,) and m.A.shape == (4 * k, k) and m.b.shape == (4 * k,)
-    assert m.A[0, 0] == m.hist[-1] + 1 and m.b[0] == m.A[-1, -1] + 1 and m.b[-1] == maps.size - 1
+    assert m.A[0, 0] == m.hist[-1] + 1 and m.b[0] == m.A[-1, -1] + 1 and m.b[-1] == maps.factored - 1
+    start = maps.factored
+    for name, shape in (("H", (3, k, k)), ("lu", (k, k)), ("piv", (k,)), ("fb", (4 * k,)), ("J", (2 * k, k))):
+        view = getattr(m, name)
+        assert view.shape == shape and np.shares_memory(view, cache), name
+        first = view.view(np.float64).flat[0] if view.dtype == np.int64 else view.flat[0]
+        assert first == start, name
+        start += view.size
+    assert start == maps.size and m.piv.dtype == np.int64
     assert np.shares_memory(m.A, cache) and np.shares_memory(at.F, work)
 
 

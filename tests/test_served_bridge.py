@@ -70,7 +70,10 @@ class Served:
         A, b = self.python_map()
         self.m.x[:], self.m.v[:], self.m.A[:], self.m.b[:] = self.buf[:K], self.buf[K : 2 * K], A, b
         self.m.hist[:] = self.work[sb.HEADER + 3 * self.op.n : sb.HEADER + 6 * self.op.n]
-        self.cache[sb.MAP_VALID], self.cache[sb.MAP_H] = 1.0, H
+        self.cache[sb.MAP_VALID], self.cache[sb.MAP_H], self.cache[sb.MAP_KIND] = 1.0, H, sb.AFFINE
+
+    def ctx_rr_given(self):
+        return int(self.served.ctx[sb.I_RR_GIVEN])
 
 
 def inputs(rng, k):
@@ -80,12 +83,32 @@ def inputs(rng, k):
     return np.concatenate([x, v, rng.uniform(2e4, 8e4, K)])
 
 
+def kernel_factors(s):
+    """The factors, outputs and Jacobian rows of the current history and slot inputs (the
+    irregularity compiled) by the partitioned kernels themselves (``wheel_factors``, ``wheel_outputs``, ``wheel_jacobian``)."""
+    from trainbridge.models.solvers import partitioned_kernels as pk
+    from trainbridge.models.solvers.kernel_args import Axles, ContactFactors, History, MapWork
+
+    _, coef, bridge, deck = s.fast._compiled
+    x, V, F = (s.buf[i * K : (i + 1) * K].copy() for i in range(3))
+    irr = si.irregularity_arrays(s.fast.irr)  # as the served step evaluates it
+    rr = np.array([si.evaluate_inlined(irr.kind, irr.params, irr.breaks, irr.table, xi) for xi in x]).T.copy()
+    axles = Axles(x, V, s.m_w.copy(), *rr)
+    hist = History(s.at.hv.copy(), s.at.ha.copy(), s.at.d_star.copy())
+    f, out, J = ContactFactors.of(K), np.empty(4 * K), np.empty((2 * K, K))
+    assert pk.wheel_factors(coef, bridge, deck, hist, axles, MapWork.of(K, s.op.n_dd), f) == 0
+    pk.wheel_outputs(f, F, out)
+    pk.wheel_jacobian(f, np.empty((K, 2 * K)), J)
+    return f, out, J
+
+
 @needs_numba
 @pytest.mark.parametrize("modal", [False, True], ids=["full", "modal"])
 def test_served_functions_are_the_kernels_and_step_as_the_numpy_reference(modal):
-    """Several steps with random forces: the end state, history and responses the served functions
-    make are bit for bit the compiled kernels' (BridgeStepper, ResponseRecorder), and the outputs
-    and states agree with the numpy reference (step_with_wheels) to rounding."""
+    """Several steps with random forces: the end state, history, factors, outputs, Jacobian and
+    responses the served functions make are bit for bit the compiled kernels' (BridgeStepper,
+    partitioned_kernels, ResponseRecorder), and the outputs, Jacobian and states agree with the
+    numpy reference (its affine map, step_with_wheels) to rounding."""
     s, rng = Served(modal), np.random.default_rng(3)
     m_w = s.m_w
     u_ref = s.op.initial_state()
@@ -95,13 +118,17 @@ def test_served_functions_are_the_kernels_and_step_as_the_numpy_reference(modal)
         assert s.served.call("complete") == 0
         assert all(np.array_equal(g, r) for g, r in zip((s.at.hv, s.at.ha, s.at.d_star), s.fast.history(state)))
         s.buf[: 3 * K] = inputs(rng, k)
-        assert s.served.call("step", k * H, H) == 0  # it makes the map of these positions
+        assert s.served.call("step", k * H, H) == 0  # it makes the factors of these positions
+        assert s.cache[sb.MAP_KIND] == sb.FACTORED and s.cache[sb.MAP_VALID] == 1.0
         x, v, F = np.split(s.buf[: 3 * K], 3)
-        A, b = s.m.A, s.m.b
-        for got, want in zip((A, b), s.python_map()):  # the irregularity compiled: equal to rounding
-            np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-14 * np.abs(want).max())
-        np.testing.assert_allclose(s.buf[3 * K : 7 * K], A @ F + b, rtol=1e-13, atol=1e-13 * np.abs(A @ F + b).max())
-        np.testing.assert_array_equal(s.jac, A[: 2 * K])
+        f, out, J = kernel_factors(s)
+        for got, want in zip((s.m.H, s.m.lu, s.m.piv, s.m.fb, s.m.J), (*f, J)):
+            np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(s.buf[3 * K : 7 * K], out)
+        np.testing.assert_array_equal(s.jac, J)
+        A, b = s.python_map()  # the affine map: the same to rounding
+        np.testing.assert_allclose(out, A @ F + b, rtol=1e-12, atol=1e-13 * np.abs(A @ F + b).max())
+        np.testing.assert_allclose(J, A[: 2 * K], rtol=1e-11, atol=1e-13 * np.abs(A[: 2 * K]).max())
         assert s.work[sb.PENDING] == 1.0 and s.work[sb.LAZY] == 1.0 and s.ctl[1] == 1 and s.work[sb.T] == k * H + H
         np.testing.assert_array_equal(s.at.x, x)
         np.testing.assert_array_equal(s.at.F, s.buf[6 * K : 7 * K])
@@ -124,34 +151,64 @@ def test_served_functions_are_the_kernels_and_step_as_the_numpy_reference(modal)
 
 
 @needs_numba
+@pytest.mark.parametrize("modal", [False, True], ids=["full", "modal"])
+def test_a_step_completes_a_pending_state_and_its_history_itself(modal):
+    """An explicit master saves no state: the step finishes the last step and makes the history
+    itself, bit for bit as ``complete`` before it; without Jacobian outputs none is made."""
+    a, b, rng = Served(modal, jacobian=False), Served(modal, jacobian=False), np.random.default_rng(11)
+    for s in (a, b):
+        s.at.d[:], s.at.v[:], s.at.a[:] = s.op.initial_state()
+    for k in range(4):
+        rows = inputs(rng, k)
+        for s in (a, b):
+            s.buf[: 3 * K] = rows
+        assert b.served.call("complete") == 0
+        assert a.served.call("step", k * H, H) == 0 and b.served.call("step", k * H, H) == 0
+        assert np.array_equal(a.work, b.work) and np.array_equal(a.buf, b.buf)
+        assert not a.m.J.any()  # never made: no Jacobian outputs
+    assert a.work[sb.PENDING] == 1.0
+    a.work[sb.HIST_H] = 2 * H  # pending from a step of another size: the Python step finishes it
+    before = a.work.copy()
+    assert a.served.call("step", 4 * H, H) == 1 and np.array_equal(before, a.work)
+
+
+@needs_numba
 def test_served_step_declines_what_it_does_not_take_and_changes_nothing():
     s, rng = Served(False, jacobian=False, own_irregularity=True), np.random.default_rng(5)
     assert not s.served.makes_maps
     s.at.d[:] = rng.normal(size=s.op.n) * 1e-3
     assert s.served.call("complete") == 0
     s.buf[: 3 * K] = inputs(rng, 0)
-    s.put_map()
 
     def declined(*args):
         before = (s.work.copy(), s.cache.copy(), s.buf.copy(), s.ctl.copy())
         code = s.served.call("step", *args)
         return code == 1 and all(np.array_equal(a, b) for a, b in zip(before, (s.work, s.cache, s.buf, s.ctl)))
 
+    assert declined(0.0, H)  # a new map, which it cannot make (the irregularity's class is not known)
+    s.put_map()
+    assert declined(0.0, H)  # an affine map (the numpy step's) is not its own
+    rr = s.fast.irregularity_under(s.buf[:K])
+    assert s.served.step_with_irregularity(rr, 0.0, H) == 0 and s.ctx_rr_given() == 0
+    A, b = s.python_map()
+    np.testing.assert_allclose(s.buf[3 * K : 7 * K], A @ s.buf[2 * K : 3 * K] + b, rtol=1e-12,
+                               atol=1e-13 * np.abs(b).max())
+    s.served.call("complete")
+    saved = s.work.copy()
+    assert s.served.step_with_irregularity(rr, 0.0, H) == 0
+    s.work[:] = saved  # rolled back, as a master restores the state: the map is of this history
     assert declined(0.0, 2 * H)  # another step size
     s.buf[2 * K + 1] = np.inf
     assert declined(0.0, H)  # non-finite input: the slave's Python step discards it
     s.buf[2 * K + 1] = 5e4
     s.buf[0] += 1e-12
-    assert declined(0.0, H)  # moved: another map, which it cannot make (the irregularity's class is not known)
+    assert declined(0.0, H)  # moved: another map, not given
     s.buf[0] -= 1e-12
     s.buf[0] = s.m.x[0]
     s.at.d_star[3] = np.nextafter(s.at.d_star[3], 1.0)
     assert declined(0.0, H)  # another history (a state restored from elsewhere)
     s.at.d_star[3] = s.m.hist[2 * s.op.n + 3]
-    s.work[sb.PENDING] = 1.0
-    assert declined(0.0, H)  # the last step's end state is not made yet
-    s.work[sb.PENDING] = 0.0
-    assert s.served.call("step", 0.0, H) == 0
+    assert s.served.call("step", 0.0, H) == 0  # the cached map: nothing to evaluate
     s.work[sb.HIST_H] = 2 * H  # a pending step of another size: its operator is not this context's
     for name in ("finish", "complete", "responses"):
         before = s.work.copy()
@@ -186,8 +243,11 @@ def test_layouts_and_the_context_checks():
     at = lay.views(work)
     assert lay.size == sb.HEADER + 30 + 4 and at.d[0] == sb.HEADER and at.d_star[-1] == sb.HEADER + 29
     assert np.shares_memory(at.hah, at.ha) and at.hah[5] == at.hv[0] and at.F[-1] == lay.size - 1
-    m = sb.MapLayout(5, 2).views(np.arange(sb.MapLayout(5, 2).size, dtype=float))
-    assert m.A.shape == (8, 2) and m.b[-1] == sb.MapLayout(5, 2).size - 1 and m.hist.shape == (15,)
+    ml = sb.MapLayout(5, 2)
+    m = ml.views(np.arange(ml.size, dtype=float))
+    assert m.A.shape == (8, 2) and m.b[-1] == ml.factored - 1 and m.hist.shape == (15,)
+    assert m.H.shape == (3, 2, 2) and m.H[0, 0, 0] == ml.factored and m.lu.shape == (2, 2) and m.piv.dtype == np.int64
+    assert m.fb.shape == (8,) and m.J.shape == (4, 2) and m.J[-1, -1] == ml.size - 1
     if jit.available():
         s = Served(False)
         with pytest.raises(ValueError, match="another layout"):
@@ -316,3 +376,38 @@ def test_the_wheelsets_inverse_with_a_row_apart():
         assert kernels._inverse(H, m_w, np.empty((na, na)), b) and np.array_equal(a, b)
         np.testing.assert_allclose(a, np.linalg.inv(np.eye(na) + m_w[:, None] * H), rtol=1e-10, atol=1e-13)
     assert not kernels._inverse_into(-np.eye(2), np.ones(2), np.empty((2, 2)), np.empty((2, 2)), np.empty(2))
+
+
+@needs_numba
+def test_the_wheelsets_lu_solve_and_jacobian_against_scipy():
+    """``_lu_into`` is LAPACK's getrf (the same factors and exchanges, on systems that pivot),
+    ``wheel_outputs`` solves with them and ``wheel_jacobian`` is ``-[H0; H1] S^-1``; a singular
+    system is reported."""
+    import scipy.linalg as sl
+
+    from trainbridge.models.solvers import partitioned_kernels as kernels
+    from trainbridge.models.solvers.kernel_args import ContactFactors
+
+    rng = np.random.default_rng(8)
+    for na in (1, 2, 5, 32):
+        f = ContactFactors.of(na)
+        f.H[:] = rng.normal(size=(3, na, na))
+        m_w = rng.uniform(0.5, 3.0, na)
+        S = np.eye(na) + m_w[:, None] * f.H[2]
+        assert kernels._lu_into(f.H[2], m_w, f.lu, f.piv)
+        lu, piv = sl.lu_factor(S)
+        np.testing.assert_allclose(f.lu, lu, rtol=1e-10, atol=1e-12)
+        np.testing.assert_array_equal(f.piv, piv)
+        assert na < 5 or np.any(piv != np.arange(na))  # the larger systems do exchange rows
+        f.b[:] = rng.normal(size=4 * na)
+        F, out = rng.normal(size=na), np.empty(4 * na)
+        kernels.wheel_outputs(f, F, out)
+        Fc = np.linalg.solve(S, F + f.b[3 * na :])
+        np.testing.assert_allclose(out[3 * na :], Fc, rtol=1e-9, atol=1e-12 * np.abs(Fc).max())
+        want = f.b[: 3 * na] - f.H.reshape(3 * na, na) @ Fc
+        np.testing.assert_allclose(out[: 3 * na], want, rtol=1e-9, atol=1e-11 * np.abs(want).max())
+        J = np.empty((2 * na, na))
+        kernels.wheel_jacobian(f, np.empty((na, 2 * na)), J)
+        want = -f.H[:2].reshape(2 * na, na) @ np.linalg.inv(S)
+        np.testing.assert_allclose(J, want, rtol=1e-9, atol=1e-11 * np.abs(want).max())
+    assert not kernels._lu_into(-np.eye(2), np.ones(2), np.empty((2, 2)), np.empty(2, dtype=np.int64))

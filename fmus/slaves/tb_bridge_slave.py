@@ -239,10 +239,11 @@ class TrainbridgeBridge(TrainbridgeSlave):
         if served is not None and h == served.h:
             if served.call("step", t, h) == 0:
                 return
-            self._python_map(hist, h)  # declined: a new map it does not make (an irregularity not compiled)
-            if served.call("step", t, h) != 0:
-                raise RuntimeError("the compiled bridge step declined a step with its map cached")
-            return
+            if not served.makes_maps:  # an irregularity it does not evaluate: given from here
+                _, stepper = self.operator(h)
+                if served.step_with_irregularity(stepper.irregularity_under(w[:K]), t, h) == 0:
+                    return
+            # declined otherwise (a singular contact system): the numpy step says why
         maps = self._maps
         if not self._map_cached(h):
             self._python_map(hist, h)
@@ -260,13 +261,13 @@ class TrainbridgeBridge(TrainbridgeSlave):
         c[sb.MAP_VALID] = 0.0
         maps.x[:], maps.v[:], maps.A[:], maps.b[:] = w[:K], w[K : 2 * K], A, b
         maps.hist[:] = self.work[sb.HEADER + 3 * self._layout.n : sb.HEADER + 6 * self._layout.n]
-        c[sb.MAP_VALID], c[sb.MAP_H] = 1.0, h
+        c[sb.MAP_VALID], c[sb.MAP_H], c[sb.MAP_KIND] = 1.0, h, sb.AFFINE
 
     def _map_cached(self, h: float) -> bool:
         """Whether the cached map is that of the current history, step ``h`` and slot positions and
         speeds (bit for bit, as the compiled step checks it)."""
         c, sb, maps, K, n = self._cache, self._sb, self._maps, self._K, self._layout.n
-        if not (c[sb.MAP_VALID] and c[sb.MAP_H] == h):
+        if not (c[sb.MAP_VALID] and c[sb.MAP_H] == h and c[sb.MAP_KIND] == sb.AFFINE):
             return False
         hist = self.work[sb.HEADER + 3 * n : sb.HEADER + 6 * n]
         return (np.array_equal(self._in[: 2 * K].view(np.int64), self._cache[sb.MAP_HEADER : sb.MAP_HEADER + 2 * K]

@@ -236,6 +236,23 @@ class Axles(NamedTuple):
     r2: np.ndarray
 
 
+class ContactFactors(NamedTuple):
+    """The step's wheelset contact system factored, for ``na`` wheels: ``H`` (3, na, na) the ``z,
+    zd, zdd`` rows of the contact compliance per unit contact force (m/N, m/(N s), m/(N s^2)),
+    ``lu`` (na, na) the LU factors of ``S = I + m_w H[2]`` (unit lower triangle below the
+    diagonal), ``piv`` (na,) int64 its row exchanges in order, ``b`` (4 na,) the rail motion
+    under no contact force ``z0, zd0, e`` (m, m/s, m/s^2) and ``m_w e`` (N)."""
+
+    H: np.ndarray
+    lu: np.ndarray
+    piv: np.ndarray
+    b: np.ndarray
+
+    @classmethod
+    def of(cls, na: int) -> ContactFactors:
+        return cls(np.empty((3, na, na)), np.empty((na, na)), np.empty(na, dtype=np.int64), np.empty(4 * na))
+
+
 class MapWork(NamedTuple):
     """Work space of the partitioned bridge step for ``na`` wheels: the deck rows of one step
     (``dd, S, window`` as :class:`StepRows` with one row), the compliance's ``Y, Yt, Q``, the deck

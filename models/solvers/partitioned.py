@@ -126,6 +126,10 @@ class BridgeStepper:
             self._irr, self._irr_key = self.irr.evaluate(x), key
         return self._irr
 
+    def irregularity_under(self, x) -> np.ndarray:
+        """``r, r', r''`` under the wheels at ``x`` (m): (3, na), in m, -, 1/m."""
+        return np.array(self._irregularity(np.asarray(x, dtype=float)), dtype=float)
+
     def _map_work(self, na: int):
         w = self._work.get(na)
         if w is None:

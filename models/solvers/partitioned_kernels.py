@@ -7,6 +7,8 @@ interpolation, the contact compliance and the rail terms with the same lines:
 
 * :func:`history`: ``hv, ha`` of the start-of-step state and ``d* = -Keff^-1 (M ha + C hv)``;
 * :func:`wheel_map`: the step's affine map ``[z; zd; zdd; F_c] = A F + b`` of the wheelset forces;
+* :func:`wheel_factors`, :func:`wheel_outputs`, :func:`wheel_jacobian`: the same map factored,
+  its outputs under given forces and its Jacobian rows, made only when asked for;
 * :func:`finish`: the end-of-step state under the contact forces ``F_c``.
 
 The arrays are the named tuples of :mod:`~trainbridge.models.solvers.kernel_args`; nothing is
@@ -79,27 +81,10 @@ def wheel_map(coef, bridge, deck, hist, axles, w, A, b):
         0, or :data:`SINGULAR` (``A`` and ``b`` then undefined).
     """
     na = axles.x.shape[0]
-    deck_block(axles.x.reshape(1, na), deck.ends, deck.index, deck.dmap, deck.n, deck.tol, w.dd, w.S, w.window)
-    dd, S = w.dd[0], w.S[0]
-    lo, hi = w.window[0, 0], w.window[0, 1]
-    _wheel_compliance(dd, S, lo, hi, bridge.Zdd, w.Y, w.Yt, w.Q)
-    _deck_values(bridge.deck, lo, hi, hist.d_star, hist.hv, hist.ha, w.dv)
-    _wheel_rows(dd, S, w.dv, w.P3)
-    ca, cv = coef.ca, coef.cv
-    P3, Q, H = w.P3, w.Q, w.H
+    _rail_rows(coef, bridge, deck, hist, axles, w, w.H, b)
+    H = w.H
     for ai in range(na):
-        V = axles.speed[ai]
-        p0, p1, p2 = P3[0, ai, 0], P3[1, ai, 0], P3[2, ai, 0]  # N_b, N_b', N_b'' of d*
-        b[ai] = rail_elevation(p0, axles.r[ai])
-        b[na + ai] = rail_velocity(cv, p0, p1, P3[0, ai, 1], V, axles.r1[ai])
-        e = rail_acceleration(ca, cv, p0, p1, p2, P3[1, ai, 1], P3[0, ai, 2], V, axles.r2[ai])
-        b[2 * na + ai] = e
-        w.rhs[ai] = axles.m_w[ai] * e
-        for bj in range(na):  # the compliance rows per unit contact force: no history, no irregularity
-            q0, q1, q2 = Q[0, ai, _u(bj)], Q[1, ai, _u(bj)], Q[2, ai, _u(bj)]
-            H[0, ai, _u(bj)] = q0
-            H[1, ai, _u(bj)] = rail_velocity(cv, q0, q1, 0.0, V, 0.0)
-            H[2, ai, _u(bj)] = rail_acceleration(ca, cv, q0, q1, q2, 0.0, 0.0, V, 0.0)
+        w.rhs[ai] = axles.m_w[ai] * b[2 * na + ai]
     if not _inverse_into(H[2], axles.m_w, w.M, A[3 * na :], w.Yt[0]):  # Yt: free once Q is made
         return SINGULAR
     S_inv = A[3 * na :]
@@ -120,6 +105,35 @@ def wheel_map(coef, bridge, deck, hist, axles, w, A, b):
                     row[_u(bj)] -= h * S_inv[_u(k), _u(bj)]
             b[q * na + ai] -= s
     return 0
+
+
+@_jit
+def _rail_rows(coef, bridge, deck, hist, axles, w, H, b):
+    """The rail's side of a step before the wheelsets' contact system: ``H`` (3, na, na), the
+    ``z, zd, zdd`` rows of the contact compliance per unit contact force, and ``b[:3 na]``, the
+    rail motion ``z0, zd0, e`` under no contact force (eqs. 17-19 on the deck window; ``w``'s deck
+    rows, compliance and deck values are overwritten)."""
+    na = axles.x.shape[0]
+    deck_block(axles.x.reshape(1, na), deck.ends, deck.index, deck.dmap, deck.n, deck.tol, w.dd, w.S, w.window)
+    dd, S = w.dd[0], w.S[0]
+    lo, hi = w.window[0, 0], w.window[0, 1]
+    _wheel_compliance(dd, S, lo, hi, bridge.Zdd, w.Y, w.Yt, w.Q)
+    _deck_values(bridge.deck, lo, hi, hist.d_star, hist.hv, hist.ha, w.dv)
+    _wheel_rows(dd, S, w.dv, w.P3)
+    ca, cv = coef.ca, coef.cv
+    P3, Q = w.P3, w.Q
+    for ai in range(na):
+        V = axles.speed[ai]
+        p0, p1, p2 = P3[0, ai, 0], P3[1, ai, 0], P3[2, ai, 0]  # N_b, N_b', N_b'' of d*
+        b[ai] = rail_elevation(p0, axles.r[ai])
+        b[na + ai] = rail_velocity(cv, p0, p1, P3[0, ai, 1], V, axles.r1[ai])
+        e = rail_acceleration(ca, cv, p0, p1, p2, P3[1, ai, 1], P3[0, ai, 2], V, axles.r2[ai])
+        b[2 * na + ai] = e
+        for bj in range(na):  # the compliance rows per unit contact force: no history, no irregularity
+            q0, q1, q2 = Q[0, ai, _u(bj)], Q[1, ai, _u(bj)], Q[2, ai, _u(bj)]
+            H[0, ai, _u(bj)] = q0
+            H[1, ai, _u(bj)] = rail_velocity(cv, q0, q1, 0.0, V, 0.0)
+            H[2, ai, _u(bj)] = rail_acceleration(ca, cv, q0, q1, q2, 0.0, 0.0, V, 0.0)
 
 
 @_jit
@@ -173,6 +187,137 @@ def _inverse_into(H2, m_w, M, out, row):
                 for j in range(na):
                     out[i, _u(j)] -= f * row[_u(j)]
     return True
+
+
+@_jit
+def wheel_factors(coef, bridge, deck, hist, axles, w, f):
+    """The step's wheelset contact system factored (``f``, a
+    :class:`~trainbridge.models.solvers.kernel_args.ContactFactors`, overwritten):
+    what :func:`wheel_map` inverts, LU-factored instead, so that a step costs two triangular solves
+    and three small products (:func:`wheel_outputs`) and the Jacobian is made only when asked for
+    (:func:`wheel_jacobian`).
+
+    Parameters are those of :func:`wheel_map` but ``f``. Returns 0, or :data:`SINGULAR`.
+    """
+    na = axles.x.shape[0]
+    _rail_rows(coef, bridge, deck, hist, axles, w, f.H, f.b)
+    for ai in range(na):
+        f.b[3 * na + ai] = axles.m_w[ai] * f.b[2 * na + ai]
+    return 0 if _lu_into(f.H[2], axles.m_w, f.lu, f.piv) else SINGULAR
+
+
+@_jit
+def _lu_into(H2, m_w, lu, piv):
+    """``lu, piv``: the LU factors of ``S = I + diag(m_w) H2`` with partial pivoting (row ``k``
+    exchanged with row ``piv[k]`` before step ``k``, as LAPACK's getrf); False if singular."""
+    na = m_w.shape[0]
+    for i in range(na):
+        for k in range(na):
+            lu[i, _u(k)] = m_w[i] * H2[i, _u(k)]
+        lu[i, i] += 1.0
+    for k in range(na):
+        p = k
+        big = abs(lu[k, k])
+        for i in range(k + 1, na):
+            if abs(lu[i, k]) > big:
+                big, p = abs(lu[i, k]), i
+        if big == 0.0:
+            return False
+        piv[k] = p
+        if p != k:
+            for j in range(na):
+                lu[k, _u(j)], lu[p, _u(j)] = lu[p, _u(j)], lu[k, _u(j)]
+        inv = 1.0 / lu[k, k]
+        for i in range(k + 1, na):
+            m = lu[i, k] * inv
+            lu[i, k] = m
+            if m != 0.0:
+                for j in range(k + 1, na):
+                    lu[i, _u(j)] -= m * lu[k, _u(j)]
+    return True
+
+
+@_jit
+def wheel_outputs(f, F, out):
+    """The step's outputs ``[z; zd; zdd; F_c]`` (out, 4 na) under the wheelset forces ``F`` (N)
+    from the factors ``f`` (:func:`wheel_factors`): ``S F_c = F + m_w e``, then
+    ``[z; zd; zdd] = [z0; zd0; e] - H F_c``."""
+    na = F.shape[0]
+    lu, piv, b, H = f.lu, f.piv, f.b, f.H
+    x = out[3 * na :]
+    for i in range(na):
+        x[i] = F[i] + b[3 * na + i]
+    for k in range(na):
+        p = piv[k]
+        if p != k:
+            x[k], x[p] = x[p], x[k]
+    for i in range(na):  # L (unit diagonal)
+        s = x[i]
+        for j in range(i):
+            s -= lu[i, _u(j)] * x[_u(j)]
+        x[i] = s
+    for i in range(na - 1, -1, -1):  # U
+        s = x[i]
+        for j in range(i + 1, na):
+            s -= lu[i, _u(j)] * x[_u(j)]
+        x[i] = s / lu[i, i]
+    for q in range(3):
+        for ai in range(na):
+            s = b[q * na + ai]
+            for j in range(na):
+                s -= H[q, ai, _u(j)] * x[_u(j)]
+            out[q * na + ai] = s
+
+
+@_jit
+def wheel_jacobian(f, T, J):
+    """The step Jacobian ``J = d[z; zd]/dF = -[H0; H1] S^-1`` (2 na, na) from the factors ``f``.
+
+    ``J S = -H01`` with ``P S = L U`` is solved for all ``2 na`` rows at once on the transposed
+    unknown ``T`` (na, 2 na; work), one row of ``T`` a column of ``J``, so that every update runs
+    along a contiguous row: ``W U = -H01``, ``Y L = W``, ``J = Y P``. The updates take four rows
+    of ``T`` at a time (:func:`_eliminate`): one load and store of the row per four products.
+    """
+    na = f.lu.shape[0]
+    lu, H = f.lu, f.H
+    m = 2 * na
+    for j in range(na):  # W U = -H01: T[j] = (-H01[:, j] - sum_i<j U[i, j] T[i]) / U[j, j]
+        row = T[j]
+        for q in range(2):
+            for ai in range(na):
+                row[q * na + ai] = -H[q, ai, j]
+        _eliminate(row, T, lu[:, j], 0, j)
+        inv = 1.0 / lu[j, j]
+        for r in range(m):
+            row[_u(r)] *= inv
+    for i in range(na - 2, -1, -1):  # Y L = W: T[i] -= sum_j>i L[j, i] T[j]
+        _eliminate(T[i], T, lu[:, i], i + 1, na)
+    for k in range(na - 1, -1, -1):  # J = Y P: the column exchanges in reverse
+        p = f.piv[k]
+        if p != k:
+            for r in range(m):
+                T[k, _u(r)], T[p, _u(r)] = T[p, _u(r)], T[k, _u(r)]
+    for r in range(m):
+        for j in range(na):
+            J[r, _u(j)] = T[j, _u(r)]
+
+
+@_jit
+def _eliminate(row, T, c, lo, hi):
+    """``row -= sum_{lo <= i < hi} c[i] T[i]``, four rows of ``T`` a pass."""
+    m = row.shape[0]
+    i = lo
+    while i + 4 <= hi:
+        c0, c1, c2, c3 = c[i], c[i + 1], c[i + 2], c[i + 3]
+        t0, t1, t2, t3 = T[i], T[i + 1], T[i + 2], T[i + 3]
+        for r in range(m):
+            row[_u(r)] -= (c0 * t0[_u(r)] + c1 * t1[_u(r)]) + (c2 * t2[_u(r)] + c3 * t3[_u(r)])
+        i += 4
+    while i < hi:
+        ci, ti = c[i], T[i]
+        for r in range(m):
+            row[_u(r)] -= ci * ti[_u(r)]
+        i += 1
 
 
 @_jit

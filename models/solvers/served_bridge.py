@@ -4,19 +4,24 @@ The bridge of a partitioned step (:class:`~trainbridge.models.solvers.partitione
 keeps its state in one float64 array laid out by :class:`BridgeLayout` (time, flags, the state
 ``d, v, a``, its history ``ha, hv, d*`` and the positions and contact forces of the last step)
 and the step's affine map ``[z; zd; zdd; F_c] = A F + b`` in a second array (:class:`MapLayout`,
-derived data keyed by the positions, speeds, step and the history itself). Four compiled
-functions work on them through a context of addresses (:class:`ServedBridge`):
+derived data keyed by the positions, speeds, step and the history itself). The compiled step
+keeps the map factored (``partitioned_kernels.wheel_factors``: the contact compliance rows and
+the LU factors of the wheelsets' system), which costs a third of the affine map's work to make,
+and a step two triangular solves and three small products; the Jacobian rows are made with the
+factors only where the outputs have them. Four compiled functions work on the arrays through a
+context of addresses (:class:`ServedBridge`):
 
-* ``step(ctx, t, h)``: the outputs of a step (one product of the map, made first where it is not
-  cached: the compiled ``partitioned_kernels.wheel_map`` with the irregularity of
-  :mod:`~trainbridge.models.solvers.served_irregularity`);
+* ``step(ctx, t, h)``: the outputs of a step (``partitioned_kernels.wheel_outputs`` of the
+  factors, made first where they are not cached, with the irregularity of
+  :mod:`~trainbridge.models.solvers.served_irregularity` or given by the caller), the pending
+  end state and the history completed first;
 * ``finish(ctx)``: the end state of a pending step (``d = d* - Keff^-1 N_b^T F_c``);
 * ``complete(ctx)``: ``finish`` and the history of the state (a band solve), before a state save;
 * ``responses(ctx)``: the monitored responses of the current state into the value buffer.
 
 Each returns 0 when done and non-zero, having changed nothing, for what it does not handle
 (another step size, non-finite inputs, a pending state of another step size, a new map of an
-irregularity class not compiled, a singular contact system): the caller then takes the Python
+irregularity class not compiled and not given, a singular contact system): the caller then takes the Python
 path (:class:`~trainbridge.models.solvers.partitioned.BridgeStepper`). A Python caller calls the same machine code
 (:meth:`ServedBridge.call`), so that a step taken from C and one taken from Python agree to the
 last bit. Nothing here knows about FMI.
@@ -24,86 +29,31 @@ last bit. Nothing here knows about FMI.
 from __future__ import annotations
 
 import ctypes
-from dataclasses import dataclass
-from typing import NamedTuple
-
 import numpy as np
 
 from .. import jit as _jit
 from ..contact.compiled import CSR, StepCoefficients
-from .kernel_args import Axles, BridgeArrays, Correction, DeckArrays, History, MapWork, csr_arrays
+from .kernel_args import Axles, BridgeArrays, ContactFactors, Correction, DeckArrays, History, MapWork, csr_arrays
 from .served_irregularity import UNSUPPORTED, evaluate_inlined, irregularity_arrays
 
-#: Header of the state array: time (s), pending end state, history valid, the history's step (s),
-#: lazy responses stale.
-T, PENDING, HIST_VALID, HIST_H, LAZY = range(5)
-HEADER = 8
-#: Header of the map array: valid, step (s).
-MAP_VALID, MAP_H = range(2)
-MAP_HEADER = 2
-
-
-class BridgeViews(NamedTuple):
-    """Views of a state array (:class:`BridgeLayout`): ``d, v, a`` (n; m, m/s, m/s^2, or modal),
-    ``ha, hv, d_star`` (n; the history), ``hah`` (2n: ``[ha, hv]``), ``x`` (K; m) and ``F`` (K; N)."""
-
-    d: np.ndarray
-    v: np.ndarray
-    a: np.ndarray
-    ha: np.ndarray
-    hv: np.ndarray
-    d_star: np.ndarray
-    hah: np.ndarray
-    x: np.ndarray
-    F: np.ndarray
-
-
-@dataclass(frozen=True)
-class BridgeLayout:
-    """The state array of a bridge of ``n`` DOFs (or modes) under ``K`` slots."""
-
-    n: int
-    K: int
-
-    @property
-    def size(self) -> int:
-        return HEADER + 6 * self.n + 2 * self.K
-
-    def views(self, work: np.ndarray) -> BridgeViews:
-        n, K = self.n, self.K
-        b = HEADER
-        part = [work[b + i * n : b + (i + 1) * n] for i in range(6)]
-        e = b + 6 * n
-        return BridgeViews(*part, work[b + 3 * n : b + 5 * n], work[e : e + K], work[e + K : e + 2 * K])
-
-
-class MapViews(NamedTuple):
-    """Views of a map array: its key ``x, v`` (K), ``hist`` (3n: ``ha, hv, d*``), and ``A`` (4K, K), ``b`` (4K)."""
-
-    x: np.ndarray
-    v: np.ndarray
-    hist: np.ndarray
-    A: np.ndarray
-    b: np.ndarray
-
-
-@dataclass(frozen=True)
-class MapLayout:
-    """The map array of a bridge of ``n`` DOFs (or modes) under ``K`` slots."""
-
-    n: int
-    K: int
-
-    @property
-    def size(self) -> int:
-        return MAP_HEADER + 2 * self.K + 3 * self.n + 4 * self.K * self.K + 4 * self.K
-
-    def views(self, cache: np.ndarray) -> MapViews:
-        n, K = self.n, self.K
-        b = MAP_HEADER
-        e = b + 2 * K + 3 * n
-        return MapViews(cache[b : b + K], cache[b + K : b + 2 * K], cache[b + 2 * K : e],
-                        cache[e : e + 4 * K * K].reshape(4 * K, K), cache[e + 4 * K * K : e + 4 * K * K + 4 * K])
+from .served_layout import (  # noqa: F401  (the layouts are part of this module's interface)
+    AFFINE,
+    FACTORED,
+    HEADER,
+    HIST_H,
+    HIST_VALID,
+    LAZY,
+    MAP_H,
+    MAP_HEADER,
+    MAP_KIND,
+    MAP_VALID,
+    PENDING,
+    T,
+    BridgeLayout,
+    BridgeViews,
+    MapLayout,
+    MapViews,
+)
 
 
 # --- the context: addresses and shapes of the arrays, one slot of SLOT int64 each --------------
@@ -114,9 +64,11 @@ SLOT = 5
  A_MRHS, A_IRR_P, A_IRR_B, A_IRR_T) = range(47)
 N_ARRAYS = 47
 #: Integers after the array slots: n, K, first response value reference, responses, deck DOFs n,
-#: the irregularity's kind (``served_irregularity``; UNSUPPORTED: the map is made in Python).
-I_N, I_K, I_LAZY_FROM, I_NRESP, I_DECK_N, I_IRR = (N_ARRAYS * SLOT + i for i in range(6))
-CTX_SIZE = N_ARRAYS * SLOT + 6
+#: the irregularity's kind (``served_irregularity``; UNSUPPORTED: Python evaluates it), the
+#: irregularity under the slots given by the caller for the next map (1) or not (0), the
+#: offset of the factored map in the map array (:attr:`MapLayout.factored`).
+I_N, I_K, I_LAZY_FROM, I_NRESP, I_DECK_N, I_IRR, I_RR_GIVEN, I_FACTORED = (N_ARRAYS * SLOT + i for i in range(8))
+CTX_SIZE = N_ARRAYS * SLOT + 8
 #: The float parameters: the served step (s), the deck end tolerance (m), then StepCoefficients.
 P_H, P_TOL, P_COEF = 0, 1, 2
 
@@ -138,7 +90,9 @@ if _jit.available():
     from .coupled_kernels import _band_solve, _csr_matvec, _deck_correction, _history, deck_block
     from .partitioned_kernels import SINGULAR
     from .partitioned_kernels import responses as _responses
-    from .partitioned_kernels import wheel_map as _wheel_map
+    from .partitioned_kernels import wheel_factors as _wheel_factors
+    from .partitioned_kernels import wheel_jacobian as _wheel_jacobian
+    from .partitioned_kernels import wheel_outputs as _wheel_outputs
 
     _pointer = _jit.pointer
 
@@ -259,68 +213,86 @@ if _jit.available():
         return True
 
     @_jitted
+    def _factors(c, cache):
+        """The factored map's views of the map array (``ContactFactors``) and its Jacobian rows."""
+        K, f = c[I_K], c[I_FACTORED]
+        kk = K * K
+        return (ContactFactors(cache[f : f + 3 * kk].reshape(3, K, K), cache[f + 3 * kk : f + 4 * kk].reshape(K, K),
+                               cache[f + 4 * kk : f + 4 * kk + K].view(np.int64),
+                               cache[f + 4 * kk + K : f + 4 * kk + 5 * K]),
+                cache[f + 4 * kk + 5 * K : f + 6 * kk + 5 * K].reshape(2 * K, K))
+
+    @_jitted
     def _make_map(c, work, cache, p, buf, h):
-        """The step's affine map (``partitioned_kernels.wheel_map``) of the current history and slot
-        positions and speeds into the map array, with the irregularity compiled; False if singular."""
+        """The step's contact system factored (``partitioned_kernels.wheel_factors``) for the current
+        history and slot positions and speeds into the map array, with the irregularity compiled
+        (or given by the caller), and its Jacobian rows where the outputs have them; False if singular."""
         n, K = c[I_N], c[I_K]
         x, V = buf[:K], buf[K : 2 * K]
         rr = _f2(c, A_RR)
-        ip, ib, it = _f1(c, A_IRR_P), _f1(c, A_IRR_B), _f3(c, A_IRR_T)
-        for j in range(K):
-            rr[0, j], rr[1, j], rr[2, j] = evaluate_inlined(c[I_IRR], ip, ib, it, x[j])
+        if c[I_RR_GIVEN] == 0:
+            ip, ib, it = _f1(c, A_IRR_P), _f1(c, A_IRR_B), _f3(c, A_IRR_T)
+            for j in range(K):
+                rr[0, j], rr[1, j], rr[2, j] = evaluate_inlined(c[I_IRR], ip, ib, it, x[j])
+        c[I_RR_GIVEN] = 0
         b = HEADER
         hist = History(work[b + 4 * n : b + 5 * n], work[b + 3 * n : b + 4 * n], work[b + 5 * n : b + 6 * n])
         bridge = BridgeArrays(_csr(c, A_MC_P), _f2(c, A_BAND), _i1(c, A_PERM), _f2(c, A_ZDD), _f2(c, A_ZT),
                               _csr(c, A_DECK_P))
-        m = MAP_HEADER
-        e = m + 2 * K + 3 * n
         cache[MAP_VALID] = 0.0
-        A = cache[e : e + 4 * K * K].reshape(4 * K, K)
-        if _wheel_map(_coef(p), bridge, _deck(c, p), hist, Axles(x, V, _f1(c, A_MW), rr[0], rr[1], rr[2]),
-                      _map_work(c), A, cache[e + 4 * K * K : e + 4 * K * K + 4 * K]) == SINGULAR:
+        f, J = _factors(c, cache)
+        w = _map_work(c)
+        if _wheel_factors(_coef(p), bridge, _deck(c, p), hist, Axles(x, V, _f1(c, A_MW), rr[0], rr[1], rr[2]), w,
+                          f) == SINGULAR:
             return False
+        if c[A_JAC * SLOT] != 0:  # Q is free once H is made: the Jacobian's work space
+            _wheel_jacobian(f, w.Q.reshape(3 * K * K)[: 2 * K * K].reshape(K, 2 * K), J)
+        m = MAP_HEADER
         for i in range(2 * K):
             cache[m + i] = buf[i]
         for i in range(3 * n):
             cache[m + 2 * K + i] = work[b + 3 * n + i]
         cache[MAP_H] = h
+        cache[MAP_KIND] = FACTORED
         cache[MAP_VALID] = 1.0
         return True
 
     @_jit.compiled_body
     def _step_body(ctx, t, h):
-        """0 after the outputs of a step of the served size whose map is cached, else 1 (nothing changed)."""
+        """0 after the outputs of a step of the served size, else 1.
+
+        A pending end state and the history are completed first where they are of this step size
+        (as the Python step does first); a step declined has changed nothing else.
+        """
         c = _carray(ctx, (CTX_SIZE,), np.int64)
         work, cache, p, buf = _f1(c, A_WORK), _f1(c, A_CACHE), _f1(c, A_PARAMS), _f1(c, A_BUF)
         n, K = c[I_N], c[I_K]
-        if h != p[P_H] or work[PENDING] != 0.0 or work[HIST_VALID] == 0.0 or work[HIST_H] != h:
+        if h != p[P_H] or (work[PENDING] != 0.0 and work[HIST_H] != h):
             return 1
         s = 0.0
         for i in range(3 * K):
             s += buf[i] * buf[i]
         if not np.isfinite(s):
             return 1
+        if work[PENDING] != 0.0:
+            _finish(c, work, p)
+        if work[HIST_VALID] == 0.0 or work[HIST_H] != h:
+            _history_into(c, work, p)
         m = MAP_HEADER
         # the key: step, positions and speeds, and the history itself (a restored state may bring another)
-        if not (cache[MAP_VALID] != 0.0 and cache[MAP_H] == h and _same_bits(buf[: 2 * K], cache[m : m + 2 * K])
+        if not (cache[MAP_VALID] != 0.0 and cache[MAP_KIND] == FACTORED and cache[MAP_H] == h
+                and _same_bits(buf[: 2 * K], cache[m : m + 2 * K])
                 and _same_bits(work[HEADER + 3 * n : HEADER + 6 * n], cache[m + 2 * K : m + 2 * K + 3 * n])):
-            if c[I_IRR] == UNSUPPORTED or not _make_map(c, work, cache, p, buf, h):
+            if (c[I_IRR] == UNSUPPORTED and c[I_RR_GIVEN] == 0) or not _make_map(c, work, cache, p, buf, h):
                 return 1
-        e = m + 2 * K + 3 * n
-        A = cache[e : e + 4 * K * K].reshape(4 * K, K)
-        bb = cache[e + 4 * K * K : e + 4 * K * K + 4 * K]
-        F = buf[2 * K : 3 * K]
+        f, J = _factors(c, cache)
         out = buf[3 * K : 7 * K]
-        for r in range(4 * K):
-            acc = 0.0
-            for j in range(K):
-                acc += A[r, j] * F[j]
-            out[r] = acc + bb[r]
+        _wheel_outputs(f, buf[2 * K : 3 * K], out)
         if c[A_JAC * SLOT] != 0:
             jac = _f2(c, A_JAC)
             for r in range(2 * K):
                 for j in range(K):
-                    jac[r, j] = A[r, j]
+                    jac[r, j] = J[r, j]
         w = HEADER + 6 * n
         for j in range(K):
             work[w + j] = buf[j]
@@ -446,6 +418,7 @@ class ServedBridge:
             _slot(ctx, i, a)
         ctx[I_N], ctx[I_K], ctx[I_LAZY_FROM], ctx[I_NRESP], ctx[I_DECK_N] = n, K, lazy_from, n_resp, deck.n
         ctx[I_IRR] = irr.kind
+        ctx[I_FACTORED] = MapLayout(n, K).factored
         self.h = float(coef.h)
         #: Whether the step makes its map itself (the irregularity compiled), else it declines a new map.
         self.makes_maps = irr.kind != UNSUPPORTED
@@ -466,3 +439,13 @@ class ServedBridge:
     def call(self, name: str, *args) -> int:
         """Call a served function from Python (the same machine code a C caller runs)."""
         return self._calls[name](self.context, *args)
+
+    def step_with_irregularity(self, rr, t: float, h: float) -> int:
+        """``step`` with the irregularity under the slots given (``rr``: ``r, r', r''``, each (K,);
+        m, -, 1/m), for an irregularity the compiled step does not evaluate (a user's class)."""
+        self._keep[0][A_RR][:] = rr
+        self.ctx[I_RR_GIVEN] = 1
+        try:
+            return self.call("step", t, h)
+        finally:
+            self.ctx[I_RR_GIVEN] = 0
