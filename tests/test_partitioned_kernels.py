@@ -81,6 +81,12 @@ def test_compiled_step_is_the_numpy_step(beam, reduction):
     A2, b2 = fast.wheel_map(tuple(h.copy() for h in hist_fast), x.copy(), V, m_w.copy())
     np.testing.assert_array_equal(A2, A)
     np.testing.assert_array_equal(b2, bb)
+    # the rail's side alone (the unilateral step's maps start from it): per block to rounding
+    for a, r in zip(fast.rail_parts(hist_fast, x, V, m_w), ref.rail_parts(hist_ref, x, V, m_w)):
+        assert a.shape == r.shape and _rel(a, r) < 1e-12
+    Qk = fast.rail_parts(hist_fast, x, 25.0, m_w)[0]  # one speed for every wheel
+    assert _rel(Qk, ref.rail_parts(hist_ref, x, 25.0, m_w)[0]) < 1e-12
+    assert not Qk[[0, len(x), 2 * len(x)]].any()  # the wheel past the far end loads no deck
 
 
 def test_a_singular_wheel_system_is_found():

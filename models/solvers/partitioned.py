@@ -41,7 +41,7 @@ def _compiled_arguments(op):
         return None
     from . import partitioned_kernels as kernels  # numba is imported only by a step that uses it
 
-    bound = _Kernels(Bound(kernels.history), Bound(kernels.wheel_map), Bound(kernels.finish))
+    bound = _Kernels(Bound(kernels.history), Bound(kernels.wheel_map), Bound(kernels.finish), Bound(kernels.rail_parts))
     return bound, step_coefficients(op.scheme, op, 0.0), bridge_arrays(op), deck_arrays(op.bridge, op.dmap)
 
 
@@ -51,6 +51,7 @@ class _Kernels(NamedTuple):
     history: Bound
     wheel_map: Bound
     finish: Bound
+    rail_parts: Bound
 
 
 def _writeable(*arrays: np.ndarray) -> tuple[bool, ...]:
@@ -293,6 +294,17 @@ class BridgeStepper:
             raise np.linalg.LinAlgError("singular contact system of the wheelset masses")
         return A, b
 
+    def _compiled_parts(self, history, x, V, m_w) -> RailParts:
+        """:meth:`rail_parts` by :func:`~trainbridge.models.solvers.partitioned_kernels.rail_parts`."""
+        kernels, coef, bridge, deck = self._compiled
+        na = len(m_w)
+        r, r1, r2 = self._irregularity(x)
+        H, b = np.empty((3, na, na)), np.empty(3 * na)
+        axles = Axles(*(_floats(a) for a in (x, V, m_w, r, r1, r2)))
+        hist = History(*(_floats(h) for h in history))
+        kernels.rail_parts(_writeable(*hist, *axles), coef, bridge, deck, hist, axles, self._map_work(na), H, b)
+        return H.reshape(3 * na, na), b[:na], b[na : 2 * na], b[2 * na :]
+
     def rail_parts(self, history, x, speed, m_w) -> RailParts:
         """The rail's side of :meth:`wheel_map` (see there), before the wheelsets' contact system.
 
@@ -318,6 +330,8 @@ class BridgeStepper:
         m_w = np.asarray(m_w, dtype=float)
         na = len(m_w)
         V = speed if isinstance(speed, np.ndarray) and speed.shape == m_w.shape else np.full(na, float(speed))
+        if self._compiled is not None:
+            return self._compiled_parts(history, np.asarray(x, dtype=float), V, m_w)
         hv, ha, d_star = history
         pts, (r, r1, r2) = self._points(np.asarray(x, dtype=float))
         W, Q = self._wheel_terms(pts)

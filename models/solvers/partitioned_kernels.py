@@ -108,6 +108,14 @@ def wheel_map(coef, bridge, deck, hist, axles, w, A, b):
 
 
 @_jit
+def rail_parts(coef, bridge, deck, hist, axles, w, H, b):
+    """The rail's side of a step (:func:`_rail_rows`), for
+    :meth:`~trainbridge.models.solvers.partitioned.BridgeStepper.rail_parts`: ``H`` (3, na, na)
+    and ``b`` (3 na,) overwritten."""
+    _rail_rows(coef, bridge, deck, hist, axles, w, H, b)
+
+
+@_jit
 def _rail_rows(coef, bridge, deck, hist, axles, w, H, b):
     """The rail's side of a step before the wheelsets' contact system: ``H`` (3, na, na), the
     ``z, zd, zdd`` rows of the contact compliance per unit contact force, and ``b[:3 na]``, the
