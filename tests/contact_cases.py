@@ -5,7 +5,8 @@ A wheel of mass ``m`` on a rigid rail (no bridge), pressed down by a car whose f
 average-acceleration rule. The rail's motion at the end of the step is ``(r, V r', V^2 r'')``.
 The same case runs through the coupled numpy step (``laws.active_set_solve``), the coupled
 compiled step (``compiled.active_set_step``) and the bridge FMU's side of a partitioned step
-(``partitioned.settle``, whose input is the car's force itself: only with ``A_z = A_zd = 0``).
+(``partitioned.settle``, whose input is the car's force itself: only with ``A_z = A_zd = 0``), and
+that side compiled (``unilateral_kernels.settle``, the bridge FMU's where numba is).
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-IMPLEMENTATIONS = ("numpy", "compiled", "fmu")
+IMPLEMENTATIONS = ("numpy", "compiled", "fmu", "fmu-compiled")
 
 
 class Outcome(NamedTuple):
@@ -38,8 +39,9 @@ def one_wheel_step(impl: str, start, rail=(0.0, 0.0, 0.0), m=1000.0, h=1e-3, F0=
     one = np.ones(1)
     r, r1, r2 = (np.array([float(v)]) for v in rail)
     hw = nm.history(z * one, zd * one, zdd * one, h)
-    if impl == "fmu":
-        return _fmu(np.array([bool(air)]), hw, (ca, cv, h), (r, r1, r2), m * one, F0 * one, speed, passes)
+    if impl.startswith("fmu"):
+        side = _fmu if impl == "fmu" else _fmu_compiled
+        return side(np.array([bool(air)]), hw, (ca, cv, h), (r, r1, r2), m * one, F0 * one, speed, passes)
     Az, Azd, m_w, F0a = np.array([[A_z]]), np.array([[A_zd]]), m * one, F0 * one
     on = (Az + cv * Azd + ca * np.diag(m_w), speed * Azd + (2 * speed * cv) * np.diag(m_w),
           speed * speed * np.diag(m_w))  # the law's blocks on N_b, N_b', N_b'' (ContactCoefficients)
@@ -99,3 +101,21 @@ def _fmu(air, hw, coefficients, rail, m_w, F, speed, passes) -> Outcome:
     finally:
         side.MAX_ACTIVE_SET_PASSES = kept
     return Outcome(float(y[3]), float(y[0]), float(y[1]), bool(airborne[0]), bool(unsettled))
+
+
+def _fmu_compiled(air, hw, coefficients, rail, m_w, F, speed, passes) -> Outcome:
+    from trainbridge.models.solvers import unilateral_kernels as uk
+    from trainbridge.models.solvers.kernel_args import ContactFactors, Flight, FlightCoefficients, SettleWork
+
+    r, r1, r2 = rail
+    f = ContactFactors(np.zeros((3, 1, 1)), np.empty((1, 1)), np.empty(1, dtype=np.int64),
+                       np.concatenate((r, speed * r1, speed * speed * r2, [0.0])))  # a rigid rail
+    airborne, y, J, w = air.copy(), np.empty(4), np.empty((2, 1)), SettleWork.of(1)
+    flight, coef = Flight(m_w, air.copy(), hw[0], hw[1]), FlightCoefficients(*coefficients)
+    code = uk.settle(f, flight, coef, F, airborne, y, w, passes)
+    assert code in (uk.SETTLED, uk.UNSETTLED)
+    uk.set_jacobian(f, flight, coef, airborne, J, w)
+    ca, cv, _ = coefficients
+    dz = -1.0 / (m_w[0] * ca)
+    assert J.tolist() == ([[dz], [cv * dz]] if airborne[0] else [[0.0], [0.0]])  # the rigid rail's: none
+    return Outcome(float(y[3]), float(y[0]), float(y[1]), bool(airborne[0]), code == uk.UNSETTLED)

@@ -148,3 +148,52 @@ def test_compiled_code_is_found_by_a_copy_in_another_folder(tmp_path):
     assert results[0] == (0, 1)  # compiled, and written to the cache
     assert results[1] == (1, 0)  # loaded: the second folder found the first one's code
     assert list((tmp_path / "cache" / "trainbridge").glob(f"tbcopy-{jit.package_digest()}/solvers/*.nbi"))
+
+
+@pytest.mark.parametrize("reduction", REDUCTIONS[:2], ids=["full", "modal"])
+def test_compiled_unilateral_settle_is_the_numpy_one(beam, reduction):
+    """Six wheels on the two spans, some in the air at the start (one of them landing), forces that
+    release others: the compiled active set (``unilateral_kernels.settle``) keeps the numpy one's
+    set, its outputs and Jacobian (``A[:2 na]`` of the set kept) to rounding; a massless wheel
+    turning tensile is refused by both with one message."""
+    from trainbridge.models.contact.partitioned import resting_wheels
+
+    b, _ = beam
+    op = make_operator(b, 0.002, "newmark", reduction)
+    fast, ref = BridgeStepper(op, _Sine(), "compiled"), BridgeStepper(op, _Sine(), "numpy")
+    rng = np.random.default_rng(9)
+    state = _states(op, rng)
+    hist = ref.history(state)
+    x = np.array([26.5, 20.1, 14.0, 7.3, 4.2, 1.2])
+    V = np.full(6, 25.0)
+    m_w = np.array([1800.0, 1800.0, 2100.0, 2100.0, 1500.0, 1500.0])
+    z = ref.rail_parts(hist, x, V, m_w)[1]
+    air, zw, zdw, zddw = resting_wheels(z, np.zeros(6), np.zeros(6))
+    air = air.copy()
+    air[[1, 4]] = True  # wheel 2 falls onto the rail, wheel 5 flies on well above it
+    zw = zw.copy()
+    zw[1], zw[4] = z[1] + 1e-5, z[4] + 5e-2
+    zdw = zdw.copy()
+    zdw[1] = -0.3
+    wheels = (air, zw, zdw, zddw)
+    seen = set()
+    for F in (np.full(6, 6e4), np.array([6e4, 6e4, -4e4, 6e4, 6e4, 6e4]), rng.uniform(-2e4, 8e4, 6)):
+        maps = ref.contact_maps(hist, x, V, m_w, wheels)
+        got, want = fast.settle(maps, F, x), ref.settle(maps, F, x)
+        np.testing.assert_array_equal(got[0], want[0])
+        for g, r in zip(got[1].reshape(4, 6), want[1].reshape(4, 6)):  # z, zd, zdd, F_c
+            np.testing.assert_allclose(g, r, rtol=1e-9, atol=1e-12 * np.abs(r).max())
+        np.testing.assert_allclose(got[2], want[2], rtol=1e-9, atol=1e-12 * np.abs(want[2]).max())
+        assert got[3] == want[3]
+        seen.add(tuple(got[0].tolist()))
+        assert fast.settle(maps, F, x, jacobian=False)[2] is None
+    start = tuple(air.tolist())
+    assert all(s != start and not s[1] for s in seen)  # every case switched wheels: wheel 2 landed
+    massless = np.array([1800.0, 1800.0, 0.0, 2100.0, 1500.0, 1500.0])
+    F = np.array([6e4, 6e4, -4e4, 6e4, 6e4, 6e4])
+    messages = []
+    for stepper in (fast, ref):
+        with pytest.raises(ValueError, match=r"slot 3 at x = 14 m: its contact force .* N turns tensile") as info:
+            stepper.settle(ref.contact_maps(hist, x, V, massless, resting_wheels(z, np.zeros(6), np.zeros(6))), F, x)
+        messages.append(str(info.value).split(" N turns")[1])
+    assert messages[0] == messages[1]

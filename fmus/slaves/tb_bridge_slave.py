@@ -232,8 +232,7 @@ class TrainbridgeBridge(TrainbridgeSlave):
                              f"{w[2 * K:].tolist()}")
         hist = self.history(h)
         if self._unilateral:
-            A = self._unilateral_step(hist, h, w[: 2 * K].tobytes(), t)
-            self._finish_step(A, t, h)
+            self._finish_step(self._unilateral_step(hist, h, w[: 2 * K].tobytes(), t), t, h)
             return
         served = self._served
         if served is not None and h == served.h:
@@ -250,7 +249,7 @@ class TrainbridgeBridge(TrainbridgeSlave):
         out = self._out
         np.matmul(maps.A, w[2 * K :], out=out)
         out += maps.b
-        self._finish_step(maps.A, t, h)
+        self._finish_step(maps.A[: 2 * K], t, h)
 
     def _python_map(self, hist, h: float) -> None:
         """The step's affine map (``BridgeStepper.wheel_map``) into the map array, keyed as the
@@ -273,19 +272,20 @@ class TrainbridgeBridge(TrainbridgeSlave):
         return (np.array_equal(self._in[: 2 * K].view(np.int64), self._cache[sb.MAP_HEADER : sb.MAP_HEADER + 2 * K]
                                .view(np.int64)) and np.array_equal(hist.view(np.int64), maps.hist.view(np.int64)))
 
-    def _finish_step(self, A: np.ndarray, t: float, h: float) -> None:
-        """The numpy path's end of a step (as the compiled step's): Jacobian outputs, the positions
-        and contact forces kept for the end state, the flags."""
+    def _finish_step(self, J: np.ndarray | None, t: float, h: float) -> None:
+        """The Python path's end of a step (as the compiled step's): the Jacobian outputs ``J``
+        (2K, K; None without them), the positions and contact forces kept for the end state, the flags."""
         K, sb, wk, at = self._K, self._sb, self.work, self._at
         if self._jac is not None:
-            self._jac[:] = A[: 2 * K]
+            self._jac[:] = J
         at.x[:], at.F[:] = self._in[:K], self._out[3 * K :]
         wk[sb.T], wk[sb.PENDING], wk[sb.LAZY] = t + h, 1.0, 1.0
 
-    def _unilateral_step(self, hist, h: float, key: bytes, t: float) -> np.ndarray:
-        """The outputs of the step from ``t`` (s) with unilateral contact (``models.contact.partitioned.settle``);
-        returns the map's ``A`` of the set chosen, whose ``z, zd`` rows are the step Jacobian. A set
-        that did not settle is logged as a warning (the last solve is kept, as the coupled solver does).
+    def _unilateral_step(self, hist, h: float, key: bytes, t: float) -> np.ndarray | None:
+        """The outputs of the step from ``t`` (s) with unilateral contact (``BridgeStepper.settle``,
+        compiled where numba is); returns the step Jacobian of the set chosen (2K, K), or None when
+        the FMU has no Jacobian outputs. A set that did not settle is logged as a warning (the last
+        solve is kept, as the coupled solver does).
 
         The maps by active set are made once per history, step size, slot positions and speeds and
         start-of-step wheel state; the wheels' end-of-step state replaces ``wheels`` in the state.
@@ -294,13 +294,13 @@ class TrainbridgeBridge(TrainbridgeSlave):
         wheels = st["wheels"]
         hist_key = b"".join(a.tobytes() for a in hist)
         cached = self._map
+        _, stepper = self.operator(h)
         if (cached is None or cached[0] != hist_key or cached[1] != h or cached[2] != key
                 or cached[3] is not wheels):
-            _, stepper = self.operator(h)
             maps = stepper.contact_maps(hist, w[:K], w[K : 2 * K], self._m_w, wheels)
             cached = self._map = (hist_key, h, key, wheels, maps)  # holds wheels: its id is not reused
         contact = self.models().contact
-        airborne, A, y, unsettled = contact.partitioned.settle(cached[4], w[2 * K :], wheels[0], self._m_w, w[:K])
+        airborne, y, J, unsettled = stepper.settle(cached[4], w[2 * K :], w[:K], jacobian=self._jac is not None)
         if unsettled:
             self.log(f"{self.instance_name}: step ending at t = {t + h:.6g} s: the wheels in the air did not settle "
                      f"within {contact.laws.MAX_ACTIVE_SET_PASSES} solves; the last one is kept", Fmi2Status.warning,
@@ -310,7 +310,7 @@ class TrainbridgeBridge(TrainbridgeSlave):
         new = (airborne, y[:K].copy(), y[K : 2 * K].copy(), y[2 * K : 3 * K].copy())
         frozen(*new)
         st["wheels"] = new
-        return A
+        return J
 
     def _outputs(self, kin, F_c) -> None:
         K = self._K

@@ -168,15 +168,15 @@ def _pass(maps: Callable[[np.ndarray], ContactMap], F: np.ndarray, airborne: np.
 
 
 def settle(maps: Callable[[np.ndarray], ContactMap], F: np.ndarray, airborne: np.ndarray, m_w: np.ndarray,
-           x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+           x: np.ndarray, passes: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
     """The active set for wheelset forces ``F`` (N) from the previous step's ``airborne``.
 
     ``maps`` gives the :data:`ContactMap` of a set (a :class:`ContactMaps`), ``x`` the wheel
     positions (m, for messages). The policy is :mod:`~trainbridge.models.contact.rules`'s: each
     wheel switches at most once (at a jump of the rail's curvature, the edge of a dip, a wheel
     released in a step may come out below the rail, whose position has barely moved yet; it is
-    settled in the next step). After :data:`~trainbridge.models.contact.laws.MAX_ACTIVE_SET_PASSES`
-    solves the last one is kept.
+    settled in the next step). After ``passes`` solves (default
+    :data:`~trainbridge.models.contact.laws.MAX_ACTIVE_SET_PASSES`) the last one is kept.
 
     Returns ``(airborne, A, y, unsettled)``: the set kept, its map's ``A``, ``y = A F + b``
     (``[z; zd; zdd; F_c]``), and whether a wheel still asked to switch after the last solve
@@ -188,12 +188,13 @@ def settle(maps: Callable[[np.ndarray], ContactMap], F: np.ndarray, airborne: np
         A massless wheel (``m_w = 0``) on the rail whose contact force comes out tensile: it cannot
         fly on the bridge's side (its motion would depend on the vehicle).
     """
+    passes = MAX_ACTIVE_SET_PASSES if passes is None else passes
     switched = np.zeros_like(airborne)
-    for it in range(MAX_ACTIVE_SET_PASSES):
+    for it in range(passes):
         A, y, change = _pass(maps, F, airborne, switched, m_w, x)
         if not change.any():
             return airborne, A, y, False
-        if it == MAX_ACTIVE_SET_PASSES - 1:
+        if it == passes - 1:
             break
         airborne, switched = airborne ^ change, switched | change
     return airborne, A, y, True

@@ -253,6 +253,44 @@ class ContactFactors(NamedTuple):
         return cls(np.empty((3, na, na)), np.empty((na, na)), np.empty(na, dtype=np.int64), np.empty(4 * na))
 
 
+class Flight(NamedTuple):
+    """The wheelsets of a unilateral partitioned step: masses ``m_w`` (kg), which were in the air at
+    the start of the step (``start``, bool) and the integrator's history of each one's own
+    start-of-step state ``hv`` (m/s), ``ha`` (m/s^2); each (na,)."""
+
+    m_w: np.ndarray
+    start: np.ndarray
+    hv: np.ndarray
+    ha: np.ndarray
+
+
+class FlightCoefficients(NamedTuple):
+    """The integrator's ``zdd = ca z + ha``, ``zd = cv z + hv`` (``ca`` 1/s^2, ``cv`` 1/s) and the
+    step ``h`` (s), for the wheels of a unilateral partitioned step."""
+
+    ca: float
+    cv: float
+    h: float
+
+
+class SettleWork(NamedTuple):
+    """Work space of the unilateral step's active-set passes for ``na`` wheels: the wheels on the
+    rail ``on`` (int64), the right-hand side, the rail's ``z, zd`` under every wheel (2 na), the
+    Jacobian's transposed unknown ``T`` (na, 2 na), and the wheels switched and asking to."""
+
+    on: np.ndarray
+    rhs: np.ndarray
+    rail: np.ndarray
+    T: np.ndarray
+    switched: np.ndarray
+    change: np.ndarray
+
+    @classmethod
+    def of(cls, na: int) -> SettleWork:
+        return cls(np.empty(na, dtype=np.int64), np.empty(na), np.empty(2 * na), np.empty((na, 2 * na)),
+                   np.zeros(na, dtype=np.bool_), np.zeros(na, dtype=np.bool_))
+
+
 class MapWork(NamedTuple):
     """Work space of the partitioned bridge step for ``na`` wheels: the deck rows of one step
     (``dd, S, window`` as :class:`StepRows` with one row), the compliance's ``Y, Yt, Q``, the deck

@@ -100,6 +100,8 @@ class BridgeStepper:
         self._rows: dict[int, np.ndarray] = {}  # flat row offsets of W by number of wheels
         self._Zcore = np.ascontiguousarray(op.Zfull[:, : op.n_dd])
         self._compiled = _compiled_arguments(op) if kernel == "compiled" else None
+        self._settle_work: dict = {}
+        self._settle_args = None
         self._work: dict[int, object] = {}  # MapWork by number of wheels
 
     @property
@@ -360,6 +362,73 @@ class BridgeStepper:
         m_w = np.asarray(m_w, dtype=float)
         flight = op.scheme.history(wheels[1], wheels[2], wheels[3], op.h)
         return ContactMaps(self.rail_parts(history, x, speed, m_w), m_w, wheels[0], flight, (op.ca, op.cv, op.h))
+
+    def settle(self, maps: ContactMaps, F, x, jacobian: bool = True, passes: int = MAX_ACTIVE_SET_PASSES):
+        """The active set of a unilateral step for the wheelset forces ``F`` (N) and its outputs.
+
+        ``maps`` is :meth:`contact_maps`'s (its rail parts, masses, start set and flight), ``x``
+        the wheel positions (m, for messages), ``passes`` the solves allowed. Compiled where the step is
+        (:func:`~trainbridge.models.solvers.unilateral_kernels.settle`: one LU per pass, no map
+        formed), else :func:`~trainbridge.models.contact.partitioned.settle` over the maps.
+
+        Returns
+        -------
+        airborne, y, J, unsettled
+            The set kept, ``y = [z; zd; zdd; F_c]`` (4 na), ``d[z; zd]/dF`` (2 na, na; None
+            unless ``jacobian``) and whether a wheel still asked to switch after the last solve.
+
+        Raises
+        ------
+        ValueError
+            A massless wheel whose contact force turns tensile.
+        numpy.linalg.LinAlgError
+            A singular contact system.
+        """
+        F = np.ascontiguousarray(F, dtype=float)
+        if self._compiled is None:
+            airborne, A, y, unsettled = settle(maps, F, maps.start, maps.m_w, x, passes)
+            return airborne, y, (A[: 2 * len(F)].copy() if jacobian else None), unsettled
+        uk, args, w, key = self._settle_arguments(maps, len(F))
+        _, f, flight, coef, jacobians = args
+        na = len(F)
+        airborne, y = flight.start.copy(), np.empty(4 * na)
+        code = uk.bound_settle(key, f, flight, coef, F, airborne, y, w, int(passes))
+        if code == uk.SINGULAR:
+            raise np.linalg.LinAlgError("singular contact system of the wheelsets on the rail")
+        if code <= uk.MASSLESS:
+            k = uk.MASSLESS - code
+            raise ValueError(f"slot {k + 1} at x = {x[k]:.6g} m: its contact force {y[3 * na + k]:.6g} N turns "
+                             "tensile, but a massless wheelset cannot leave the rail: unilateral contact needs the "
+                             f"wheelset's mass in the bridge FMU (m_w[{k + 1}] > 0)")
+        J = None
+        if jacobian:  # of the set kept: the same for every iteration of the step that keeps it
+            J = jacobians.get(airborne.tobytes())
+            if J is None:
+                J = jacobians[airborne.tobytes()] = np.empty((2 * na, na))
+                uk.bound_jacobian(key, f, flight, coef, airborne, J, w)
+        return airborne, y, J, code == uk.UNSETTLED
+
+    def _settle_arguments(self, maps: ContactMaps, na: int):
+        """The compiled settle's arguments of ``maps`` (made once per step's maps), its work space
+        and the key of its bound calls."""
+        from . import unilateral_kernels as uk
+        from .kernel_args import ContactFactors, Flight, FlightCoefficients, SettleWork
+
+        args = self._settle_args
+        if args is None or args[0] is not maps:
+            Qk, z0, zd0, e = maps.parts
+            lu, piv = np.empty((na, na)), np.empty(na, dtype=np.int64)
+            f = ContactFactors(_floats(Qk).reshape(3, na, na), lu, piv, np.concatenate((z0, zd0, e, np.zeros(na))))
+            hv, ha = maps.flight
+            flight = Flight(_floats(maps.m_w), np.ascontiguousarray(maps.start, dtype=np.bool_), _floats(hv),
+                            _floats(ha))
+            coef = FlightCoefficients(*(float(c) for c in maps.coefficients))
+            work = self._settle_work.get(na)
+            if work is None:
+                work = self._settle_work[na] = SettleWork.of(na)
+            # holds maps: its id is not reused
+            args = self._settle_args = (maps, f, flight, coef, {}, work, _writeable(*f, *flight))
+        return uk, args[:5], args[5], args[6]
 
     def step_unilateral(self, state, history, x, speed, F, m_w, wheels: WheelSet):
         """:meth:`step_with_wheels` with unilateral contact: a wheel may leave the rail and fly.

@@ -216,33 +216,59 @@ def wheel_factors(coef, bridge, deck, hist, axles, w, f):
 
 @_jit
 def _lu_into(H2, m_w, lu, piv):
-    """``lu, piv``: the LU factors of ``S = I + diag(m_w) H2`` with partial pivoting (row ``k``
-    exchanged with row ``piv[k]`` before step ``k``, as LAPACK's getrf); False if singular."""
+    """``lu, piv``: the LU factors of ``S = I + diag(m_w) H2`` (:func:`lu_factor`); False if singular."""
     na = m_w.shape[0]
     for i in range(na):
         for k in range(na):
             lu[i, _u(k)] = m_w[i] * H2[i, _u(k)]
         lu[i, i] += 1.0
-    for k in range(na):
+    return lu_factor(lu, piv, na)
+
+
+@_jit
+def lu_factor(lu, piv, n):
+    """The leading ``n x n`` block of ``lu`` LU-factored in place with partial pivoting (row ``k``
+    exchanged with row ``piv[k]`` before step ``k``, as LAPACK's getrf; unit lower triangle below
+    the diagonal); False if singular."""
+    for k in range(n):
         p = k
         big = abs(lu[k, k])
-        for i in range(k + 1, na):
+        for i in range(k + 1, n):
             if abs(lu[i, k]) > big:
                 big, p = abs(lu[i, k]), i
         if big == 0.0:
             return False
         piv[k] = p
         if p != k:
-            for j in range(na):
+            for j in range(n):
                 lu[k, _u(j)], lu[p, _u(j)] = lu[p, _u(j)], lu[k, _u(j)]
         inv = 1.0 / lu[k, k]
-        for i in range(k + 1, na):
+        for i in range(k + 1, n):
             m = lu[i, k] * inv
             lu[i, k] = m
             if m != 0.0:
-                for j in range(k + 1, na):
+                for j in range(k + 1, n):
                     lu[i, _u(j)] -= m * lu[k, _u(j)]
     return True
+
+
+@_jit
+def lu_solve(lu, piv, n, x):
+    """``x`` (its first ``n`` entries) overwritten with ``S^-1 x`` from :func:`lu_factor`'s factors."""
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            x[k], x[p] = x[p], x[k]
+    for i in range(n):  # L (unit diagonal)
+        s = x[i]
+        for j in range(i):
+            s -= lu[i, _u(j)] * x[_u(j)]
+        x[i] = s
+    for i in range(n - 1, -1, -1):  # U
+        s = x[i]
+        for j in range(i + 1, n):
+            s -= lu[i, _u(j)] * x[_u(j)]
+        x[i] = s / lu[i, i]
 
 
 @_jit
@@ -251,24 +277,11 @@ def wheel_outputs(f, F, out):
     from the factors ``f`` (:func:`wheel_factors`): ``S F_c = F + m_w e``, then
     ``[z; zd; zdd] = [z0; zd0; e] - H F_c``."""
     na = F.shape[0]
-    lu, piv, b, H = f.lu, f.piv, f.b, f.H
+    b, H = f.b, f.H
     x = out[3 * na :]
     for i in range(na):
         x[i] = F[i] + b[3 * na + i]
-    for k in range(na):
-        p = piv[k]
-        if p != k:
-            x[k], x[p] = x[p], x[k]
-    for i in range(na):  # L (unit diagonal)
-        s = x[i]
-        for j in range(i):
-            s -= lu[i, _u(j)] * x[_u(j)]
-        x[i] = s
-    for i in range(na - 1, -1, -1):  # U
-        s = x[i]
-        for j in range(i + 1, na):
-            s -= lu[i, _u(j)] * x[_u(j)]
-        x[i] = s / lu[i, i]
+    lu_solve(f.lu, f.piv, na, x)
     for q in range(3):
         for ai in range(na):
             s = b[q * na + ai]
@@ -279,35 +292,46 @@ def wheel_outputs(f, F, out):
 
 @_jit
 def wheel_jacobian(f, T, J):
-    """The step Jacobian ``J = d[z; zd]/dF = -[H0; H1] S^-1`` (2 na, na) from the factors ``f``.
-
-    ``J S = -H01`` with ``P S = L U`` is solved for all ``2 na`` rows at once on the transposed
-    unknown ``T`` (na, 2 na; work), one row of ``T`` a column of ``J``, so that every update runs
-    along a contiguous row: ``W U = -H01``, ``Y L = W``, ``J = Y P``. The updates take four rows
-    of ``T`` at a time (:func:`_eliminate`): one load and store of the row per four products.
-    """
+    """The step Jacobian ``J = d[z; zd]/dF = -[H0; H1] S^-1`` (2 na, na) from the factors ``f``
+    (:func:`compliance_times_inverse` over every wheel; ``T`` (na, 2 na) work)."""
     na = f.lu.shape[0]
-    lu, H = f.lu, f.H
+    on = np.arange(na)
+    compliance_times_inverse(f.H, f.lu, f.piv, on, na, T, J)
+
+
+@_jit
+def compliance_times_inverse(H, lu, piv, on, n, T, J):
+    """``J[:, on[:n]] = -[H0; H1][:, on[:n]] S^-1`` (2 na rows) with ``S`` the ``n x n`` system of
+    the wheels ``on[:n]`` factored by :func:`lu_factor`; the other columns of ``J`` are left.
+
+    ``X S = -H01`` with ``P S = L U`` is solved for all ``2 na`` rows at once on the transposed
+    unknown ``T`` (at least n rows of 2 na; work), one row of ``T`` a column of ``X``, so that
+    every update runs along a contiguous row: ``W U = -H01``, ``Y L = W``, ``X = Y P``. The updates
+    take four rows of ``T`` at a time (:func:`_eliminate`): one load and store of the row per
+    four products.
+    """
+    na = H.shape[1]
     m = 2 * na
-    for j in range(na):  # W U = -H01: T[j] = (-H01[:, j] - sum_i<j U[i, j] T[i]) / U[j, j]
+    for j in range(n):  # W U = -H01: T[j] = (-H01[:, on[j]] - sum_i<j U[i, j] T[i]) / U[j, j]
         row = T[j]
+        c = on[j]
         for q in range(2):
             for ai in range(na):
-                row[q * na + ai] = -H[q, ai, j]
+                row[q * na + ai] = -H[q, ai, c]
         _eliminate(row, T, lu[:, j], 0, j)
         inv = 1.0 / lu[j, j]
         for r in range(m):
             row[_u(r)] *= inv
-    for i in range(na - 2, -1, -1):  # Y L = W: T[i] -= sum_j>i L[j, i] T[j]
-        _eliminate(T[i], T, lu[:, i], i + 1, na)
-    for k in range(na - 1, -1, -1):  # J = Y P: the column exchanges in reverse
-        p = f.piv[k]
+    for i in range(n - 2, -1, -1):  # Y L = W: T[i] -= sum_j>i L[j, i] T[j]
+        _eliminate(T[i], T, lu[:, i], i + 1, n)
+    for k in range(n - 1, -1, -1):  # X = Y P: the column exchanges in reverse
+        p = piv[k]
         if p != k:
             for r in range(m):
                 T[k, _u(r)], T[p, _u(r)] = T[p, _u(r)], T[k, _u(r)]
     for r in range(m):
-        for j in range(na):
-            J[r, _u(j)] = T[j, _u(r)]
+        for j in range(n):
+            J[r, on[j]] = T[j, _u(r)]
 
 
 @_jit
