@@ -96,12 +96,27 @@ def _code_files(module: str) -> list[tuple[str, Path]]:
 
 
 def code_hash(module: str) -> str:
-    """Hash (12 hex digits) of the code of slave ``module`` and everything vendored with it."""
+    """Hash (12 hex digits) of the code of slave ``module`` and everything vendored with it.
+
+    Kept per process while no file changes (its name, size and modification time): every run
+    of a study asks for it, and reading the sources took a tenth of the run's set-up.
+    """
+    files = _code_files(module)
+    stamp = tuple((label, st.st_size, st.st_mtime_ns) for label, p in files for st in (p.stat(),))
+    hit = _CODE_HASHES.get(module)
+    if hit is not None and hit[0] == stamp:
+        return hit[1]
     h = hashlib.sha256(module.encode())
-    for label, path in _code_files(module):
+    for label, path in files:
         h.update(label.encode())
         h.update(path.read_bytes())
-    return h.hexdigest()[:12]
+    digest = h.hexdigest()[:12]
+    _CODE_HASHES[module] = (stamp, digest)
+    return digest
+
+
+#: ``code_hash`` by slave module: (the files' stamp, the hash).
+_CODE_HASHES: dict[str, tuple[tuple, str]] = {}
 
 
 def vendored_names(module: str, h: str) -> dict[str, Any]:

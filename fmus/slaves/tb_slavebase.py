@@ -416,6 +416,7 @@ class TrainbridgeSlave(VariableStore):
     def to_xml(self, model_options: dict | None = None) -> Element:
         """PythonFMU's model description plus units (``UnitDefinitions``, ``unit``), exact start values
         and the model structure of :meth:`_model_structure`."""
+        self.register_all()
         root = super().to_xml(model_options or {})
         units = sorted({v.unit for v in self.variables if v.unit})
         if units:

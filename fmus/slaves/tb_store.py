@@ -65,11 +65,21 @@ class VariableStore(Fmi2Slave):
         self._mask_mode = None
         for k, v in enumerate(self.variables):
             self.buf[k] = float(v.start)
-            self._register(k, v)
+        # PythonFMU's variable objects serve only its model description (get/set are this store's):
+        # made when it is written (:meth:`register_all`), not at every instantiation, where the
+        # bridge's thousands of them cost a tenth of a second
+        self._registered = False
         #: First value reference whose value is computed lazily (see :meth:`refresh`).
         self.lazy_from = n
         #: Called (no arguments) when an access is rejected: marks the FMI call as fmi2Error.
         self.reject_hook = None
+
+    def register_all(self) -> None:
+        """Register :attr:`variables` with PythonFMU (once), for its model description."""
+        if not self._registered:
+            for k, v in enumerate(self.variables):
+                self._register(k, v)
+            self._registered = True
 
     def _register(self, vr: int, v) -> None:
         kind = {"Real": float, "Integer": int, "Boolean": bool}[v.type]
