@@ -22,11 +22,12 @@ K = TS.K
 @needs_numba
 def test_each_function_is_compiled_once_with_its_c_signature(monkeypatch):
     monkeypatch.setattr(sb, "_CFUNCS", {})  # compiled (or loaded from the cache) here, not inherited
-    bodies = {"step": "_step_body", "finish": "_finish_body", "complete": "_complete_body", "responses": "_responses_body"}
+    bodies = {"step": "_step_body", "ustep": "unilateral_step_body", "finish": "_finish_body",
+              "complete": "_complete_body", "responses": "_responses_body"}
     for name in sb.FUNCTIONS:
         fn = sb._cfunc_of(name)
         assert fn._pyfunc.__name__ == bodies[name]
-        args = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double] if name == "step" else [ctypes.c_void_p]
+        args = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double] if name in ("step", "ustep") else [ctypes.c_void_p]
         assert list(fn.ctypes.argtypes) == args and fn.ctypes.restype is ctypes.c_int32
         assert fn._compiler.targetoptions == {"nogil": True, "fastmath": jit.FASTMATH}
         assert type(fn._cache).__name__ == "FunctionCache"  # cached on disk: a fresh FMU loads it
@@ -46,7 +47,11 @@ def test_the_views_of_the_state_and_map_arrays_are_their_documented_parts():
         assert view.shape == (length,) and view[0] == start, name
         start += length
     assert at.hah.shape == (2 * n,) and at.hah[0] == at.ha[0] and at.hah[-1] == at.hv[-1]
-    assert at.x.shape == (k,) and at.x[0] == start and at.F.shape == (k,) and at.F[-1] == lay.size - 1
+    for name in ("x", "F", "air", "wz", "wzd", "wzdd"):
+        view = getattr(at, name)
+        assert view.shape == (k,) and view[0] == start, name
+        start += k
+    assert start == lay.size
     maps = sb.MapLayout(n, k)
     cache = np.arange(maps.size, dtype=float)
     m = maps.views(cache)
@@ -60,6 +65,10 @@ def test_the_views_of_the_state_and_map_arrays_are_their_documented_parts():
         first = view.view(np.float64).flat[0] if view.dtype == np.int64 else view.flat[0]
         assert first == start, name
         start += view.size
+    for name, length in (("wkey", 4 * k), ("whv", k), ("wha", k), ("jset", k)):
+        view = getattr(m, name)
+        assert view.shape == (length,) and view[0] == start, name
+        start += length
     assert start == maps.size and m.piv.dtype == np.int64
     assert np.shares_memory(m.A, cache) and np.shares_memory(at.F, work)
 
@@ -69,11 +78,11 @@ def test_a_context_slot_holds_address_and_shape_and_refuses_other_arrays():
     a = np.zeros((3, 4))
     sb._slot(ctx, 2, a)
     assert ctx[2 * sb.SLOT] == a.ctypes.data and list(ctx[2 * sb.SLOT + 1 : 2 * sb.SLOT + 3]) == [3, 4]
-    for i in (np.zeros(3, dtype=np.int64), np.zeros(3, dtype=np.int32)):
+    for i in (np.zeros(3, dtype=np.int64), np.zeros(3, dtype=np.int32), np.zeros(3, dtype=np.bool_)):
         sb._slot(ctx, 0, i)
     sb._slot(ctx, 1, None)
     assert ctx[sb.SLOT] == 0
-    message = "array 5 of the bridge context: expected C-contiguous float64 / int64 / int32"
+    message = "array 5 of the bridge context: expected C-contiguous float64 / int64 / int32 / bool"
     for bad in (np.zeros((4, 4))[:, ::2], np.zeros(3, dtype=np.float32), np.zeros((4, 4), dtype=np.int64).T):
         with pytest.raises(ValueError) as e:
             sb._slot(ctx, 5, bad)

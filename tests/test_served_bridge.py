@@ -241,13 +241,13 @@ def test_layouts_and_the_context_checks():
     lay = sb.BridgeLayout(5, 2)
     work = np.arange(lay.size, dtype=float)
     at = lay.views(work)
-    assert lay.size == sb.HEADER + 30 + 4 and at.d[0] == sb.HEADER and at.d_star[-1] == sb.HEADER + 29
-    assert np.shares_memory(at.hah, at.ha) and at.hah[5] == at.hv[0] and at.F[-1] == lay.size - 1
+    assert lay.size == sb.HEADER + 30 + 12 and at.d[0] == sb.HEADER and at.d_star[-1] == sb.HEADER + 29
+    assert np.shares_memory(at.hah, at.ha) and at.hah[5] == at.hv[0] and at.wzdd[-1] == lay.size - 1
     ml = sb.MapLayout(5, 2)
     m = ml.views(np.arange(ml.size, dtype=float))
     assert m.A.shape == (8, 2) and m.b[-1] == ml.factored - 1 and m.hist.shape == (15,)
     assert m.H.shape == (3, 2, 2) and m.H[0, 0, 0] == ml.factored and m.lu.shape == (2, 2) and m.piv.dtype == np.int64
-    assert m.fb.shape == (8,) and m.J.shape == (4, 2) and m.J[-1, -1] == ml.size - 1
+    assert m.fb.shape == (8,) and m.J.shape == (4, 2) and m.J[-1, -1] + 1 == m.wkey[0] and m.jset[-1] == ml.size - 1
     if jit.available():
         s = Served(False)
         with pytest.raises(ValueError, match="another layout"):
@@ -411,3 +411,40 @@ def test_the_wheelsets_lu_solve_and_jacobian_against_scipy():
         want = -f.H[:2].reshape(2 * na, na) @ np.linalg.inv(S)
         np.testing.assert_allclose(J, want, rtol=1e-9, atol=1e-11 * np.abs(want).max())
     assert not kernels._lu_into(-np.eye(2), np.ones(2), np.empty((2, 2)), np.empty(2, dtype=np.int64))
+
+
+@needs_numba
+@pytest.mark.integration
+def test_unilateral_steps_are_served_and_agree_with_the_python_step(fmu_cache, monkeypatch):
+    """The paper locomotive on a beam with unilateral contact (Newton): the front library serves
+    the bridge's unilateral steps (``served_unilateral``) and its states, so that the bridge's
+    Python step runs only where the C step declines; the run agrees with the one stepped in
+    Python to rounding and with the coupled solver to 1e-6."""
+    from trainbridge.fmus import status_shim
+    from trainbridge.orchestrator import scenario as sc
+    from trainbridge.orchestrator.cosim import run_cosimulation
+    from trainbridge.orchestrator.run import simulate
+
+    if status_shim._compiler() is None:
+        pytest.skip("no C compiler: the FMUs have no front library to serve steps")
+    s = sc.load(Path(__file__).parent / "data" / "master" / "locomotive_beam.toml").with_solver(acceleration="newton")
+    s = sc.set_contact(s, "unilateral")
+    run_cosimulation(s, "iterative", fmu_dir=fmu_cache)  # loads the FMUs' classes in this process
+    calls = collections.Counter()
+    for cls in _slave_classes():
+        for name in ("step", "_get_fmu_state", "_set_fmu_state"):
+            fn = getattr(cls, name)
+            monkeypatch.setattr(cls, name, lambda self, *a, fn=fn, key=(cls.__name__, name): calls.update([key])
+                                or fn(self, *a))
+    served = run_cosimulation(s, "iterative", fmu_dir=fmu_cache)
+    n = len(served.t) - 1
+    assert calls[("TrainbridgeBridge", "step")] == 0 and calls[("TrainbridgeBridge", "_get_fmu_state")] == 0, calls
+    for cls in _slave_classes():  # now every call in Python
+        monkeypatch.setattr(cls, "serve_steps", lambda self, *a: False)
+        monkeypatch.setattr(cls, "serve_states", lambda self, *a: False)
+    plain = run_cosimulation(s, "iterative", fmu_dir=fmu_cache)
+    assert calls[("TrainbridgeBridge", "step")] >= 1.5 * n
+    for got, want in ((served.contact, plain.contact), (served.responses, plain.responses)):
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    ref = simulate(s, "coupled")
+    assert np.abs(served.contact - ref.contact).max() <= 1e-6 * np.abs(ref.contact).max()

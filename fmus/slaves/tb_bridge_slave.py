@@ -6,14 +6,14 @@ and the monitored responses at the end of the step. The bridge (M, C, K, deck in
 structure for the response rows), the responses and the irregularity are resources of the FMU.
 The parameters ``reduction, modes, cutoff_hz, static_correction`` choose the full FE model or its
 lowest modes (``models.bridge.modal_bridge.make_operator``); the state is then modal. ``contact = 1``
-(unilateral) lets wheels leave the rail (``models.contact.partitioned``): the wheels' state (``airborne`` and
-their own ``z, zd, zdd``) is then part of the state dict, and ``airborne[k]`` says which fly.
+(unilateral) lets wheels leave the rail (``models.contact.partitioned``): the wheels' state (in the air or
+not, their own ``z, zd, zdd``) is then part of the state array, and ``airborne[k]`` says which fly.
 
 The state (time, flags, the bridge state, its history, the last step's positions and contact
 forces) is one float array, :attr:`work` (``models.solvers.served_bridge.BridgeLayout``), and the
 step's affine map a second one kept beside it. Where numba is, the compiled functions of
 ``served_bridge`` work on them, called from Python and, with the FMU's front library, from C:
-a bilateral step whose map is cached (every iteration of a step but the first), the FMU state
+a step (bilateral: ``served_bridge``; unilateral: ``served_unilateral``), the FMU state
 saves (copies of the value buffer and :attr:`work`, the end state and history completed first)
 and restores, and the responses on their first read, without entering Python.
 """
@@ -113,12 +113,10 @@ class TrainbridgeBridge(TrainbridgeSlave):
         at.d[:], at.v[:], at.a[:] = u
         at.x[:], at.F[:] = x, F  # at rest: the contact force is the wheelset force (no inertia yet)
         wk[served.T], wk[served.HIST_H], wk[served.LAZY] = self.state["t"], dt, 1.0
-        self.state.update(wheels=None)
         self._map = None  # unilateral contact: (history, h, positions and speeds, wheels, maps)
-        if self._unilateral:  # every wheel at rest on the rail
-            wheels = models.contact.partitioned.resting_wheels(*kin)
-            frozen(*wheels)
-            self.state["wheels"] = wheels
+        if self._unilateral:  # every wheel at rest on the rail (its own state in the state array)
+            at.air[:] = 0.0
+            at.wz[:], at.wzd[:], at.wzdd[:] = kin
         self._outputs(kin, F)
 
     def bind_work(self) -> None:
@@ -142,18 +140,17 @@ class TrainbridgeBridge(TrainbridgeSlave):
             if stepper.compiled:
                 self._served = self.models().solvers.served_bridge.ServedBridge(
                     stepper, self._recorder, self.work, self._cache, self.buf, self._jac, self._fast_ctl, self._K,
-                    self.lazy_from, self._m_w)
+                    self.lazy_from, self._m_w, self.block_slice(self.interface.AIRBORNE_SIGNAL).start)
         served = self._served
         if served is None:
             self.serve_steps(None, None)
             self.serve_states()
             return
-        # the responses always; the steps and the states (the whole state is buf and work) for
-        # bilateral contact (the wheels of unilateral contact are Python objects of the state dict)
-        bilateral = not self._unilateral
-        self.serve_steps(served.address("step") if bilateral else None, served.context)
-        self.serve_states([self.buf, self.work] if bilateral else (), served.address("complete"),
-                          served.address("responses"), served.context)
+        # the steps, the states (the whole state is buf and work, the wheels' own state of
+        # unilateral contact included) and the responses
+        self.serve_steps(served.address("ustep" if self._unilateral else "step"), served.context)
+        self.serve_states([self.buf, self.work], served.address("complete"), served.address("responses"),
+                          served.context)
 
     def lazy_stale(self) -> bool:
         return bool(self.work[self._sb.LAZY]) if self._is_bound() else super().lazy_stale()
@@ -230,10 +227,14 @@ class TrainbridgeBridge(TrainbridgeSlave):
         if not all_finite(w):
             raise ValueError(f"non-finite slot inputs x, v, F: {w[:K].tolist()}, {w[K:2 * K].tolist()}, "
                              f"{w[2 * K:].tolist()}")
-        hist = self.history(h)
         if self._unilateral:
+            served = self._served
+            if served is not None and h == served.h and served.call("ustep", t, h) == 0:
+                return
+            hist = self.history(h)  # declined: another step size, or a set the Python step reports
             self._finish_step(self._unilateral_step(hist, h, w[: 2 * K].tobytes(), t), t, h)
             return
+        hist = self.history(h)
         served = self._served
         if served is not None and h == served.h:
             if served.call("step", t, h) == 0:
@@ -288,17 +289,19 @@ class TrainbridgeBridge(TrainbridgeSlave):
         solve is kept, as the coupled solver does).
 
         The maps by active set are made once per history, step size, slot positions and speeds and
-        start-of-step wheel state; the wheels' end-of-step state replaces ``wheels`` in the state.
+        start-of-step wheel state; the wheels' end-of-step state replaces theirs in the state array.
         """
-        K, w, st = self._K, self._in, self.state
-        wheels = st["wheels"]
+        K, w, at = self._K, self._in, self._at
         hist_key = b"".join(a.tobytes() for a in hist)
+        start = b"".join(a.tobytes() for a in (at.air, at.wz, at.wzd, at.wzdd))
         cached = self._map
         _, stepper = self.operator(h)
         if (cached is None or cached[0] != hist_key or cached[1] != h or cached[2] != key
-                or cached[3] is not wheels):
+                or cached[3] != start):
+            wheels = (at.air != 0.0, at.wz.copy(), at.wzd.copy(), at.wzdd.copy())
+            frozen(*wheels)
             maps = stepper.contact_maps(hist, w[:K], w[K : 2 * K], self._m_w, wheels)
-            cached = self._map = (hist_key, h, key, wheels, maps)  # holds wheels: its id is not reused
+            cached = self._map = (hist_key, h, key, start, maps)
         contact = self.models().contact
         airborne, y, J, unsettled = stepper.settle(cached[4], w[2 * K :], w[:K], jacobian=self._jac is not None)
         if unsettled:
@@ -307,9 +310,8 @@ class TrainbridgeBridge(TrainbridgeSlave):
                      "logStatusWarning")
         self._out[:] = y
         self._air_out[:] = airborne
-        new = (airborne, y[:K].copy(), y[K : 2 * K].copy(), y[2 * K : 3 * K].copy())
-        frozen(*new)
-        st["wheels"] = new
+        at.air[:] = airborne
+        at.wz[:], at.wzd[:], at.wzdd[:] = y[:K], y[K : 2 * K], y[2 * K : 3 * K]
         return J
 
     def _outputs(self, kin, F_c) -> None:

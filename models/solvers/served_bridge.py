@@ -34,6 +34,7 @@ import numpy as np
 from .. import jit as _jit
 from ..contact.compiled import CSR, StepCoefficients
 from .kernel_args import Axles, BridgeArrays, ContactFactors, Correction, DeckArrays, History, MapWork, csr_arrays
+from ..contact.laws import MAX_ACTIVE_SET_PASSES
 from .served_irregularity import UNSUPPORTED, evaluate_inlined, irregularity_arrays
 
 from .served_layout import (  # noqa: F401  (the layouts are part of this module's interface)
@@ -61,14 +62,18 @@ SLOT = 5
 (A_WORK, A_CACHE, A_BUF, A_JAC, A_CTL, A_PARAMS, A_MC_P, A_MC_I, A_MC_D, A_BAND, A_PERM, A_ZT, A_DECK_P,
  A_DECK_I, A_DECK_D, A_ENDS, A_INDEX, A_DMAP, A_DD, A_S, A_WINDOW, A_U, A_RHS, A_TMP, A_CORR, A_R_P, A_R_I,
  A_R_D, A_C_ROWS, A_C_SPAN, A_C_COL, A_C_SIGN, A_RESID, A_ZDD, A_MW, A_RR, A_Y, A_YT, A_Q, A_DV, A_P3, A_H, A_M,
- A_MRHS, A_IRR_P, A_IRR_B, A_IRR_T) = range(47)
-N_ARRAYS = 47
+ A_MRHS, A_IRR_P, A_IRR_B, A_IRR_T,
+ # unilateral contact (``served_unilateral``): SettleWork, the start and kept sets, the outputs
+ A_ON, A_SRHS, A_RAIL, A_TT, A_SW, A_CH, A_START, A_AIRB, A_YU) = range(56)
+N_ARRAYS = 56
 #: Integers after the array slots: n, K, first response value reference, responses, deck DOFs n,
 #: the irregularity's kind (``served_irregularity``; UNSUPPORTED: Python evaluates it), the
 #: irregularity under the slots given by the caller for the next map (1) or not (0), the
-#: offset of the factored map in the map array (:attr:`MapLayout.factored`).
-I_N, I_K, I_LAZY_FROM, I_NRESP, I_DECK_N, I_IRR, I_RR_GIVEN, I_FACTORED = (N_ARRAYS * SLOT + i for i in range(8))
-CTX_SIZE = N_ARRAYS * SLOT + 8
+#: offset of the factored map in the map array (:attr:`MapLayout.factored`), the first value
+#: reference of the ``airborne`` outputs and the active set's solves allowed (unilateral contact).
+(I_N, I_K, I_LAZY_FROM, I_NRESP, I_DECK_N, I_IRR, I_RR_GIVEN, I_FACTORED, I_AIR_FROM,
+ I_PASSES) = (N_ARRAYS * SLOT + i for i in range(10))
+CTX_SIZE = N_ARRAYS * SLOT + 10
 #: The float parameters: the served step (s), the deck end tolerance (m), then StepCoefficients.
 P_H, P_TOL, P_COEF = 0, 1, 2
 
@@ -76,8 +81,8 @@ P_H, P_TOL, P_COEF = 0, 1, 2
 def _slot(ctx: np.ndarray, i: int, a: np.ndarray | None) -> None:
     if a is None:
         return
-    if not a.flags.c_contiguous or a.dtype not in (np.float64, np.int64, np.int32):
-        raise ValueError(f"array {i} of the bridge context: expected C-contiguous float64 / int64 / int32")
+    if not a.flags.c_contiguous or a.dtype not in (np.float64, np.int64, np.int32, np.bool_):
+        raise ValueError(f"array {i} of the bridge context: expected C-contiguous float64 / int64 / int32 / bool")
     ctx[i * SLOT] = a.ctypes.data
     ctx[i * SLOT + 1 : i * SLOT + 1 + a.ndim] = a.shape
 
@@ -331,7 +336,12 @@ _CFUNCS: dict = {}  # name -> cfunc, compiled (or loaded from the cache) at the 
 def _cfunc_of(name: str):
     fn = _CFUNCS.get(name)
     if fn is None and _jit.available():
-        if name == "step":
+        if name == "ustep":
+            from .served_unilateral import unilateral_step_body
+
+            fn = _cfunc(_types.int32(_types.voidptr, _types.float64, _types.float64), cache=True, nogil=True,
+                       fastmath=_jit.FASTMATH)(unilateral_step_body)
+        elif name == "step":
             fn = _cfunc(_types.int32(_types.voidptr, _types.float64, _types.float64), cache=True, nogil=True,
                        fastmath=_jit.FASTMATH)(_step_body)
         else:
@@ -346,8 +356,9 @@ def available() -> bool:
     return _jit.available()
 
 
-#: The served functions: ``int step(void *ctx, double t, double h)`` and ``int f(void *ctx)`` for the others.
-FUNCTIONS = ("step", "finish", "complete", "responses")
+#: The served functions: ``int step(void *ctx, double t, double h)`` (``ustep`` the same, for
+#: unilateral contact) and ``int f(void *ctx)`` for the others.
+FUNCTIONS = ("step", "ustep", "finish", "complete", "responses")
 _STEP = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
 _CALL = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_void_p)
 
@@ -364,6 +375,9 @@ def _own_arrays(op, coef, deck, recorder, irr, K: int, m_w) -> dict:
     return {A_PARAMS: np.array([coef.h, deck.tol, *coef], dtype=float), A_DD: w.dd, A_S: w.S, A_WINDOW: w.window,
             A_U: w.u, A_Y: w.Y, A_YT: w.Yt, A_Q: w.Q, A_DV: w.dv, A_P3: w.P3, A_H: w.H, A_M: w.M, A_MRHS: w.rhs,
             A_RHS: np.zeros(n), A_TMP: np.zeros(n), A_CORR: np.zeros(n), A_MW: m_w.copy(), A_RR: np.zeros((3, K)),
+            A_ON: np.zeros(K, dtype=np.int64), A_SRHS: np.zeros(K), A_RAIL: np.zeros(2 * K), A_TT: np.zeros((K, 2 * K)),
+            A_SW: np.zeros(K, dtype=np.bool_), A_CH: np.zeros(K, dtype=np.bool_), A_START: np.zeros(K, dtype=np.bool_),
+            A_AIRB: np.zeros(K, dtype=np.bool_), A_YU: np.zeros(4 * K),
             A_RESID: np.ascontiguousarray(residual, dtype=float), A_IRR_P: irr.params, A_IRR_B: irr.breaks,
             A_IRR_T: irr.table, "R": csr_arrays(recorder.R), "corr": Correction.of(recorder.correction)}
 
@@ -389,11 +403,14 @@ class ServedBridge:
     K, lazy_from : int
     m_w : ndarray (K,)
         Wheelset masses, kg.
+    air_from : int
+        Index in ``buf`` of the ``airborne`` outputs (K), for ``ustep``; -1: none (``ustep`` declines).
 
     The arrays must stay in place while the context is used (this object keeps them alive).
     """
 
-    def __init__(self, stepper, recorder, work, cache, buf, jac, ctl, K: int, lazy_from: int, m_w):
+    def __init__(self, stepper, recorder, work, cache, buf, jac, ctl, K: int, lazy_from: int, m_w,
+                 air_from: int = -1):
         args = stepper.compiled_arguments
         if args is None or not available():
             raise ValueError("served bridge functions need numba and a compiled bridge step")
@@ -419,12 +436,13 @@ class ServedBridge:
         ctx[I_N], ctx[I_K], ctx[I_LAZY_FROM], ctx[I_NRESP], ctx[I_DECK_N] = n, K, lazy_from, n_resp, deck.n
         ctx[I_IRR] = irr.kind
         ctx[I_FACTORED] = MapLayout(n, K).factored
+        ctx[I_AIR_FROM], ctx[I_PASSES] = int(air_from), MAX_ACTIVE_SET_PASSES
         self.h = float(coef.h)
         #: Whether the step makes its map itself (the irregularity compiled), else it declines a new map.
         self.makes_maps = irr.kind != UNSUPPORTED
         self.ctx = ctx
         self._keep = (arrays, R, corr)
-        self._calls = {name: (_STEP if name == "step" else _CALL)(self.address(name)) for name in FUNCTIONS}
+        self._calls: dict = {}  # ctypes callers, made at the first call (ustep is compiled only where used)
 
     @property
     def context(self) -> int:
@@ -438,7 +456,10 @@ class ServedBridge:
 
     def call(self, name: str, *args) -> int:
         """Call a served function from Python (the same machine code a C caller runs)."""
-        return self._calls[name](self.context, *args)
+        fn = self._calls.get(name)
+        if fn is None:
+            fn = self._calls[name] = (_STEP if name in ("step", "ustep") else _CALL)(self.address(name))
+        return fn(self.context, *args)
 
     def step_with_irregularity(self, rr, t: float, h: float) -> int:
         """``step`` with the irregularity under the slots given (``rr``: ``r, r', r''``, each (K,);

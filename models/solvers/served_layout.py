@@ -17,17 +17,21 @@ import numpy as np
 #: lazy responses stale.
 T, PENDING, HIST_VALID, HIST_H, LAZY = range(5)
 HEADER = 8
-#: Header of the map array: valid, step (s), kind (:data:`AFFINE` or :data:`FACTORED`).
-MAP_VALID, MAP_H, MAP_KIND = range(3)
-MAP_HEADER = 3
-#: The map's kinds: the affine ``A, b`` (made in Python, the numpy step) or the contact system
-#: factored (``partitioned_kernels.wheel_factors``, made by the compiled step).
-AFFINE, FACTORED = 1.0, 2.0
+#: Header of the map array: valid, step (s), kind (:data:`AFFINE`, :data:`FACTORED` or
+#: :data:`RAIL`), the Jacobian rows ``J`` of unilateral contact made for the set in ``jset``.
+MAP_VALID, MAP_H, MAP_KIND, MAP_JSET = range(4)
+MAP_HEADER = 4
+#: The map's kinds: the affine ``A, b`` (made in Python, the numpy step), the contact system
+#: factored (``partitioned_kernels.wheel_factors``, made by the compiled step), or the rail's
+#: side alone (``H, fb``: the compiled unilateral step, whose active set chooses the system).
+AFFINE, FACTORED, RAIL = 1.0, 2.0, 3.0
 
 
 class BridgeViews(NamedTuple):
     """Views of a state array (:class:`BridgeLayout`): ``d, v, a`` (n; m, m/s, m/s^2, or modal),
-    ``ha, hv, d_star`` (n; the history), ``hah`` (2n: ``[ha, hv]``), ``x`` (K; m) and ``F`` (K; N)."""
+    ``ha, hv, d_star`` (n; the history), ``hah`` (2n: ``[ha, hv]``), ``x`` (K; m), ``F`` (K; N)
+    and, for unilateral contact, the wheels: ``air`` (K; 1 in the air, else 0) and their own
+    ``wz, wzd, wzdd`` (K; m, m/s, m/s^2) at the end of the last step."""
 
     d: np.ndarray
     v: np.ndarray
@@ -38,6 +42,10 @@ class BridgeViews(NamedTuple):
     hah: np.ndarray
     x: np.ndarray
     F: np.ndarray
+    air: np.ndarray
+    wz: np.ndarray
+    wzd: np.ndarray
+    wzdd: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -49,20 +57,23 @@ class BridgeLayout:
 
     @property
     def size(self) -> int:
-        return HEADER + 6 * self.n + 2 * self.K
+        return HEADER + 6 * self.n + 6 * self.K
 
     def views(self, work: np.ndarray) -> BridgeViews:
         n, K = self.n, self.K
         b = HEADER
         part = [work[b + i * n : b + (i + 1) * n] for i in range(6)]
         e = b + 6 * n
-        return BridgeViews(*part, work[b + 3 * n : b + 5 * n], work[e : e + K], work[e + K : e + 2 * K])
+        slots = [work[e + i * K : e + (i + 1) * K] for i in range(6)]
+        return BridgeViews(*part, work[b + 3 * n : b + 5 * n], *slots)
 
 
 class MapViews(NamedTuple):
     """Views of a map array: its key ``x, v`` (K), ``hist`` (3n: ``ha, hv, d*``); the affine map
     ``A`` (4K, K), ``b`` (4K); the factored one (:class:`~.kernel_args.ContactFactors`: ``H``
-    (3, K, K), ``lu`` (K, K), ``piv`` (K, int64), ``fb`` (4K)) and its Jacobian rows ``J`` (2K, K)."""
+    (3, K, K), ``lu`` (K, K), ``piv`` (K, int64), ``fb`` (4K)) and its Jacobian rows ``J`` (2K, K);
+    for unilateral contact the wheels' start state of the key ``wkey`` (4K: ``air, z, zd, zdd``),
+    their flight history ``whv, wha`` (K each) and the set ``jset`` (K) of ``J``."""
 
     x: np.ndarray
     v: np.ndarray
@@ -74,6 +85,10 @@ class MapViews(NamedTuple):
     piv: np.ndarray
     fb: np.ndarray
     J: np.ndarray
+    wkey: np.ndarray
+    whv: np.ndarray
+    wha: np.ndarray
+    jset: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -85,13 +100,13 @@ class MapLayout:
 
     @property
     def factored(self) -> int:
-        """Offset of the factored map (``H, lu, piv, fb, J`` in this order)."""
+        """Offset of the factored map (``H, lu, piv, fb, J, wkey, whv, wha, jset`` in this order)."""
         return MAP_HEADER + 2 * self.K + 3 * self.n + 4 * self.K * self.K + 4 * self.K
 
     @property
     def size(self) -> int:
         K = self.K
-        return self.factored + 6 * K * K + 5 * K
+        return self.factored + 6 * K * K + 12 * K
 
     def views(self, cache: np.ndarray) -> MapViews:
         n, K = self.n, self.K
@@ -103,4 +118,6 @@ class MapLayout:
                         cache[e : e + 4 * kk].reshape(4 * K, K), cache[e + 4 * kk : f],
                         cache[f : f + 3 * kk].reshape(3, K, K), cache[f + 3 * kk : f + 4 * kk].reshape(K, K),
                         cache[f + 4 * kk : f + 4 * kk + K].view(np.int64), cache[f + 4 * kk + K : f + 4 * kk + 5 * K],
-                        cache[f + 4 * kk + 5 * K : f + 6 * kk + 5 * K].reshape(2 * K, K))
+                        cache[f + 4 * kk + 5 * K : f + 6 * kk + 5 * K].reshape(2 * K, K),
+                        *(cache[f + 6 * kk + 5 * K + a : f + 6 * kk + 5 * K + b] for a, b in
+                          ((0, 4 * K), (4 * K, 5 * K), (5 * K, 6 * K), (6 * K, 7 * K))))

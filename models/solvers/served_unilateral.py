@@ -1,0 +1,148 @@
+"""The unilateral bridge step over flat buffers, callable from C (the bridge FMU's front library).
+
+With unilateral contact the bridge FMU keeps the wheels' own state in its state array too
+(``air, wz, wzd, wzdd`` of :class:`~trainbridge.models.solvers.served_layout.BridgeLayout`), so
+that its step and its FMU states are served like the bilateral ones
+(:mod:`~trainbridge.models.solvers.served_bridge`). ``ustep(ctx, t, h)`` completes a pending end
+state and the history, makes the rail's side of the step (``partitioned_kernels.rail_parts``,
+kept in the map array keyed by the positions, speeds, history and the wheels' start state),
+chooses the active set (``unilateral_kernels.settle``) and makes the Jacobian rows of the set
+kept (once per set and map), then writes the outputs, the ``airborne`` outputs and the wheels'
+end state. It declines (returns non-zero) what the Python step handles: another step size, a
+pending state of another one, non-finite inputs, an irregularity not compiled, and any step
+whose set did not settle, whose system is singular or whose massless wheel turns tensile, so
+that the Python step logs or raises as it does.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .. import jit as _jit
+from .served_layout import HEADER, HIST_H, HIST_VALID, LAZY, MAP_H, MAP_HEADER, MAP_JSET, MAP_KIND, MAP_VALID
+from .served_layout import PENDING, RAIL, T
+
+if _jit.available():
+    from numba import carray as _carray
+
+    from .coupled_kernels import _history
+    from .kernel_args import Axles, BridgeArrays, Flight, FlightCoefficients, History, SettleWork
+    from .partitioned_kernels import _rail_rows
+    from .served_bridge import (
+        A_AIRB, A_BUF, A_CACHE, A_CH, A_CTL, A_DECK_P, A_IRR_B, A_IRR_P, A_IRR_T, A_JAC, A_MC_P, A_MW, A_ON,
+        A_PARAMS, A_RAIL, A_RR, A_SRHS, A_START, A_SW, A_TT, A_WORK, A_YU, A_BAND, A_PERM, A_ZDD, A_ZT, CTX_SIZE,
+        I_AIR_FROM, I_FACTORED, I_IRR, I_K, I_N, I_PASSES, P_COEF, P_H, SLOT, _coef, _csr, _deck, _f1, _f2, _f3, _factors,
+        _finish, _history_into, _i1, _map_work, _pointer, _same_bits,
+    )
+    from .served_irregularity import UNSUPPORTED, evaluate_inlined
+    from .unilateral_kernels import SETTLED, set_jacobian, settle
+
+    @_jit.jit_inlined
+    def _b1(c, i):
+        return _carray(_pointer(c[i * SLOT]), (c[i * SLOT + 1],), np.bool_)
+
+    @_jit.jit_inlined
+    def _make_parts(c, work, cache, p, buf, h):
+        """The rail's side of the step into the map array (``H``, ``fb``) with its key, and the
+        wheels' flight history (``whv, wha``)."""
+        n, K = c[I_N], c[I_K]
+        x, V = buf[:K], buf[K : 2 * K]
+        rr = _f2(c, A_RR)
+        ip, ib, it = _f1(c, A_IRR_P), _f1(c, A_IRR_B), _f3(c, A_IRR_T)
+        for j in range(K):
+            rr[0, j], rr[1, j], rr[2, j] = evaluate_inlined(c[I_IRR], ip, ib, it, x[j])
+        b = HEADER
+        hist = History(work[b + 4 * n : b + 5 * n], work[b + 3 * n : b + 4 * n], work[b + 5 * n : b + 6 * n])
+        bridge = BridgeArrays(_csr(c, A_MC_P), _f2(c, A_BAND), _i1(c, A_PERM), _f2(c, A_ZDD), _f2(c, A_ZT),
+                              _csr(c, A_DECK_P))
+        cache[MAP_VALID] = 0.0
+        f, _ = _factors(c, cache)
+        _rail_rows(_coef(p), bridge, _deck(c, p), hist, Axles(x, V, _f1(c, A_MW), rr[0], rr[1], rr[2]), _map_work(c),
+                   f.H, f.b)
+        e = b + 6 * n + 2 * K  # the wheels' start state: air, z, zd, zdd
+        kk = K * K
+        wk = c[I_FACTORED] + 6 * kk + 5 * K
+        for i in range(4 * K):
+            cache[wk + i] = work[e + i]
+        _history(_coef(p), work[e + K : e + 2 * K], work[e + 2 * K : e + 3 * K], work[e + 3 * K : e + 4 * K],
+                 cache[wk + 5 * K : wk + 6 * K], cache[wk + 4 * K : wk + 5 * K])
+        m = MAP_HEADER
+        for i in range(2 * K):
+            cache[m + i] = buf[i]
+        for i in range(3 * n):
+            cache[m + 2 * K + i] = work[b + 3 * n + i]
+        cache[MAP_H] = h
+        cache[MAP_KIND] = RAIL
+        cache[MAP_JSET] = 0.0
+        cache[MAP_VALID] = 1.0
+
+    @_jit.compiled_body
+    def unilateral_step_body(ctx, t, h):
+        """0 after the outputs of a unilateral step of the served size whose set settled, else 1."""
+        c = _carray(ctx, (CTX_SIZE,), np.int64)
+        work, cache, p, buf = _f1(c, A_WORK), _f1(c, A_CACHE), _f1(c, A_PARAMS), _f1(c, A_BUF)
+        n, K = c[I_N], c[I_K]
+        if h != p[P_H] or (work[PENDING] != 0.0 and work[HIST_H] != h) or c[I_IRR] == UNSUPPORTED or c[I_AIR_FROM] < 0:
+            return 1
+        s = 0.0
+        for i in range(3 * K):
+            s += buf[i] * buf[i]
+        if not np.isfinite(s):
+            return 1
+        if work[PENDING] != 0.0:
+            _finish(c, work, p)
+        if work[HIST_VALID] == 0.0 or work[HIST_H] != h:
+            _history_into(c, work, p)
+        e = HEADER + 6 * n + 2 * K
+        kk = K * K
+        wk = c[I_FACTORED] + 6 * kk + 5 * K
+        m = MAP_HEADER
+        if not (cache[MAP_VALID] != 0.0 and cache[MAP_KIND] == RAIL and cache[MAP_H] == h
+                and _same_bits(buf[: 2 * K], cache[m : m + 2 * K])
+                and _same_bits(work[HEADER + 3 * n : HEADER + 6 * n], cache[m + 2 * K : m + 2 * K + 3 * n])
+                and _same_bits(work[e : e + 4 * K], cache[wk : wk + 4 * K])):
+            _make_parts(c, work, cache, p, buf, h)
+        f, J = _factors(c, cache)
+        start, air = _b1(c, A_START), _b1(c, A_AIRB)
+        for k in range(K):
+            start[k] = cache[wk + k] != 0.0
+            air[k] = start[k]
+        flight = Flight(_f1(c, A_MW), start, cache[wk + 4 * K : wk + 5 * K], cache[wk + 5 * K : wk + 6 * K])
+        coef = FlightCoefficients(p[P_COEF], p[P_COEF + 1], h)
+        w = SettleWork(_i1(c, A_ON), _f1(c, A_SRHS), _f1(c, A_RAIL), _f2(c, A_TT), _b1(c, A_SW), _b1(c, A_CH))
+        y = _f1(c, A_YU)
+        if settle(f, flight, coef, buf[2 * K : 3 * K], air, y, w, c[I_PASSES]) != SETTLED:
+            return 1  # the Python step logs an unsettled set and raises for the others
+        if c[A_JAC * SLOT] != 0:
+            jset = cache[wk + 6 * K : wk + 7 * K]
+            same = cache[MAP_JSET] != 0.0
+            for k in range(K):
+                if jset[k] != (1.0 if air[k] else 0.0):
+                    same = False
+            if not same:
+                set_jacobian(f, flight, coef, air, J, w)
+                for k in range(K):
+                    jset[k] = 1.0 if air[k] else 0.0
+                cache[MAP_JSET] = 1.0
+            jac = _f2(c, A_JAC)
+            for r in range(2 * K):
+                for j in range(K):
+                    jac[r, j] = J[r, j]
+        af = c[I_AIR_FROM]
+        for i in range(4 * K):
+            buf[3 * K + i] = y[i]
+        x0 = HEADER + 6 * n
+        for k in range(K):
+            a = 1.0 if air[k] else 0.0
+            buf[af + k] = a
+            work[x0 + k] = buf[k]
+            work[x0 + K + k] = y[3 * K + k]
+            work[e + k] = a
+            work[e + K + k] = y[k]
+            work[e + 2 * K + k] = y[K + k]
+            work[e + 3 * K + k] = y[2 * K + k]
+        work[T] = t + h
+        work[PENDING] = 1.0
+        work[LAZY] = 1.0
+        if c[A_CTL * SLOT] != 0:  # the front library's "lazy outputs stale"
+            _carray(_pointer(c[A_CTL * SLOT]), (4,), np.int32)[1] = 1
+        return 0
