@@ -252,15 +252,60 @@ if _jit.available():
             return False
         if c[A_JAC * SLOT] != 0:  # Q is free once H is made: the Jacobian's work space
             _wheel_jacobian(f, w.Q.reshape(3 * K * K)[: 2 * K * K].reshape(K, 2 * K), J)
+        _key_map(c, work, cache, buf, h, FACTORED)
+        cache[MAP_VALID] = 1.0
+        return True
+
+    @_jitted
+    def _begin_step(c, work, p, buf, h):
+        """Whether a step of ``h`` (s) from the value buffer's inputs is one to take here (the
+        served size, finite inputs, nothing pending of another size); if so the pending end state
+        and the history of this size are completed first (as the Python step does first)."""
+        K = c[I_K]
+        if h != p[P_H] or (work[PENDING] != 0.0 and work[HIST_H] != h):
+            return False
+        s = 0.0
+        for i in range(3 * K):
+            s += buf[i] * buf[i]
+        if not np.isfinite(s):
+            return False
+        if work[PENDING] != 0.0:
+            _finish(c, work, p)
+        if work[HIST_VALID] == 0.0 or work[HIST_H] != h:
+            _history_into(c, work, p)
+        return True
+
+    @_jitted
+    def _map_key_holds(c, work, cache, buf, h, kind):
+        """Whether the map array holds a map of ``kind`` for this step: its size, the slots'
+        positions and speeds and the history itself (a restored state may bring another)."""
+        n, K = c[I_N], c[I_K]
+        m = MAP_HEADER
+        return (cache[MAP_VALID] != 0.0 and cache[MAP_KIND] == kind and cache[MAP_H] == h
+                and _same_bits(buf[: 2 * K], cache[m : m + 2 * K])
+                and _same_bits(work[HEADER + 3 * n : HEADER + 6 * n], cache[m + 2 * K : m + 2 * K + 3 * n]))
+
+    @_jitted
+    def _key_map(c, work, cache, buf, h, kind):
+        """The key of :func:`_map_key_holds` into the map array (valid once the map is made)."""
+        n, K = c[I_N], c[I_K]
         m = MAP_HEADER
         for i in range(2 * K):
             cache[m + i] = buf[i]
         for i in range(3 * n):
-            cache[m + 2 * K + i] = work[b + 3 * n + i]
+            cache[m + 2 * K + i] = work[HEADER + 3 * n + i]
         cache[MAP_H] = h
-        cache[MAP_KIND] = FACTORED
-        cache[MAP_VALID] = 1.0
-        return True
+        cache[MAP_KIND] = kind
+
+    @_jitted
+    def _end_step(c, work, t, h):
+        """The flags of a step taken: time, pending end state, stale responses (here and in the
+        front library)."""
+        work[T] = t + h
+        work[PENDING] = 1.0
+        work[LAZY] = 1.0
+        if c[A_CTL * SLOT] != 0:  # the front library's "lazy outputs stale"
+            _carray(_pointer(c[A_CTL * SLOT]), (4,), np.int32)[1] = 1
 
     @_jit.compiled_body
     def _step_body(ctx, t, h):
@@ -272,22 +317,9 @@ if _jit.available():
         c = _carray(ctx, (CTX_SIZE,), np.int64)
         work, cache, p, buf = _f1(c, A_WORK), _f1(c, A_CACHE), _f1(c, A_PARAMS), _f1(c, A_BUF)
         n, K = c[I_N], c[I_K]
-        if h != p[P_H] or (work[PENDING] != 0.0 and work[HIST_H] != h):
+        if not _begin_step(c, work, p, buf, h):
             return 1
-        s = 0.0
-        for i in range(3 * K):
-            s += buf[i] * buf[i]
-        if not np.isfinite(s):
-            return 1
-        if work[PENDING] != 0.0:
-            _finish(c, work, p)
-        if work[HIST_VALID] == 0.0 or work[HIST_H] != h:
-            _history_into(c, work, p)
-        m = MAP_HEADER
-        # the key: step, positions and speeds, and the history itself (a restored state may bring another)
-        if not (cache[MAP_VALID] != 0.0 and cache[MAP_KIND] == FACTORED and cache[MAP_H] == h
-                and _same_bits(buf[: 2 * K], cache[m : m + 2 * K])
-                and _same_bits(work[HEADER + 3 * n : HEADER + 6 * n], cache[m + 2 * K : m + 2 * K + 3 * n])):
+        if not _map_key_holds(c, work, cache, buf, h, FACTORED):
             if (c[I_IRR] == UNSUPPORTED and c[I_RR_GIVEN] == 0) or not _make_map(c, work, cache, p, buf, h):
                 return 1
         f, J = _factors(c, cache)
@@ -302,11 +334,7 @@ if _jit.available():
         for j in range(K):
             work[w + j] = buf[j]
             work[w + K + j] = out[3 * K + j]
-        work[T] = t + h
-        work[PENDING] = 1.0
-        work[LAZY] = 1.0
-        if c[A_CTL * SLOT] != 0:  # the front library's "lazy outputs stale"
-            _carray(_pointer(c[A_CTL * SLOT]), (4,), np.int32)[1] = 1
+        _end_step(c, work, t, h)
         return 0
 
     @_jit.compiled_body

@@ -18,8 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import jit as _jit
-from .served_layout import HEADER, HIST_H, HIST_VALID, LAZY, MAP_H, MAP_HEADER, MAP_JSET, MAP_KIND, MAP_VALID
-from .served_layout import PENDING, RAIL, T
+from .served_layout import HEADER, MAP_JSET, MAP_VALID, RAIL
 
 if _jit.available():
     from numba import carray as _carray
@@ -28,10 +27,10 @@ if _jit.available():
     from .kernel_args import Axles, BridgeArrays, Flight, FlightCoefficients, History, SettleWork
     from .partitioned_kernels import _rail_rows
     from .served_bridge import (
-        A_AIRB, A_BUF, A_CACHE, A_CH, A_CTL, A_DECK_P, A_IRR_B, A_IRR_P, A_IRR_T, A_JAC, A_MC_P, A_MW, A_ON,
+        A_AIRB, A_BUF, A_CACHE, A_CH, A_DECK_P, A_IRR_B, A_IRR_P, A_IRR_T, A_JAC, A_MC_P, A_MW, A_ON,
         A_PARAMS, A_RAIL, A_RR, A_SRHS, A_START, A_SW, A_TT, A_WORK, A_YU, A_BAND, A_PERM, A_ZDD, A_ZT, CTX_SIZE,
-        I_AIR_FROM, I_FACTORED, I_IRR, I_K, I_N, I_PASSES, P_COEF, P_H, SLOT, _coef, _csr, _deck, _f1, _f2, _f3, _factors,
-        _finish, _history_into, _i1, _map_work, _pointer, _same_bits,
+        I_AIR_FROM, I_FACTORED, I_IRR, I_K, I_N, I_PASSES, P_COEF, SLOT, _begin_step, _coef, _csr, _deck,
+        _end_step, _f1, _f2, _f3, _factors, _i1, _key_map, _map_key_holds, _map_work, _pointer, _same_bits,
     )
     from .served_irregularity import UNSUPPORTED, evaluate_inlined
     from .unilateral_kernels import SETTLED, set_jacobian, settle
@@ -65,13 +64,7 @@ if _jit.available():
             cache[wk + i] = work[e + i]
         _history(_coef(p), work[e + K : e + 2 * K], work[e + 2 * K : e + 3 * K], work[e + 3 * K : e + 4 * K],
                  cache[wk + 5 * K : wk + 6 * K], cache[wk + 4 * K : wk + 5 * K])
-        m = MAP_HEADER
-        for i in range(2 * K):
-            cache[m + i] = buf[i]
-        for i in range(3 * n):
-            cache[m + 2 * K + i] = work[b + 3 * n + i]
-        cache[MAP_H] = h
-        cache[MAP_KIND] = RAIL
+        _key_map(c, work, cache, buf, h, RAIL)
         cache[MAP_JSET] = 0.0
         cache[MAP_VALID] = 1.0
 
@@ -81,24 +74,13 @@ if _jit.available():
         c = _carray(ctx, (CTX_SIZE,), np.int64)
         work, cache, p, buf = _f1(c, A_WORK), _f1(c, A_CACHE), _f1(c, A_PARAMS), _f1(c, A_BUF)
         n, K = c[I_N], c[I_K]
-        if h != p[P_H] or (work[PENDING] != 0.0 and work[HIST_H] != h) or c[I_IRR] == UNSUPPORTED or c[I_AIR_FROM] < 0:
+        if c[I_IRR] == UNSUPPORTED or c[I_AIR_FROM] < 0 or not _begin_step(c, work, p, buf, h):
             return 1
-        s = 0.0
-        for i in range(3 * K):
-            s += buf[i] * buf[i]
-        if not np.isfinite(s):
-            return 1
-        if work[PENDING] != 0.0:
-            _finish(c, work, p)
-        if work[HIST_VALID] == 0.0 or work[HIST_H] != h:
-            _history_into(c, work, p)
         e = HEADER + 6 * n + 2 * K
         kk = K * K
         wk = c[I_FACTORED] + 6 * kk + 5 * K
-        m = MAP_HEADER
-        if not (cache[MAP_VALID] != 0.0 and cache[MAP_KIND] == RAIL and cache[MAP_H] == h
-                and _same_bits(buf[: 2 * K], cache[m : m + 2 * K])
-                and _same_bits(work[HEADER + 3 * n : HEADER + 6 * n], cache[m + 2 * K : m + 2 * K + 3 * n])
+        # the key: that of a bilateral map, and the wheels' start state
+        if not (_map_key_holds(c, work, cache, buf, h, RAIL)
                 and _same_bits(work[e : e + 4 * K], cache[wk : wk + 4 * K])):
             _make_parts(c, work, cache, p, buf, h)
         f, J = _factors(c, cache)
@@ -140,9 +122,5 @@ if _jit.available():
             work[e + K + k] = y[k]
             work[e + 2 * K + k] = y[K + k]
             work[e + 3 * K + k] = y[2 * K + k]
-        work[T] = t + h
-        work[PENDING] = 1.0
-        work[LAZY] = 1.0
-        if c[A_CTL * SLOT] != 0:  # the front library's "lazy outputs stale"
-            _carray(_pointer(c[A_CTL * SLOT]), (4,), np.int32)[1] = 1
+        _end_step(c, work, t, h)
         return 0
