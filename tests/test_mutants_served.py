@@ -22,18 +22,30 @@ K = TS.K
 @needs_numba
 def test_each_function_is_compiled_once_with_its_c_signature(monkeypatch):
     monkeypatch.setattr(sb, "_CFUNCS", {})  # compiled (or loaded from the cache) here, not inherited
-    bodies = {"step": "_step_body", "ustep": "unilateral_step_body", "finish": "_finish_body",
-              "complete": "_complete_body", "responses": "_responses_body"}
+    bodies = {"step": "_step_body", "finish": "_finish_body", "complete": "_complete_body", "responses": "_responses_body"}
     for name in sb.FUNCTIONS:
         fn = sb._cfunc_of(name)
         assert fn._pyfunc.__name__ == bodies[name]
-        args = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double] if name in ("step", "ustep") else [ctypes.c_void_p]
+        args = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double] if name == "step" else [ctypes.c_void_p]
         assert list(fn.ctypes.argtypes) == args and fn.ctypes.restype is ctypes.c_int32
         assert fn._compiler.targetoptions == {"nogil": True, "fastmath": jit.FASTMATH}
         assert type(fn._cache).__name__ == "FunctionCache"  # cached on disk: a fresh FMU loads it
         assert sb._cfunc_of(name) is fn and sb._CFUNCS[name] is fn  # once per process
         assert sb.ServedBridge.address(name) == fn.address
     assert set(sb._CFUNCS) == set(sb.FUNCTIONS)
+
+
+@needs_numba
+def test_the_unilateral_step_is_compiled_once_with_the_step_signature(monkeypatch):
+    from trainbridge.models.solvers import served_unilateral as su
+
+    monkeypatch.setattr(su, "_CFUNC", [])
+    first = su.address()
+    fn = su._CFUNC[0]
+    assert fn._pyfunc.__name__ == "unilateral_step_body" and su.address() == first == fn.address
+    assert list(fn.ctypes.argtypes) == [ctypes.c_void_p, ctypes.c_double, ctypes.c_double]
+    assert fn.ctypes.restype is ctypes.c_int32 and type(fn._cache).__name__ == "FunctionCache"
+    assert fn._compiler.targetoptions == {"nogil": True, "fastmath": jit.FASTMATH}
 
 
 def test_the_views_of_the_state_and_map_arrays_are_their_documented_parts():

@@ -148,7 +148,11 @@ class TrainbridgeBridge(TrainbridgeSlave):
             return
         # the steps, the states (the whole state is buf and work, the wheels' own state of
         # unilateral contact included) and the responses
-        self.serve_steps(served.address("ustep" if self._unilateral else "step"), served.context)
+        step = served.address("step")
+        if self._unilateral:
+            step = self.models().solvers.served_unilateral.address()
+            served.bind("ustep", step)
+        self.serve_steps(step, served.context)
         self.serve_states([self.buf, self.work], served.address("complete"), served.address("responses"),
                           served.context)
 

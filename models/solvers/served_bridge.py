@@ -364,12 +364,7 @@ _CFUNCS: dict = {}  # name -> cfunc, compiled (or loaded from the cache) at the 
 def _cfunc_of(name: str):
     fn = _CFUNCS.get(name)
     if fn is None and _jit.available():
-        if name == "ustep":
-            from .served_unilateral import unilateral_step_body
-
-            fn = _cfunc(_types.int32(_types.voidptr, _types.float64, _types.float64), cache=True, nogil=True,
-                       fastmath=_jit.FASTMATH)(unilateral_step_body)
-        elif name == "step":
+        if name == "step":
             fn = _cfunc(_types.int32(_types.voidptr, _types.float64, _types.float64), cache=True, nogil=True,
                        fastmath=_jit.FASTMATH)(_step_body)
         else:
@@ -384,9 +379,9 @@ def available() -> bool:
     return _jit.available()
 
 
-#: The served functions: ``int step(void *ctx, double t, double h)`` (``ustep`` the same, for
-#: unilateral contact) and ``int f(void *ctx)`` for the others.
-FUNCTIONS = ("step", "ustep", "finish", "complete", "responses")
+#: The served functions: ``int step(void *ctx, double t, double h)`` and ``int f(void *ctx)`` for the
+#: others (the unilateral step, ``served_unilateral``, has the step's signature: :meth:`ServedBridge.bind`).
+FUNCTIONS = ("step", "finish", "complete", "responses")
 _STEP = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
 _CALL = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_void_p)
 
@@ -432,7 +427,7 @@ class ServedBridge:
     m_w : ndarray (K,)
         Wheelset masses, kg.
     air_from : int
-        Index in ``buf`` of the ``airborne`` outputs (K), for ``ustep``; -1: none (``ustep`` declines).
+        Index in ``buf`` of the ``airborne`` outputs (K), for the unilateral step; -1: none (it declines).
 
     The arrays must stay in place while the context is used (this object keeps them alive).
     """
@@ -486,8 +481,12 @@ class ServedBridge:
         """Call a served function from Python (the same machine code a C caller runs)."""
         fn = self._calls.get(name)
         if fn is None:
-            fn = self._calls[name] = (_STEP if name in ("step", "ustep") else _CALL)(self.address(name))
+            fn = self._calls[name] = (_STEP if name == "step" else _CALL)(self.address(name))
         return fn(self.context, *args)
+
+    def bind(self, name: str, address: int) -> None:
+        """A step function of another module over this context (the step's signature), callable as ``name``."""
+        self._calls[name] = _STEP(address)
 
     def step_with_irregularity(self, rr, t: float, h: float) -> int:
         """``step`` with the irregularity under the slots given (``rr``: ``r, r', r''``, each (K,);

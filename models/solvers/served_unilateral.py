@@ -11,7 +11,9 @@ kept (once per set and map), then writes the outputs, the ``airborne`` outputs a
 end state. It declines (returns non-zero) what the Python step handles: another step size, a
 pending state of another one, non-finite inputs, an irregularity not compiled, and any step
 whose set did not settle, whose system is singular or whose massless wheel turns tensile, so
-that the Python step logs or raises as it does.
+that the Python step logs or raises as it does. :func:`address` gives the compiled function
+(``int ustep(void *ctx, double t, double h)``, over a :class:`~.served_bridge.ServedBridge`
+context, which :meth:`~.served_bridge.ServedBridge.bind` makes callable from Python).
 """
 from __future__ import annotations
 
@@ -124,3 +126,16 @@ if _jit.available():
             work[e + 3 * K + k] = y[2 * K + k]
         _end_step(c, work, t, h)
         return 0
+
+
+_CFUNC: list = []  # the compiled function, made (or loaded from the cache) at the first use
+
+
+def address() -> int:
+    """Address of the compiled unilateral step (numba needed)."""
+    if not _CFUNC:
+        from numba import cfunc, types
+
+        _CFUNC.append(cfunc(types.int32(types.voidptr, types.float64, types.float64), cache=True, nogil=True,
+                            fastmath=_jit.FASTMATH)(unilateral_step_body))
+    return int(_CFUNC[0].address)
