@@ -1,59 +1,44 @@
 """The partitioned bridge step over flat buffers, callable from C (the bridge FMU's front library).
 
 The bridge of a partitioned step (:class:`~trainbridge.models.solvers.partitioned.BridgeStepper`)
-keeps its state in one float64 array laid out by :class:`BridgeLayout` (time, flags, the state
-``d, v, a``, its history ``ha, hv, d*`` and the positions and contact forces of the last step)
-and the step's affine map ``[z; zd; zdd; F_c] = A F + b`` in a second array (:class:`MapLayout`,
-derived data keyed by the positions, speeds, step and the history itself). The compiled step
-keeps the map factored (``partitioned_kernels.wheel_factors``: the contact compliance rows and
-the LU factors of the wheelsets' system), which costs a third of the affine map's work to make,
-and a step two triangular solves and three small products; the Jacobian rows are made with the
-factors only where the outputs have them. Four compiled functions work on the arrays through a
-context of addresses (:class:`ServedBridge`):
+keeps its state in one float64 array and the step's map in a second, derived one
+(:mod:`~trainbridge.models.solvers.served_layout`). The compiled step keeps the map factored
+(``partitioned_kernels.wheel_factors``: the contact compliance rows and the LU factors of the
+wheelsets' system), a third of the affine map's work to make; a step is then two triangular
+solves and three small products, and the Jacobian rows are made only where the outputs have
+them. Four compiled functions work on the arrays through a context of addresses
+(:class:`ServedBridge`; the unilateral step, ``served_unilateral``, uses the same context):
 
-* ``step(ctx, t, h)``: the outputs of a step (``partitioned_kernels.wheel_outputs`` of the
-  factors, made first where they are not cached, with the irregularity of
+* ``step(ctx, t, h)``: the outputs of a step (``partitioned_kernels.wheel_outputs``; the factors
+  made first where they are not cached, with the irregularity of
   :mod:`~trainbridge.models.solvers.served_irregularity` or given by the caller), the pending
   end state and the history completed first;
 * ``finish(ctx)``: the end state of a pending step (``d = d* - Keff^-1 N_b^T F_c``);
 * ``complete(ctx)``: ``finish`` and the history of the state (a band solve), before a state save;
 * ``responses(ctx)``: the monitored responses of the current state into the value buffer.
 
-Each returns 0 when done and non-zero, having changed nothing, for what it does not handle
-(another step size, non-finite inputs, a pending state of another step size, a new map of an
-irregularity class not compiled and not given, a singular contact system): the caller then takes the Python
-path (:class:`~trainbridge.models.solvers.partitioned.BridgeStepper`). A Python caller calls the same machine code
-(:meth:`ServedBridge.call`), so that a step taken from C and one taken from Python agree to the
-last bit. Nothing here knows about FMI.
+Each returns 0 when done and non-zero for what it does not handle (another step size,
+non-finite inputs, a pending state of another step size, a new map of an irregularity class
+not compiled and not given, a singular contact system), having changed nothing but, for a
+step, the completion of its state, which the Python path
+(:class:`~trainbridge.models.solvers.partitioned.BridgeStepper`) then takes. A Python caller
+calls the same machine code (:meth:`ServedBridge.call`), so that a step taken from C and one
+taken from Python agree to the last bit. Nothing here knows about FMI.
 """
 from __future__ import annotations
 
 import ctypes
+
 import numpy as np
 
 from .. import jit as _jit
 from ..contact.compiled import CSR, StepCoefficients
-from .kernel_args import Axles, BridgeArrays, ContactFactors, Correction, DeckArrays, History, MapWork, csr_arrays
 from ..contact.laws import MAX_ACTIVE_SET_PASSES
+from .kernel_args import Axles, BridgeArrays, ContactFactors, Correction, DeckArrays, History, MapWork, csr_arrays
 from .served_irregularity import UNSUPPORTED, evaluate_inlined, irregularity_arrays
-
 from .served_layout import (  # noqa: F401  (the layouts are part of this module's interface)
-    AFFINE,
-    FACTORED,
-    HEADER,
-    HIST_H,
-    HIST_VALID,
-    LAZY,
-    MAP_H,
-    MAP_HEADER,
-    MAP_KIND,
-    MAP_VALID,
-    PENDING,
-    T,
-    BridgeLayout,
-    BridgeViews,
-    MapLayout,
-    MapViews,
+    AFFINE, FACTORED, HEADER, HIST_H, HIST_VALID, LAZY, MAP_H, MAP_HEADER, MAP_KIND, MAP_VALID, PENDING, T,
+    BridgeLayout, BridgeViews, MapLayout, MapViews,
 )
 
 
@@ -228,12 +213,11 @@ if _jit.available():
                 cache[f + 4 * kk + 5 * K : f + 6 * kk + 5 * K].reshape(2 * K, K))
 
     @_jitted
-    def _make_map(c, work, cache, p, buf, h):
-        """The step's contact system factored (``partitioned_kernels.wheel_factors``) for the current
-        history and slot positions and speeds into the map array, with the irregularity compiled
-        (or given by the caller), and its Jacobian rows where the outputs have them; False if singular."""
+    def _rail_inputs(c, work, buf):
+        """The bridge's arrays, the state's history and the slots' axles (positions, speeds,
+        masses and the irregularity under them: compiled, or given by the caller) of a step's map."""
         n, K = c[I_N], c[I_K]
-        x, V = buf[:K], buf[K : 2 * K]
+        x = buf[:K]
         rr = _f2(c, A_RR)
         if c[I_RR_GIVEN] == 0:
             ip, ib, it = _f1(c, A_IRR_P), _f1(c, A_IRR_B), _f3(c, A_IRR_T)
@@ -244,11 +228,19 @@ if _jit.available():
         hist = History(work[b + 4 * n : b + 5 * n], work[b + 3 * n : b + 4 * n], work[b + 5 * n : b + 6 * n])
         bridge = BridgeArrays(_csr(c, A_MC_P), _f2(c, A_BAND), _i1(c, A_PERM), _f2(c, A_ZDD), _f2(c, A_ZT),
                               _csr(c, A_DECK_P))
+        return bridge, hist, Axles(x, buf[K : 2 * K], _f1(c, A_MW), rr[0], rr[1], rr[2])
+
+    @_jitted
+    def _make_map(c, work, cache, p, buf, h):
+        """The step's contact system factored (``partitioned_kernels.wheel_factors``) for the current
+        history and slot positions and speeds into the map array, with the irregularity compiled
+        (or given by the caller), and its Jacobian rows where the outputs have them; False if singular."""
+        K = c[I_K]
+        bridge, hist, axles = _rail_inputs(c, work, buf)
         cache[MAP_VALID] = 0.0
         f, J = _factors(c, cache)
         w = _map_work(c)
-        if _wheel_factors(_coef(p), bridge, _deck(c, p), hist, Axles(x, V, _f1(c, A_MW), rr[0], rr[1], rr[2]), w,
-                          f) == SINGULAR:
+        if _wheel_factors(_coef(p), bridge, _deck(c, p), hist, axles, w, f) == SINGULAR:
             return False
         if c[A_JAC * SLOT] != 0:  # Q is free once H is made: the Jacobian's work space
             _wheel_jacobian(f, w.Q.reshape(3 * K * K)[: 2 * K * K].reshape(K, 2 * K), J)

@@ -26,15 +26,14 @@ if _jit.available():
     from numba import carray as _carray
 
     from .coupled_kernels import _history
-    from .kernel_args import Axles, BridgeArrays, Flight, FlightCoefficients, History, SettleWork
+    from .kernel_args import Flight, FlightCoefficients, SettleWork
     from .partitioned_kernels import _rail_rows
     from .served_bridge import (
-        A_AIRB, A_BUF, A_CACHE, A_CH, A_DECK_P, A_IRR_B, A_IRR_P, A_IRR_T, A_JAC, A_MC_P, A_MW, A_ON,
-        A_PARAMS, A_RAIL, A_RR, A_SRHS, A_START, A_SW, A_TT, A_WORK, A_YU, A_BAND, A_PERM, A_ZDD, A_ZT, CTX_SIZE,
-        I_AIR_FROM, I_FACTORED, I_IRR, I_K, I_N, I_PASSES, P_COEF, SLOT, _begin_step, _coef, _csr, _deck,
-        _end_step, _f1, _f2, _f3, _factors, _i1, _key_map, _map_key_holds, _map_work, _pointer, _same_bits,
+        A_AIRB, A_BUF, A_CACHE, A_CH, A_JAC, A_MW, A_ON, A_PARAMS, A_RAIL, A_SRHS, A_START, A_SW, A_TT, A_WORK,
+        A_YU, CTX_SIZE, I_AIR_FROM, I_FACTORED, I_IRR, I_K, I_N, I_PASSES, P_COEF, SLOT, _begin_step, _coef, _deck,
+        _end_step, _f1, _f2, _factors, _i1, _key_map, _map_key_holds, _map_work, _pointer, _rail_inputs, _same_bits,
     )
-    from .served_irregularity import UNSUPPORTED, evaluate_inlined
+    from .served_irregularity import UNSUPPORTED
     from .unilateral_kernels import SETTLED, set_jacobian, settle
 
     @_jit.jit_inlined
@@ -42,26 +41,22 @@ if _jit.available():
         return _carray(_pointer(c[i * SLOT]), (c[i * SLOT + 1],), np.bool_)
 
     @_jit.jit_inlined
+    def _wheel_key(c):
+        """Offset in the map array of the wheels' part (``wkey, whv, wha, jset``: :class:`MapLayout`)."""
+        K = c[I_K]
+        return c[I_FACTORED] + 6 * K * K + 5 * K
+
+    @_jit.jit_inlined
     def _make_parts(c, work, cache, p, buf, h):
         """The rail's side of the step into the map array (``H``, ``fb``) with its key, and the
         wheels' flight history (``whv, wha``)."""
         n, K = c[I_N], c[I_K]
-        x, V = buf[:K], buf[K : 2 * K]
-        rr = _f2(c, A_RR)
-        ip, ib, it = _f1(c, A_IRR_P), _f1(c, A_IRR_B), _f3(c, A_IRR_T)
-        for j in range(K):
-            rr[0, j], rr[1, j], rr[2, j] = evaluate_inlined(c[I_IRR], ip, ib, it, x[j])
-        b = HEADER
-        hist = History(work[b + 4 * n : b + 5 * n], work[b + 3 * n : b + 4 * n], work[b + 5 * n : b + 6 * n])
-        bridge = BridgeArrays(_csr(c, A_MC_P), _f2(c, A_BAND), _i1(c, A_PERM), _f2(c, A_ZDD), _f2(c, A_ZT),
-                              _csr(c, A_DECK_P))
+        bridge, hist, axles = _rail_inputs(c, work, buf)
         cache[MAP_VALID] = 0.0
         f, _ = _factors(c, cache)
-        _rail_rows(_coef(p), bridge, _deck(c, p), hist, Axles(x, V, _f1(c, A_MW), rr[0], rr[1], rr[2]), _map_work(c),
-                   f.H, f.b)
-        e = b + 6 * n + 2 * K  # the wheels' start state: air, z, zd, zdd
-        kk = K * K
-        wk = c[I_FACTORED] + 6 * kk + 5 * K
+        _rail_rows(_coef(p), bridge, _deck(c, p), hist, axles, _map_work(c), f.H, f.b)
+        e = HEADER + 6 * n + 2 * K  # the wheels' start state: air, z, zd, zdd
+        wk = _wheel_key(c)
         for i in range(4 * K):
             cache[wk + i] = work[e + i]
         _history(_coef(p), work[e + K : e + 2 * K], work[e + 2 * K : e + 3 * K], work[e + 3 * K : e + 4 * K],
@@ -79,8 +74,7 @@ if _jit.available():
         if c[I_IRR] == UNSUPPORTED or c[I_AIR_FROM] < 0 or not _begin_step(c, work, p, buf, h):
             return 1
         e = HEADER + 6 * n + 2 * K
-        kk = K * K
-        wk = c[I_FACTORED] + 6 * kk + 5 * K
+        wk = _wheel_key(c)
         # the key: that of a bilateral map, and the wheels' start state
         if not (_map_key_holds(c, work, cache, buf, h, RAIL)
                 and _same_bits(work[e : e + 4 * K], cache[wk : wk + 4 * K])):
