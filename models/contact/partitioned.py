@@ -161,10 +161,16 @@ def _pass(maps: Callable[[np.ndarray], ContactMap], F: np.ndarray, airborne: np.
     massless = change & ~airborne & (m_w == 0.0)
     if massless.any():
         k = int(np.flatnonzero(massless)[0])
-        raise ValueError(f"slot {k + 1} at x = {x[k]:.6g} m: its contact force {y[3 * na + k]:.6g} N turns tensile, "
-                         "but a massless wheelset cannot leave the rail: unilateral contact needs the wheelset's "
-                         f"mass in the bridge FMU (m_w[{k + 1}] > 0)")
+        raise massless_wheel_error(k, x[k], y[3 * na + k])
     return A, y, change
+
+
+def massless_wheel_error(k: int, x: float, force: float) -> ValueError:
+    """The error of slot ``k`` (0-based) at ``x`` (m), a massless wheelset whose contact force
+    ``force`` (N) turns tensile: it cannot fly on the bridge's side."""
+    return ValueError(f"slot {k + 1} at x = {x:.6g} m: its contact force {force:.6g} N turns tensile, "
+                      "but a massless wheelset cannot leave the rail: unilateral contact needs the wheelset's "
+                      f"mass in the bridge FMU (m_w[{k + 1}] > 0)")
 
 
 def settle(maps: Callable[[np.ndarray], ContactMap], F: np.ndarray, airborne: np.ndarray, m_w: np.ndarray,

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..bridge.deck_table import DeckTable, WheelPoints
 from ..contact.laws import MAX_ACTIVE_SET_PASSES
-from ..contact.partitioned import ContactMaps, RailParts, WheelSet, settle, small_inverse
+from ..contact.partitioned import ContactMaps, RailParts, WheelSet, massless_wheel_error, settle, small_inverse
 from ..contact.rail import rail_acceleration, rail_elevation, rail_motion, rail_velocity
 from ..jit import Bound
 from .kernel_args import Axles, History
@@ -397,9 +397,7 @@ class BridgeStepper:
             raise np.linalg.LinAlgError("singular contact system of the wheelsets on the rail")
         if code <= uk.MASSLESS:
             k = uk.MASSLESS - code
-            raise ValueError(f"slot {k + 1} at x = {x[k]:.6g} m: its contact force {y[3 * na + k]:.6g} N turns "
-                             "tensile, but a massless wheelset cannot leave the rail: unilateral contact needs the "
-                             f"wheelset's mass in the bridge FMU (m_w[{k + 1}] > 0)")
+            raise massless_wheel_error(k, x[k], y[3 * na + k])
         J = None
         if jacobian:  # of the set kept: the same for every iteration of the step that keeps it
             J = jacobians.get(airborne.tobytes())
